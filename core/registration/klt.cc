@@ -1,0 +1,459 @@
+#include "core/registration/klt.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Dense>
+
+namespace combwatch {
+
+bool KltOptions::IsValid(std::string* error) const {
+  if (levels < 1 || levels > 8) { *error = "levels must be in 1..8"; return false; }
+  if (max_iterations < 1 || max_iterations > 10000) { *error = "max_iterations must be in 1..10000"; return false; }
+  if (!(convergence_px > 0)) { *error = "convergence_px must be > 0"; return false; }
+  if (!(max_e_grad > 0)) { *error = "max_e_grad must be > 0"; return false; }
+  if (min_inlier_share < 0 || min_inlier_share >= 1) { *error = "min_inlier_share must be in [0, 1)"; return false; }
+  if (block_px < 4 || block_px > 256) { *error = "block_px must be in 4..256"; return false; }
+  if (max_pixels_per_level < 1000) { *error = "max_pixels_per_level must be >= 1000"; return false; }
+  if (overlap_margin_px < 0) { *error = "overlap_margin_px must be >= 0"; return false; }
+  return true;
+}
+
+namespace {
+
+// Level-l version of a level-0 transform: coordinates scale by s = 2^-l.
+Affine2 ToLevel(const Affine2& t, double s) { return {t.a, t.b, t.tx * s, t.c, t.d, t.ty * s}; }
+Affine2 FromLevel(const Affine2& t, double s) { return {t.a, t.b, t.tx / s, t.c, t.d, t.ty / s}; }
+
+inline bool Bilinear(const cv::Mat& img, float x, float y, float* out) {
+  if (!(x >= 0.f && y >= 0.f && x < float(img.cols - 1) && y < float(img.rows - 1))) return false;
+  const int x0 = int(x), y0 = int(y);
+  const float fx = x - float(x0), fy = y - float(y0);
+  const float* r0 = img.ptr<float>(y0) + x0;
+  const float* r1 = r0 + img.step1();
+  const float top = r0[0] + fx * (r0[1] - r0[0]);
+  const float bottom = r1[0] + fx * (r1[1] - r1[0]);
+  *out = top + fy * (bottom - top);
+  return true;
+}
+
+// Template samples of one level, structure of arrays so the accumulation loop
+// runs over contiguous floats.
+struct Samples {
+  std::vector<float> x, y;     // template pixel, level coordinates
+  std::vector<float> xc, yc;   // the same, centred on the template overlap centre
+  std::vector<float> tmpl, gx, gy;
+  std::vector<float> prior;    // min(w_j, w_i o T_init); 1 without weight maps
+  std::vector<int32_t> block;  // robust-weight block index
+  std::vector<float> e;        // residual of the current iterate
+  std::vector<float> w;        // combined weight of the current iterate
+  double cx = 0, cy = 0;
+  int blocks_x = 0, blocks_y = 0, block_size = 0;
+  size_t size() const { return x.size(); }
+};
+
+bool InsideWithMargin(const Affine2& t, double u, double v, int w, int h, double margin) {
+  double x, y;
+  t.Apply(u, v, &x, &y);
+  return x >= margin && y >= margin && x <= w - 1 - margin && y <= h - 1 - margin;
+}
+
+// Picks template pixels inside the predicted overlap: all with some gradient
+// when they fit the budget, else the strongest gradient in each g x g cell,
+// which keeps them spread over the overlap (bees are high-contrast and would
+// otherwise take the whole budget).
+Samples SelectSamples(const PyramidLevel& tj, const PyramidLevel& li, const Affine2& t_level, const KltOptions& o,
+                      double scale) {
+  Samples s;
+  const int w = tj.image.cols, h = tj.image.rows;
+  const double margin = std::max(1.0, o.overlap_margin_px * scale);
+  // Overlap pixel count to size the grid.
+  size_t inside = 0;
+  for (int v = 0; v < h; v += 4)
+    for (int u = 0; u < w; u += 4)
+      if (InsideWithMargin(t_level, u, v, li.image.cols, li.image.rows, margin)) ++inside;
+  inside *= 16;
+  int g = 1;
+  while (inside / size_t(g * g) > size_t(o.max_pixels_per_level)) ++g;
+  const float min_grad = 1e-4f;
+
+  s.block_size = std::max(4, int(std::lround(o.block_px * scale)));
+  s.blocks_x = (w + s.block_size - 1) / s.block_size;
+  s.blocks_y = (h + s.block_size - 1) / s.block_size;
+  const size_t reserve = std::min(inside / size_t(g * g) + 16, size_t(w) * h);
+  for (auto* vec : {&s.x, &s.y, &s.tmpl, &s.gx, &s.gy, &s.prior}) vec->reserve(reserve);
+  s.block.reserve(reserve);
+
+  const bool has_w = !tj.weight.empty() && !li.weight.empty();
+  auto add = [&](int u, int v) {
+    float prior = 1.f;
+    if (has_w) {
+      double xi, yi;
+      t_level.Apply(u, v, &xi, &yi);
+      float wi = 0.f;
+      if (!Bilinear(li.weight, float(xi), float(yi), &wi)) return;
+      prior = std::min(tj.weight.at<float>(v, u), wi);
+      if (prior <= 1e-4f) return;
+    }
+    s.x.push_back(float(u));
+    s.y.push_back(float(v));
+    s.tmpl.push_back(tj.image.at<float>(v, u));
+    s.gx.push_back(tj.gx.at<float>(v, u));
+    s.gy.push_back(tj.gy.at<float>(v, u));
+    s.prior.push_back(prior);
+    s.block.push_back((v / s.block_size) * s.blocks_x + u / s.block_size);
+  };
+  for (int v0 = 0; v0 < h; v0 += g) {
+    for (int u0 = 0; u0 < w; u0 += g) {
+      int best_u = -1, best_v = -1;
+      float best = min_grad;
+      for (int v = v0; v < std::min(v0 + g, h); ++v) {
+        const float* gxr = tj.gx.ptr<float>(v);
+        const float* gyr = tj.gy.ptr<float>(v);
+        for (int u = u0; u < std::min(u0 + g, w); ++u) {
+          const float m = std::abs(gxr[u]) + std::abs(gyr[u]);
+          if (m > best && InsideWithMargin(t_level, u, v, li.image.cols, li.image.rows, margin)) {
+            best = m;
+            best_u = u;
+            best_v = v;
+          }
+        }
+      }
+      if (best_u >= 0) add(best_u, best_v);
+    }
+  }
+  double sx = 0, sy = 0;
+  for (size_t k = 0; k < s.size(); ++k) { sx += s.x[k]; sy += s.y[k]; }
+  if (!s.x.empty()) { s.cx = sx / s.size(); s.cy = sy / s.size(); }
+  s.xc.resize(s.size());
+  s.yc.resize(s.size());
+  for (size_t k = 0; k < s.size(); ++k) {
+    s.xc[k] = float(s.x[k] - s.cx);
+    s.yc[k] = float(s.y[k] - s.cy);
+  }
+  s.e.assign(s.size(), 0.f);
+  s.w.assign(s.size(), 0.f);
+  return s;
+}
+
+enum class Stage { kLeastSquares, kHuber, kTukey };
+
+struct IterationStats {
+  double inlier_share = 1.0;  // share of valid samples kept by the block weights (Tukey stage)
+  size_t valid = 0;
+};
+
+// Residuals for the current iterate, then weights. Returns the statistics of
+// the weighting. `block_weight` receives the weight of every block.
+IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, const Affine2& t, double gain,
+                                          double bias, Stage stage, std::vector<float>& block_weight) {
+  const size_t n = s.size();
+  const int nb = s.blocks_x * s.blocks_y;
+  std::vector<double> sum_e2(nb, 0.0);
+  std::vector<int> count(nb, 0);
+  const float a = float(t.a), b = float(t.b), tx = float(t.tx), c = float(t.c), d = float(t.d), ty = float(t.ty);
+  const float inv_gain = float(1.0 / gain), fbias = float(bias);
+  IterationStats st;
+  for (size_t k = 0; k < n; ++k) {
+    const float xi = a * s.x[k] + b * s.y[k] + tx;
+    const float yi = c * s.x[k] + d * s.y[k] + ty;
+    float val;
+    if (!Bilinear(input, xi, yi, &val)) {
+      s.w[k] = 0.f;
+      s.e[k] = 0.f;
+      continue;
+    }
+    const float e = (val - fbias) * inv_gain - s.tmpl[k];
+    s.e[k] = e;
+    s.w[k] = s.prior[k];
+    sum_e2[s.block[k]] += double(e) * e;
+    ++count[s.block[k]];
+    ++st.valid;
+  }
+  block_weight.assign(nb, 1.f);
+  if (stage == Stage::kLeastSquares || st.valid == 0) return st;
+
+  // Block RMS residuals and their robust scale: a low quantile, since bees may
+  // cover most of the overlap; floored at sensor-noise level.
+  const int min_count = 8;
+  std::vector<float> rms(nb, -1.f);
+  std::vector<float> valid_rms;
+  valid_rms.reserve(nb);
+  for (int bi = 0; bi < nb; ++bi) {
+    if (count[bi] >= min_count) {
+      rms[bi] = float(std::sqrt(sum_e2[bi] / count[bi]));
+      valid_rms.push_back(rms[bi]);
+    }
+  }
+  if (valid_rms.empty()) return st;
+  const size_t q = valid_rms.size() / 4;
+  std::nth_element(valid_rms.begin(), valid_rms.begin() + q, valid_rms.end());
+  const float sigma = std::max(valid_rms[q], 2.0f / 255.0f);
+  // Tukey with c = 2 sigma_q25 keeps blocks up to twice the typical good
+  // block; Huber with the same knee bounds the pull of the rest while
+  // converging. (On BeesBook pairs c = 3 let slightly more moving-bee texture
+  // in: 58/60 right against 59/60 with c = 2.)
+  const float knee = 2.0f * sigma;
+  size_t kept = 0, total = 0;
+  for (int bi = 0; bi < nb; ++bi) {
+    if (rms[bi] < 0) { block_weight[bi] = 0.f; continue; }
+    float wb;
+    if (stage == Stage::kHuber) {
+      wb = rms[bi] <= knee ? 1.f : knee / rms[bi];
+    } else {
+      const float r = rms[bi] / knee;
+      wb = r < 1.f ? (1.f - r * r) * (1.f - r * r) : 0.f;
+    }
+    block_weight[bi] = wb;
+    total += count[bi];
+    kept += size_t(double(count[bi]) * wb + 0.5);
+  }
+  st.inlier_share = total ? double(kept) / double(total) : 0.0;
+  // Pixel-level Huber on top: a bright tag edge inside a good block.
+  const float pixel_knee = 3.0f * sigma;
+  for (size_t k = 0; k < n; ++k) {
+    if (s.w[k] == 0.f) continue;
+    const float ae = std::abs(s.e[k]);
+    const float wp = ae <= pixel_knee ? 1.f : pixel_knee / ae;
+    s.w[k] *= block_weight[s.block[k]] * wp;
+  }
+  return st;
+}
+
+// Gauss-Newton normal equations of the IC step, in the centred parameters
+// p = (a-1, c, b, d-1, tx, ty) of Baker & Matthews' warp.
+void Accumulate(const Samples& s, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<double, 6, 1>* g,
+                std::array<double, 5>* photo) {
+  const size_t n = s.size();
+  constexpr size_t kChunk = 4096;  // float partial sums, double totals
+  H->setZero();
+  g->setZero();
+  photo->fill(0.0);
+  const float* xc = s.xc.data();
+  const float* yc = s.yc.data();
+  const float* gx = s.gx.data();
+  const float* gy = s.gy.data();
+  const float* w = s.w.data();
+  const float* e = s.e.data();
+  const float* tm = s.tmpl.data();
+  for (size_t start = 0; start < n; start += kChunk) {
+    const size_t end = std::min(n, start + kChunk);
+    float h00 = 0, h01 = 0, h02 = 0, h03 = 0, h04 = 0, h05 = 0, h11 = 0, h12 = 0, h13 = 0, h14 = 0, h15 = 0, h22 = 0,
+          h23 = 0, h24 = 0, h25 = 0, h33 = 0, h34 = 0, h35 = 0, h44 = 0, h45 = 0, h55 = 0;
+    float g0 = 0, g1 = 0, g2 = 0, g3 = 0, g4 = 0, g5 = 0;
+    float sw = 0, st = 0, stt = 0, sr = 0, str = 0;
+#pragma omp simd reduction(+ : h00, h01, h02, h03, h04, h05, h11, h12, h13, h14, h15, h22, h23, h24, h25, h33, h34, \
+                           h35, h44, h45, h55, g0, g1, g2, g3, g4, g5, sw, st, stt, sr, str)
+    for (size_t k = start; k < end; ++k) {
+      const float wk = w[k];
+      const float s0 = gx[k] * xc[k], s1 = gy[k] * xc[k], s2 = gx[k] * yc[k], s3 = gy[k] * yc[k], s4 = gx[k],
+                  s5 = gy[k];
+      const float ws0 = wk * s0, ws1 = wk * s1, ws2 = wk * s2, ws3 = wk * s3, ws4 = wk * s4, ws5 = wk * s5;
+      h00 += ws0 * s0; h01 += ws0 * s1; h02 += ws0 * s2; h03 += ws0 * s3; h04 += ws0 * s4; h05 += ws0 * s5;
+      h11 += ws1 * s1; h12 += ws1 * s2; h13 += ws1 * s3; h14 += ws1 * s4; h15 += ws1 * s5;
+      h22 += ws2 * s2; h23 += ws2 * s3; h24 += ws2 * s4; h25 += ws2 * s5;
+      h33 += ws3 * s3; h34 += ws3 * s4; h35 += ws3 * s5;
+      h44 += ws4 * s4; h45 += ws4 * s5;
+      h55 += ws5 * s5;
+      const float ek = e[k];
+      g0 += ws0 * ek; g1 += ws1 * ek; g2 += ws2 * ek; g3 += ws3 * ek; g4 += ws4 * ek; g5 += ws5 * ek;
+      // Photometric regression of the observed value (e + t) on the template t.
+      const float obs = ek + tm[k];
+      sw += wk; st += wk * tm[k]; stt += wk * tm[k] * tm[k]; sr += wk * obs; str += wk * tm[k] * obs;
+    }
+    const float hv[21] = {h00, h01, h02, h03, h04, h05, h11, h12, h13, h14, h15,
+                          h22, h23, h24, h25, h33, h34, h35, h44, h45, h55};
+    int idx = 0;
+    for (int r = 0; r < 6; ++r)
+      for (int cidx = r; cidx < 6; ++cidx) (*H)(r, cidx) += hv[idx++];
+    (*g)(0) += g0; (*g)(1) += g1; (*g)(2) += g2; (*g)(3) += g3; (*g)(4) += g4; (*g)(5) += g5;
+    (*photo)[0] += sw; (*photo)[1] += st; (*photo)[2] += stt; (*photo)[3] += sr; (*photo)[4] += str;
+  }
+  for (int r = 0; r < 6; ++r)
+    for (int cidx = 0; cidx < r; ++cidx) (*H)(r, cidx) = (*H)(cidx, r);
+}
+
+// The centred update warp D(p) as an Affine2 in template level coordinates:
+// x -> C D C^-1 x with C the translation to the centre.
+Affine2 UpdateWarp(const Eigen::Matrix<double, 6, 1>& p, double cx, double cy) {
+  const Affine2 dc{1 + p(0), p(2), p(4), p(1), 1 + p(3), p(5)};
+  return Affine2::Translation(cx, cy) * dc * Affine2::Translation(-cx, -cy);
+}
+
+double CornerMotion(const Affine2& dw, int w, int h) {
+  double m = 0;
+  for (int k = 0; k < 4; ++k) {
+    const double u = (k & 1) ? w - 1 : 0, v = (k & 2) ? h - 1 : 0;
+    double x, y;
+    dw.Apply(u, v, &x, &y);
+    m = std::max(m, std::hypot(x - u, y - v));
+  }
+  return m;
+}
+
+struct GradErrorSums {
+  double num = 0, den = 0;
+  double pixels = 0, weight = 0;
+};
+
+// E_grad sums over the overlap at level 0, on a stride-2 lattice (a quarter of
+// the pixels is plenty for a mean and keeps this cheap at 1920x1080).
+GradErrorSums GradErrorOver(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& t,
+                            const std::vector<float>* block_weight, int block_size, int blocks_x) {
+  GradErrorSums s;
+  const cv::Mat& gi = fi.grad_mag;
+  const cv::Mat& gj = fj.grad_mag;
+  const bool has_w = fi.has_weight() && fj.has_weight();
+  const cv::Mat& wi = fi.levels[0].weight;
+  const cv::Mat& wj = fj.levels[0].weight;
+  for (int v = 0; v < gj.rows; v += 2) {
+    const float* gjr = gj.ptr<float>(v);
+    for (int u = 0; u < gj.cols; u += 2) {
+      const float xi = float(t.a * u + t.b * v + t.tx), yi = float(t.c * u + t.d * v + t.ty);
+      float gval;
+      if (!Bilinear(gi, xi, yi, &gval)) continue;
+      s.pixels += 1;
+      float w = 1.f;
+      if (has_w) {
+        float wiv = 0.f;
+        Bilinear(wi, xi, yi, &wiv);
+        w = std::min(wj.at<float>(v, u), wiv);
+      }
+      if (block_weight) w *= (*block_weight)[(v / block_size) * blocks_x + u / block_size];
+      if (w <= 0.f) continue;
+      s.weight += w;
+      s.num += w * std::abs(gval - gjr[u]);
+      s.den += w * (gval + gjr[u]);
+    }
+  }
+  return s;
+}
+
+}  // namespace
+
+double GradientError(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& T_ij) {
+  const GradErrorSums s = GradErrorOver(fi, fj, T_ij, nullptr, 1, 1);
+  return s.den > 0 ? s.num / s.den : 1.0;
+}
+
+KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& T_init,
+                       const KltOptions& options) {
+  KltResult result;
+  result.T = T_init;
+  std::string why;
+  if (!options.IsValid(&why)) {
+    result.failure = "invalid options: " + why;
+    return result;
+  }
+  if (int(fi.levels.size()) < options.levels || int(fj.levels.size()) < options.levels) {
+    result.failure = "frames prepared with fewer pyramid levels than the KLT uses";
+    return result;
+  }
+  if (std::abs(T_init.Determinant()) < 1e-6) {
+    result.failure = "singular initial transform";
+    return result;
+  }
+
+  Affine2 t = T_init;  // level-0 T_ij
+  double gain = 1.0, bias = 0.0;
+  int iterations = 0;
+  bool converged_final = false;
+  std::vector<float> block_weight;
+  int final_block_size = 1, final_blocks_x = 1;
+  double inlier_share = 1.0;
+
+  for (int level = options.levels - 1; level >= 0; --level) {
+    const PyramidLevel& lj = fj.levels[level];
+    const PyramidLevel& li = fi.levels[level];
+    const double scale = lj.scale;
+    Affine2 tl = ToLevel(t, scale);
+    Samples s = SelectSamples(lj, li, tl, options, scale);
+    const double min_samples = std::max(64.0, options.min_overlap_px2 * scale * scale / 16.0);
+    if (double(s.size()) < min_samples) {
+      result.failure = "predicted overlap too small or without texture";
+      result.T = t;
+      result.iterations = iterations;
+      return result;
+    }
+    if (level == 0) {
+      result.pixels = int(s.size());
+      final_block_size = s.block_size;
+      final_blocks_x = s.blocks_x;
+    }
+    // Stages: robust runs Huber to convergence, then Tukey on the finest level.
+    std::vector<Stage> stages;
+    if (!options.robust) stages = {Stage::kLeastSquares};
+    else if (level == 0) stages = {Stage::kHuber, Stage::kTukey};
+    else stages = {Stage::kHuber};
+    const double tolerance = options.convergence_px;
+    bool level_converged = false;
+    for (Stage stage : stages) {
+      level_converged = false;
+      while (iterations < options.max_iterations) {
+        ++iterations;
+        const IterationStats st = ComputeResidualsAndWeights(s, li.image, tl, gain, bias, stage, block_weight);
+        if (stage == Stage::kTukey || !options.robust) inlier_share = st.inlier_share;
+        if (st.valid < 16) break;
+        Eigen::Matrix<double, 6, 6> H;
+        Eigen::Matrix<double, 6, 1> g;
+        std::array<double, 5> photo;
+        Accumulate(s, &H, &g, &photo);
+        // Photometric gain/bias for the next iteration: observed = gain' t + bias'
+        // in the current normalisation, composed with the previous one.
+        const double sw = photo[0];
+        if (sw > 0) {
+          const double mt = photo[1] / sw, mr = photo[3] / sw;
+          const double vt = photo[2] / sw - mt * mt, ctr = photo[4] / sw - mt * mr;
+          if (vt > 1e-8) {
+            const double g_rel = std::clamp(ctr / vt, 0.5, 2.0);
+            const double b_rel = mr - g_rel * mt;
+            bias = bias + gain * b_rel;
+            gain = gain * g_rel;
+            gain = std::clamp(gain, 0.25, 4.0);
+          }
+        }
+        Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
+        if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) break;
+        const Eigen::Matrix<double, 6, 1> dp = ldlt.solve(g);
+        if (!dp.allFinite()) break;
+        const Affine2 dw = UpdateWarp(dp, s.cx, s.cy);
+        if (std::abs(dw.Determinant()) < 1e-6) break;
+        tl = tl * dw.Inverse();
+        if (CornerMotion(dw, lj.image.cols, lj.image.rows) < tolerance) {
+          level_converged = true;
+          break;
+        }
+      }
+      if (!level_converged) break;
+    }
+    t = FromLevel(tl, scale);
+    if (level == 0) converged_final = level_converged;
+  }
+
+  result.T = t;
+  result.iterations = iterations;
+  result.converged = converged_final;
+  result.inlier_share = options.robust ? inlier_share : 1.0;
+  const GradErrorSums ge = GradErrorOver(fi, fj, t, options.robust ? &block_weight : nullptr, final_block_size,
+                                         final_blocks_x);
+  result.e_grad = ge.den > 0 ? ge.num / ge.den : 1.0;
+  result.overlap_share = ge.pixels / std::max(1.0, std::ceil(fj.width() / 2.0) * std::ceil(fj.height() / 2.0));
+
+  if (!converged_final) {
+    result.failure = iterations >= options.max_iterations ? "no convergence within the iteration budget"
+                                                          : "diverged (degenerate normal equations or left the overlap)";
+  } else if (iterations >= options.max_iterations) {
+    result.failure = "needed the whole iteration budget";
+  } else if (!(result.e_grad < options.max_e_grad)) {
+    result.failure = "gradient error above threshold";
+  } else if (result.inlier_share < options.min_inlier_share) {
+    result.failure = "too little of the overlap agrees (bees or a wrong match)";
+  } else {
+    result.success = true;
+  }
+  return result;
+}
+
+}  // namespace combwatch

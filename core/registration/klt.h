@@ -1,0 +1,73 @@
+// Weighted inverse-compositional affine KLT (Baker & Matthews) for one pair.
+//
+// What it measures: T_ij, the affine taking pixels of image j to pixels of
+// image i (SCAN_FORMAT.md), started from the odometry prediction. Frame j is
+// the template: its gradients, steepest-descent images and pixel selection are
+// computed once per level; frame i is sampled through the current T_ij. Only
+// template pixels that T_init maps inside frame i (the overlap odometry
+// predicts) take part.
+//
+// Weights: the prior pair weight is min(w_j(x), w_i(T_init x)) from the bee
+// weight maps (weights.h), when the frames carry them. With `robust` on, the
+// KLT also re-weights by its own photometric residuals, block-wise (a bee is a
+// blob, not a pixel): Huber first (wide basin), then Tukey's biweight once the
+// Huber stage converged (bees moved between the frames get weight 0). The
+// robust scale is a low quantile of the block residuals, so it stays put with
+// most of the overlap covered. A photometric gain and bias is estimated along.
+//
+// Success (the thesis criterion, plus a guard against locking onto bees):
+// converged at full resolution within fewer than max_iterations iterations
+// (all levels counted), E_grad < max_e_grad, and at least min_inlier_share of
+// the overlap agreeing with the result.
+//
+// E_grad: G = |Sobel| / 8 of the preprocessed (CLAHE, [0,1]) images, that is
+// the intensity slope per pixel, so 8- and 16-bit frames agree. Over the
+// overlap, with weights w (prior x robust),
+//     E_grad = sum w |G_i(T x) - G_j(x)| / sum w (G_i(T x) + G_j(x)),
+// a normalised L1 distance, independent of the comb's contrast too: 0 for
+// identical gradient images, about 0.5 for two unrelated images (exponentially
+// distributed magnitudes: E|X - Y| = E X), 1 for disjoint edges.
+#pragma once
+
+#include <string>
+
+#include "core/affine.h"
+#include "core/image/preprocess.h"
+
+namespace combwatch {
+
+struct KltOptions {
+  int levels = 1;             // pyramid levels used, coarsest first; 1 = full resolution only
+  int max_iterations = 50;    // budget over all levels; success needs convergence in fewer
+  double convergence_px = 0.02;  // update smaller than this (max corner motion, level px) = converged
+  double max_e_grad = 0.25;
+  bool robust = true;         // model-free re-weighting by photometric residuals
+  double min_inlier_share = 0.2;
+  int block_px = 16;          // robust-weight block size at full resolution
+  int max_pixels_per_level = 150000;  // pixel selection budget per level (best gradient per grid cell)
+  double overlap_margin_px = 2;
+  double min_overlap_px2 = 2000;  // smaller predicted overlaps fail immediately
+
+  bool IsValid(std::string* error) const;
+};
+
+struct KltResult {
+  bool success = false;
+  bool converged = false;
+  int iterations = 0;
+  double e_grad = 1.0;         // acceptance error (see above)
+  double inlier_share = 0.0;   // share of the overlap the robust weights keep (1 without robust)
+  double overlap_share = 0.0;  // share of frame j inside frame i under T
+  Affine2 T;                   // T_ij; the last iterate when not successful
+  std::string failure;         // why not, empty on success
+  int pixels = 0;              // template pixels used at full resolution
+};
+
+// fi, fj prepared with at least options.levels levels.
+KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& T_init,
+                       const KltOptions& options);
+
+// E_grad of a given T_ij over the overlap with the prior weights only.
+double GradientError(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& T_ij);
+
+}  // namespace combwatch

@@ -1,0 +1,136 @@
+// A synthetic comb, bees and gantry that exercise every path of the pipeline.
+//
+// SimScan renders frames on the fly, deterministically from SimOptions::seed,
+// without touching disk (benchmarks) and WriteSimScan writes the scan format
+// with heatmaps/ and truth.csv (tests, CI, demos).
+//
+// World frame: world pixels at the scan's pixel size, x right, y down, origin
+// at the comb's top-left. The true pose of frame k takes its image pixels to
+// world pixels (truth.csv). The gantry reports positions in mm with the
+// configured odometry errors; odometry.mm_to_px is the nominal
+// diag(1000 / pixel_size_um).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/affine.h"
+#include "core/result.h"
+#include "core/scan/scan.h"
+
+namespace combwatch::sim {
+
+struct CombOptions {
+  double cell_mm = 5.4;         // cell width across flats
+  double wall_mm = 0.4;         // wall thickness
+  double capped_fraction = 0.25;
+  double honey_fraction = 0.25;  // rest: empty and open brood
+  double margin_mm = 20;         // comb area extends this far past the scanned area
+};
+
+struct BeeOptions {
+  double coverage = 0.3;          // expected share of comb covered by bees, 0..~1.5 (multi-layer)
+  double cluster_fraction = 0.5;  // share of bees in dense clusters
+  double body_length_mm = 13;
+  double body_width_mm = 4.5;
+  double speed_mm_per_s = 4;      // mean walking speed; some bees sit still
+  double still_fraction = 0.3;
+};
+
+struct LightingOptions {
+  double row_gain_sigma = 0.08;   // per-row multiplicative change
+  double row_offset_sigma = 6;    // per-row additive change (8-bit levels)
+  double gradient = 0.15;         // linear illumination gradient across a frame
+  double vignetting = 0.25;       // darkening at the frame corners
+  double noise_sigma = 2.0;       // sensor noise (8-bit levels)
+  double blur_sigma_px = 0.6;     // optics
+};
+
+struct GantryOptions {
+  int rows = 3;
+  int cols = 8;
+  int width = 640;                 // image width, px
+  int height = 360;
+  double pixel_size_um = 40.0;
+  double overlap_x = 0.75;         // within a row
+  double overlap_y = 0.2;          // between rows
+  double frame_interval_s = 0.25;  // between frames within a row
+  double row_change_s = 2.0;       // time to move to the next row
+  double report_rate_hz = 50;      // CAN position reports
+  int64_t start_time_ns = 1723716000000000000;
+};
+
+struct OdometryErrorOptions {
+  double scale_error_x = 0.004;    // reported = true * (1 + e)
+  double scale_error_y = -0.003;
+  double backlash_mm = 0.08;       // x lag after a direction reversal
+  double row_drift_mm = 0.05;      // random walk per row
+  double noise_mm = 0.01;          // per report
+  double jump_probability = 0.0;   // per frame: a sudden offset
+  double jump_mm = 0.5;
+  double clock_offset_ms = 3.0;    // camera clock minus CAN clock
+};
+
+struct AffineTruthOptions {
+  double rotation_rad = 0.0015;    // mean camera rotation (a tilted mount)
+  double rotation_sigma_rad = 0.0003;
+  double scale_sigma = 0.0003;
+  double shear_sigma = 0.0003;
+};
+
+struct SimOptions {
+  uint64_t seed = 1;
+  std::string scan_id = "sim-small";
+  std::string robot = "sim";
+  std::string side = "A";
+  CombOptions comb;
+  BeeOptions bees;
+  LightingOptions lighting;
+  GantryOptions gantry;
+  OdometryErrorOptions odometry;
+  AffineTruthOptions affine;
+  bool write_heatmaps = true;
+  bool sixteen_bit = false;
+
+  // "small" (tests: seconds), "hive" (full-size 1920x1080 layout), "dense" (bee carpet).
+  static Result<SimOptions> Preset(const std::string& name);
+  bool IsValid(std::string* error) const;
+};
+
+class SimScan {
+ public:
+  explicit SimScan(const SimOptions& options);  // options must be valid
+  ~SimScan();
+  SimScan(const SimScan&) = delete;
+  SimScan& operator=(const SimScan&) = delete;
+
+  size_t frame_count() const;
+  ScanMeta meta() const;
+  int64_t frame_timestamp_ns(size_t k) const;  // on the camera clock
+  Affine2 true_pose(size_t k) const;
+  int row_of(size_t k) const;
+  // What the gantry reports over CAN, time-ordered, covering every frame.
+  const std::vector<PositionSample>& positions() const;
+  // Thread-safe. Returns CV_8UC1 (or CV_16UC1 with sixteen_bit); heatmap, if
+  // given, receives the bee confidence (CV_8UC1, 255 = bee).
+  cv::Mat RenderFrame(size_t k, cv::Mat* heatmap = nullptr) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+using Progress = std::function<void(size_t done, size_t total)>;
+
+// Writes the scan directory `out` (scan.json, frames.csv, frames/, positions.csv,
+// heatmaps/, truth.csv) rendering on `threads` threads.
+Status WriteSimScan(const SimOptions& options, const std::filesystem::path& out, int threads,
+                    const Progress& progress = nullptr);
+
+}  // namespace combwatch::sim

@@ -1,0 +1,21 @@
+// Helpers shared by the test executables.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+namespace combwatch::testing {
+
+// ../shared/data/beesbook next to the checkout (or $COMBWATCH_SHARED/data/beesbook);
+// nullopt when absent, so tests that need it can GTEST_SKIP().
+std::optional<std::filesystem::path> BeesbookDir();
+
+// A fresh empty directory under the build tree for one test; removed at exit
+// unless COMBWATCH_KEEP_TEST_DIRS is set.
+std::filesystem::path TempDir(const std::string& name);
+
+// Path of a built binary (e.g. "combwatch") in the build tree.
+std::filesystem::path BinaryPath(const std::string& name);
+
+}  // namespace combwatch::testing
