@@ -56,17 +56,66 @@ std::vector<TilePair> MakeTilePairs(const std::vector<cv::Mat>& frames, int coun
   return pairs;
 }
 
-double TransformError(const Affine2& a, const Affine2& b, int w, int h) {
-  const double pts[5][2] = {{0, 0}, {double(w - 1), 0}, {0, double(h - 1)}, {double(w - 1), double(h - 1)},
-                            {(w - 1) / 2.0, (h - 1) / 2.0}};
-  double m = 0;
-  for (const auto& p : pts) {
-    double xa, ya, xb, yb;
-    a.Apply(p[0], p[1], &xa, &ya);
-    b.Apply(p[0], p[1], &xb, &yb);
-    m = std::max(m, std::hypot(xa - xb, ya - yb));
+}  // namespace combwatch::bench
+
+#include "core/scan/scan.h"
+
+namespace combwatch::bench {
+
+Status WriteBeesbookScan(const std::vector<cv::Mat>& frames, const std::filesystem::path& out,
+                         const BeesbookScanOptions& o) {
+  const cv::Rect bounds = o.comb & cv::Rect(0, 0, frames.at(0).cols, frames.at(0).rows);
+  const int dx = std::max(1, int(std::lround(o.step_x * o.width)));
+  const int dy = std::max(1, int(std::lround(o.step_y * o.height)));
+  const int cols = (bounds.width - o.phase_x - o.width) / dx + 1;
+  const int rows = (bounds.height - o.phase_y - o.height) / dy + 1;
+  if (cols < 2 || rows < 1) return Error{"beesbook scan: tiles do not fit the comb region"};
+  ScanMeta meta;
+  meta.scan_id = o.scan_id;
+  meta.robot = "beesbook";
+  meta.side = "A";
+  meta.pixel_size_um = 40.0;
+  meta.width = o.width;
+  meta.height = o.height;
+  meta.mm_to_px = {25.0, 0.0, 0.0, 25.0};
+  auto writer = ScanWriter::Create(out, meta);
+  if (!writer.ok()) return writer.error();
+  std::mt19937_64 rng(o.seed);
+  std::normal_distribution<double> noise(0.0, o.noise_px);
+  std::vector<Affine2> truth;
+  const int64_t t0 = 1468952493097618000;  // the 2016 frames' first timestamp
+  const int64_t frame_ns = 250000000, row_ns = 2000000000;
+  int64_t t = t0;
+  int index = 0;
+  for (int r = 0; r < rows; ++r) {
+    double drift = 0;
+    for (int c = 0; c < cols; ++c) {
+      const int cc = (r % 2 == 0) ? c : cols - 1 - c;
+      const int x = bounds.x + o.phase_x + cc * dx, y = bounds.y + o.phase_y + r * dy;
+      const cv::Mat& frame = frames[size_t(index) % frames.size()];
+      const cv::Mat tile = frame(cv::Rect(x, y, o.width, o.height)).clone();
+      Status st = writer->AddFrame(index, t, tile);
+      if (!st.ok()) return st;
+      // World pixels are frame pixels of the static camera, so the true pose is a translation.
+      truth.push_back(Affine2::Translation(x, y));
+      drift += o.drift_px;
+      const double ox = x + ((r % 2 == 0) ? drift : -drift) + noise(rng), oy = y + noise(rng);
+      // Reports just before and after the frame, both at the odometry position, so
+      // interpolation gives exactly it.
+      for (int64_t dt : {-1000000, 1000000}) {
+        st = writer->AddPosition({t + dt, ox / 25.0, oy / 25.0});
+        if (!st.ok()) return st;
+      }
+      t += frame_ns;
+      ++index;
+    }
+    t += row_ns;
   }
-  return m;
+  Status st = writer->WriteTruth(truth);
+  if (!st.ok()) return st;
+  auto done = writer->Finish();
+  if (!done.ok()) return done.error();
+  return Status::Ok();
 }
 
 }  // namespace combwatch::bench

@@ -38,7 +38,29 @@ Result<std::vector<cv::Mat>> LoadBeesbookFrames(const std::filesystem::path& dir
 // `count` pairs, each from two different frames.
 std::vector<TilePair> MakeTilePairs(const std::vector<cv::Mat>& frames, int count, const TilePairOptions& options);
 
-// Largest displacement between two transforms over the corners and centre of a w x h image.
-double TransformError(const Affine2& a, const Affine2& b, int w, int h);
+
+}  // namespace combwatch::bench
+
+namespace combwatch::bench {
+
+// A serpentine scan cut from the static frames: tile k of the scan is a window
+// of frame (k mod F), so consecutive tiles come from different moments (the
+// bees moved, the comb did not). Written in the scan format with truth.csv and
+// positions carrying an odometry-like error, so it goes through exactly the
+// code path of a recorded scan.
+struct BeesbookScanOptions {
+  int width = 960, height = 540;
+  double step_x = 0.27;       // share of the width per step within a row
+  double step_y = 0.8;        // share of the height per row
+  double noise_px = 3.0;      // per-frame odometry noise (sigma, px)
+  double drift_px = 0.4;      // per-step drift (px), opposite in reverse rows: a backlash-like lag
+  int phase_x = 0, phase_y = 0;  // start offset inside the comb region
+  cv::Rect comb{440, 60, 3160, 2930};
+  uint64_t seed = 3;
+  std::string scan_id = "beesbook";
+};
+
+Status WriteBeesbookScan(const std::vector<cv::Mat>& frames, const std::filesystem::path& out,
+                         const BeesbookScanOptions& options);
 
 }  // namespace combwatch::bench

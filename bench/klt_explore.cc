@@ -35,14 +35,14 @@ int main(int argc, char** argv) {
     KltResult r = RegisterPair(*fi, *fj, p.init, ko);
     auto t1 = std::chrono::steady_clock::now();
     t_klt += std::chrono::duration<double, std::milli>(t1 - t0).count();
-    const double err = bench::TransformError(r.T, p.truth, po.width, po.height);
+    const double err = MaxGridDisplacement(r.T, p.truth, po.width, po.height);
     double restart = 0;
     if (r.success && getenv("RESTART")) {
       const double dd = atof(getenv("RESTART"));
       for (int q = 0; q < 4; ++q) {
         Affine2 t2 = r.T; t2.tx += (q & 1 ? dd : -dd); t2.ty += (q & 2 ? dd : -dd);
         KltResult r2 = RegisterPair(*fi, *fj, t2, ko);
-        restart = std::max(restart, bench::TransformError(r2.T, r.T, po.width, po.height));
+        restart = std::max(restart, MaxGridDisplacement(r2.T, r.T, po.width, po.height));
       }
       std::printf("restart=%.3f ", restart);
     }
@@ -61,7 +61,7 @@ int main(int argc, char** argv) {
       auto e1 = std::chrono::steady_clock::now();
       t_ecc += std::chrono::duration<double, std::milli>(e1 - e0).count();
       Affine2 w{warp.at<float>(0, 0), warp.at<float>(0, 1), warp.at<float>(0, 2), warp.at<float>(1, 0), warp.at<float>(1, 1), warp.at<float>(1, 2)};
-      eerr = bench::TransformError(w.Inverse(), p.truth, po.width, po.height);
+      eerr = MaxGridDisplacement(w.Inverse(), p.truth, po.width, po.height);
       ecc_right += eerr < 1.0;
     }
     { double cx, cy, tx, ty; r.T.Apply(480, 270, &cx, &cy); p.truth.Apply(480, 270, &tx, &ty); std::printf("ctr=%.3f aff=%.4f ", std::hypot(cx - tx, cy - ty), r.T.AffineDeviation()); }

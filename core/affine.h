@@ -8,6 +8,7 @@
 // pixels of image i.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -71,6 +72,23 @@ inline AffineParts Decompose(const Affine2& t) {
   p.scale_y = -sr * t.b + cr * t.d;
   p.shear = sx != 0 ? m / sx : 0;
   return p;
+}
+
+// Largest distance between where two transforms put the points of a 3x3 grid
+// spanning a w x h image (corners, edge midpoints, centre): how far apart two
+// estimates of one pose or pair are, in pixels, anywhere on the frame.
+inline double MaxGridDisplacement(const Affine2& p, const Affine2& q, int w, int h) {
+  double m = 0;
+  for (int gy = 0; gy < 3; ++gy) {
+    for (int gx = 0; gx < 3; ++gx) {
+      const double u = 0.5 * gx * (w - 1), v = 0.5 * gy * (h - 1);
+      double xp, yp, xq, yq;
+      p.Apply(u, v, &xp, &yp);
+      q.Apply(u, v, &xq, &yq);
+      m = std::max(m, std::hypot(xp - xq, yp - yq));
+    }
+  }
+  return m;
 }
 
 }  // namespace combwatch

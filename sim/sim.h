@@ -5,12 +5,24 @@
 // with heatmaps/ and truth.csv (tests, CI, demos).
 //
 // World frame: world pixels at the scan's pixel size, x right, y down, origin
-// at the comb's top-left. The true pose of frame k takes its image pixels to
-// world pixels (truth.csv). The gantry reports positions in mm with the
-// configured odometry errors; odometry.mm_to_px is the nominal
-// diag(1000 / pixel_size_um).
+// at the gantry's zero, which is the top-left pixel centre of frame 0 at its
+// nominal position; the comb area is the scanned area grown by
+// CombOptions::margin_mm on every side (its top-left is at -margin). The true
+// pose of frame k takes its image pixels to world pixels (truth.csv):
+//   true_pose(k) = [mm_to_px * true_position_mm(k)] + [c - A_k c] + A_k (u, v)
+// with A_k the small true camera affine about the image centre c. The gantry
+// reports positions in mm with the configured odometry errors;
+// odometry.mm_to_px is the nominal diag(1000 / pixel_size_um).
+//
+// Serpentine: row r runs left to right when r is even, right to left when odd;
+// frame k = r * cols + j is the j-th frame of row r. Within a row the gantry
+// moves at constant speed and frames are taken on the move every
+// frame_interval_s; a row change takes row_change_s. Times are seconds after
+// the first frame on the CAN clock; frame timestamps (frames.csv) are on the
+// camera clock, which runs clock_offset_ms ahead.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -30,8 +42,11 @@ struct CombOptions {
   double cell_mm = 5.4;         // cell width across flats
   double wall_mm = 0.4;         // wall thickness
   double capped_fraction = 0.25;
-  double honey_fraction = 0.25;  // rest: empty and open brood
-  double margin_mm = 20;         // comb area extends this far past the scanned area
+  double honey_fraction = 0.25;
+  double brood_fraction = 0.2;   // open brood (larvae); the rest is empty, some cells with eggs or pollen
+  double margin_mm = 20;         // comb area extends this far past the scanned area; negative:
+                                 // the scan overruns the comb and edge frames see the wooden frame
+  double frame_bar_mm = 22;      // width of the wooden frame bars; past them the dark hive wall
 };
 
 struct BeeOptions {
@@ -50,6 +65,7 @@ struct LightingOptions {
   double vignetting = 0.25;       // darkening at the frame corners
   double noise_sigma = 2.0;       // sensor noise (8-bit levels)
   double blur_sigma_px = 0.6;     // optics
+  double frame_gain_sigma = 0.01; // per-frame exposure flicker (multiplicative)
 };
 
 struct GantryOptions {
@@ -75,6 +91,7 @@ struct OdometryErrorOptions {
   double jump_probability = 0.0;   // per frame: a sudden offset
   double jump_mm = 0.5;
   double clock_offset_ms = 3.0;    // camera clock minus CAN clock
+  double squareness_rad = 0.0;     // axes not square: reported y = true y + squareness * true x
 };
 
 struct AffineTruthOptions {
@@ -99,7 +116,13 @@ struct SimOptions {
   bool sixteen_bit = false;
 
   // "small" (tests: seconds), "hive" (full-size 1920x1080 layout), "dense" (bee carpet).
+  //   small: 3 x 8 frames of 640x360 at 40 um, bees cover ~0.3, the wooden frame
+  //          shows at the scan's edges (margin -1.5 mm).
+  //   dense: small with bee coverage 1.0, mostly in multi-layer clusters.
+  //   hive:  36 rows x 250 cols = 9000 frames of 1920x1080 at 10 um
+  //          (overlap 0.92 / 0.2: a 403 x 313 mm comb), coverage 0.4, rare jumps.
   static Result<SimOptions> Preset(const std::string& name);
+  // False with a message naming the offending field ("gantry.overlap_x must be in (0, 1), got 1").
   bool IsValid(std::string* error) const;
 };
 
@@ -120,6 +143,22 @@ class SimScan {
   // Thread-safe. Returns CV_8UC1 (or CV_16UC1 with sixteen_bit); heatmap, if
   // given, receives the bee confidence (CV_8UC1, 255 = bee).
   cv::Mat RenderFrame(size_t k, cv::Mat* heatmap = nullptr) const;
+
+  const SimOptions& options() const;
+  int col_of(size_t k) const;  // column on the comb (0 = leftmost), not the order within the row
+  double frame_time_s(size_t k) const;  // true capture time, seconds after frame 0, CAN clock
+  // Where the gantry truly was at frame k's capture, mm (no odometry error).
+  std::array<double, 2> true_position_mm(size_t k) const;
+  // True gantry position at any time (seconds after frame 0, CAN clock), mm.
+  std::array<double, 2> true_position_at(double time_s) const;
+  // Thread-safe. The view of an arbitrary pose (image pixels to world pixels)
+  // with bees as they are at time_s, the lighting of frame lighting_frame's row
+  // and that frame's sensor noise. RenderFrame(k) is
+  // RenderView(true_pose(k), frame_time_s(k), k, heatmap). For registration
+  // tests and benchmarks that need pairs with a chosen relative transform.
+  cv::Mat RenderView(const Affine2& pose, double time_s, size_t lighting_frame, cv::Mat* heatmap = nullptr) const;
+  // Number of simulated bees on the whole comb.
+  size_t bee_count() const;
 
  private:
   struct Impl;

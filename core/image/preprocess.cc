@@ -4,7 +4,25 @@
 
 namespace combwatch {
 
+const char* ContrastMethodName(ContrastMethod m) {
+  switch (m) {
+    case ContrastMethod::kClahe: return "clahe";
+    case ContrastMethod::kLocal: return "local";
+    case ContrastMethod::kNone: return "none";
+  }
+  return "?";
+}
+
+bool ParseContrastMethod(const std::string& name, ContrastMethod* m) {
+  if (name == "clahe") *m = ContrastMethod::kClahe;
+  else if (name == "local") *m = ContrastMethod::kLocal;
+  else if (name == "none") *m = ContrastMethod::kNone;
+  else return false;
+  return true;
+}
+
 bool PreprocessOptions::IsValid(std::string* error) const {
+  if (!(local_sigma_px >= 2 && local_sigma_px <= 500)) { *error = "local_sigma_px must be in 2..500"; return false; }
   if (clahe_clip_limit < 0) { *error = "clahe_clip_limit must be >= 0"; return false; }
   if (clahe_tile_grid < 1 || clahe_tile_grid > 64) { *error = "clahe_tile_grid must be in 1..64"; return false; }
   if (smooth_sigma_px < 0 || smooth_sigma_px > 10) { *error = "smooth_sigma_px must be in 0..10"; return false; }
@@ -28,6 +46,21 @@ cv::Mat Smooth(const cv::Mat& in, double sigma) {
   return out;
 }
 
+// Gaussian local mean with a wide sigma, computed at a quarter of the
+// resolution (the result is smooth at that scale anyway): about 20x cheaper
+// than the full-resolution filter.
+void LocalMean(const cv::Mat& in, double sigma, cv::Mat* out) {
+  const int f = sigma >= 8 ? 4 : 1;
+  if (f == 1) {
+    cv::GaussianBlur(in, *out, cv::Size(0, 0), sigma, sigma, cv::BORDER_REFLECT);
+    return;
+  }
+  cv::Mat small, blurred;
+  cv::resize(in, small, cv::Size((in.cols + f - 1) / f, (in.rows + f - 1) / f), 0, 0, cv::INTER_AREA);
+  cv::GaussianBlur(small, blurred, cv::Size(0, 0), sigma / f, sigma / f, cv::BORDER_REFLECT);
+  cv::resize(blurred, *out, in.size(), 0, 0, cv::INTER_LINEAR);
+}
+
 }  // namespace
 
 Result<PreparedFrame> PrepareFrame(const cv::Mat& image, const cv::Mat& weight, const PreprocessOptions& options) {
@@ -46,15 +79,27 @@ Result<PreparedFrame> PrepareFrame(const cv::Mat& image, const cv::Mat& weight, 
   }
   PreparedFrame out;
   try {
-    cv::Mat equalised;
-    if (options.clahe_clip_limit > 0) {
+    const double to_unit = image.depth() == CV_8U ? 1.0 / 255.0 : 1.0 / 65535.0;
+    cv::Mat raw;
+    if (options.contrast == ContrastMethod::kClahe && options.clahe_clip_limit > 0) {
+      cv::Mat equalised;
       auto clahe = cv::createCLAHE(options.clahe_clip_limit, cv::Size(options.clahe_tile_grid, options.clahe_tile_grid));
       clahe->apply(image, equalised);
+      equalised.convertTo(raw, CV_32F, to_unit);
+    } else if (options.contrast == ContrastMethod::kLocal) {
+      cv::Mat f, mean, centred, var;
+      image.convertTo(f, CV_32F, to_unit);
+      const double s = options.local_sigma_px;
+      LocalMean(f, s, &mean);
+      centred = f - mean;
+      LocalMean(centred.mul(centred), s, &var);
+      cv::sqrt(var + 1e-4, var);  // floor: sensor noise of a flat region is not stretched to full contrast
+      cv::divide(centred, var, raw);
+      // About +-3 local standard deviations onto [0, 1], like an equalised image.
+      raw.convertTo(raw, CV_32F, 1.0 / 6.0, 0.5);
     } else {
-      equalised = image;
+      image.convertTo(raw, CV_32F, to_unit);
     }
-    cv::Mat raw;
-    equalised.convertTo(raw, CV_32F, image.depth() == CV_8U ? 1.0 / 255.0 : 1.0 / 65535.0);
     cv::Mat raw_weight = weight;
     for (int l = 0; l < options.levels; ++l) {
       if (l > 0) {

@@ -19,7 +19,23 @@
 
 namespace combwatch {
 
+enum class ContrastMethod {
+  // OpenCV CLAHE (the reference method). Its tile grid is fixed to the image,
+  // so one piece of comb gets a different mapping in two overlapping frames:
+  // a bias of about 0.1 px on clean synthetic pairs.
+  kClahe,
+  // Local contrast normalisation (I - G*I) / sqrt(G*(I - G*I)^2 + eps) with a
+  // Gaussian G of local_sigma_px, mapped to [0, 1]. It equalises lighting the
+  // way CLAHE does but is shift-covariant, so it adds no bias.
+  kLocal,
+  kNone,
+};
+const char* ContrastMethodName(ContrastMethod m);
+bool ParseContrastMethod(const std::string& name, ContrastMethod* m);
+
 struct PreprocessOptions {
+  ContrastMethod contrast = ContrastMethod::kLocal;
+  double local_sigma_px = 24.0;
   double clahe_clip_limit = 2.0;
   int clahe_tile_grid = 8;       // tiles per axis
   double smooth_sigma_px = 1.0;  // Gaussian applied on every level before gradients; 0 = none

@@ -1,0 +1,54 @@
+cmake_minimum_required(VERSION 3.22)
+project(combwatch VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+# Inner loops are written to auto-vectorise at the distribution's baseline ISA;
+# -O3 matters for them, -march=native is deliberately not used (the binary runs
+# on whatever robot PC it is installed on).
+string(APPEND CMAKE_CXX_FLAGS_RELWITHDEBINFO " -O3")
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+option(COMBWATCH_BUILD_TESTS "Build the test suite" ON)
+
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs video dnn)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(Threads REQUIRED)
+
+# Sources include headers by their path from the repository root: "core/affine.h".
+include_directories(${CMAKE_SOURCE_DIR})
+
+# One helper registers every test: combwatch_add_test(name SOURCES a.cc LIBS lib...)
+if(COMBWATCH_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+function(combwatch_add_test name)
+  if(NOT COMBWATCH_BUILD_TESTS)
+    return()
+  endif()
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    COMBWATCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+    COMBWATCH_BINARY_DIR="${CMAKE_BINARY_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${T_LABELS}")
+endfunction()
+
+add_subdirectory(core)
+add_subdirectory(sim)
+add_subdirectory(diagnostics)
+add_subdirectory(bench)
+add_subdirectory(daemon)
+if(COMBWATCH_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()

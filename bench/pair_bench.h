@@ -1,0 +1,39 @@
+// The speed and accuracy benchmark of one intra-row pair: our KLT against
+// OpenCV's findTransformECC (MOTION_AFFINE) on the same simulated pairs, same
+// start, same predicted overlap, single thread, in one run. Timings include
+// everything each method needs from the raw 8-bit frames (for ours: CLAHE,
+// pyramid, gradients of both frames, registration).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/result.h"
+
+namespace combwatch::bench {
+
+struct PairBenchOptions {
+  std::vector<cv::Size> sizes{{960, 540}, {1920, 1080}};
+  int pairs = 8;               // per size
+  double init_error_px = 4.0;  // odometry-like start error (uniform in a disc), at 1920 px width; scaled with size
+  double bee_coverage = 0.3;
+  bool ecc = true;
+  uint64_t seed = 11;
+};
+
+struct PairBenchRow {
+  cv::Size size;
+  int pairs = 0;
+  double ours_ms = 0, ecc_ms = 0;  // mean per pair
+  double ours_median_error_px = 0, ecc_median_error_px = 0;
+  int ours_accepted = 0, ours_right = 0, ecc_right = 0;  // right: within 1 px
+  double Ratio() const { return ours_ms > 0 ? ecc_ms / ours_ms : 0; }
+};
+
+Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& options);
+std::string FormatPairBench(const std::vector<PairBenchRow>& rows);
+
+}  // namespace combwatch::bench

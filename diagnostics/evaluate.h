@@ -1,0 +1,36 @@
+// Comparison of a diagnosis with a scan's truth.csv (simulated or synthetic
+// scans): how far each measured T_ij is from the true T_i^-1 T_j, anywhere on
+// the frame (the largest displacement of a 3x3 grid over the image, px).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/scan/scan.h"
+#include "diagnostics/diagnose.h"
+
+namespace combwatch {
+
+struct PairError {
+  int i = 0, j = 0, step = 1;
+  bool success = false;
+  double occlusion = 0;
+  double error_px = 0;             // measured T_ij against truth
+  double odometry_error_px = 0;    // the odometry start against truth
+};
+
+struct Evaluation {
+  std::vector<PairError> pairs;
+  size_t adjacent = 0, accepted = 0, accepted_wrong = 0;  // wrong: error > wrong_px
+  size_t visible = 0, visible_accepted = 0;               // occlusion <= visible_occlusion
+  Stats accepted_error;    // px, accepted adjacent pairs
+  Stats odometry_error;    // px, every adjacent pair
+  double max_accepted_error = 0;
+  double wrong_px = 1.0;
+  std::string ToText() const;
+};
+
+Result<Evaluation> Evaluate(const Scan& scan, const Diagnosis& diagnosis, double wrong_px = 1.0,
+                            double visible_occlusion = 0.6);
+
+}  // namespace combwatch
