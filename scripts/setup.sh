@@ -6,7 +6,7 @@ set -eu
 
 # Build and test dependencies of the core slice (scan format, simulator, KLT, diagnose).
 PACKAGES="
-  ca-certificates git build-essential cmake pkg-config
+  ca-certificates build-essential cmake pkg-config
   libopencv-dev libeigen3-dev libceres-dev
   nlohmann-json3-dev libtomlplusplus-dev libcli11-dev
   libgtest-dev libgmock-dev

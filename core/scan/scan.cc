@@ -121,7 +121,7 @@ class LineReader {
       }
     }
     if (!consumed) return false;
-    
+    if (!line_.empty() && line_.back() == '\r') line_.pop_back();
     if (line_.size() > kMaxLineChars) too_long = true;
     out->number = ++line_number_;
     out->text = line_;
