@@ -346,7 +346,7 @@ Result<Diagnosis> DiagnoseScan(const Scan& scan, const DiagnoseOptions& options,
           d.occlusion = HeatmapOcclusion(fa.heatmap, fb.heatmap, d.klt.T, options.weights.threshold);
           d.occlusion_from_heatmap = true;
         } else {
-          d.occlusion = options.klt.robust ? 1.0 - d.klt.inlier_share : 0.0;
+          d.occlusion = d.klt.changed_share;
         }
         results[q] = d;
       }
@@ -514,6 +514,7 @@ nlohmann::json ToJson(const Diagnosis& d) {
                      {"consistency", ConsistencyName(p.consistency)},
                      {"converged", p.klt.converged},
                      {"inlier_share", p.klt.inlier_share},
+                     {"changed_share", p.klt.changed_share},
                      {"occlusion_source", p.occlusion_from_heatmap ? "heatmap" : "model-free"},
                      {"rotation_rad", p.parts.rotation_rad},
                      {"scale_deviation", p.parts.ScaleDeviation()},

@@ -142,8 +142,14 @@ enum class Stage { kLeastSquares, kHuber, kTukey };
 
 struct IterationStats {
   double inlier_share = 1.0;  // share of valid samples kept by the block weights (Tukey stage)
+  double changed_share = 0.0; // share of valid samples in blocks whose content changed
   size_t valid = 0;
 };
+
+// A block's content changed (a bee came, went or moved) when its residual is
+// a large part of its own contrast: aligned comb leaves a residual of a few
+// percent of the local contrast, a bee that moved one of order one.
+constexpr float kChangedResidualToContrast = 0.5f;
 
 // Residuals for the current iterate, then weights. Returns the statistics of
 // the weighting. `block_weight` receives the weight of every block.
@@ -151,7 +157,7 @@ IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, cons
                                           double bias, Stage stage, std::vector<float>& block_weight) {
   const size_t n = s.size();
   const int nb = s.blocks_x * s.blocks_y;
-  std::vector<double> sum_e2(nb, 0.0);
+  std::vector<double> sum_e2(nb, 0.0), sum_t(nb, 0.0), sum_t2(nb, 0.0);
   std::vector<int> count(nb, 0);
   const float a = float(t.a), b = float(t.b), tx = float(t.tx), c = float(t.c), d = float(t.d), ty = float(t.ty);
   const float inv_gain = float(1.0 / gain), fbias = float(bias);
@@ -168,11 +174,26 @@ IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, cons
     const float e = (val - fbias) * inv_gain - s.tmpl[k];
     s.e[k] = e;
     s.w[k] = s.prior[k];
-    sum_e2[s.block[k]] += double(e) * e;
-    ++count[s.block[k]];
+    const int32_t bk = s.block[k];
+    sum_e2[bk] += double(e) * e;
+    sum_t[bk] += s.tmpl[k];
+    sum_t2[bk] += double(s.tmpl[k]) * s.tmpl[k];
+    ++count[bk];
     ++st.valid;
   }
   block_weight.assign(nb, 1.f);
+  {
+    size_t changed = 0, counted = 0;
+    for (int bi = 0; bi < nb; ++bi) {
+      if (count[bi] < 8) continue;
+      const double mean = sum_t[bi] / count[bi];
+      const double contrast = std::sqrt(std::max(sum_t2[bi] / count[bi] - mean * mean, 0.0));
+      const double rms_b = std::sqrt(sum_e2[bi] / count[bi]);
+      counted += count[bi];
+      if (rms_b > kChangedResidualToContrast * std::max(contrast, 2.0 / 255.0)) changed += count[bi];
+    }
+    st.changed_share = counted ? double(changed) / double(counted) : 0.0;
+  }
   if (stage == Stage::kLeastSquares || st.valid == 0) return st;
 
   // Block RMS residuals and their robust scale: a low quantile, since bees may
@@ -362,7 +383,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
   bool converged_final = false;
   std::vector<float> block_weight;
   int final_block_size = 1, final_blocks_x = 1;
-  double inlier_share = 1.0;
+  double inlier_share = 1.0, changed_share = 0.0;
 
   for (int level = options.levels - 1; level >= 0; --level) {
     const PyramidLevel& lj = fj.levels[level];
@@ -395,6 +416,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
         ++iterations;
         const IterationStats st = ComputeResidualsAndWeights(s, li.image, tl, gain, bias, stage, block_weight);
         if (stage == Stage::kTukey || !options.robust) inlier_share = st.inlier_share;
+        if (level == 0) changed_share = st.changed_share;
         if (st.valid < 16) break;
         Eigen::Matrix<double, 6, 6> H;
         Eigen::Matrix<double, 6, 1> g;
@@ -436,6 +458,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
   result.iterations = iterations;
   result.converged = converged_final;
   result.inlier_share = options.robust ? inlier_share : 1.0;
+  result.changed_share = changed_share;
   const GradErrorSums ge = GradErrorOver(fi, fj, t, options.robust ? &block_weight : nullptr, final_block_size,
                                          final_blocks_x);
   result.e_grad = ge.den > 0 ? ge.num / ge.den : 1.0;

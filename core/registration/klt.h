@@ -58,6 +58,9 @@ struct KltResult {
   double e_grad = 1.0;         // acceptance error (see above)
   double inlier_share = 0.0;   // share of the overlap the robust weights keep (1 without robust)
   double overlap_share = 0.0;  // share of frame j inside frame i under T
+  // Share of the overlap whose content changed between the frames (residual
+  // above half the local contrast): the model-free occlusion estimate.
+  double changed_share = 0.0;
   Affine2 T;                   // T_ij; the last iterate when not successful
   std::string failure;         // why not, empty on success
   int pixels = 0;              // template pixels used at full resolution

@@ -23,7 +23,7 @@ struct CanFrame {
   uint32_t id = 0;        // 11- or 29-bit identifier, without flag bits
   bool extended = false;  // 29-bit id
   bool rtr = false;
-  bool error = false;     // CAN_ERR_FLAG: id holds the error class bits
+  bool error = false;     // CAN_ERR_FLAG: id holds the error class bits (extended is then false)
   uint8_t len = 0;
   uint8_t data[64] = {};
   // Added after the original fields so positional initialisers keep working.

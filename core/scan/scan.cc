@@ -123,7 +123,8 @@ class LineReader {
     if (!consumed) return false;
     if (!line_.empty() && line_.back() == '\r') line_.pop_back();
     if (line_.size() > kMaxLineChars) too_long = true;
-    out->number = ++line_number_;
+    ++line_number_;
+    out->number = line_number_ < INT_MAX ? static_cast<int>(line_number_) : INT_MAX;
     out->text = line_;
     out->too_long = too_long;
     return true;
@@ -136,7 +137,7 @@ class LineReader {
   std::vector<char> buffer_;
   size_t pos_ = 0, filled_ = 0;
   bool eof_ = false, read_error_ = false;
-  int line_number_ = 0;
+  int64_t line_number_ = 0;
   std::string line_;
 };
 

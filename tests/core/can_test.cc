@@ -261,6 +261,18 @@ TEST(DbcParse, ReadsMessagesAndSignalsAndIgnoresTheRest) {
   EXPECT_EQ(temp->unit, "degC");
   EXPECT_EQ(status->Signal("Nope"), nullptr);
   EXPECT_EQ(dbc->Message("NotAMessage"), nullptr);
+
+  // The same file with Windows line endings.
+  std::string crlf;
+  for (const char* c = kDbc; *c; ++c) {
+    if (*c == '\n') crlf += '\r';
+    crlf += *c;
+  }
+  auto dbc_crlf = ParseDbc(crlf);
+  ASSERT_TRUE(dbc_crlf.ok()) << dbc_crlf.error().message;
+  ASSERT_EQ(dbc_crlf->messages.size(), 2u);
+  ASSERT_NE(dbc_crlf->Message("Status"), nullptr);
+  EXPECT_EQ(dbc_crlf->Message("Status")->Signal("Temp")->unit, "degC");
 }
 
 TEST(DbcParse, ErrorsNameFileAndLine) {

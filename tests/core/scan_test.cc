@@ -363,6 +363,7 @@ TEST(ScanWriter, CanLogOnlyScanIsReadFromCanLog) {
   EXPECT_EQ(scan.can.frames, 3);
   EXPECT_EQ(scan.can.position_reports, 3);
   ASSERT_EQ(scan.positions.size(), 3u);
+  ASSERT_EQ(scan.frame_position_mm.size(), 1u);
   ASSERT_TRUE(scan.frame_position_mm[0]);
   EXPECT_NEAR((*scan.frame_position_mm[0])[0], -1.5, 1e-12);
   EXPECT_NEAR((*scan.frame_position_mm[0])[1], 0.75, 1e-12);
@@ -389,6 +390,7 @@ TEST(ScanMetaLoad, ExplicitMmToPxWithFlippedAxis) {
   const fs::path dir = MakeBaseScan("ScanMetaMmToPx");
   WriteFile(dir / "scan.json", MetaJson(", \"odometry\": {\"mm_to_px\": [[-25.0, 0.5], [0.0, 25.0]]}"));
   const Scan scan = MustLoad(dir);
+  ASSERT_EQ(scan.frames.size(), 4u);
   EXPECT_EQ(scan.meta.mm_to_px, (std::array<double, 4>{-25.0, 0.5, 0.0, 25.0}));
   // frame 1 at t=2000: position (2, 1) mm.
   const auto px = scan.OdometryPx(1);
@@ -482,7 +484,7 @@ TEST(ScanFramesCsv, MalformedRowsBecomeIssuesAndTheRestLoads) {
             "-1,9000,frame_000002.png\n"          // 14 negative index
             "8,9000,frame_000002.png\n");         // 15 ok
   const Scan scan = MustLoad(dir);
-  EXPECT_EQ(Indices(scan), (std::vector<int>{0, 1, 7, 8}));
+  ASSERT_EQ(Indices(scan), (std::vector<int>{0, 1, 7, 8}));
   EXPECT_EQ(scan.frames[2].file, "frame_000003.png");
   ASSERT_EQ(scan.frame_position_mm.size(), 4u);
   EXPECT_TRUE(HasIssue(scan, "frames.csv", 3, "3 columns")) << AllIssues(scan);
@@ -512,7 +514,7 @@ TEST(ScanFramesCsv, SymlinkOutOfFramesIsRejected) {
             "3,4000,./frame_000003.png\n"
             "4,5000,.\n");
   const Scan scan = MustLoad(dir);
-  EXPECT_EQ(Indices(scan), (std::vector<int>{2, 3}));
+  ASSERT_EQ(Indices(scan), (std::vector<int>{2, 3}));
   EXPECT_TRUE(HasIssue(scan, "frames.csv", 2, "outside")) << AllIssues(scan);
   EXPECT_TRUE(HasIssue(scan, "frames.csv", 3, "outside")) << AllIssues(scan);
   EXPECT_TRUE(HasIssue(scan, "frames.csv", 6, "outside")) << AllIssues(scan);
@@ -535,7 +537,7 @@ TEST(ScanFramesCsv, ToleratesCrLfAndATrailingEmptyLine) {
   WriteFile(dir / "positions.csv", "timestamp_ns,x_mm,y_mm\r\n0,0,0\r\n100000,100,50\r\n\n");
   Scan scan = MustLoad(dir);
   EXPECT_TRUE(scan.issues.empty()) << AllIssues(scan);
-  EXPECT_EQ(Indices(scan), (std::vector<int>{0, 1}));
+  ASSERT_EQ(Indices(scan), (std::vector<int>{0, 1}));
   EXPECT_EQ(scan.frames[1].file, "frame_000001.png");
   EXPECT_EQ(scan.positions.size(), 2u);
 
@@ -659,6 +661,7 @@ TEST(ScanInterpolation, ExtremeTimestampsDoNotOverflow) {
   WriteFile(dir / "positions.csv", "timestamp_ns,x_mm,y_mm\n-9000000000000000000,0,0\n9000000000000000000,18,0\n");
   WriteFile(dir / "frames.csv", "index,timestamp_ns,file\n0,0,frame_000000.png\n");
   const Scan scan = MustLoad(dir);
+  ASSERT_EQ(scan.frame_position_mm.size(), 1u);
   ASSERT_TRUE(scan.frame_position_mm[0]);
   EXPECT_NEAR((*scan.frame_position_mm[0])[0], 9.0, 1e-9);
 }
@@ -701,6 +704,7 @@ TEST(ScanCanLog, DefaultLayoutStatsAndIssues) {
   EXPECT_EQ(scan.can.bad_lines, 1);
   EXPECT_EQ(scan.can.position_reports, 4);
   ASSERT_EQ(scan.positions.size(), 3u);
+  ASSERT_EQ(scan.frame_position_mm.size(), 3u);
   EXPECT_EQ(scan.positions[0].timestamp_ns, 1000000000000LL);
   EXPECT_DOUBLE_EQ(scan.positions[0].x_mm, -1.0);
   EXPECT_DOUBLE_EQ(scan.positions[0].y_mm, -2.0);
@@ -747,6 +751,7 @@ TEST(ScanCanLog, GantryDbcIsUsed) {
   EXPECT_EQ(scan.can.frames, 3);
   EXPECT_EQ(scan.can.position_reports, 2);
   ASSERT_EQ(scan.positions.size(), 2u);
+  ASSERT_EQ(scan.frame_position_mm.size(), 1u);
   EXPECT_DOUBLE_EQ(scan.positions[0].x_mm, -101.0);
   EXPECT_DOUBLE_EQ(scan.positions[0].y_mm, 30.0);
   ASSERT_TRUE(scan.frame_position_mm[0]);
