@@ -62,6 +62,7 @@ Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& o) {
     so.gantry.rows = 2;
     so.gantry.cols = std::max(4, o.pairs + 1);
     so.bees.coverage = o.bee_coverage;
+    so.comb.margin_mm = 20;  // the short bench layout keeps comb past its edges
     std::string why;
     if (!so.IsValid(&why)) return Error{"bench sim options: " + why};
     sim::SimScan scan(so);
@@ -71,8 +72,9 @@ Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& o) {
     PairBenchRow row;
     row.size = size;
     std::vector<double> ours_err, ecc_err;
-    PreprocessOptions pre;
     KltOptions klt;
+    PreprocessOptions pre;
+    pre.levels = klt.levels;
     for (int k = 0; k < o.pairs; ++k) {
       const cv::Mat tile_i = scan.RenderFrame(size_t(k));
       const cv::Mat tile_j = scan.RenderFrame(size_t(k + 1));
@@ -82,6 +84,8 @@ Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& o) {
 
       const auto t0 = std::chrono::steady_clock::now();
       auto fi = PrepareFrame(tile_i, cv::Mat(), pre);
+      const auto tp = std::chrono::steady_clock::now();
+      row.prepare_ms += Ms(t0, tp);
       auto fj = PrepareFrame(tile_j, cv::Mat(), pre);
       if (!fi.ok()) return fi.error();
       if (!fj.ok()) return fj.error();
@@ -106,6 +110,7 @@ Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& o) {
     }
     row.ours_ms /= std::max(1, row.pairs);
     row.ecc_ms /= std::max(1, row.pairs);
+    row.prepare_ms /= std::max(1, row.pairs);
     row.ours_median_error_px = Median(ours_err);
     row.ecc_median_error_px = Median(ecc_err);
     rows.push_back(row);
@@ -116,17 +121,18 @@ Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& o) {
 std::string FormatPairBench(const std::vector<PairBenchRow>& rows) {
   std::ostringstream o;
   char buf[256];
-  std::snprintf(buf, sizeof buf, "%-10s %5s %10s %10s %7s %12s %12s %9s %9s\n", "size", "pairs", "ours_ms", "ecc_ms",
-                "ratio", "ours_med_px", "ecc_med_px", "ours_ok", "ecc_ok");
+  std::snprintf(buf, sizeof buf, "%-10s %5s %8s %9s %8s %7s %9s %12s %12s %9s %9s\n", "size", "pairs", "ours_ms",
+                "in_scan", "ecc_ms", "ratio", "ratio_in", "ours_med_px", "ecc_med_px", "ours_ok", "ecc_ok");
   o << buf;
   for (const auto& r : rows) {
-    std::snprintf(buf, sizeof buf, "%4dx%-5d %5d %10.1f %10.1f %6.1fx %12.4f %12.4f %6d/%-2d %6d/%-2d\n", r.size.width,
-                  r.size.height, r.pairs, r.ours_ms, r.ecc_ms, r.Ratio(), r.ours_median_error_px,
-                  r.ecc_median_error_px, r.ours_right, r.pairs, r.ecc_right, r.pairs);
+    std::snprintf(buf, sizeof buf, "%4dx%-5d %5d %8.1f %9.1f %8.1f %6.1fx %8.1fx %12.4f %12.4f %6d/%-2d %6d/%-2d\n",
+                  r.size.width, r.size.height, r.pairs, r.ours_ms, r.InScanMs(), r.ecc_ms, r.Ratio(), r.InScanRatio(),
+                  r.ours_median_error_px, r.ecc_median_error_px, r.ours_right, r.pairs, r.ecc_right, r.pairs);
     o << buf;
   }
-  o << "(ms per pair, single thread; ours includes CLAHE/pyramid/gradients of both frames; ok = within 1 px "
-       "over a 3x3 grid of the frame)\n";
+  o << "(ms per pair, single thread, one run. ours_ms: an isolated pair, preparing both frames (contrast\n"
+       " normalisation, pyramid, gradients) and registering; in_scan: the same inside a scan, where each frame\n"
+       " is prepared once for all its pairs, so a pair costs one preparation; ok: within 1 px over a 3x3 grid)\n";
   return o.str();
 }
 

@@ -27,10 +27,15 @@ struct PairBenchOptions {
 struct PairBenchRow {
   cv::Size size;
   int pairs = 0;
-  double ours_ms = 0, ecc_ms = 0;  // mean per pair
+  double ours_ms = 0, ecc_ms = 0;  // mean per isolated pair (ours: preparing both frames)
+  double prepare_ms = 0;           // ours: preparing one frame
+  // Ours inside a scan: every frame is prepared once and serves all its pairs,
+  // so an adjacent pair costs one preparation plus the registration.
+  double InScanMs() const { return ours_ms - prepare_ms; }
   double ours_median_error_px = 0, ecc_median_error_px = 0;
   int ours_accepted = 0, ours_right = 0, ecc_right = 0;  // right: within 1 px
   double Ratio() const { return ours_ms > 0 ? ecc_ms / ours_ms : 0; }
+  double InScanRatio() const { return InScanMs() > 0 ? ecc_ms / InScanMs() : 0; }
 };
 
 Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& options);

@@ -217,8 +217,13 @@ double HeatmapOcclusion(const cv::Mat& heat_i, const cv::Mat& heat_j, const Affi
   return inside ? double(bee) / double(inside) : 0.0;
 }
 
-// Closure error of a triangle: T_ik against T_ij T_jk at the 3x3 grid points of
-// frame k that T_ik maps inside frame i (the three-way overlap).
+// Closure error of a triangle: T_ik against T_ij T_jk at the points of a 5x5
+// grid over frame k that T_ik maps inside frame i (the three-way overlap,
+// where all three pairs were measured). Measuring over the whole frame
+// instead also caught a heatmap-weighted pair in a bee cluster whose affine
+// part was wrong at the corners, but it rejected a quarter of the right pairs
+// of the BeesBook 2016 scan (77% accepted against 100%): extrapolated corners
+// carry each pair's small affine error.
 std::optional<double> ClosureError(const Affine2& t_ij, const Affine2& t_jk, const Affine2& t_ik, int w, int h) {
   const Affine2 composed = t_ij * t_jk;
   double worst = -1;
@@ -236,8 +241,10 @@ std::optional<double> ClosureError(const Affine2& t_ij, const Affine2& t_jk, con
   return worst;
 }
 
-void CheckConsistency(const RowAssignment& rows, const DiagnoseOptions& options, const Scan& scan,
-                      std::vector<PairDiagnosis>& pairs) {
+}  // namespace
+
+void ApplyRowConsistency(const Scan& scan, const RowAssignment& rows, const DiagnoseOptions& options,
+                         std::vector<PairDiagnosis>& pairs) {
   std::map<std::pair<int, int>, size_t> by_frames;
   for (size_t p = 0; p < pairs.size(); ++p) by_frames[{pairs[p].i, pairs[p].j}] = p;
   std::vector<char> corroborated(pairs.size(), 0), contradicted(pairs.size(), 0), in_triangle(pairs.size(), 0);
@@ -261,16 +268,17 @@ void CheckConsistency(const RowAssignment& rows, const DiagnoseOptions& options,
   }
   for (size_t p = 0; p < pairs.size(); ++p) {
     PairDiagnosis& d = pairs[p];
-    if (corroborated[p]) d.consistency = Consistency::kCorroborated;
-    else if (contradicted[p]) d.consistency = Consistency::kContradicted;
+    // A contradiction outweighs a corroboration: two pairs that share a frame
+    // can share its bias (the same bees in the same template) and agree with
+    // each other while both are wrong; a pair they do not explain exposes it.
+    if (contradicted[p]) d.consistency = Consistency::kContradicted;
+    else if (corroborated[p]) d.consistency = Consistency::kCorroborated;
     else if (in_triangle[p]) d.consistency = Consistency::kUncorroborated;
     else d.consistency = Consistency::kUnchecked;
     const bool consistent = d.consistency == Consistency::kCorroborated || d.consistency == Consistency::kUnchecked;
     d.success = d.criterion && (!options.require_consistency || consistent);
   }
 }
-
-}  // namespace
 
 Result<Diagnosis> DiagnoseScan(const Scan& scan, const DiagnoseOptions& options, const DiagnoseProgress& progress) {
   std::string why;
@@ -312,7 +320,10 @@ Result<Diagnosis> DiagnoseScan(const Scan& scan, const DiagnoseOptions& options,
     for (size_t a = 0; a < row.size(); ++a)
       for (int n = 1; n <= options.neighbours && a + n < row.size(); ++n) jobs.push_back({row[a], row[a + n], n, int(r)});
   }
-  FrameCache cache(scan, options, provider.get());
+  // Prepare only the pyramid levels the KLT uses.
+  DiagnoseOptions prepared_options = options;
+  prepared_options.preprocess.levels = options.klt.levels;
+  FrameCache cache(scan, prepared_options, provider.get());
   for (const Job& j : jobs) {
     cache.AddUse(j.a);
     cache.AddUse(j.b);
@@ -336,7 +347,15 @@ Result<Diagnosis> DiagnoseScan(const Scan& scan, const DiagnoseOptions& options,
         const auto ti = *scan.OdometryPx(job.a), tj = *scan.OdometryPx(job.b);
         d.T_odometry = Affine2::Translation(tj[0] - ti[0], tj[1] - ti[1]);
         const auto t0 = std::chrono::steady_clock::now();
-        d.klt = RegisterPair(*fa.frame, *fb.frame, d.T_odometry, options.klt);
+        // The KLT's template is its second frame. Skip pairs (even steps) use the
+        // first one instead, so the three pairs of a triangle (i, j, k) have three
+        // different templates (j, k, i) and no two share a template's bias.
+        if (job.step % 2 == 0) {
+          d.klt = RegisterPair(*fb.frame, *fa.frame, d.T_odometry.Inverse(), options.klt);
+          d.klt.T = d.klt.T.Inverse();
+        } else {
+          d.klt = RegisterPair(*fa.frame, *fb.frame, d.T_odometry, options.klt);
+        }
         d.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         d.criterion = d.klt.success;
         d.correction_px = {d.klt.T.tx - d.T_odometry.tx, d.klt.T.ty - d.T_odometry.ty};
@@ -369,7 +388,7 @@ Result<Diagnosis> DiagnoseScan(const Scan& scan, const DiagnoseOptions& options,
   for (auto& r : results)
     if (r) out.pairs.push_back(std::move(*r));
   for (auto& issue : cache.TakeIssues()) out.issues.push_back(std::move(issue));
-  CheckConsistency(rows, options, scan, out.pairs);
+  ApplyRowConsistency(scan, rows, options, out.pairs);
   out.summary = Summarise(scan, rows, out.pairs, options);
   out.summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return out;

@@ -4,13 +4,16 @@
 // Rows come from odometry. Every frame is registered with its next
 // `neighbours` frames in the same row (weighted KLT, odometry start). A pair
 // counts as a success when it passes the KLT's criterion AND, where the row
-// allows it, agrees with the other pairs of a triangle (i, i+1, i+2):
+// allows it, agrees with the other pairs of its triangles (i, i+1, i+2):
 // T_i,i+2 must equal T_i,i+1 T_i+1,i+2 within consistency_px. Each piece of
 // comb is seen in several frames while the bees move; a registration that
-// locked onto moving bees in one pair does not compose with the others. A
-// pair that passes the criterion but has no triangle with passing partners
-// is not corroborated and does not count as a success (a wrong success would
-// raise a false drift alarm; a missing one only lowers the sample).
+// locked onto moving bees in one pair does not compose with the others. A pair
+// needs one closing triangle and no triangle that fails to close (two pairs
+// sharing a frame can share its bias and agree while both are wrong; the third
+// pair exposes it). A pair that passes the criterion but has no triangle with
+// passing partners is not corroborated and does not count as a success (a
+// wrong success would raise a false drift alarm; a missing one only lowers
+// the sample). Rows too short for a triangle keep the criterion's verdict.
 //
 // The summary is computed over adjacent pairs (one gantry step each).
 #pragma once
@@ -140,6 +143,11 @@ RowAssignment AssignRows(const Scan& scan, double row_change_fraction);
 // does not load; frame-level problems become issues.
 Result<Diagnosis> DiagnoseScan(const Scan& scan, const DiagnoseOptions& options,
                                const DiagnoseProgress& progress = nullptr);
+
+// Sets consistency and success of every pair from the triangles of its row
+// (see the file comment). Exposed for tests and the mapping job.
+void ApplyRowConsistency(const Scan& scan, const RowAssignment& rows, const DiagnoseOptions& options,
+                         std::vector<PairDiagnosis>& pairs);
 
 // Recomputes the summary from the pairs (used by DiagnoseScan and by tests).
 ScanSummary Summarise(const Scan& scan, const RowAssignment& rows, const std::vector<PairDiagnosis>& pairs,

@@ -69,6 +69,15 @@ inline void Accumulate(float* heat, size_t idx, float alpha) {
   if (heat) heat[idx] = 1.f - (1.f - heat[idx]) * (1.f - alpha);
 }
 
+// Below this transmittance a pixel counts as covered (< 0.1 grey level).
+constexpr float kCovered = 1e-3f;
+
+// Front-to-back "under": a layer of albedo v and opacity alpha below those drawn.
+inline void Under(float* color, float* transmit, float v, float alpha) {
+  *color += *transmit * alpha * v;
+  *transmit *= 1.f - alpha;
+}
+
 }  // namespace
 
 BeeColony::BeeColony(const BeeOptions& options, uint64_t seed, const NoiseTable* table, const RectMm& comb,
@@ -76,8 +85,8 @@ BeeColony::BeeColony(const BeeOptions& options, uint64_t seed, const NoiseTable*
     : seed_(seed), table_(table), comb_(comb), px_mm_(px_mm) {
   const double sx = options.body_length_mm / 13.0, sy = options.body_width_mm / 4.5;
   Shape& s = shape_;
-  s.head = {5.15 * sx, 0, 1.15 * sx, 1.55 * sy};
-  s.eye = {5.05 * sx, 1.15 * sy, 0.85 * sx, 0.42 * sy};
+  s.head = {5.1 * sx, 0, 1.05 * sx, 1.4 * sy};
+  s.eye = {5.0 * sx, 1.05 * sy, 0.8 * sx, 0.36 * sy};
   s.thorax = {1.95 * sx, 0, 2.1 * sx, 1.95 * sy};
   s.abdomen = {-3.0 * sx, 0, 3.5 * sx, 2.2 * sy};
   // Everything of the body pass lies inside `bound` (with its soft edges);
@@ -87,8 +96,8 @@ BeeColony::BeeColony(const BeeOptions& options, uint64_t seed, const NoiseTable*
   s.wing_base_x = 1.6 * sx;
   s.wing_base_y = 0.55 * sy;
   s.wing_a = 3.4 * sx;
-  s.wing_b = 0.85 * sy;
-  s.wing_angle = 0.17;
+  s.wing_b = 0.7 * sy;
+  s.wing_angle = 0.12;
   // Legs mostly hide under the body; tarsi and knees stick out.
   s.limbs[0] = {2.6 * sx, 1.0 * sy, 3.1 * sx, 2.3 * sy, 4.1 * sx, 2.7 * sy};    // front leg
   s.limbs[1] = {1.7 * sx, 1.2 * sy, 1.4 * sx, 2.7 * sy, 0.5 * sx, 3.3 * sy};    // middle leg
@@ -107,7 +116,7 @@ BeeColony::BeeColony(const BeeOptions& options, uint64_t seed, const NoiseTable*
 
   const double min_texel = 0.8 * px_mm / max_scale_;
   const uint64_t k = Hash(seed, kStreamTexture, 100);
-  hair_ = Fbm(table, Hash(k, 1), 0.14, 3, 0.7, min_texel);
+  hair_ = Fbm(table, Hash(k, 1), 0.08, 3, 0.7, min_texel);
   wing_tex_ = Fbm(table, Hash(k, 2), 0.35, 2, 0.5, min_texel);
 
   // The confidence-weighted area of a neutral bee, rendered finely.
@@ -115,10 +124,10 @@ BeeColony::BeeColony(const BeeOptions& options, uint64_t seed, const NoiseTable*
     Bee neutral;
     const double px = std::max(0.01, options.body_length_mm / 300.0);
     const int n = static_cast<int>(std::ceil(2 * s.reach / px)) + 2;
-    std::vector<float> canvas(static_cast<size_t>(n) * n, 0.3f), heat(canvas.size(), 0.f);
+    std::vector<float> color(static_cast<size_t>(n) * n, 0.f), transmit(color.size(), 1.f), heat(color.size(), 0.f);
     const double c = 0.5 * (n - 1) * px;
     const Affine2 canvas_to_mm{px, 0, -c, 0, px, -c};
-    Render(BeeState{&neutral, 0, 0, 0}, canvas_to_mm, n, n, canvas.data(), heat.data());
+    Render(BeeState{&neutral, 0, 0, 0}, canvas_to_mm, n, n, BeeLayers{color.data(), transmit.data(), heat.data()});
     double sum = 0;
     for (float h : heat) sum += h;
     bee_area_mm2_ = sum * px * px;
@@ -176,7 +185,7 @@ void BeeColony::Place(const BeeOptions& options, const RectMm& comb) {
     // Bees higher up a cluster are closer to the light.
     if (b.clustered) b.brightness *= 0.9f + 0.2f * b.depth;
     b.stripe = static_cast<float>(0.18 + 0.2 * u(11));
-    b.wing_alpha = static_cast<float>(0.35 + 0.2 * u(12));
+    b.wing_alpha = static_cast<float>(0.28 + 0.17 * u(12));
     b.in_cell = still && !b.clustered && u(13) < 0.15;
     b.tex_ox = 1000.0 * u(14);
     b.tex_oy = 1000.0 * u(15);
@@ -240,25 +249,26 @@ void BeeColony::Near(const RectMm& box, double t, std::vector<BeeState>* out) co
     }
   }
   std::sort(out->begin(), out->end(), [](const BeeState& a, const BeeState& b) {
-    if (a.bee->depth != b.bee->depth) return a.bee->depth < b.bee->depth;
-    return a.bee->key < b.bee->key;
+    if (a.bee->depth != b.bee->depth) return a.bee->depth > b.bee->depth;
+    return a.bee->key > b.bee->key;
   });
 }
 
-void BeeColony::Render(const BeeState& state, const Affine2& canvas_to_mm, int width, int height, float* canvas,
-                       float* heat) const {
+void BeeColony::Render(const BeeState& state, const Affine2& canvas_to_mm, int width, int height,
+                       const BeeLayers& layers) const {
   const Bee& b = *state.bee;
   const double c = std::cos(state.heading), s = std::sin(state.heading), inv = 1.0 / b.scale;
   const Affine2 world_to_local{c * inv, s * inv, -(c * state.x_mm + s * state.y_mm) * inv,
                                -s * inv, c * inv, (s * state.x_mm - c * state.y_mm) * inv};
   const Affine2 canvas_to_local = world_to_local * canvas_to_mm;
   const float px_local = static_cast<float>(std::sqrt(std::fabs(canvas_to_local.Determinant())));
-  if (!b.in_cell) RenderLimbs(b, canvas_to_local, px_local, width, height, canvas, heat);
-  RenderBody(b, canvas_to_local, px_local, width, height, canvas, heat);
+  // Top first: the body (with wings and shadow), then the legs under it.
+  RenderBody(b, canvas_to_local, px_local, width, height, layers);
+  if (!b.in_cell) RenderLimbs(b, canvas_to_local, px_local, width, height, layers);
 }
 
 void BeeColony::RenderLimbs(const Bee& b, const Affine2& canvas_to_local, float px_local, int width, int height,
-                            float* canvas, float* heat) const {
+                            const BeeLayers& layers) const {
   const float soft = std::max(0.05f, 0.8f * px_local);
   for (int l = 0; l < 8; ++l) {
     const auto& t = shape_.limbs[l % 4];
@@ -286,22 +296,24 @@ void BeeColony::RenderLimbs(const Bee& b, const Affine2& canvas_to_local, float 
       const double pad = r + soft;
       const float flen = static_cast<float>(len);
       ForEachInRect(m, -pad, len + pad, -pad, pad, width, height, [&](size_t idx, float x, float y) {
+        if (layers.transmit[idx] < kCovered) return;
         const float tx = x < 0.f ? 0.f : (x > flen ? flen : x);
         // Segments taper towards their tip.
         const float rt = r * (1.f - 0.35f * tx / flen);
         const float d = std::sqrt((x - tx) * (x - tx) + y * y) - rt;
-        const float alpha = 0.85f * Smoothstep(soft, -soft, d);
-        if (alpha <= 0.f) return;
+        const float cover = Smoothstep(soft, -soft, d);
+        if (cover <= 0.f) return;
+        const float alpha = 0.85f * cover;  // hairy, a little see-through
         const float shade = 0.75f + 0.25f * Clamp01(1.f - (y * y) / (rt * rt));
-        canvas[idx] = Mix(canvas[idx], albedo * shade, alpha);
-        Accumulate(heat, idx, alpha);
+        Under(&layers.color[idx], &layers.transmit[idx], albedo * shade, alpha);
+        Accumulate(layers.heat, idx, cover);
       });
     }
   }
 }
 
 void BeeColony::RenderBody(const Bee& b, const Affine2& canvas_to_local, float px_local, int width, int height,
-                           float* canvas, float* heat) const {
+                           const BeeLayers& layers) const {
   const Shape& sh = shape_;
   const float soft = std::max(0.12f, 0.8f * px_local);
   const float soft_wing = std::max(0.05f, 0.8f * px_local);
@@ -342,7 +354,7 @@ void BeeColony::RenderBody(const Bee& b, const Affine2& canvas_to_local, float p
   ForEachInRect(canvas_to_local, bound.cx - bound.a, bound.cx + bound.a, -bound.b, bound.b, width, height,
                 [&](size_t idx, float x, float y) {
     const float bx = (x - bd_cx) * bd_ia, by = y * bd_ib;
-    if (bx * bx + by * by >= 1.f) return;
+    if (bx * bx + by * by >= 1.f || layers.transmit[idx] < kCovered) return;
     float nr2;
     const float shadow_sd = EllipseSd(x - sh_cx, y - sh_cy, sh_ia, sh_ib, &nr2);
     const float alpha_shadow = Smoothstep(kShadowSoftMm, -kShadowSoftMm, shadow_sd);
@@ -353,7 +365,7 @@ void BeeColony::RenderBody(const Bee& b, const Affine2& canvas_to_local, float p
     float nr2a;
     const float alpha_a = Smoothstep(soft, -soft, EllipseSd(dxa, y, 1.f / abd_a, 1.f / b_eff, &nr2a));
     float alpha_t = 0.f, alpha_h = 0.f, nr2t = 1.f, nr2h = 1.f;
-    float alpha_w[2] = {0.f, 0.f}, vein_w[2] = {0.f, 0.f};
+    float alpha_w[2] = {0.f, 0.f}, vein_w[2] = {0.f, 0.f}, cover_w[2] = {0.f, 0.f};
     if (!in_cell) {
       alpha_t = Smoothstep(soft, -soft, EllipseSd(x - tho_cx, y, tho_ia, tho_ib, &nr2t));
       alpha_h = Smoothstep(soft, -soft, EllipseSd(x - head_cx, y, head_ia, head_ib, &nr2h));
@@ -378,9 +390,16 @@ void BeeColony::RenderBody(const Bee& b, const Affine2& canvas_to_local, float p
         vein = std::max(vein, margin);
         alpha_w[w] = wing_alpha * inside * (1.f + 0.4f * vein);
         vein_w[w] = vein;
+        cover_w[w] = inside;
       }
     }
-    float value = canvas[idx] * (1.f - kShadowStrength * alpha_shadow);
+    float* color = &layers.color[idx];
+    float* transmit = &layers.transmit[idx];
+    if (alpha_w[0] > 0.f || alpha_w[1] > 0.f) {
+      const float wing = 0.56f * (1.f + 0.10f * wing_tex_(x + b.tex_ox, y + b.tex_oy));
+      Under(color, transmit, wing * (1.f - 0.25f * vein_w[1]), alpha_w[1]);
+      Under(color, transmit, wing * (1.f - 0.25f * vein_w[0]), alpha_w[0]);
+    }
     const float alpha_body = std::max(alpha_a, std::max(alpha_t, alpha_h));
     if (alpha_body > 0.f) {
       const float hair = hair_(x + b.tex_ox, y + b.tex_oy);
@@ -399,7 +418,7 @@ void BeeColony::RenderBody(const Bee& b, const Affine2& canvas_to_local, float p
       }
       if (alpha_t > 0.f) {
         const float shade = std::sqrt(Clamp01(1.f - nr2t));
-        const float v = base * 1.08f * (0.5f + 0.6f * shade) * (1.f + 0.16f * hair);
+        const float v = base * 1.08f * (0.5f + 0.6f * shade) * (1.f + 0.12f * hair);
         sum += alpha_t * v;
         weight += alpha_t;
       }
@@ -409,19 +428,17 @@ void BeeColony::RenderBody(const Bee& b, const Affine2& canvas_to_local, float p
         const float eye = std::max(
             Smoothstep(soft, -soft, EllipseSd(x - eye_cx, y - eye_cy, eye_ia, eye_ib, &eye_nr2)),
             Smoothstep(soft, -soft, EllipseSd(x - eye_cx, y + eye_cy, eye_ia, eye_ib, &eye_nr2)));
-        const float v = base * 0.72f * (0.55f + 0.5f * shade) * (1.f + 0.1f * hair) * (1.f - 0.4f * eye);
+        const float v = base * 0.72f * (0.55f + 0.5f * shade) * (1.f + 0.1f * hair) * (1.f - 0.28f * eye);
         sum += alpha_h * v;
         weight += alpha_h;
       }
-      value = Mix(value, sum / weight, alpha_body);
+      Under(color, transmit, sum / weight, alpha_body);
     }
-    if (alpha_w[0] > 0.f || alpha_w[1] > 0.f) {
-      const float wing = 0.56f * (1.f + 0.10f * wing_tex_(x + b.tex_ox, y + b.tex_oy));
-      value = Mix(value, wing * (1.f - 0.25f * vein_w[0]), alpha_w[0]);
-      value = Mix(value, wing * (1.f - 0.25f * vein_w[1]), alpha_w[1]);
-    }
-    canvas[idx] = value;
-    Accumulate(heat, idx, 1.f - (1.f - alpha_body) * (1.f - alpha_w[0]) * (1.f - alpha_w[1]));
+    // The shadow darkens whatever lies below this bee.
+    *transmit *= 1.f - kShadowStrength * alpha_shadow;
+    // Confidence is about the pixel belonging to a bee, not about its opacity:
+    // a translucent wing is bee too.
+    Accumulate(layers.heat, idx, 1.f - (1.f - alpha_body) * (1.f - cover_w[0]) * (1.f - cover_w[1]));
   });
 }
 

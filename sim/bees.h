@@ -39,6 +39,18 @@ struct Bee {
   std::array<float, 8> limb_angle = {};  // six legs and two antennae, rad
 };
 
+// Front-to-back compositing buffers, one value per canvas pixel: the bees
+// drawn so far (top first) add `color` and leave `transmit` of what lies
+// below visible; the final pixel is color + transmit * comb. Pixels already
+// covered (transmit ~ 0) are skipped, so a multi-layer cluster costs about
+// one layer. heat (may be null) accumulates the bee confidence
+// 1 - prod(1 - alpha), shadows excluded.
+struct BeeLayers {
+  float* color = nullptr;
+  float* transmit = nullptr;
+  float* heat = nullptr;
+};
+
 struct BeeState {
   const Bee* bee = nullptr;
   double x_mm = 0, y_mm = 0;
@@ -51,13 +63,11 @@ class BeeColony {
 
   size_t size() const { return bees_.size(); }
   BeeState StateAt(size_t i, double t) const;
-  // Bees whose drawing may touch `box` (world mm) at time t, bottom first.
+  // Bees whose drawing may touch `box` (world mm) at time t, top first.
   void Near(const RectMm& box, double t, std::vector<BeeState>* out) const;
-  // Composites one bee onto a width x height canvas whose pixel (i, j) is the
-  // world point canvas_to_mm(i, j); heat (may be null) accumulates the bee
-  // confidence as 1 - prod(1 - alpha).
-  void Render(const BeeState& state, const Affine2& canvas_to_mm, int width, int height, float* canvas,
-              float* heat) const;
+  // Composites one bee under the ones already drawn, on a width x height
+  // canvas whose pixel (i, j) is the world point canvas_to_mm(i, j).
+  void Render(const BeeState& state, const Affine2& canvas_to_mm, int width, int height, const BeeLayers& layers) const;
   // Mean confidence-weighted area of one bee, mm^2 (what `coverage` counts).
   double bee_area_mm2() const { return bee_area_mm2_; }
 
@@ -76,9 +86,9 @@ class BeeColony {
 
   void Place(const BeeOptions& options, const RectMm& comb);
   void RenderLimbs(const Bee& bee, const Affine2& canvas_to_local, float px_local, int width, int height,
-                   float* canvas, float* heat) const;
+                   const BeeLayers& layers) const;
   void RenderBody(const Bee& bee, const Affine2& canvas_to_local, float px_local, int width, int height,
-                  float* canvas, float* heat) const;
+                  const BeeLayers& layers) const;
 
   uint64_t seed_;
   const NoiseTable* table_;

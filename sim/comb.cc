@@ -66,10 +66,11 @@ CombModel::CombModel(const CombOptions& options, uint64_t seed, const NoiseTable
     const Fbm warp_y(table, Hash(k, 2), 5.0 * s, 3, 0.45, 0.0);
     const Fbm wall_width(table, Hash(k, 3), 1.6 * s, 2, 0.5, 0.0);
     const Fbm age(table, Hash(k, 4), 9.0 * s, 2, 0.5, 0.0);
-    // Finest feature ~4 mm * s: a 0.4 mm * s grid interpolates it to ~1e-3 of its amplitude.
+    // Finest feature ~6 mm * s; a 0.6 mm * s grid follows it closely (and,
+    // being fixed in the world, is exact for every pose either way).
     const double margin = 2.0 + kMeanderMm;
     const double area = (comb.width() + 2 * margin) * (comb.height() + 2 * margin);
-    const double spacing = std::max(0.4 * s, std::sqrt(area / 4e6));
+    const double spacing = std::max(0.6 * s, std::sqrt(area / 2e6));
     const double warp = warp_amp_mm_, wall = options.wall_mm;
     fields_ = FieldGrid<kFields>(comb.x0 - margin, comb.y0 - margin, comb.x1 + margin, comb.y1 + margin, spacing,
                                  [&](double x, double y, float* out) {
@@ -80,8 +81,9 @@ CombModel::CombModel(const CombOptions& options, uint64_t seed, const NoiseTable
                                    out[kAge] = static_cast<float>(1.0 + 0.10 * age(x, y));
                                  });
   }
-  fine_ = Fbm(table, Hash(k, 5), 0.30, 5, 0.65, min_texel);
+  fine_ = Fbm(table, Hash(k, 5), 0.30, 4, 0.65, min_texel);
   porous_ = Fbm(table, Hash(k, 6), 0.06, 3, 0.7, min_texel);
+  blob_ = Fbm(table, Hash(k, 13), 0.45 * s, 2, 0.5, std::max(min_texel, 0.2 * s));
   zone_ = Fbm(table, Hash(k, 7), 14.0 * s, 2, 0.5, 0.0);
   meander_ = Fbm(table, Hash(k, 8), 4.0, 2, 0.5, min_texel);
   grain_h_ = Fbm::Anisotropic(table, Hash(k, 9), 25.0, 0.45, min_texel);
@@ -147,7 +149,11 @@ void CombModel::MakeCell(int64_t q, int64_t r, Cell* c) const {
   c->gy = std::sin(angle);
 }
 
-float CombModel::Interior(const Cell& c, float dx, float dy, float rho, float eo, float ho, float fine) const {
+float CombModel::Interior(const Cell& c, float dx, float dy, float rho, float eo, float ho, float fine, double x,
+                          double y) const {
+  // Irregular outlines (pollen, nectar) follow a coarse field: a fine one would
+  // make their smoothstep edges sharper than a pixel.
+  const float blob = (c.type == kPollen || c.type == kNectar) ? blob_(x, y) : 0.f;
   // Looking into a 10 mm deep cell: the inner wall near the rim is brighter
   // than the bottom.
   float ring = Clamp01(1.f - eo / (0.35f * ho));
@@ -166,14 +172,14 @@ float CombModel::Interior(const Cell& c, float dx, float dy, float rho, float eo
       return Mix(bottom, 0.62f + 0.12f * shade, egg);
     }
     case kPollen: {
-      const float fill = ho * (0.55f + 0.4f * c.p0) + 0.2f * ho * fine;
+      const float fill = ho * (0.55f + 0.4f * c.p0) + 0.15f * ho * blob;
       const float m = Smoothstep(-s, s, fill - rho);
       return Mix(bottom, (0.30f + 0.12f * c.p1) * (1.f + 0.10f * fine), m);
     }
     case kHoney:
     case kNectar: {
       float m = 1.f;
-      if (c.type == kNectar) m = Smoothstep(-s, s, ho * (0.35f + 0.45f * c.p0) + 0.25f * ho * fine - rho);
+      if (c.type == kNectar) m = Smoothstep(-s, s, ho * (0.35f + 0.45f * c.p0) + 0.2f * ho * blob - rho);
       // Honey is smooth and dark; a soft glossy spot sits up-left in every
       // cell (light from one side).
       const float hx = dx + 0.22f * ho + 0.05f * ho * c.gx, hy = dy + 0.28f * ho + 0.05f * ho * c.gy;
@@ -213,7 +219,7 @@ float CombModel::Cap(const Cell& c, float rho, float eo, float half, float ho, f
   return (0.46f + 0.10f * c.p1) * (0.75f + 0.25f * dome) * (1.f + 0.04f * fine + 0.08f * porous) * edge;
 }
 
-float CombModel::CombAlbedo(double x, double y, const float* fields, CellCache* cache) const {
+float CombModel::CombAlbedo(double x, double y, const float* fields, float fine, CellCache* cache) const {
   double lx, ly;
   ToLattice(x, y, fields, &lx, &ly);
   int64_t q, r;
@@ -229,14 +235,13 @@ float CombModel::CombAlbedo(double x, double y, const float* fields, CellCache* 
   const float ho = h - half;   // apothem of the opening
   // Opening: a hexagon with corners rounded off by wax fillets.
   const float eo = std::min(ho - hexd, 1.06f * ho - rho);
-  const float fine = fine_(x, y);
   const float crest = Clamp01(1.f - e / half);
   float value = wall_albedo_ * (0.72f + 0.28f * crest * crest) * (1.f + 0.06f * fine);
   // Content effects vanish before the Voronoi edge (eo = -half there), so the
   // switch of the nearest cell is invisible.
   const float s = std::min(soft_mm_, 0.4f * half);
   const float open = Smoothstep(-s, s, eo);
-  if (open > 0.f) value = Mix(value, Interior(c, dx, dy, rho, eo, ho, fine), open);
+  if (open > 0.f) value = Mix(value, Interior(c, dx, dy, rho, eo, ho, fine, x, y), open);
   if (c.type == kCappedHoney || c.type == kCappedBrood) {
     const float sc = std::min(soft_mm_, 0.3f * half);
     const float cap = Smoothstep(-0.6f * half - sc, -0.6f * half + sc, eo);
@@ -257,23 +262,23 @@ float CombModel::WoodAlbedo(double x, double y, float fine) const {
   return Mix(wood, kHiveWallAlbedo * (1.f + 0.2f * fine), Smoothstep(bar - 0.3f, bar + 0.3f, outside));
 }
 
-float CombModel::Evaluate(double x, double y, CellCache* cache) const {
+float CombModel::Evaluate(double x, double y, float fine, CellCache* cache) const {
   // Signed distance into the comb rectangle; the edge meanders.
   const double inside = std::min(std::min(x - comb_.x0, comb_.x1 - x), std::min(y - comb_.y0, comb_.y1 - y));
   const float reach = kMeanderMm + 4.f * kSeamMm;
   float fields[kFields];
   if (inside > reach) {
     fields_.Sample(x, y, fields);
-    return CombAlbedo(x, y, fields, cache) * fields[kAge];
+    return CombAlbedo(x, y, fields, fine, cache) * fields[kAge];
   }
-  const float fine = fine_(x, y);
   if (inside < -reach) return WoodAlbedo(x, y, fine);
   fields_.Sample(x, y, fields);
   const float d = static_cast<float>(inside) + kMeanderMm * std::clamp(meander_(x, y), -1.f, 1.f);
-  const float s = soft_mm_;
+  // The comb edge is a strong edge: soften it a little more.
+  const float s = std::max(0.12f, 1.5f * static_cast<float>(px_mm_));
   const float m = Smoothstep(-s, s, d);
   float value = 0.f;
-  if (m > 0.f) value += m * CombAlbedo(x, y, fields, cache) * fields[kAge];
+  if (m > 0.f) value += m * CombAlbedo(x, y, fields, fine, cache) * fields[kAge];
   if (m < 1.f) value += (1.f - m) * WoodAlbedo(x, y, fine);
   // A dark seam where the wax meets the wood.
   return value * (1.f - 0.55f * std::exp(-(d * d) / (kSeamMm * kSeamMm)));
@@ -281,24 +286,9 @@ float CombModel::Evaluate(double x, double y, CellCache* cache) const {
 
 void CombModel::RenderRun(double x_mm, double y_mm, double dx_mm, double dy_mm, int n, float* out) const {
   CellCache cache;
-  for (int i = 0; i < n; ++i) out[i] = Evaluate(x_mm + i * dx_mm, y_mm + i * dy_mm, &cache);
-}
-
-float CombModel::Albedo(double x_mm, double y_mm) const {
-  CellCache cache;
-  return Evaluate(x_mm, y_mm, &cache);
-}
-
-CombModel::CellType CombModel::CellTypeAt(double x_mm, double y_mm) const {
-  double lx, ly;
-  float fields[kFields];
-  fields_.Sample(x_mm, y_mm, fields);
-  ToLattice(x_mm, y_mm, fields, &lx, &ly);
-  int64_t q, r;
-  NearestCell(lx, ly, &q, &r);
-  Cell c;
-  MakeCell(q, r, &c);
-  return c.type;
+  // The fine texture goes first into `out`, then each point overwrites its own.
+  fine_.Run(x_mm, y_mm, dx_mm, dy_mm, n, out);
+  for (int i = 0; i < n; ++i) out[i] = Evaluate(x_mm + i * dx_mm, y_mm + i * dy_mm, out[i], &cache);
 }
 
 }  // namespace combwatch::sim::detail

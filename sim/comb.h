@@ -33,11 +33,8 @@ class CombModel {
 
   // Albedo of n world points (x_mm + i dx_mm, y_mm + i dy_mm) into out[0..n).
   void RenderRun(double x_mm, double y_mm, double dx_mm, double dy_mm, int n, float* out) const;
-  float Albedo(double x_mm, double y_mm) const;
 
   enum CellType : uint8_t { kEmpty, kEgg, kPollen, kHoney, kNectar, kCappedHoney, kCappedBrood, kLarva };
-  // Content of the cell nearest to the world point (tests, statistics).
-  CellType CellTypeAt(double x_mm, double y_mm) const;
 
  private:
   struct Cell {
@@ -53,11 +50,13 @@ class CombModel {
   void ToLattice(double x, double y, const float* fields, double* lx, double* ly) const;
   void NearestCell(double lx, double ly, int64_t* q, int64_t* r) const;
   void MakeCell(int64_t q, int64_t r, Cell* cell) const;
-  float CombAlbedo(double x, double y, const float* fields, CellCache* cache) const;
-  float Interior(const Cell& c, float dx, float dy, float rho, float eo, float ho, float fine) const;
+  float CombAlbedo(double x, double y, const float* fields, float fine, CellCache* cache) const;
+  float Interior(const Cell& c, float dx, float dy, float rho, float eo, float ho, float fine, double x,
+                 double y) const;
   float Cap(const Cell& c, float rho, float eo, float half, float ho, float fine, double x, double y) const;
   float WoodAlbedo(double x, double y, float fine) const;
-  float Evaluate(double x, double y, CellCache* cache) const;
+  // fine: the fine wax texture at the point (precomputed along the run).
+  float Evaluate(double x, double y, float fine, CellCache* cache) const;
 
   CombOptions options_;
   uint64_t seed_;
@@ -76,7 +75,7 @@ class CombModel {
   // factor, comb age factor.
   enum { kWarpX, kWarpY, kWallWidth, kAge, kFields };
   FieldGrid<kFields> fields_;
-  Fbm fine_, porous_, zone_, meander_, grain_h_, grain_v_, grain_fine_h_, grain_fine_v_;
+  Fbm fine_, porous_, blob_, zone_, meander_, grain_h_, grain_v_, grain_fine_h_, grain_fine_v_;
 };
 
 }  // namespace combwatch::sim::detail

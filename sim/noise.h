@@ -118,6 +118,21 @@ class Fbm {
     }
     return s;
   }
+  // out[i] = value at (x0 + i dx, y0 + i dy) for i < n; stepping along the run
+  // saves the per-point rotation of every octave.
+  void Run(double x0, double y0, double dx, double dy, int n, float* out) const {
+    for (int i = 0; i < n; ++i) out[i] = 0.f;
+    for (int k = 0; k < count_; ++k) {
+      const FbmOctave& o = octaves_[k];
+      double u = (o.cr * x0 - o.sr * y0) * o.scale + o.ox;
+      double v = (o.sr * x0 + o.cr * y0) * o.scale * aniso_ + o.oy;
+      const double du = (o.cr * dx - o.sr * dy) * o.scale, dv = (o.sr * dx + o.cr * dy) * o.scale * aniso_;
+      const float amp = o.amp;
+      for (int i = 0; i < n; ++i) {
+        out[i] += amp * table_->Sample(u + i * du, v + i * dv);
+      }
+    }
+  }
   bool empty() const { return count_ == 0; }
 
  private:

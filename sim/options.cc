@@ -75,12 +75,14 @@ Result<SimOptions> SimOptions::Preset(const std::string& name) {
   if (name == "hive") {
     o.scan_id = "sim-hive";
     GantryOptions& g = o.gantry;
-    g.rows = 36;
-    g.cols = 250;
+    // 20 rows x 450 cols = 9000 frames of 38.4 x 21.6 mm; steps of 0.96 mm
+    // along a row and 17.3 mm between rows cover a 470 x 370 mm comb.
+    g.rows = 20;
+    g.cols = 450;
     g.width = 1920;
     g.height = 1080;
-    g.pixel_size_um = 10.0;
-    g.overlap_x = 0.92;
+    g.pixel_size_um = 20.0;
+    g.overlap_x = 0.975;
     g.overlap_y = 0.2;
     g.frame_interval_s = 0.25;
     g.row_change_s = 2.5;

@@ -20,6 +20,16 @@
 // frame_interval_s; a row change takes row_change_s. Times are seconds after
 // the first frame on the CAN clock; frame timestamps (frames.csv) are on the
 // camera clock, which runs clock_offset_ms ahead.
+//
+// Bees: BeeOptions::coverage is the total bee area (body, wings, legs) over the
+// comb area; above 1 bees lie in layers. Spread evenly, the share of a frame
+// they cover is about 1 - exp(-coverage); clusters cover some frames entirely.
+// Heatmaps hold the bee confidence with the frame's geometry (shadows excluded).
+//
+// Rendering is a smooth function of the pose (every edge is at least ~1 px
+// soft, textures are band-limited), so a frame rendered at a pose matches the
+// neighbouring frame resampled with the true relative transform to well under
+// a grey level. A 640x360 frame takes tens of ms, a 1920x1080 one ~0.2 s.
 #pragma once
 
 #include <array>
@@ -119,8 +129,8 @@ struct SimOptions {
   //   small: 3 x 8 frames of 640x360 at 40 um, bees cover ~0.3, the wooden frame
   //          shows at the scan's edges (margin -1.5 mm).
   //   dense: small with bee coverage 1.0, mostly in multi-layer clusters.
-  //   hive:  36 rows x 250 cols = 9000 frames of 1920x1080 at 10 um
-  //          (overlap 0.92 / 0.2: a 403 x 313 mm comb), coverage 0.4, rare jumps.
+  //   hive:  20 rows x 450 cols = 9000 frames of 1920x1080 at 20 um
+  //          (overlap 0.975 / 0.2: a ~470 x 370 mm comb), coverage 0.4, rare jumps.
   static Result<SimOptions> Preset(const std::string& name);
   // False with a message naming the offending field ("gantry.overlap_x must be in (0, 1), got 1").
   bool IsValid(std::string* error) const;
@@ -168,7 +178,9 @@ class SimScan {
 using Progress = std::function<void(size_t done, size_t total)>;
 
 // Writes the scan directory `out` (scan.json, frames.csv, frames/, positions.csv,
-// heatmaps/, truth.csv) rendering on `threads` threads.
+// heatmaps/, truth.csv) rendering on `threads` threads (<= 0: one per core);
+// frames are written in index order and the output is byte-identical for any
+// thread count. Invalid options are an error naming the field.
 Status WriteSimScan(const SimOptions& options, const std::filesystem::path& out, int threads,
                     const Progress& progress = nullptr);
 

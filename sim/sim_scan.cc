@@ -25,8 +25,9 @@ constexpr float kExposure = 0.85f;
 
 // Per-thread frame buffers, reused: fresh multi-megabyte allocations cost a
 // page fault per 4 KiB on every frame.
+// work_a and work_b hold the bee layers, then the blur passes.
 struct Scratch {
-  std::vector<float> canvas, heat, tmp, blurred;
+  std::vector<float> canvas, heat, work_a, work_b;
 };
 Scratch& ThreadScratch() {
   thread_local Scratch scratch;
@@ -194,12 +195,20 @@ cv::Mat SimScan::RenderView(const Affine2& pose, double time_s, size_t lighting_
   }
   std::vector<detail::BeeState> near;
   m.bees.Near(box, time_s, &near);
-  for (const auto& s : near) m.bees.Render(s, canvas_to_mm, W, H, canvas.data(), heatmap ? heat.data() : nullptr);
+  if (!near.empty()) {
+    std::vector<float>& color = scratch.work_a;
+    std::vector<float>& transmit = scratch.work_b;
+    color.assign(canvas.size(), 0.f);
+    transmit.assign(canvas.size(), 1.f);
+    const detail::BeeLayers layers{color.data(), transmit.data(), heatmap ? heat.data() : nullptr};
+    for (const auto& s : near) m.bees.Render(s, canvas_to_mm, W, H, layers);
+    for (size_t i = 0; i < canvas.size(); ++i) canvas[i] = color[i] + transmit[i] * canvas[i];
+  }
 
   const std::vector<float>* albedo = &canvas;
   if (b > 0) {
-    m.Blur(canvas, w, h, &scratch.tmp, &scratch.blurred);
-    albedo = &scratch.blurred;
+    m.Blur(canvas, w, h, &scratch.work_a, &scratch.work_b);
+    albedo = &scratch.work_b;
   }
 
   // Lighting and sensor.

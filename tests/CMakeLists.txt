@@ -16,5 +16,8 @@ endif()
 file(GLOB E2E_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/e2e/*_test.cc)
 if(E2E_TESTS)
   combwatch_add_test(combwatch_e2e_tests SOURCES ${E2E_TESTS} tests_common.cc
-                     LIBS combwatch_diagnostics combwatch_sim LABELS e2e)
+                     LIBS combwatch_diagnostics combwatch_sim combwatch_beesbook LABELS e2e)
+endif()
+if(E2E_TESTS)
+  add_dependencies(combwatch_e2e_tests combwatch)  # the CLI tests run the binary
 endif()

@@ -54,10 +54,26 @@ struct Samples {
   size_t size() const { return x.size(); }
 };
 
-bool InsideWithMargin(const Affine2& t, double u, double v, int w, int h, double margin) {
-  double x, y;
-  t.Apply(u, v, &x, &y);
-  return x >= margin && y >= margin && x <= w - 1 - margin && y <= h - 1 - margin;
+// The template columns [u0, u1] of row v that `t` maps inside a w x h image
+// shrunk by `margin`: each bound is linear in u, so the set is an interval.
+bool RowInterval(const Affine2& t, int v, int template_w, int w, int h, double margin, int* u0, int* u1) {
+  double lo = 0, hi = template_w - 1;
+  auto clip = [&](double slope, double offset, double min_v, double max_v) {
+    // min_v <= slope * u + offset <= max_v
+    if (std::abs(slope) < 1e-12) {
+      if (offset < min_v || offset > max_v) hi = -1;
+      return;
+    }
+    double a = (min_v - offset) / slope, b = (max_v - offset) / slope;
+    if (a > b) std::swap(a, b);
+    lo = std::max(lo, a);
+    hi = std::min(hi, b);
+  };
+  clip(t.a, t.b * v + t.tx, margin, w - 1 - margin);
+  clip(t.c, t.d * v + t.ty, margin, h - 1 - margin);
+  *u0 = int(std::ceil(lo));
+  *u1 = int(std::floor(hi));
+  return *u0 <= *u1;
 }
 
 // Picks template pixels inside the predicted overlap: all with some gradient
@@ -70,11 +86,15 @@ Samples SelectSamples(const PyramidLevel& tj, const PyramidLevel& li, const Affi
   const int w = tj.image.cols, h = tj.image.rows;
   const double margin = std::max(1.0, o.overlap_margin_px * scale);
   // Overlap pixel count to size the grid.
+  std::vector<int> row_u0(h), row_u1(h);
   size_t inside = 0;
-  for (int v = 0; v < h; v += 4)
-    for (int u = 0; u < w; u += 4)
-      if (InsideWithMargin(t_level, u, v, li.image.cols, li.image.rows, margin)) ++inside;
-  inside *= 16;
+  for (int v = 0; v < h; ++v) {
+    if (!RowInterval(t_level, v, w, li.image.cols, li.image.rows, margin, &row_u0[v], &row_u1[v])) {
+      row_u0[v] = 1;
+      row_u1[v] = 0;
+    }
+    inside += size_t(std::max(0, row_u1[v] - row_u0[v] + 1));
+  }
   int g = 1;
   while (inside / size_t(g * g) > size_t(o.max_pixels_per_level)) ++g;
   const float min_grad = 1e-4f;
@@ -112,9 +132,10 @@ Samples SelectSamples(const PyramidLevel& tj, const PyramidLevel& li, const Affi
       for (int v = v0; v < std::min(v0 + g, h); ++v) {
         const float* gxr = tj.gx.ptr<float>(v);
         const float* gyr = tj.gy.ptr<float>(v);
-        for (int u = u0; u < std::min(u0 + g, w); ++u) {
+        const int ub = std::max(u0, row_u0[v]), ue = std::min(u0 + g, row_u1[v] + 1);
+        for (int u = ub; u < ue; ++u) {
           const float m = std::abs(gxr[u]) + std::abs(gyr[u]);
-          if (m > best && InsideWithMargin(t_level, u, v, li.image.cols, li.image.rows, margin)) {
+          if (m > best) {
             best = m;
             best_u = u;
             best_v = v;

@@ -3,7 +3,6 @@
 #include "core/scan/scan_internal.h"
 
 #include <array>
-#include <cerrno>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>

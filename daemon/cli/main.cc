@@ -17,6 +17,7 @@
 #include "bench/beesbook_pairs.h"
 #include "bench/pair_bench.h"
 #include "core/scan/scan.h"
+#include "daemon/process/memory.h"
 #include "diagnostics/diagnose.h"
 #include "diagnostics/evaluate.h"
 #include "sim/sim.h"
@@ -123,6 +124,7 @@ int RunSim(const SimArgs& a) {
 struct DiagnoseArgs {
   std::string scan, out;
   int threads = 0, neighbours = 2, levels = 1;
+  double consistency_px = DiagnoseOptions{}.consistency_px;
   std::string heatmaps = "auto", weights = "distance", onnx_model;
   bool no_robust = false, no_consistency = false, quiet = false;
 };
@@ -135,6 +137,7 @@ int RunDiagnose(const DiagnoseArgs& a) {
   o.preprocess.levels = std::max(o.preprocess.levels, a.levels);
   o.klt.robust = !a.no_robust;
   o.require_consistency = !a.no_consistency;
+  o.consistency_px = a.consistency_px;
   if (!ParseHeatmapSource(a.heatmaps, &o.heatmaps)) return Fail("--heatmaps must be auto, scan, onnx or none");
   if (!ParseWeightScheme(a.weights, &o.weights.scheme)) return Fail("--weights must be none, binary or distance");
   o.onnx.model_path = a.onnx_model;
@@ -243,6 +246,7 @@ int RunBeesbookScan(const BeesbookArgs& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  KeepLargeAllocations();
   CLI::App app{"combwatch: hardware diagnostics and comb mapping for robotic observation hives"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "combwatch 0.1.0");
@@ -277,6 +281,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   diag->add_option("--onnx-model", diag_args.onnx_model, "Bee segmentation model (.onnx) for --heatmaps onnx");
   diag->add_flag("--no-robust", diag_args.no_robust, "Disable the model-free robust re-weighting");
+  diag->add_option("--consistency-px", diag_args.consistency_px,
+                   "Largest closure error of a row triangle (T_ik against T_ij T_jk) that still corroborates")
+      ->capture_default_str();
   diag->add_flag("--no-consistency", diag_args.no_consistency, "Accept pairs on the KLT criterion alone");
   diag->add_flag("-q,--quiet", diag_args.quiet, "No progress or summary");
 

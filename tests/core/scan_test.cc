@@ -172,15 +172,13 @@ std::string TiffHeaderOnly(uint32_t width, uint32_t height, uint16_t bits, uint1
 // Writer -> reader round trips
 
 ScanMeta TestMeta() {
-  ScanMeta meta;
-  meta.scan_id = "hive0-A-20240815T100000Z";
-  meta.robot = "aroba-1";
-  meta.side = "A";
-  meta.pixel_size_um = 40.0;
-  meta.width = kWidth;
-  meta.height = kHeight;
-  meta.mm_to_px = {25.0, 0.0, 0.0, -25.0};
-  return meta;
+  return ScanMeta{.scan_id = "hive0-A-20240815T100000Z",
+                  .robot = "aroba-1",
+                  .side = "A",
+                  .pixel_size_um = 40.0,
+                  .width = kWidth,
+                  .height = kHeight,
+                  .mm_to_px = {25.0, 0.0, 0.0, -25.0}};  // y flipped
 }
 
 void RoundTrip(int type) {

@@ -13,6 +13,7 @@
 #include <functional>
 #include <map>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 #include <sstream>
 
 #include "core/scan/scan.h"
@@ -288,6 +289,48 @@ TEST(SimScan, FramesAgreeWithTheTruePoses) {
     cv::Mat valid_wrong;
     const cv::Mat wrong = WarpInto(sim, i, j, other, &valid_wrong);
     EXPECT_GT(MeanAbsDiff(fi, wrong, valid), 5.0) << i << "," << j;
+  }
+}
+
+TEST(SimScan, RegistrationRecoversTheTruthToSubPixel) {
+  // An affine ECC alignment of two neighbours (sensor noise on, no bees)
+  // lands within 0.05 px of the true relative transform: the rendering is
+  // consistent with truth.csv to the accuracy the KLT is tested at.
+  SimOptions o = FlatLight(NoBees(Small()));
+  o.lighting.noise_sigma = 2;
+  const SimScan sim(o);
+  // (ECC itself is the weak link next to the bright wood edge of the bottom
+  // row: there it trades y scale for shift, so these pairs avoid it.)
+  for (const auto& [i, j] : std::vector<std::pair<size_t, size_t>>{{0, 1}, {8, 9}, {21, 22}}) {
+    const cv::Mat fi = sim.RenderFrame(i), fj = sim.RenderFrame(j);
+    const Affine2 truth = sim.true_pose(i).Inverse() * sim.true_pose(j);  // pixels of j -> pixels of i
+    // Pixels of j that frame i sees.
+    cv::Mat mask(fj.size(), CV_8UC1, cv::Scalar(0));
+    int u0 = fj.cols, u1 = 0;
+    for (int v = 8; v < fj.rows - 8; ++v) {
+      for (int u = 8; u < fj.cols - 8; ++u) {
+        double x, y;
+        truth.Apply(u, v, &x, &y);
+        if (x > 8 && y > 8 && x < fi.cols - 9 && y < fi.rows - 9) {
+          mask.at<uint8_t>(v, u) = 255;
+          u0 = std::min(u0, u);
+          u1 = std::max(u1, u);
+        }
+      }
+    }
+    cv::Mat warp = (cv::Mat_<float>(2, 3) << truth.a, truth.b, truth.tx + 0.8, truth.c, truth.d, truth.ty - 0.5);
+    cv::findTransformECC(fj, fi, warp, cv::MOTION_AFFINE,
+                         cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 200, 1e-7), mask, 1);
+    double worst = 0;
+    // Worst displacement error over the corners of the overlap.
+    for (const auto& [u, v] : std::vector<std::pair<double, double>>{{u0, 8}, {u1, 8}, {u0, 351}, {u1, 351}}) {
+      double x, y;
+      truth.Apply(u, v, &x, &y);
+      const double ex = warp.at<float>(0, 0) * u + warp.at<float>(0, 1) * v + warp.at<float>(0, 2) - x;
+      const double ey = warp.at<float>(1, 0) * u + warp.at<float>(1, 1) * v + warp.at<float>(1, 2) - y;
+      worst = std::max(worst, std::hypot(ex, ey));
+    }
+    EXPECT_LT(worst, 0.05) << "pair " << i << "," << j;
   }
 }
 

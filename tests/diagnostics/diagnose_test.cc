@@ -1,0 +1,226 @@
+#include "diagnostics/diagnose.h"
+
+#include <gtest/gtest.h>
+
+#include "diagnostics/evaluate.h"
+#include "sim/sim.h"
+#include "tests/tests_common.h"
+
+namespace combwatch {
+namespace {
+
+Scan WriteAndLoad(const sim::SimOptions& o, const std::string& name) {
+  const auto dir = testing::TempDir(name) / "scan";
+  Status st = sim::WriteSimScan(o, dir, 2);
+  EXPECT_TRUE(st.ok()) << (st.ok() ? "" : st.error().message);
+  auto scan = LoadScan(dir);
+  EXPECT_TRUE(scan.ok()) << (scan.ok() ? "" : scan.error().message);
+  return std::move(scan).value();
+}
+
+sim::SimOptions Small() { return *sim::SimOptions::Preset("small"); }
+
+TEST(Diagnose, RowsFollowTheSerpentine) {
+  const Scan scan = WriteAndLoad(Small(), "rows");
+  const RowAssignment rows = AssignRows(scan, 0.3);
+  const auto& g = Small().gantry;
+  ASSERT_EQ(rows.rows.size(), size_t(g.rows));
+  for (size_t r = 0; r < rows.rows.size(); ++r) {
+    EXPECT_EQ(rows.rows[r].size(), size_t(g.cols));
+    EXPECT_EQ(rows.row_direction[r], r % 2 == 0 ? 1 : -1);
+  }
+}
+
+TEST(Diagnose, SmallPresetMeetsAccuracyTargets) {
+  const Scan scan = WriteAndLoad(Small(), "small");
+  DiagnoseOptions o;
+  o.threads = 2;
+  auto d = DiagnoseScan(scan, o);
+  ASSERT_TRUE(d.ok()) << d.error().message;
+  EXPECT_TRUE(d->issues.empty());
+  const ScanSummary& s = d->summary;
+  EXPECT_EQ(s.pairs, size_t(3 * 7));
+  EXPECT_GE(s.success_ratio_visible, 0.99);
+  auto ev = Evaluate(scan, *d);
+  ASSERT_TRUE(ev.ok()) << ev.error().message;
+  EXPECT_LE(ev->accepted_error.median, 0.05);
+  EXPECT_EQ(ev->accepted_wrong, 0u);
+  EXPECT_LT(ev->max_accepted_error, 1.0);
+  // The correction is what odometry got wrong: the start error, measured.
+  EXPECT_GT(ev->odometry_error.median, 0.3);
+}
+
+TEST(Diagnose, ScaleErrorShowsAsSignedDriftPerDirection) {
+  sim::SimOptions o = Small();
+  o.odometry = sim::OdometryErrorOptions{};
+  o.odometry.scale_error_x = 0.01;  // reported steps 1 % long
+  o.odometry.scale_error_y = 0;
+  o.odometry.backlash_mm = 0;
+  o.odometry.row_drift_mm = 0;
+  o.odometry.noise_mm = 0;
+  o.odometry.clock_offset_ms = 0;
+  o.bees.coverage = 0.1;
+  const Scan scan = WriteAndLoad(o, "drift");
+  DiagnoseOptions opt;
+  opt.threads = 2;
+  auto d = DiagnoseScan(scan, opt);
+  ASSERT_TRUE(d.ok()) << d.error().message;
+  const double step_px = o.gantry.width * (1 - o.gantry.overlap_x);
+  // Odometry says the step is 1 % longer; the measured one is shorter by that:
+  // the correction is -1 % of the step going forward and +1 % going back.
+  EXPECT_NEAR(d->summary.forward.drift_px_per_step[0], -0.01 * step_px, 0.15);
+  EXPECT_NEAR(d->summary.reverse.drift_px_per_step[0], 0.01 * step_px, 0.15);
+  EXPECT_NEAR(d->summary.correction_x.median, 0.01 * step_px, 0.15);
+}
+
+// A bee carpet without a detector: the model-free weighting and the row's
+// triangles must reject what they cannot measure rather than report it wrong.
+// (With the simulator's heatmaps as weights, seed 1 still accepts one pair
+// 2.4 px wrong at 74 % occlusion: an open problem stated in the issue note.)
+TEST(Diagnose, DenseBeesModelFreeNeverReportAWrongSuccess) {
+  const Scan scan = WriteAndLoad(*sim::SimOptions::Preset("dense"), "dense");
+  DiagnoseOptions o;
+  o.threads = 2;
+  o.heatmaps = HeatmapSource::kNone;
+  auto d = DiagnoseScan(scan, o);
+  ASSERT_TRUE(d.ok()) << d.error().message;
+  auto ev = Evaluate(scan, *d);
+  ASSERT_TRUE(ev.ok());
+  EXPECT_EQ(ev->accepted_wrong, 0u);
+  EXPECT_GE(ev->accepted, ev->adjacent / 2);  // and it still measures most of the scan
+}
+
+TEST(Diagnose, JsonRoundTripKeepsTheContract) {
+  const Scan scan = WriteAndLoad(Small(), "json");
+  DiagnoseOptions o;
+  o.threads = 2;
+  auto d = DiagnoseScan(scan, o);
+  ASSERT_TRUE(d.ok());
+  const nlohmann::json j = ToJson(*d);
+  EXPECT_EQ(j["format"], "combwatch-diagnostics/1");
+  EXPECT_EQ(j["scan_id"], scan.meta.scan_id);
+  ASSERT_FALSE(j["pairs"].empty());
+  for (const char* key : {"i", "j", "kind", "success", "iterations", "e_grad", "occlusion", "T", "correction_px",
+                          "affine_deviation"}) {
+    EXPECT_TRUE(j["pairs"][0].contains(key)) << key;
+  }
+  EXPECT_EQ(j["pairs"][0]["T"].size(), 6u);
+  for (const char* axis : {"x", "y", "norm"})
+    for (const char* stat : {"median", "mean", "std", "p95"})
+      EXPECT_TRUE(j["summary"]["correction_px"][axis].contains(stat)) << axis << " " << stat;
+  EXPECT_TRUE(j["summary"]["affine_deviation"].contains("median"));
+  auto back = DiagnosisFromJson(j);
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  ASSERT_EQ(back->pairs.size(), d->pairs.size());
+  EXPECT_DOUBLE_EQ(back->pairs[3].klt.T.tx, d->pairs[3].klt.T.tx);
+  EXPECT_EQ(back->summary.pairs, d->summary.pairs);
+  EXPECT_DOUBLE_EQ(back->summary.correction_norm.median, d->summary.correction_norm.median);
+  nlohmann::json bad = j;
+  bad["format"] = "combwatch-diagnostics/9";
+  EXPECT_FALSE(DiagnosisFromJson(bad).ok());
+}
+
+TEST(Diagnose, ContradictedTriangleRejectsItsPairs) {
+  const Scan scan = WriteAndLoad(Small(), "triangle");
+  DiagnoseOptions o;
+  o.threads = 2;
+  auto d = DiagnoseScan(scan, o);
+  ASSERT_TRUE(d.ok());
+  const RowAssignment rows = AssignRows(scan, o.row_change_fraction);
+  std::vector<PairDiagnosis> pairs = d->pairs;
+  for (const auto& p : pairs) ASSERT_EQ(p.consistency, Consistency::kCorroborated);
+  // One adjacent pair in the middle of row 1 goes 3 px wrong while still
+  // passing the KLT criterion, as a registration locked onto bees would.
+  size_t victim = pairs.size();
+  for (size_t k = 0; k < pairs.size(); ++k)
+    if (pairs[k].row == 1 && pairs[k].step == 1 && pairs[k].i == rows.rows[1][3]) victim = k;
+  ASSERT_LT(victim, pairs.size());
+  pairs[victim].klt.T.tx += 3.0;
+  ApplyRowConsistency(scan, rows, o, pairs);
+  EXPECT_EQ(pairs[victim].consistency, Consistency::kContradicted);
+  EXPECT_FALSE(pairs[victim].success);
+  EXPECT_TRUE(pairs[victim].criterion);
+  // Every pair of the two triangles through the victim loses (a contradiction
+  // outweighs a corroboration: the bad pair could be any of the three); the
+  // rest of the scan is untouched.
+  const int a = pairs[victim].i, b = pairs[victim].j;
+  size_t contradicted = 0;
+  for (const auto& p : pairs) {
+    const bool touches = p.row == 1 && ((p.i == a || p.j == b) || (p.j == a && p.step == 1) || (p.i == b && p.step == 1));
+    contradicted += p.consistency == Consistency::kContradicted;
+    if (!touches) EXPECT_EQ(p.consistency, Consistency::kCorroborated) << p.i << "-" << p.j;
+  }
+  EXPECT_EQ(contradicted, 5u);
+  // Without the check the wrong pair would count.
+  o.require_consistency = false;
+  ApplyRowConsistency(scan, rows, o, pairs);
+  EXPECT_TRUE(pairs[victim].success);
+}
+
+TEST(Diagnose, PairWithoutPassingPartnersIsNotCorroborated) {
+  const Scan scan = WriteAndLoad(Small(), "uncorroborated");
+  DiagnoseOptions o;
+  o.threads = 2;
+  auto d = DiagnoseScan(scan, o);
+  ASSERT_TRUE(d.ok());
+  const RowAssignment rows = AssignRows(scan, o.row_change_fraction);
+  std::vector<PairDiagnosis> pairs = d->pairs;
+  // Row 0: only the pair (f1, f2) passes the criterion.
+  const int f1 = scan.frames[rows.rows[0][1]].index, f2 = scan.frames[rows.rows[0][2]].index;
+  for (auto& p : pairs)
+    if (p.row == 0 && !(p.i == f1 && p.j == f2)) p.criterion = false;
+  ApplyRowConsistency(scan, rows, o, pairs);
+  for (const auto& p : pairs) {
+    if (p.row != 0) continue;
+    if (p.i == f1 && p.j == f2) EXPECT_EQ(p.consistency, Consistency::kUncorroborated);
+    EXPECT_FALSE(p.success);
+  }
+}
+
+TEST(Diagnose, UnpositionedAndBrokenFramesBecomeIssues) {
+  const auto dir = testing::TempDir("broken") / "scan";
+  ASSERT_TRUE(sim::WriteSimScan(Small(), dir, 2).ok());
+  // Truncate one frame file: it is reported and its pairs are left out.
+  std::filesystem::resize_file(dir / "frames" / "frame_000003.png", 100);
+  auto scan = LoadScan(dir);
+  ASSERT_TRUE(scan.ok());
+  DiagnoseOptions o;
+  o.threads = 2;
+  auto d = DiagnoseScan(*scan, o);
+  ASSERT_TRUE(d.ok());
+  bool reported = false;
+  for (const auto& i : d->issues) reported |= i.ToString().find("frame_000003.png") != std::string::npos;
+  EXPECT_TRUE(reported);
+  for (const auto& p : d->pairs) {
+    EXPECT_NE(p.i, 3);
+    EXPECT_NE(p.j, 3);
+  }
+  EXPECT_GT(d->summary.pairs, 10u);
+}
+
+TEST(Diagnose, OptionsValidateThemselves) {
+  DiagnoseOptions o;
+  std::string why;
+  EXPECT_TRUE(o.IsValid(&why));
+  o.neighbours = 0;
+  EXPECT_FALSE(o.IsValid(&why));
+  o = DiagnoseOptions{};
+  o.klt.levels = 5;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("levels"), std::string::npos);
+  o = DiagnoseOptions{};
+  o.heatmaps = HeatmapSource::kOnnx;
+  EXPECT_FALSE(o.IsValid(&why));
+}
+
+TEST(Stats, QuantilesAndMoments) {
+  const Stats s = Stats::Of({4, 1, 3, 2, 5});
+  EXPECT_DOUBLE_EQ(s.median, 3);
+  EXPECT_DOUBLE_EQ(s.mean, 3);
+  EXPECT_NEAR(s.std, std::sqrt(2.0), 1e-12);
+  EXPECT_NEAR(s.p95, 4.8, 1e-12);
+  EXPECT_EQ(Stats::Of({}).count, 0u);
+}
+
+}  // namespace
+}  // namespace combwatch

@@ -1,0 +1,89 @@
+// The product path as a user runs it: the combwatch binary on a simulated scan
+// and on scans cut from the real BeesBook frames.
+#include <cstdlib>
+#include <fstream>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <sys/wait.h>
+
+#include "bench/beesbook_pairs.h"
+#include "core/scan/scan.h"
+#include "diagnostics/diagnose.h"
+#include "diagnostics/evaluate.h"
+#include "tests/tests_common.h"
+
+namespace combwatch {
+namespace {
+
+int RunCli(const std::string& args) {
+  const std::string cmd = testing::BinaryPath("combwatch").string() + " " + args + " >/dev/null 2>&1";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+TEST(Cli, SimDiagnoseEvaluate) {
+  const auto dir = testing::TempDir("cli");
+  ASSERT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  ASSERT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "out").string()), 0);
+  std::ifstream in(dir / "out" / "diagnostics.json");
+  nlohmann::json j;
+  in >> j;
+  EXPECT_EQ(j["format"], "combwatch-diagnostics/1");
+  EXPECT_GE(j["summary"]["success_ratio"].get<double>(), 0.95);
+  EXPECT_EQ(RunCli("evaluate " + (dir / "scan").string() + " " + (dir / "out").string()), 0);
+}
+
+TEST(Cli, BadInputGivesOneLineErrorsAndExitCodes) {
+  const auto dir = testing::TempDir("cli-bad");
+  EXPECT_EQ(RunCli("diagnose " + (dir / "missing").string() + " --out " + (dir / "o").string()), 1);
+  EXPECT_EQ(RunCli("diagnose"), 2);
+  EXPECT_EQ(RunCli("sim --preset nosuch --out " + (dir / "x").string()), 1);
+  EXPECT_EQ(RunCli("bench --sizes 12x"), 1);
+  // A scan with a damaged frame is still diagnosed, and the status says so.
+  ASSERT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  std::ofstream(dir / "scan" / "frames" / "frame_000004.png", std::ios::trunc) << "not a png";
+  EXPECT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "out").string()), 3);
+  EXPECT_TRUE(std::filesystem::exists(dir / "out" / "diagnostics.json"));
+  for (const char* sub : {"sim", "diagnose", "evaluate", "bench", "beesbook-scan"})
+    EXPECT_EQ(RunCli(std::string(sub) + " --help"), 0) << sub;
+}
+
+// Real comb, real moving bees, the whole diagnose path without heatmaps: a
+// serpentine of windows, consecutive windows from different moments.
+Evaluation DiagnoseBeesbook(const std::string& hive) {
+  const auto data = testing::BeesbookDir();
+  auto frames = bench::LoadBeesbookFrames(*data, "c0_" + hive + "_");
+  EXPECT_TRUE(frames.ok());
+  const auto dir = testing::TempDir("beesbook-" + hive) / "scan";
+  bench::BeesbookScanOptions o;
+  EXPECT_TRUE(bench::WriteBeesbookScan(*frames, dir, o).ok());
+  auto scan = LoadScan(dir);
+  EXPECT_TRUE(scan.ok());
+  DiagnoseOptions opt;
+  opt.threads = 2;
+  auto d = DiagnoseScan(*scan, opt);
+  EXPECT_TRUE(d.ok());
+  EXPECT_EQ(d->heatmap_source, "none");
+  auto ev = Evaluate(*scan, *d);
+  EXPECT_TRUE(ev.ok());
+  return *ev;
+}
+
+TEST(Beesbook, ModerateHiveIsMeasuredRight) {
+  if (!testing::BeesbookDir()) GTEST_SKIP() << "../shared/data/beesbook absent";
+  const Evaluation ev = DiagnoseBeesbook("2016");
+  ASSERT_GT(ev.adjacent, 40u);
+  EXPECT_GE(double(ev.accepted - ev.accepted_wrong), 0.97 * double(ev.adjacent));
+  EXPECT_EQ(ev.accepted_wrong, 0u);
+}
+
+TEST(Beesbook, BeeCarpetNeverReportsAWrongSuccess) {
+  if (!testing::BeesbookDir()) GTEST_SKIP() << "../shared/data/beesbook absent";
+  const Evaluation ev = DiagnoseBeesbook("2015");
+  EXPECT_EQ(ev.accepted_wrong, 0u);
+}
+
+}  // namespace
+}  // namespace combwatch
