@@ -20,6 +20,19 @@ Scan WriteAndLoad(const sim::SimOptions& o, const std::string& name) {
 
 sim::SimOptions Small() { return *sim::SimOptions::Preset("small"); }
 
+DiagnoseOptions TwoThreads() {
+  DiagnoseOptions o;
+  o.threads = 2;
+  return o;
+}
+
+// Diagnoses with `o`; a failure of the call itself fails the test.
+Diagnosis DiagnoseOk(const Scan& scan, const DiagnoseOptions& o = TwoThreads()) {
+  auto d = DiagnoseScan(scan, o);
+  EXPECT_TRUE(d.ok()) << (d.ok() ? "" : d.error().message);
+  return d.ok() ? std::move(d).value() : Diagnosis{};
+}
+
 TEST(Diagnose, RowsFollowTheSerpentine) {
   const Scan scan = WriteAndLoad(Small(), "rows");
   const RowAssignment rows = AssignRows(scan, 0.3);
@@ -33,15 +46,13 @@ TEST(Diagnose, RowsFollowTheSerpentine) {
 
 TEST(Diagnose, SmallPresetMeetsAccuracyTargets) {
   const Scan scan = WriteAndLoad(Small(), "small");
-  DiagnoseOptions o;
-  o.threads = 2;
-  auto d = DiagnoseScan(scan, o);
-  ASSERT_TRUE(d.ok()) << d.error().message;
-  EXPECT_TRUE(d->issues.empty());
-  const ScanSummary& s = d->summary;
+  const DiagnoseOptions o = TwoThreads();
+  const Diagnosis d = DiagnoseOk(scan, o);
+  EXPECT_TRUE(d.issues.empty());
+  const ScanSummary& s = d.summary;
   EXPECT_EQ(s.pairs, size_t(3 * 7));
   EXPECT_GE(s.success_ratio_visible, 0.99);
-  auto ev = Evaluate(scan, *d);
+  auto ev = Evaluate(scan, d);
   ASSERT_TRUE(ev.ok()) << ev.error().message;
   EXPECT_LE(ev->accepted_error.median, 0.05);
   EXPECT_EQ(ev->accepted_wrong, 0u);
@@ -61,16 +72,13 @@ TEST(Diagnose, ScaleErrorShowsAsSignedDriftPerDirection) {
   o.odometry.clock_offset_ms = 0;
   o.bees.coverage = 0.1;
   const Scan scan = WriteAndLoad(o, "drift");
-  DiagnoseOptions opt;
-  opt.threads = 2;
-  auto d = DiagnoseScan(scan, opt);
-  ASSERT_TRUE(d.ok()) << d.error().message;
+  const Diagnosis d = DiagnoseOk(scan);
   const double step_px = o.gantry.width * (1 - o.gantry.overlap_x);
   // Odometry says the step is 1 % longer; the measured one is shorter by that:
   // the correction is -1 % of the step going forward and +1 % going back.
-  EXPECT_NEAR(d->summary.forward.drift_px_per_step[0], -0.01 * step_px, 0.15);
-  EXPECT_NEAR(d->summary.reverse.drift_px_per_step[0], 0.01 * step_px, 0.15);
-  EXPECT_NEAR(d->summary.correction_x.median, 0.01 * step_px, 0.15);
+  EXPECT_NEAR(d.summary.forward.drift_px_per_step[0], -0.01 * step_px, 0.15);
+  EXPECT_NEAR(d.summary.reverse.drift_px_per_step[0], 0.01 * step_px, 0.15);
+  EXPECT_NEAR(d.summary.correction_x.median, 0.01 * step_px, 0.15);
 }
 
 // A bee carpet without a detector: the model-free weighting and the row's
@@ -79,12 +87,10 @@ TEST(Diagnose, ScaleErrorShowsAsSignedDriftPerDirection) {
 // 2.4 px wrong at 74 % occlusion: an open problem stated in the issue note.)
 TEST(Diagnose, DenseBeesModelFreeNeverReportAWrongSuccess) {
   const Scan scan = WriteAndLoad(*sim::SimOptions::Preset("dense"), "dense");
-  DiagnoseOptions o;
-  o.threads = 2;
+  DiagnoseOptions o = TwoThreads();
   o.heatmaps = HeatmapSource::kNone;
-  auto d = DiagnoseScan(scan, o);
-  ASSERT_TRUE(d.ok()) << d.error().message;
-  auto ev = Evaluate(scan, *d);
+  const Diagnosis d = DiagnoseOk(scan, o);
+  auto ev = Evaluate(scan, d);
   ASSERT_TRUE(ev.ok());
   EXPECT_EQ(ev->accepted_wrong, 0u);
   EXPECT_GE(ev->accepted, ev->adjacent / 2);  // and it still measures most of the scan
@@ -92,11 +98,9 @@ TEST(Diagnose, DenseBeesModelFreeNeverReportAWrongSuccess) {
 
 TEST(Diagnose, JsonRoundTripKeepsTheContract) {
   const Scan scan = WriteAndLoad(Small(), "json");
-  DiagnoseOptions o;
-  o.threads = 2;
-  auto d = DiagnoseScan(scan, o);
-  ASSERT_TRUE(d.ok());
-  const nlohmann::json j = ToJson(*d);
+  DiagnoseOptions o = TwoThreads();
+  const Diagnosis d = DiagnoseOk(scan, o);
+  const nlohmann::json j = ToJson(d);
   EXPECT_EQ(j["format"], "combwatch-diagnostics/1");
   EXPECT_EQ(j["scan_id"], scan.meta.scan_id);
   ASSERT_FALSE(j["pairs"].empty());
@@ -111,10 +115,10 @@ TEST(Diagnose, JsonRoundTripKeepsTheContract) {
   EXPECT_TRUE(j["summary"]["affine_deviation"].contains("median"));
   auto back = DiagnosisFromJson(j);
   ASSERT_TRUE(back.ok()) << back.error().message;
-  ASSERT_EQ(back->pairs.size(), d->pairs.size());
-  EXPECT_DOUBLE_EQ(back->pairs[3].klt.T.tx, d->pairs[3].klt.T.tx);
-  EXPECT_EQ(back->summary.pairs, d->summary.pairs);
-  EXPECT_DOUBLE_EQ(back->summary.correction_norm.median, d->summary.correction_norm.median);
+  ASSERT_EQ(back->pairs.size(), d.pairs.size());
+  EXPECT_DOUBLE_EQ(back->pairs[3].klt.T.tx, d.pairs[3].klt.T.tx);
+  EXPECT_EQ(back->summary.pairs, d.summary.pairs);
+  EXPECT_DOUBLE_EQ(back->summary.correction_norm.median, d.summary.correction_norm.median);
   nlohmann::json bad = j;
   bad["format"] = "combwatch-diagnostics/9";
   EXPECT_FALSE(DiagnosisFromJson(bad).ok());
@@ -122,12 +126,10 @@ TEST(Diagnose, JsonRoundTripKeepsTheContract) {
 
 TEST(Diagnose, ContradictedTriangleRejectsItsPairs) {
   const Scan scan = WriteAndLoad(Small(), "triangle");
-  DiagnoseOptions o;
-  o.threads = 2;
-  auto d = DiagnoseScan(scan, o);
-  ASSERT_TRUE(d.ok());
+  DiagnoseOptions o = TwoThreads();
+  const Diagnosis d = DiagnoseOk(scan, o);
   const RowAssignment rows = AssignRows(scan, o.row_change_fraction);
-  std::vector<PairDiagnosis> pairs = d->pairs;
+  std::vector<PairDiagnosis> pairs = d.pairs;
   for (const auto& p : pairs) ASSERT_EQ(p.consistency, Consistency::kCorroborated);
   // One adjacent pair in the middle of row 1 goes 3 px wrong while still
   // passing the KLT criterion, as a registration locked onto bees would.
@@ -159,12 +161,10 @@ TEST(Diagnose, ContradictedTriangleRejectsItsPairs) {
 
 TEST(Diagnose, PairWithoutPassingPartnersIsNotCorroborated) {
   const Scan scan = WriteAndLoad(Small(), "uncorroborated");
-  DiagnoseOptions o;
-  o.threads = 2;
-  auto d = DiagnoseScan(scan, o);
-  ASSERT_TRUE(d.ok());
+  DiagnoseOptions o = TwoThreads();
+  const Diagnosis d = DiagnoseOk(scan, o);
   const RowAssignment rows = AssignRows(scan, o.row_change_fraction);
-  std::vector<PairDiagnosis> pairs = d->pairs;
+  std::vector<PairDiagnosis> pairs = d.pairs;
   // Row 0: only the pair (f1, f2) passes the criterion.
   const int f1 = scan.frames[rows.rows[0][1]].index, f2 = scan.frames[rows.rows[0][2]].index;
   for (auto& p : pairs)
@@ -184,18 +184,15 @@ TEST(Diagnose, UnpositionedAndBrokenFramesBecomeIssues) {
   std::filesystem::resize_file(dir / "frames" / "frame_000003.png", 100);
   auto scan = LoadScan(dir);
   ASSERT_TRUE(scan.ok());
-  DiagnoseOptions o;
-  o.threads = 2;
-  auto d = DiagnoseScan(*scan, o);
-  ASSERT_TRUE(d.ok());
+  const Diagnosis d = DiagnoseOk(*scan);
   bool reported = false;
-  for (const auto& i : d->issues) reported |= i.ToString().find("frame_000003.png") != std::string::npos;
+  for (const auto& i : d.issues) reported |= i.ToString().find("frame_000003.png") != std::string::npos;
   EXPECT_TRUE(reported);
-  for (const auto& p : d->pairs) {
+  for (const auto& p : d.pairs) {
     EXPECT_NE(p.i, 3);
     EXPECT_NE(p.j, 3);
   }
-  EXPECT_GT(d->summary.pairs, 10u);
+  EXPECT_GT(d.summary.pairs, 10u);
 }
 
 TEST(Diagnose, OptionsValidateThemselves) {
