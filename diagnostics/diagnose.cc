@@ -534,6 +534,7 @@ nlohmann::json ToJson(const Diagnosis& d) {
                      {"converged", p.klt.converged},
                      {"inlier_share", p.klt.inlier_share},
                      {"changed_share", p.klt.changed_share},
+                     {"predicted_error_px", p.klt.predicted_error_px},
                      {"occlusion_source", p.occlusion_from_heatmap ? "heatmap" : "model-free"},
                      {"rotation_rad", p.parts.rotation_rad},
                      {"scale_deviation", p.parts.ScaleDeviation()},

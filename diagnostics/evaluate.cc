@@ -30,6 +30,7 @@ Result<Evaluation> Evaluate(const Scan& scan, const Diagnosis& diagnosis, double
     ev.pairs.push_back(e);
     if (p.step != 1) continue;
     ++ev.adjacent;
+    ev.right += e.error_px <= wrong_px;
     odometry.push_back(e.odometry_error_px);
     const bool visible = p.occlusion <= visible_occlusion;
     ev.visible += visible;
@@ -39,6 +40,7 @@ Result<Evaluation> Evaluate(const Scan& scan, const Diagnosis& diagnosis, double
     errors.push_back(e.error_px);
     ev.max_accepted_error = std::max(ev.max_accepted_error, e.error_px);
     if (e.error_px > wrong_px) ++ev.accepted_wrong;
+    else ++ev.accepted_right;
   }
   ev.accepted_error = Stats::Of(errors);
   ev.odometry_error = Stats::Of(odometry);
@@ -57,6 +59,9 @@ std::string Evaluation::ToText() const {
                 accepted_error.median, accepted_error.mean, accepted_error.p95, max_accepted_error);
   o << buf;
   std::snprintf(buf, sizeof buf, "accepted pairs more than %.2f px wrong: %zu\n", wrong_px, accepted_wrong);
+  o << buf;
+  std::snprintf(buf, sizeof buf, "pairs measured within %.2f px, accepted or not: %zu of %zu (%.1f%%)\n", wrong_px,
+                right, adjacent, adjacent ? 100.0 * right / adjacent : 0.0);
   o << buf;
   std::snprintf(buf, sizeof buf, "odometry start error: median %.3f px p95 %.3f px\n", odometry_error.median,
                 odometry_error.p95);

@@ -22,6 +22,8 @@ struct PairError {
 struct Evaluation {
   std::vector<PairError> pairs;
   size_t adjacent = 0, accepted = 0, accepted_wrong = 0;  // wrong: error > wrong_px
+  size_t right = 0;            // adjacent pairs whose measured T is within wrong_px, accepted or not
+  size_t accepted_right = 0;
   size_t visible = 0, visible_accepted = 0;               // occlusion <= visible_occlusion
   Stats accepted_error;    // px, accepted adjacent pairs
   Stats odometry_error;    // px, every adjacent pair

@@ -15,6 +15,8 @@ bool KltOptions::IsValid(std::string* error) const {
   if (!(convergence_px > 0)) { *error = "convergence_px must be > 0"; return false; }
   if (!(max_e_grad > 0)) { *error = "max_e_grad must be > 0"; return false; }
   if (min_inlier_share < 0 || min_inlier_share >= 1) { *error = "min_inlier_share must be in [0, 1)"; return false; }
+  if (min_unchanged_share < 0 || min_unchanged_share >= 1) { *error = "min_unchanged_share must be in [0, 1)"; return false; }
+  if (!(max_predicted_error_px > 0)) { *error = "max_predicted_error_px must be > 0"; return false; }
   if (block_px < 4 || block_px > 256) { *error = "block_px must be in 4..256"; return false; }
   if (max_pixels_per_level < 1000) { *error = "max_pixels_per_level must be >= 1000"; return false; }
   if (overlap_margin_px < 0) { *error = "overlap_margin_px must be >= 0"; return false; }
@@ -49,6 +51,7 @@ struct Samples {
   std::vector<int32_t> block;  // robust-weight block index
   std::vector<float> e;        // residual of the current iterate
   std::vector<float> w;        // combined weight of the current iterate
+  std::vector<float> robust;   // robust factor (block x pixel) from the last weight refresh
   double cx = 0, cy = 0;
   int blocks_x = 0, blocks_y = 0, block_size = 0;
   size_t size() const { return x.size(); }
@@ -156,6 +159,7 @@ Samples SelectSamples(const PyramidLevel& tj, const PyramidLevel& li, const Affi
   }
   s.e.assign(s.size(), 0.f);
   s.w.assign(s.size(), 0.f);
+  s.robust.assign(s.size(), 1.f);
   return s;
 }
 
@@ -174,8 +178,12 @@ constexpr float kChangedResidualToContrast = 0.5f;
 
 // Residuals for the current iterate, then weights. Returns the statistics of
 // the weighting. `block_weight` receives the weight of every block.
+// With refresh false the robust factors of the last refresh are kept: IRLS
+// that re-weights every iteration converges only linearly, while
+// Gauss-Newton between refreshes converges fast.
 IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, const Affine2& t, double gain,
-                                          double bias, Stage stage, std::vector<float>& block_weight) {
+                                          double bias, Stage stage, bool refresh, std::vector<float>& block_weight,
+                                          IterationStats last) {
   const size_t n = s.size();
   const int nb = s.blocks_x * s.blocks_y;
   std::vector<double> sum_e2(nb, 0.0), sum_t(nb, 0.0), sum_t2(nb, 0.0);
@@ -201,6 +209,11 @@ IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, cons
     sum_t2[bk] += double(s.tmpl[k]) * s.tmpl[k];
     ++count[bk];
     ++st.valid;
+  }
+  if (stage != Stage::kLeastSquares && !refresh) {
+    for (size_t k = 0; k < n; ++k) s.w[k] *= s.robust[k];
+    last.valid = st.valid;
+    return last;
   }
   block_weight.assign(nb, 1.f);
   {
@@ -256,10 +269,10 @@ IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, cons
   // Pixel-level Huber on top: a bright tag edge inside a good block.
   const float pixel_knee = 3.0f * sigma;
   for (size_t k = 0; k < n; ++k) {
-    if (s.w[k] == 0.f) continue;
     const float ae = std::abs(s.e[k]);
     const float wp = ae <= pixel_knee ? 1.f : pixel_knee / ae;
-    s.w[k] *= block_weight[s.block[k]] * wp;
+    s.robust[k] = block_weight[s.block[k]] * wp;
+    s.w[k] *= s.robust[k];
   }
   return st;
 }
@@ -267,7 +280,7 @@ IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, cons
 // Gauss-Newton normal equations of the IC step, in the centred parameters
 // p = (a-1, c, b, d-1, tx, ty) of Baker & Matthews' warp.
 void Accumulate(const Samples& s, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<double, 6, 1>* g,
-                std::array<double, 5>* photo) {
+                std::array<double, 6>* photo) {
   const size_t n = s.size();
   constexpr size_t kChunk = 4096;  // float partial sums, double totals
   H->setZero();
@@ -285,9 +298,9 @@ void Accumulate(const Samples& s, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<
     float h00 = 0, h01 = 0, h02 = 0, h03 = 0, h04 = 0, h05 = 0, h11 = 0, h12 = 0, h13 = 0, h14 = 0, h15 = 0, h22 = 0,
           h23 = 0, h24 = 0, h25 = 0, h33 = 0, h34 = 0, h35 = 0, h44 = 0, h45 = 0, h55 = 0;
     float g0 = 0, g1 = 0, g2 = 0, g3 = 0, g4 = 0, g5 = 0;
-    float sw = 0, st = 0, stt = 0, sr = 0, str = 0;
+    float sw = 0, st = 0, stt = 0, sr = 0, str = 0, srr = 0;
 #pragma omp simd reduction(+ : h00, h01, h02, h03, h04, h05, h11, h12, h13, h14, h15, h22, h23, h24, h25, h33, h34, \
-                           h35, h44, h45, h55, g0, g1, g2, g3, g4, g5, sw, st, stt, sr, str)
+                           h35, h44, h45, h55, g0, g1, g2, g3, g4, g5, sw, st, stt, sr, str, srr)
     for (size_t k = start; k < end; ++k) {
       const float wk = w[k];
       const float s0 = gx[k] * xc[k], s1 = gy[k] * xc[k], s2 = gx[k] * yc[k], s3 = gy[k] * yc[k], s4 = gx[k],
@@ -304,6 +317,7 @@ void Accumulate(const Samples& s, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<
       // Photometric regression of the observed value (e + t) on the template t.
       const float obs = ek + tm[k];
       sw += wk; st += wk * tm[k]; stt += wk * tm[k] * tm[k]; sr += wk * obs; str += wk * tm[k] * obs;
+      srr += wk * obs * obs;
     }
     const float hv[21] = {h00, h01, h02, h03, h04, h05, h11, h12, h13, h14, h15,
                           h22, h23, h24, h25, h33, h34, h35, h44, h45, h55};
@@ -312,6 +326,7 @@ void Accumulate(const Samples& s, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<
       for (int cidx = r; cidx < 6; ++cidx) (*H)(r, cidx) += hv[idx++];
     (*g)(0) += g0; (*g)(1) += g1; (*g)(2) += g2; (*g)(3) += g3; (*g)(4) += g4; (*g)(5) += g5;
     (*photo)[0] += sw; (*photo)[1] += st; (*photo)[2] += stt; (*photo)[3] += sr; (*photo)[4] += str;
+    (*photo)[5] += srr;
   }
   for (int r = 0; r < 6; ++r)
     for (int cidx = 0; cidx < r; ++cidx) (*H)(r, cidx) = (*H)(cidx, r);
@@ -373,6 +388,32 @@ GradErrorSums GradErrorOver(const PreparedFrame& fi, const PreparedFrame& fj, co
   return s;
 }
 
+// How far the estimate may be off anywhere on the frame, from the normal
+// equations: Cov(p) = sigma^2 H^-1 (Gauss-Newton, weighted residual variance),
+// propagated to the 3x3 grid of the frame; returns 2 standard deviations of
+// the worst point's displacement. Neighbouring residuals are correlated
+// (blur, interpolation), so the absolute value is optimistic by a roughly
+// constant factor; what it tells apart is a pair whose usable pixels cluster
+// in one corner (the affine part extrapolates badly) from one that spans the
+// overlap.
+double PredictedError(const Eigen::Matrix<double, 6, 6>& H, double sigma2, double cx, double cy, int w, int h) {
+  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
+  if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) return 1e9;
+  const Eigen::Matrix<double, 6, 6> cov = sigma2 * ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+  double worst = 0;
+  for (int gy = 0; gy < 3; ++gy) {
+    for (int gx = 0; gx < 3; ++gx) {
+      const double u = 0.5 * gx * (w - 1) - cx, v = 0.5 * gy * (h - 1) - cy;
+      // p = (a-1, c, b, d-1, tx, ty): dx = p0 u + p2 v + p4, dy = p1 u + p3 v + p5.
+      Eigen::Matrix<double, 6, 1> jx, jy;
+      jx << u, 0, v, 0, 1, 0;
+      jy << 0, u, 0, v, 0, 1;
+      worst = std::max(worst, double(jx.transpose() * cov * jx) + double(jy.transpose() * cov * jy));
+    }
+  }
+  return 2.0 * std::sqrt(worst);
+}
+
 }  // namespace
 
 double GradientError(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& T_ij) {
@@ -405,6 +446,8 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
   std::vector<float> block_weight;
   int final_block_size = 1, final_blocks_x = 1;
   double inlier_share = 1.0, changed_share = 0.0;
+  Eigen::Matrix<double, 6, 6> final_H = Eigen::Matrix<double, 6, 6>::Zero();
+  double final_sigma2 = 0, final_cx = 0, final_cy = 0;
 
   for (int level = options.levels - 1; level >= 0; --level) {
     const PyramidLevel& lj = fj.levels[level];
@@ -433,29 +476,52 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
     bool level_converged = false;
     for (Stage stage : stages) {
       level_converged = false;
+      int stage_iteration = 0;
+      IterationStats st;
       while (iterations < options.max_iterations) {
         ++iterations;
-        const IterationStats st = ComputeResidualsAndWeights(s, li.image, tl, gain, bias, stage, block_weight);
+        // Weights are refreshed on the first two iterations of a stage and then
+        // every third; a stage only ends on an iteration that refreshed them,
+        // so the converged estimate is consistent with its own weights.
+        const bool refresh = stage_iteration < 2 || stage_iteration % 3 == 0;
+        ++stage_iteration;
+        st = ComputeResidualsAndWeights(s, li.image, tl, gain, bias, stage, refresh, block_weight, st);
         if (stage == Stage::kTukey || !options.robust) inlier_share = st.inlier_share;
         if (level == 0) changed_share = st.changed_share;
         if (st.valid < 16) break;
         Eigen::Matrix<double, 6, 6> H;
         Eigen::Matrix<double, 6, 1> g;
-        std::array<double, 5> photo;
+        std::array<double, 6> photo;
         Accumulate(s, &H, &g, &photo);
         // Photometric gain/bias for the next iteration: observed = gain' t + bias'
-        // in the current normalisation, composed with the previous one.
+        // in the current normalisation, composed with the previous one. The gain
+        // is the ratio of standard deviations, not the regression slope: the
+        // slope is attenuated towards 0 while the frames are still misaligned
+        // (0.67 on a sim pair 3 px off), and its slow recovery held the geometry
+        // back for 35 iterations.
         const double sw = photo[0];
         if (sw > 0) {
           const double mt = photo[1] / sw, mr = photo[3] / sw;
-          const double vt = photo[2] / sw - mt * mt, ctr = photo[4] / sw - mt * mr;
-          if (vt > 1e-8) {
-            const double g_rel = std::clamp(ctr / vt, 0.5, 2.0);
+          const double vt = photo[2] / sw - mt * mt, vr = photo[5] / sw - mr * mr;
+          if (vt > 1e-8 && vr > 1e-8) {
+            const double g_rel = std::clamp(std::sqrt(vr / vt), 0.5, 2.0);
             const double b_rel = mr - g_rel * mt;
             bias = bias + gain * b_rel;
             gain = gain * g_rel;
             gain = std::clamp(gain, 0.25, 4.0);
           }
+        }
+        if (level == 0) {
+          // Weighted residual variance of this iterate, for the uncertainty below.
+          double swe2 = 0, swk = 0;
+          for (size_t k = 0; k < s.size(); ++k) {
+            swe2 += double(s.w[k]) * s.e[k] * s.e[k];
+            swk += s.w[k];
+          }
+          final_sigma2 = swk > 0 ? swe2 / swk : 0;
+          final_H = H;
+          final_cx = s.cx;
+          final_cy = s.cy;
         }
         Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
         if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) break;
@@ -464,9 +530,18 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
         const Affine2 dw = UpdateWarp(dp, s.cx, s.cy);
         if (std::abs(dw.Determinant()) < 1e-6) break;
         tl = tl * dw.Inverse();
-        if (CornerMotion(dw, lj.image.cols, lj.image.rows) < tolerance) {
-          level_converged = true;
-          break;
+        // The Huber stage only has to bring the estimate into Tukey's basin:
+        // with bee residuals down-weighted but not zero it is a large-residual
+        // problem where Gauss-Newton converges linearly, so it hands over at a
+        // half pixel; Tukey (bees at weight 0) then converges fast.
+        const bool handover = stage == Stage::kHuber && stages.back() == Stage::kTukey;
+        const double stage_tolerance = handover ? std::max(tolerance, 0.5) : tolerance;
+        if (CornerMotion(dw, lj.image.cols, lj.image.rows) < stage_tolerance) {
+          if (refresh || stage == Stage::kLeastSquares) {
+            level_converged = true;
+            break;
+          }
+          stage_iteration = 0;  // converged under stale weights: refresh and confirm
         }
       }
       if (!level_converged) break;
@@ -480,6 +555,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
   result.converged = converged_final;
   result.inlier_share = options.robust ? inlier_share : 1.0;
   result.changed_share = changed_share;
+  result.predicted_error_px = PredictedError(final_H, final_sigma2, final_cx, final_cy, fj.width(), fj.height());
   const GradErrorSums ge = GradErrorOver(fi, fj, t, options.robust ? &block_weight : nullptr, final_block_size,
                                          final_blocks_x);
   result.e_grad = ge.den > 0 ? ge.num / ge.den : 1.0;
@@ -494,6 +570,10 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
     result.failure = "gradient error above threshold";
   } else if (result.inlier_share < options.min_inlier_share) {
     result.failure = "too little of the overlap agrees (bees or a wrong match)";
+  } else if (1.0 - result.changed_share < options.min_unchanged_share) {
+    result.failure = "too little unchanged comb in the overlap (bees)";
+  } else if (!(result.predicted_error_px <= options.max_predicted_error_px)) {
+    result.failure = "poorly determined (usable pixels too few or in one place)";
   } else {
     result.success = true;
   }

@@ -15,10 +15,13 @@
 // robust scale is a low quantile of the block residuals, so it stays put with
 // most of the overlap covered. A photometric gain and bias is estimated along.
 //
-// Success (the thesis criterion, plus a guard against locking onto bees):
+// Success (the thesis criterion, plus guards against locking onto bees):
 // converged at full resolution within fewer than max_iterations iterations
-// (all levels counted), E_grad < max_e_grad, and at least min_inlier_share of
-// the overlap agreeing with the result.
+// (all levels counted), E_grad < max_e_grad, at least min_inlier_share of
+// the overlap agreeing with the result and min_unchanged_share of it showing
+// unchanged content, and the result determined to
+// max_predicted_error_px anywhere on the frame (pixels that survive the bee
+// weights clustered in one corner leave the affine part free to swing).
 //
 // E_grad: G = |Sobel| / 8 of the preprocessed (CLAHE, [0,1]) images, that is
 // the intensity slope per pixel, so 8- and 16-bit frames agree. Over the
@@ -43,6 +46,16 @@ struct KltOptions {
   double max_e_grad = 0.25;
   bool robust = true;         // model-free re-weighting by photometric residuals
   double min_inlier_share = 0.2;
+  // At least this share of the overlap must show the same content in both
+  // frames (1 - changed_share): a pair seen through a bee carpet is no
+  // measurement of the gantry. Swept over 26 scans (sim small/dense seeds
+  // 1-5 with and without heatmaps, BeesBook 2015/2016 at three tile sizes):
+  // 0.1 let wrong pairs through in 3 BeesBook scans, 0.15 and 0.2 in none,
+  // and 0.15 keeps more right pairs (2016 at 960x540: 96 % against 81 %).
+  double min_unchanged_share = 0.15;
+  // The estimate must be determined to this (2 sigma, anywhere on the frame)
+  // by its own normal equations: half of the 1 px a right pair promises.
+  double max_predicted_error_px = 0.5;
   int block_px = 16;          // robust-weight block size at full resolution
   int max_pixels_per_level = 150000;  // pixel selection budget per level (best gradient per grid cell)
   double overlap_margin_px = 2;
@@ -61,6 +74,9 @@ struct KltResult {
   // Share of the overlap whose content changed between the frames (residual
   // above half the local contrast): the model-free occlusion estimate.
   double changed_share = 0.0;
+  // Predicted error anywhere on the frame (2 sigma over a 3x3 grid, px) from
+  // the normal equations; large when the usable pixels cluster in one place.
+  double predicted_error_px = 0.0;
   Affine2 T;                   // T_ij; the last iterate when not successful
   std::string failure;         // why not, empty on success
   int pixels = 0;              // template pixels used at full resolution

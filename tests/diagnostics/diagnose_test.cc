@@ -81,19 +81,22 @@ TEST(Diagnose, ScaleErrorShowsAsSignedDriftPerDirection) {
   EXPECT_NEAR(d.summary.correction_x.median, 0.01 * step_px, 0.15);
 }
 
-// A bee carpet without a detector: the model-free weighting and the row's
-// triangles must reject what they cannot measure rather than report it wrong.
-// (With the simulator's heatmaps as weights, seed 1 still accepts one pair
-// 2.4 px wrong at 74 % occlusion: an open problem stated in the issue note.)
-TEST(Diagnose, DenseBeesModelFreeNeverReportAWrongSuccess) {
+// A bee carpet, with the simulator's heatmaps as weights and without any: the
+// KLT's guards and the row's triangles must reject what they cannot measure
+// rather than report it wrong. (With heatmap weights, seed 1 once accepted a
+// pair 2.4 px wrong at 74 % occlusion: its usable pixels sat in one corner;
+// the predicted-error guard rejects it.)
+TEST(Diagnose, DenseBeesNeverReportAWrongSuccess) {
   const Scan scan = WriteAndLoad(*sim::SimOptions::Preset("dense"), "dense");
-  DiagnoseOptions o = TwoThreads();
-  o.heatmaps = HeatmapSource::kNone;
-  const Diagnosis d = DiagnoseOk(scan, o);
-  auto ev = Evaluate(scan, d);
-  ASSERT_TRUE(ev.ok());
-  EXPECT_EQ(ev->accepted_wrong, 0u);
-  EXPECT_GE(ev->accepted, ev->adjacent / 2);  // and it still measures most of the scan
+  for (HeatmapSource source : {HeatmapSource::kScan, HeatmapSource::kNone}) {
+    DiagnoseOptions o = TwoThreads();
+    o.heatmaps = source;
+    const Diagnosis d = DiagnoseOk(scan, o);
+    auto ev = Evaluate(scan, d);
+    ASSERT_TRUE(ev.ok());
+    EXPECT_EQ(ev->accepted_wrong, 0u) << HeatmapSourceName(source);
+    EXPECT_GE(ev->accepted, ev->adjacent / 2) << HeatmapSourceName(source);  // and it still measures most of it
+  }
 }
 
 TEST(Diagnose, JsonRoundTripKeepsTheContract) {
@@ -129,14 +132,28 @@ TEST(Diagnose, ContradictedTriangleRejectsItsPairs) {
   DiagnoseOptions o = TwoThreads();
   const Diagnosis d = DiagnoseOk(scan, o);
   const RowAssignment rows = AssignRows(scan, o.row_change_fraction);
-  std::vector<PairDiagnosis> pairs = d.pairs;
-  for (const auto& p : pairs) ASSERT_EQ(p.consistency, Consistency::kCorroborated);
-  // One adjacent pair in the middle of row 1 goes 3 px wrong while still
-  // passing the KLT criterion, as a registration locked onto bees would.
-  size_t victim = pairs.size();
-  for (size_t k = 0; k < pairs.size(); ++k)
-    if (pairs[k].row == 1 && pairs[k].step == 1 && pairs[k].i == rows.rows[1][3]) victim = k;
-  ASSERT_LT(victim, pairs.size());
+  const std::vector<PairDiagnosis> before = d.pairs;
+  // A corroborated adjacent pair inside a row whose two triangles are complete
+  // goes 3 px wrong while still passing the KLT criterion, as a registration
+  // locked onto bees would.
+  auto touches = [](const PairDiagnosis& p, const PairDiagnosis& v) {
+    return p.row == v.row && (p.i == v.i || p.j == v.j || (p.j == v.i && p.step == 1) || (p.i == v.j && p.step == 1));
+  };
+  size_t victim = before.size();
+  for (size_t k = 0; k < before.size() && victim == before.size(); ++k) {
+    const PairDiagnosis& v = before[k];
+    if (v.step != 1) continue;
+    size_t neighbours = 0;
+    bool all_good = true;
+    for (const auto& p : before)
+      if (touches(p, v)) {
+        ++neighbours;
+        all_good &= p.consistency == Consistency::kCorroborated;
+      }
+    if (all_good && neighbours == 5) victim = k;  // itself, 2 adjacent, 2 skip pairs
+  }
+  ASSERT_LT(victim, before.size()) << "no fully corroborated neighbourhood in the scan";
+  std::vector<PairDiagnosis> pairs = before;
   pairs[victim].klt.T.tx += 3.0;
   ApplyRowConsistency(scan, rows, o, pairs);
   EXPECT_EQ(pairs[victim].consistency, Consistency::kContradicted);
@@ -145,12 +162,14 @@ TEST(Diagnose, ContradictedTriangleRejectsItsPairs) {
   // Every pair of the two triangles through the victim loses (a contradiction
   // outweighs a corroboration: the bad pair could be any of the three); the
   // rest of the scan is untouched.
-  const int a = pairs[victim].i, b = pairs[victim].j;
   size_t contradicted = 0;
-  for (const auto& p : pairs) {
-    const bool touches = p.row == 1 && ((p.i == a || p.j == b) || (p.j == a && p.step == 1) || (p.i == b && p.step == 1));
-    contradicted += p.consistency == Consistency::kContradicted;
-    if (!touches) EXPECT_EQ(p.consistency, Consistency::kCorroborated) << p.i << "-" << p.j;
+  for (size_t k = 0; k < pairs.size(); ++k) {
+    if (touches(pairs[k], pairs[victim])) {
+      EXPECT_EQ(pairs[k].consistency, Consistency::kContradicted) << pairs[k].i << "-" << pairs[k].j;
+      ++contradicted;
+    } else {
+      EXPECT_EQ(pairs[k].consistency, before[k].consistency) << pairs[k].i << "-" << pairs[k].j;
+    }
   }
   EXPECT_EQ(contradicted, 5u);
   // Without the check the wrong pair would count.
