@@ -63,6 +63,7 @@ Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& o) {
     so.gantry.cols = std::max(4, o.pairs + 1);
     so.bees.coverage = o.bee_coverage;
     so.comb.margin_mm = 20;  // the short bench layout keeps comb past its edges
+    so.gantry.overlap_x = 0.75;  // a typical intra-row step (the hive preset steps 2.5 %)
     std::string why;
     if (!so.IsValid(&why)) return Error{"bench sim options: " + why};
     sim::SimScan scan(so);

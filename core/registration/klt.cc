@@ -99,7 +99,10 @@ Samples SelectSamples(const PyramidLevel& tj, const PyramidLevel& li, const Affi
     inside += size_t(std::max(0, row_u1[v] - row_u0[v] + 1));
   }
   int g = 1;
-  while (inside / size_t(g * g) > size_t(o.max_pixels_per_level)) ++g;
+  // Coarse levels only bring the estimate into the fine level's basin: a
+  // quarter of the budget is plenty there.
+  const size_t budget = scale < 1.0 ? size_t(o.max_pixels_per_level) / 4 : size_t(o.max_pixels_per_level);
+  while (inside / size_t(g * g) > budget) ++g;
   const float min_grad = 1e-4f;
 
   s.block_size = std::max(4, int(std::lround(o.block_px * scale)));

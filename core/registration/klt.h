@@ -57,7 +57,11 @@ struct KltOptions {
   // by its own normal equations: half of the 1 px a right pair promises.
   double max_predicted_error_px = 0.5;
   int block_px = 16;          // robust-weight block size at full resolution
-  int max_pixels_per_level = 150000;  // pixel selection budget per level (best gradient per grid cell)
+  // Pixel selection budget (best gradient per grid cell) at full resolution;
+  // coarse levels use a quarter. 60 000 against 150 000: 960x540 sim pairs
+  // 16.5 -> 11.0 ms in a scan, median error 0.018 -> 0.039 px, the same
+  // wrong-pair count over the 26-scan sweep (bench, issue note).
+  int max_pixels_per_level = 60000;
   double overlap_margin_px = 2;
   double min_overlap_px2 = 2000;  // smaller predicted overlaps fail immediately
 
