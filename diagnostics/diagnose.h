@@ -51,7 +51,12 @@ struct DiagnoseOptions {
   double row_change_fraction = 0.3;  // odometry y step (share of image height) that starts a new row
   HeatmapSource heatmaps = HeatmapSource::kAuto;  // auto: the scan's heatmaps/ if present, else none
   OnnxHeatmapOptions onnx;
-  WeightOptions weights;
+  // Heatmaps always give the occlusion figure; as pixel weights they are off
+  // by default because the KLT's model-free weighting did better on every
+  // scan measured (bench/weighting_table.sh: sim small 100 % of pairs against
+  // 90-95 % with distance-transform weights, dense 81-90 % against 71 %, all
+  // without a wrong success). `weights.scheme = kDistance` is the thesis method.
+  WeightOptions weights = {WeightScheme::kNone};
   PreprocessOptions preprocess;
   KltOptions klt;
   int threads = 0;  // 0: all cores

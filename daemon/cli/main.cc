@@ -125,7 +125,7 @@ struct DiagnoseArgs {
   std::string scan, out;
   int threads = 0, neighbours = 2, levels = 1;
   double consistency_px = DiagnoseOptions{}.consistency_px;
-  std::string heatmaps = "auto", weights = "distance", onnx_model;
+  std::string heatmaps = "auto", weights = "none", onnx_model;
   bool no_robust = false, no_consistency = false, quiet = false;
 };
 
@@ -277,7 +277,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   diag->add_option("--levels", diag_args.levels, "Pyramid levels of the intra-row KLT")->capture_default_str();
   diag->add_option("--heatmaps", diag_args.heatmaps, "auto | scan | onnx | none")->capture_default_str();
-  diag->add_option("--weights", diag_args.weights, "Bee weighting from heatmaps: none | binary | distance")
+  diag->add_option("--weights", diag_args.weights, "Bee weighting from heatmaps: none | binary | distance (heatmaps give the occlusion figure either way; "
+                 "none measured best, see docs/diagnostics.md)")
       ->capture_default_str();
   diag->add_option("--onnx-model", diag_args.onnx_model, "Bee segmentation model (.onnx) for --heatmaps onnx");
   diag->add_flag("--no-robust", diag_args.no_robust, "Disable the model-free robust re-weighting");
