@@ -90,3 +90,50 @@ TEST(Beesbook, BeeCarpetNeverReportsAWrongSuccess) {
 
 }  // namespace
 }  // namespace combwatch
+
+namespace combwatch {
+namespace {
+
+TEST(Cli, OnnxHeatmapsAndSixteenBitFramesGoThroughDiagnose) {
+  const auto dir = testing::TempDir("cli-onnx");
+  ASSERT_EQ(RunCli("sim --preset small --16bit --no-heatmaps --quiet --out " + (dir / "scan").string()), 0);
+  // 16-bit frames, no heatmaps: model-free weighting, occlusion from the KLT.
+  ASSERT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "plain").string()), 0);
+  auto scan = LoadScan(dir / "scan");
+  ASSERT_TRUE(scan.ok());
+  {
+    std::ifstream in(dir / "plain" / "diagnostics.json");
+    nlohmann::json j;
+    in >> j;
+    EXPECT_EQ(j["heatmaps"], "none");
+    auto d = DiagnosisFromJson(j);
+    ASSERT_TRUE(d.ok());
+    auto ev = Evaluate(*scan, *d);
+    ASSERT_TRUE(ev.ok());
+    EXPECT_EQ(ev->accepted_wrong, 0u);
+    EXPECT_LE(ev->accepted_error.median, 0.05);
+  }
+  // A segmentation network through OpenCV DNN (the tiny model the tools build).
+  const std::string model = (dir / "bee.onnx").string();
+  const std::string make = "/usr/bin/python3 " + std::string(COMBWATCH_SOURCE_DIR) +
+                           "/scripts/make_tiny_bee_model.py " + model + " >/dev/null 2>&1";
+  if (std::system(make.c_str()) != 0) GTEST_SKIP() << "/usr/bin/python3 with onnx not available";
+  ASSERT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --onnx-model " + model + " --out " +
+                   (dir / "onnx").string()),
+            0);
+  std::ifstream in(dir / "onnx" / "diagnostics.json");
+  nlohmann::json j;
+  in >> j;
+  EXPECT_EQ(j["heatmaps"], "onnx");
+  EXPECT_EQ(j["pairs"][0]["occlusion_source"], "heatmap");
+  EXPECT_GT(j["summary"]["success_ratio"].get<double>(), 0.5);
+  // A model file that is not one: a clear error, nothing written.
+  std::ofstream(dir / "bad.onnx") << "garbage";
+  EXPECT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --onnx-model " + (dir / "bad.onnx").string() +
+                   " --out " + (dir / "bad").string()),
+            1);
+  EXPECT_FALSE(std::filesystem::exists(dir / "bad" / "diagnostics.json"));
+}
+
+}  // namespace
+}  // namespace combwatch
