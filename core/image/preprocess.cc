@@ -115,15 +115,14 @@ Result<PreparedFrame> PrepareFrame(const cv::Mat& image, const cv::Mat& weight, 
       PyramidLevel level;
       level.scale = 1.0 / double(1 << l);
       level.image = Smooth(raw, options.smooth_sigma_px);
-      cv::Sobel(level.image, level.gx, CV_32F, 1, 0, 1, 0.5, 0, cv::BORDER_REPLICATE);
-      cv::Sobel(level.image, level.gy, CV_32F, 0, 1, 1, 0.5, 0, cv::BORDER_REPLICATE);
+      // Sobel / 8: the slope per pixel, lightly smoothed across the derivative.
+      // The same gradients serve the KLT and, at level 0, E_grad.
+      cv::Sobel(level.image, level.gx, CV_32F, 1, 0, 3, 1.0 / 8.0, 0, cv::BORDER_REPLICATE);
+      cv::Sobel(level.image, level.gy, CV_32F, 0, 1, 3, 1.0 / 8.0, 0, cv::BORDER_REPLICATE);
       level.weight = raw_weight.empty() ? cv::Mat() : raw_weight.clone();
       out.levels.push_back(std::move(level));
     }
-    cv::Mat sx, sy;
-    cv::Sobel(out.levels[0].image, sx, CV_32F, 1, 0, 3, 1.0 / 8.0, 0, cv::BORDER_REPLICATE);
-    cv::Sobel(out.levels[0].image, sy, CV_32F, 0, 1, 3, 1.0 / 8.0, 0, cv::BORDER_REPLICATE);
-    cv::magnitude(sx, sy, out.grad_mag);
+    cv::magnitude(out.levels[0].gx, out.levels[0].gy, out.grad_mag);
   } catch (const cv::Exception& e) {
     return Error{std::string("preprocess: OpenCV: ") + e.what()};
   }

@@ -6,8 +6,8 @@
 // numbers), a pyramid with scale 0.5 between levels (cv::pyrDown: pixel k of
 // level l+1 sits on pixel 2k of level l, so level-l coordinates are level-0
 // coordinates / 2^l with the pixel-centre origin), a light Gaussian per level,
-// central-difference gradients per level, and the level-0 Sobel gradient
-// magnitude used by the acceptance error E_grad.
+// 3x3 Sobel gradients / 8 per level (the slope per pixel), and their level-0
+// magnitude, used by the acceptance error E_grad.
 #pragma once
 
 #include <string>
@@ -47,7 +47,7 @@ struct PreprocessOptions {
 struct PyramidLevel {
   double scale = 1.0;  // level pixels per level-0 pixel
   cv::Mat image;       // CV_32FC1, [0, 1], smoothed
-  cv::Mat gx, gy;      // CV_32FC1, d image / d pixel
+  cv::Mat gx, gy;      // CV_32FC1, Sobel / 8 = d image / d pixel
   cv::Mat weight;      // CV_32FC1 bee weight at this level, or empty
 };
 
