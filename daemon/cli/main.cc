@@ -125,7 +125,7 @@ struct DiagnoseArgs {
   std::string scan, out;
   int threads = 0, neighbours = 2, levels = 1;
   double consistency_px = DiagnoseOptions{}.consistency_px;
-  std::string heatmaps = "auto", weights = "none", onnx_model;
+  std::string heatmaps = "auto", weights = "none", onnx_model, contrast = "local";
   bool no_robust = false, no_consistency = false, quiet = false;
 };
 
@@ -140,6 +140,7 @@ int RunDiagnose(const DiagnoseArgs& a) {
   o.consistency_px = a.consistency_px;
   if (!ParseHeatmapSource(a.heatmaps, &o.heatmaps)) return Fail("--heatmaps must be auto, scan, onnx or none");
   if (!ParseWeightScheme(a.weights, &o.weights.scheme)) return Fail("--weights must be none, binary or distance");
+  if (!ParseContrastMethod(a.contrast, &o.preprocess.contrast)) return Fail("--contrast must be local, clahe or none");
   o.onnx.model_path = a.onnx_model;
   if (!a.onnx_model.empty() && o.heatmaps == HeatmapSource::kAuto) o.heatmaps = HeatmapSource::kOnnx;
   std::string why;
@@ -281,6 +282,9 @@ int main(int argc, char** argv) {
                  "none measured best, see docs/diagnostics.md)")
       ->capture_default_str();
   diag->add_option("--onnx-model", diag_args.onnx_model, "Bee segmentation model (.onnx) for --heatmaps onnx");
+  diag->add_option("--contrast", diag_args.contrast,
+                   "Contrast equalisation: local (shift-covariant, default) | clahe (the reference) | none")
+      ->capture_default_str();
   diag->add_flag("--no-robust", diag_args.no_robust, "Disable the model-free robust re-weighting");
   diag->add_option("--consistency-px", diag_args.consistency_px,
                    "Largest closure error of a row triangle (T_ik against T_ij T_jk) that still corroborates")

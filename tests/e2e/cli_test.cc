@@ -41,6 +41,7 @@ TEST(Cli, BadInputGivesOneLineErrorsAndExitCodes) {
   EXPECT_EQ(RunCli("diagnose"), 2);
   EXPECT_EQ(RunCli("sim --preset nosuch --out " + (dir / "x").string()), 1);
   EXPECT_EQ(RunCli("bench --sizes 12x"), 1);
+  EXPECT_EQ(RunCli("diagnose " + (dir / "missing").string() + " --contrast sharp --out " + (dir / "o").string()), 1);
   // A scan with a damaged frame is still diagnosed, and the status says so.
   ASSERT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
   std::ofstream(dir / "scan" / "frames" / "frame_000004.png", std::ios::trunc) << "not a png";
