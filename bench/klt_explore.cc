@@ -7,7 +7,7 @@
 
 #include <opencv2/video/tracking.hpp>
 
-#include "bench/beesbook_pairs.h"
+#include "bench/static_camera_tiles.h"
 #include "core/registration/klt.h"
 
 using namespace combwatch;

@@ -14,7 +14,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "bench/beesbook_pairs.h"
+#include "bench/static_camera_tiles.h"
 #include "bench/pair_bench.h"
 #include "core/scan/scan.h"
 #include "daemon/process/memory.h"

@@ -1,4 +1,4 @@
-#include "bench/beesbook_pairs.h"
+#include "bench/static_camera_tiles.h"
 
 #include <algorithm>
 #include <cmath>
