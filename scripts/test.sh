@@ -1,7 +1,6 @@
 #!/bin/sh
 # README command 2: set up, build and run the whole test suite with ctest.
-# Tests that need ../shared/data skip when it is absent; CAN and GPIO tests
-# skip on kernels without them.
+# Tests that need ../shared/data skip when it is absent.
 set -eu
 cd "$(dirname "$0")/.."
 sh scripts/build.sh

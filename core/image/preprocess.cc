@@ -1,5 +1,7 @@
 #include "core/image/preprocess.h"
 
+#include <cmath>
+
 #include <opencv2/imgproc.hpp>
 
 namespace combwatch {
@@ -87,16 +89,31 @@ Result<PreparedFrame> PrepareFrame(const cv::Mat& image, const cv::Mat& weight, 
       clahe->apply(image, equalised);
       equalised.convertTo(raw, CV_32F, to_unit);
     } else if (options.contrast == ContrastMethod::kLocal) {
-      cv::Mat f, mean, centred, var;
+      cv::Mat f, mean, centred(image.size(), CV_32F), squared(image.size(), CV_32F), var;
       image.convertTo(f, CV_32F, to_unit);
       const double s = options.local_sigma_px;
       LocalMean(f, s, &mean);
-      centred = f - mean;
-      LocalMean(centred.mul(centred), s, &var);
-      cv::sqrt(var + 1e-4, var);  // floor: sensor noise of a flat region is not stretched to full contrast
-      cv::divide(centred, var, raw);
-      // About +-3 local standard deviations onto [0, 1], like an equalised image.
-      raw.convertTo(raw, CV_32F, 1.0 / 6.0, 0.5);
+      for (int v = 0; v < f.rows; ++v) {
+        const float* fr = f.ptr<float>(v);
+        const float* mr = mean.ptr<float>(v);
+        float* cr = centred.ptr<float>(v);
+        float* qr = squared.ptr<float>(v);
+        for (int u = 0; u < f.cols; ++u) {
+          cr[u] = fr[u] - mr[u];
+          qr[u] = cr[u] * cr[u];
+        }
+      }
+      LocalMean(squared, s, &var);
+      // About +-3 local standard deviations onto [0, 1], like an equalised
+      // image; the floor keeps the sensor noise of a flat region from being
+      // stretched to full contrast.
+      raw.create(image.size(), CV_32F);
+      for (int v = 0; v < f.rows; ++v) {
+        const float* cr = centred.ptr<float>(v);
+        const float* vr = var.ptr<float>(v);
+        float* out = raw.ptr<float>(v);
+        for (int u = 0; u < f.cols; ++u) out[u] = cr[u] / (6.0f * std::sqrt(vr[u] + 1e-4f)) + 0.5f;
+      }
     } else {
       image.convertTo(raw, CV_32F, to_unit);
     }

@@ -191,7 +191,9 @@ TEST(Diagnose, PairWithoutPassingPartnersIsNotCorroborated) {
   ApplyRowConsistency(scan, rows, o, pairs);
   for (const auto& p : pairs) {
     if (p.row != 0) continue;
-    if (p.i == f1 && p.j == f2) EXPECT_EQ(p.consistency, Consistency::kUncorroborated);
+    if (p.i == f1 && p.j == f2) {
+      EXPECT_EQ(p.consistency, Consistency::kUncorroborated);
+    }
     EXPECT_FALSE(p.success);
   }
 }
