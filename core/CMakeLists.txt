@@ -5,5 +5,6 @@ add_library(combwatch_core STATIC ${CORE_SOURCES})
 target_link_libraries(combwatch_core PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
 target_include_directories(combwatch_core PUBLIC ${OpenCV_INCLUDE_DIRS})
 # Reductions in the KLT's accumulation loop vectorise under `omp simd` without
-# pulling in the OpenMP runtime.
-target_compile_options(combwatch_core PRIVATE -fopenmp-simd)
+# pulling in the OpenMP runtime; sqrt in the image loops vectorises only when
+# it need not set errno (nothing in core reads errno from maths).
+target_compile_options(combwatch_core PRIVATE -fopenmp-simd -fno-math-errno)
