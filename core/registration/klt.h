@@ -48,7 +48,7 @@ struct KltOptions {
   double min_inlier_share = 0.2;
   // At least this share of the overlap must show the same content in both
   // frames (1 - changed_share): a pair seen through a bee carpet is no
-  // measurement of the gantry. Swept over 26 scans (sim small/dense seeds
+  // measurement of the gantry. bench/safety_sweep.sh (26 runs: sim small/dense seeds
   // 1-5 with and without heatmaps, BeesBook 2015/2016 at three tile sizes):
   // 0.1 let wrong pairs through in 3 BeesBook scans, 0.15 and 0.2 in none,
   // and 0.15 keeps more right pairs (2016 at 960x540: 96 % against 81 %).
@@ -60,7 +60,7 @@ struct KltOptions {
   // Pixel selection budget (best gradient per grid cell) at full resolution;
   // coarse levels use a quarter. 60 000 against 150 000: 960x540 sim pairs
   // 16.5 -> 11.0 ms in a scan, median error 0.018 -> 0.039 px, the same
-  // wrong-pair count over the 26-scan sweep (bench, issue note).
+  // wrong-pair count in bench/safety_sweep.sh.
   int max_pixels_per_level = 60000;
   double overlap_margin_px = 2;
   double min_overlap_px2 = 2000;  // smaller predicted overlaps fail immediately
