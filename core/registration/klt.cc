@@ -189,8 +189,17 @@ IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, cons
                                           IterationStats last) {
   const size_t n = s.size();
   const int nb = s.blocks_x * s.blocks_y;
-  std::vector<double> sum_e2(nb, 0.0), sum_t(nb, 0.0), sum_t2(nb, 0.0);
-  std::vector<int> count(nb, 0);
+  // Block statistics feed the changed share and the weights, so iterations
+  // that keep the last weights skip them.
+  const bool keep_weights = stage != Stage::kLeastSquares && !refresh;
+  std::vector<double> sum_e2, sum_t, sum_t2;
+  std::vector<int> count;
+  if (!keep_weights) {
+    sum_e2.assign(nb, 0.0);
+    sum_t.assign(nb, 0.0);
+    sum_t2.assign(nb, 0.0);
+    count.assign(nb, 0);
+  }
   const float a = float(t.a), b = float(t.b), tx = float(t.tx), c = float(t.c), d = float(t.d), ty = float(t.ty);
   const float inv_gain = float(1.0 / gain), fbias = float(bias);
   IterationStats st;
@@ -206,46 +215,41 @@ IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, cons
     const float e = (val - fbias) * inv_gain - s.tmpl[k];
     s.e[k] = e;
     s.w[k] = s.prior[k];
+    ++st.valid;
+    if (keep_weights) continue;
     const int32_t bk = s.block[k];
     sum_e2[bk] += double(e) * e;
     sum_t[bk] += s.tmpl[k];
     sum_t2[bk] += double(s.tmpl[k]) * s.tmpl[k];
     ++count[bk];
-    ++st.valid;
   }
-  if (stage != Stage::kLeastSquares && !refresh) {
+  if (keep_weights) {
     for (size_t k = 0; k < n; ++k) s.w[k] *= s.robust[k];
     last.valid = st.valid;
     return last;
   }
-  block_weight.assign(nb, 1.f);
-  {
-    size_t changed = 0, counted = 0;
-    for (int bi = 0; bi < nb; ++bi) {
-      if (count[bi] < 8) continue;
-      const double mean = sum_t[bi] / count[bi];
-      const double contrast = std::sqrt(std::max(sum_t2[bi] / count[bi] - mean * mean, 0.0));
-      const double rms_b = std::sqrt(sum_e2[bi] / count[bi]);
-      counted += count[bi];
-      if (rms_b > kChangedResidualToContrast * std::max(contrast, 2.0 / 255.0)) changed += count[bi];
-    }
-    st.changed_share = counted ? double(changed) / double(counted) : 0.0;
-  }
-  if (stage == Stage::kLeastSquares || st.valid == 0) return st;
-
-  // Block RMS residuals and their robust scale: a low quantile, since bees may
-  // cover most of the overlap; floored at sensor-noise level.
-  const int min_count = 8;
+  // Block RMS residuals (-1: too few samples to judge the block).
+  constexpr int kMinBlockCount = 8;
   std::vector<float> rms(nb, -1.f);
   std::vector<float> valid_rms;
   valid_rms.reserve(nb);
+  size_t changed = 0, counted = 0;
   for (int bi = 0; bi < nb; ++bi) {
-    if (count[bi] >= min_count) {
-      rms[bi] = float(std::sqrt(sum_e2[bi] / count[bi]));
-      valid_rms.push_back(rms[bi]);
-    }
+    if (count[bi] < kMinBlockCount) continue;
+    const double rms_b = std::sqrt(sum_e2[bi] / count[bi]);
+    rms[bi] = float(rms_b);
+    valid_rms.push_back(rms[bi]);
+    const double mean = sum_t[bi] / count[bi];
+    const double contrast = std::sqrt(std::max(sum_t2[bi] / count[bi] - mean * mean, 0.0));
+    counted += count[bi];
+    if (rms_b > kChangedResidualToContrast * std::max(contrast, 2.0 / 255.0)) changed += count[bi];
   }
-  if (valid_rms.empty()) return st;
+  st.changed_share = counted ? double(changed) / double(counted) : 0.0;
+  block_weight.assign(nb, 1.f);
+  if (stage == Stage::kLeastSquares || st.valid == 0 || valid_rms.empty()) return st;
+
+  // The robust scale of the block residuals: a low quantile, since bees may
+  // cover most of the overlap; floored at sensor-noise level.
   const size_t q = valid_rms.size() / 4;
   std::nth_element(valid_rms.begin(), valid_rms.begin() + q, valid_rms.end());
   const float sigma = std::max(valid_rms[q], 2.0f / 255.0f);
@@ -282,13 +286,20 @@ IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, cons
 
 // Gauss-Newton normal equations of the IC step, in the centred parameters
 // p = (a-1, c, b, d-1, tx, ty) of Baker & Matthews' warp.
+// Weighted sums over the samples besides the normal equations: the
+// photometric moments of template t and observation r = e + t, and the
+// weighted residual energy for the estimate's uncertainty.
+struct WeightedSums {
+  double w = 0, t = 0, tt = 0, r = 0, rr = 0, ee = 0;
+};
+
 void Accumulate(const Samples& s, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<double, 6, 1>* g,
-                std::array<double, 6>* photo) {
+                WeightedSums* sums) {
   const size_t n = s.size();
   constexpr size_t kChunk = 4096;  // float partial sums, double totals
   H->setZero();
   g->setZero();
-  photo->fill(0.0);
+  *sums = WeightedSums{};
   const float* xc = s.xc.data();
   const float* yc = s.yc.data();
   const float* gx = s.gx.data();
@@ -301,9 +312,9 @@ void Accumulate(const Samples& s, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<
     float h00 = 0, h01 = 0, h02 = 0, h03 = 0, h04 = 0, h05 = 0, h11 = 0, h12 = 0, h13 = 0, h14 = 0, h15 = 0, h22 = 0,
           h23 = 0, h24 = 0, h25 = 0, h33 = 0, h34 = 0, h35 = 0, h44 = 0, h45 = 0, h55 = 0;
     float g0 = 0, g1 = 0, g2 = 0, g3 = 0, g4 = 0, g5 = 0;
-    float sw = 0, st = 0, stt = 0, sr = 0, str = 0, srr = 0;
+    float sw = 0, st = 0, stt = 0, sr = 0, srr = 0, see = 0;
 #pragma omp simd reduction(+ : h00, h01, h02, h03, h04, h05, h11, h12, h13, h14, h15, h22, h23, h24, h25, h33, h34, \
-                           h35, h44, h45, h55, g0, g1, g2, g3, g4, g5, sw, st, stt, sr, str, srr)
+                           h35, h44, h45, h55, g0, g1, g2, g3, g4, g5, sw, st, stt, sr, srr, see)
     for (size_t k = start; k < end; ++k) {
       const float wk = w[k];
       const float s0 = gx[k] * xc[k], s1 = gy[k] * xc[k], s2 = gx[k] * yc[k], s3 = gy[k] * yc[k], s4 = gx[k],
@@ -319,8 +330,8 @@ void Accumulate(const Samples& s, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<
       g0 += ws0 * ek; g1 += ws1 * ek; g2 += ws2 * ek; g3 += ws3 * ek; g4 += ws4 * ek; g5 += ws5 * ek;
       // Photometric regression of the observed value (e + t) on the template t.
       const float obs = ek + tm[k];
-      sw += wk; st += wk * tm[k]; stt += wk * tm[k] * tm[k]; sr += wk * obs; str += wk * tm[k] * obs;
-      srr += wk * obs * obs;
+      sw += wk; st += wk * tm[k]; stt += wk * tm[k] * tm[k]; sr += wk * obs; srr += wk * obs * obs;
+      see += wk * ek * ek;
     }
     const float hv[21] = {h00, h01, h02, h03, h04, h05, h11, h12, h13, h14, h15,
                           h22, h23, h24, h25, h33, h34, h35, h44, h45, h55};
@@ -328,8 +339,7 @@ void Accumulate(const Samples& s, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<
     for (int r = 0; r < 6; ++r)
       for (int cidx = r; cidx < 6; ++cidx) (*H)(r, cidx) += hv[idx++];
     (*g)(0) += g0; (*g)(1) += g1; (*g)(2) += g2; (*g)(3) += g3; (*g)(4) += g4; (*g)(5) += g5;
-    (*photo)[0] += sw; (*photo)[1] += st; (*photo)[2] += stt; (*photo)[3] += sr; (*photo)[4] += str;
-    (*photo)[5] += srr;
+    sums->w += sw; sums->t += st; sums->tt += stt; sums->r += sr; sums->rr += srr; sums->ee += see;
   }
   for (int r = 0; r < 6; ++r)
     for (int cidx = 0; cidx < r; ++cidx) (*H)(r, cidx) = (*H)(cidx, r);
@@ -494,18 +504,18 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
         if (st.valid < 16) break;
         Eigen::Matrix<double, 6, 6> H;
         Eigen::Matrix<double, 6, 1> g;
-        std::array<double, 6> photo;
-        Accumulate(s, &H, &g, &photo);
+        WeightedSums sums;
+        Accumulate(s, &H, &g, &sums);
         // Photometric gain/bias for the next iteration: observed = gain' t + bias'
         // in the current normalisation, composed with the previous one. The gain
         // is the ratio of standard deviations, not the regression slope: the
         // slope is attenuated towards 0 while the frames are still misaligned
         // (0.67 on a sim pair 3 px off), and its slow recovery held the geometry
         // back for 35 iterations.
-        const double sw = photo[0];
+        const double sw = sums.w;
         if (sw > 0) {
-          const double mt = photo[1] / sw, mr = photo[3] / sw;
-          const double vt = photo[2] / sw - mt * mt, vr = photo[5] / sw - mr * mr;
+          const double mt = sums.t / sw, mr = sums.r / sw;
+          const double vt = sums.tt / sw - mt * mt, vr = sums.rr / sw - mr * mr;
           if (vt > 1e-8 && vr > 1e-8) {
             const double g_rel = std::clamp(std::sqrt(vr / vt), 0.5, 2.0);
             const double b_rel = mr - g_rel * mt;
@@ -516,12 +526,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
         }
         if (level == 0) {
           // Weighted residual variance of this iterate, for the uncertainty below.
-          double swe2 = 0, swk = 0;
-          for (size_t k = 0; k < s.size(); ++k) {
-            swe2 += double(s.w[k]) * s.e[k] * s.e[k];
-            swk += s.w[k];
-          }
-          final_sigma2 = swk > 0 ? swe2 / swk : 0;
+          final_sigma2 = sw > 0 ? sums.ee / sw : 0;
           final_H = H;
           final_cx = s.cx;
           final_cy = s.cy;
