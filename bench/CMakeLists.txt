@@ -8,4 +8,4 @@ add_library(combwatch_bench STATIC pair_bench.cc)
 target_link_libraries(combwatch_bench PUBLIC combwatch_tiles combwatch_sim)
 
 add_executable(klt_explore klt_explore.cc)
-target_link_libraries(klt_explore PRIVATE combwatch_tiles)
+target_link_libraries(klt_explore PRIVATE combwatch_bench)

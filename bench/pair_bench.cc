@@ -27,9 +27,9 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-// ECC from the same start: template j, input i, so the warp is T_ij itself;
-// the template mask is the overlap the start predicts.
-Affine2 RunEcc(const cv::Mat& tile_i, const cv::Mat& tile_j, const Affine2& init) {
+}  // namespace
+
+Affine2 EccFromStart(const cv::Mat& tile_i, const cv::Mat& tile_j, const Affine2& init) {
   cv::Mat warp = (cv::Mat_<float>(2, 3) << init.a, init.b, init.tx, init.c, init.d, init.ty);
   cv::Mat mask(tile_j.size(), CV_8U, cv::Scalar(0));
   for (int v = 0; v < mask.rows; ++v)
@@ -47,8 +47,6 @@ Affine2 RunEcc(const cv::Mat& tile_i, const cv::Mat& tile_j, const Affine2& init
   return {warp.at<float>(0, 0), warp.at<float>(0, 1), warp.at<float>(0, 2),
           warp.at<float>(1, 0), warp.at<float>(1, 1), warp.at<float>(1, 2)};
 }
-
-}  // namespace
 
 Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& o) {
   std::vector<PairBenchRow> rows;
@@ -100,7 +98,7 @@ Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& o) {
 
       if (o.ecc) {
         const auto e0 = std::chrono::steady_clock::now();
-        const Affine2 w = RunEcc(tile_i, tile_j, init);
+        const Affine2 w = EccFromStart(tile_i, tile_j, init);
         const auto e1 = std::chrono::steady_clock::now();
         row.ecc_ms += Ms(e0, e1);
         const double ee = MaxGridDisplacement(w, truth, size.width, size.height);

@@ -11,6 +11,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "core/affine.h"
 #include "core/result.h"
 
 namespace combwatch::bench {
@@ -39,6 +40,11 @@ struct PairBenchRow {
 };
 
 Result<std::vector<PairBenchRow>> RunPairBench(const PairBenchOptions& options);
+
+// The ECC baseline: findTransformECC (MOTION_AFFINE, 50 iterations, eps 1e-4,
+// Gaussian 5) from `init`, template j and input i so the warp is T_ij itself,
+// masked to the overlap `init` predicts. The last iterate when ECC throws.
+Affine2 EccFromStart(const cv::Mat& tile_i, const cv::Mat& tile_j, const Affine2& init);
 std::string FormatPairBench(const std::vector<PairBenchRow>& rows);
 
 }  // namespace combwatch::bench
