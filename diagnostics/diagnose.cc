@@ -3,15 +3,12 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <map>
 #include <mutex>
 #include <numeric>
 #include <optional>
 #include <sstream>
 #include <thread>
-
-#include <opencv2/imgproc.hpp>
 
 namespace combwatch {
 
