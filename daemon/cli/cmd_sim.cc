@@ -1,0 +1,69 @@
+// combwatch sim: write a simulated serpentine scan.
+#include <cstdio>
+
+#include "daemon/cli/cli_common.h"
+#include "sim/sim.h"
+
+namespace combwatch::cli {
+namespace {
+
+struct SimArgs {
+  std::string preset = "small";
+  std::string out;
+  uint64_t seed = 1;
+  int rows = 0, cols = 0, width = 0, height = 0;
+  double coverage = -1;
+  int threads = 0;
+  bool no_heatmaps = false, sixteen_bit = false, quiet = false;
+  std::string scan_id;
+};
+
+void Bind(CLI::App& c, SimArgs& a) {
+  c.add_option("--preset", a.preset, "small | hive | dense")->capture_default_str();
+  c.add_option("--out", a.out, "Scan directory to write (must not exist)")->required();
+  c.add_option("--seed", a.seed, "Random seed (same seed, same scan)")->capture_default_str();
+  c.add_option("--rows", a.rows, "Override the preset's rows");
+  c.add_option("--cols", a.cols, "Override the preset's frames per row");
+  c.add_option("--width", a.width, "Override the image width (px)");
+  c.add_option("--height", a.height, "Override the image height (px)");
+  c.add_option("--coverage", a.coverage, "Bee coverage of the comb (0 = none, 1 = carpet)");
+  c.add_option("--scan-id", a.scan_id, "scan_id written to scan.json");
+  c.add_option("--threads", a.threads, "Render threads (default: all cores)");
+  c.add_flag("--no-heatmaps", a.no_heatmaps, "Do not write heatmaps/");
+  c.add_flag("--16bit", a.sixteen_bit, "Write 16-bit frames");
+  c.add_flag("-q,--quiet", a.quiet, "No progress or summary");
+}
+
+int Run(const SimArgs& a) {
+  auto preset = sim::SimOptions::Preset(a.preset);
+  if (!preset.ok()) return Fail(preset.error().message);
+  sim::SimOptions o = *preset;
+  o.seed = a.seed;
+  if (a.rows) o.gantry.rows = a.rows;
+  if (a.cols) o.gantry.cols = a.cols;
+  if (a.width) o.gantry.width = a.width;
+  if (a.height) o.gantry.height = a.height;
+  if (a.coverage >= 0) o.bees.coverage = a.coverage;
+  if (!a.scan_id.empty()) o.scan_id = a.scan_id;
+  o.write_heatmaps = !a.no_heatmaps;
+  o.sixteen_bit = a.sixteen_bit;
+  std::string why;
+  if (!o.IsValid(&why)) return Fail("sim: " + why);
+  ProgressBar bar("sim", a.quiet);
+  Status st = sim::WriteSimScan(o, a.out, a.threads > 0 ? a.threads : HardwareThreads(),
+                                [&](size_t d, size_t t) { bar(d, t); });
+  if (!st.ok()) return Fail(st.error().message);
+  if (!a.quiet) {
+    std::printf("wrote %s: %d rows x %d frames of %dx%d (%s preset, seed %llu)\n", a.out.c_str(), o.gantry.rows,
+                o.gantry.cols, o.gantry.width, o.gantry.height, a.preset.c_str(), (unsigned long long)a.seed);
+  }
+  return 0;
+}
+
+}  // namespace
+
+void AddSimCommand(CLI::App& app, Subcommands& out) {
+  Register<SimArgs>(app, out, "sim", "Write a simulated serpentine scan in the combwatch-scan/1 format", Bind, Run);
+}
+
+}  // namespace combwatch::cli
