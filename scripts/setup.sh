@@ -4,14 +4,22 @@
 # and only when something is missing. Works as root or through sudo.
 set -eu
 
-# Build and test dependencies of the core slice (scan format, simulator, KLT, diagnose).
+# Build and test dependencies, by area.
 PACKAGES="
   ca-certificates build-essential cmake pkg-config
-  libopencv-dev libeigen3-dev libceres-dev
+  libopencv-dev libeigen3-dev libceres-dev libvips-dev
   nlohmann-json3-dev libtomlplusplus-dev libcli11-dev
   libgtest-dev libgmock-dev
   python3 python3-onnx python3-numpy
+  libaravis-dev aravis-tools aravis-tools-cli libusb-1.0-0-dev
+  libgpiod-dev libsystemd-dev systemd prometheus-cpp-dev libsqlite3-dev sqlite3
+  prometheus
+  chromium
 "
+# Benchmark peers only (PCL for the 3D registration benchmark): `setup.sh --bench`.
+if [ "${1:-}" = "--bench" ]; then
+  PACKAGES="$PACKAGES libpcl-dev"
+fi
 
 missing=""
 for p in $PACKAGES; do
