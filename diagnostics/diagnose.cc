@@ -1,5 +1,7 @@
 #include "diagnostics/diagnose.h"
 
+#include "diagnostics/stream.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -79,140 +81,20 @@ Stats Stats::Of(std::vector<double> v) {
 RowAssignment AssignRows(const Scan& scan, double row_change_fraction) {
   RowAssignment out;
   out.row_of.assign(scan.frames.size(), -1);
-  const double row_step_px = row_change_fraction * scan.meta.height;
-  std::optional<std::array<double, 2>> last;
-  int row_dir = 0;  // direction of travel seen so far in the current row
+  RowTracker tracker(row_change_fraction, scan.meta.height);
   for (size_t k = 0; k < scan.frames.size(); ++k) {
     const auto t = scan.OdometryPx(k);
     if (!t) continue;
-    bool new_row = !last.has_value();
-    if (last) {
-      const double dx = (*t)[0] - (*last)[0], dy = (*t)[1] - (*last)[1];
-      const int dir = std::abs(dx) > 1e-6 ? (dx > 0 ? 1 : -1) : 0;
-      if (std::abs(dy) > row_step_px || (row_dir != 0 && dir != 0 && dir != row_dir)) {
-        new_row = true;
-        row_dir = 0;
-      } else if (row_dir == 0) {
-        row_dir = dir;
-      }
-    }
-    if (new_row) {
-      out.rows.emplace_back();
-      out.row_direction.push_back(1);
-    }
+    const int row = tracker.Add(*t);
+    if (row >= int(out.rows.size())) out.rows.emplace_back();
     out.rows.back().push_back(k);
-    out.row_of[k] = int(out.rows.size()) - 1;
-    if (row_dir != 0) out.row_direction.back() = row_dir;
-    last = t;
+    out.row_of[k] = row;
   }
+  for (int r = 0; r < tracker.rows(); ++r) out.row_direction.push_back(tracker.direction(r));
   return out;
 }
 
 namespace {
-
-// Prepared frames, loaded on first use and released after their last pair, so
-// memory holds a sliding window of the row rather than the scan.
-class FrameCache {
- public:
-  FrameCache(const Scan& scan, const DiagnoseOptions& options, const HeatmapProvider* provider)
-      : scan_(scan), options_(options), provider_(provider), slots_(scan.frames.size()) {}
-
-  void AddUse(size_t k) { slots_[k].uses++; }
-
-  struct Entry {
-    std::shared_ptr<const PreparedFrame> frame;
-    cv::Mat heatmap;  // CV_8UC1 or empty
-  };
-
-  // Empty frame on failure (the issue is recorded once).
-  Entry Acquire(size_t k) {
-    Slot& s = slots_[k];
-    std::lock_guard<std::mutex> lock(s.mutex);
-    if (!s.loaded) {
-      s.loaded = true;
-      Load(k, &s);
-    }
-    return {s.frame, s.heatmap};
-  }
-
-  void Release(size_t k) {
-    Slot& s = slots_[k];
-    std::lock_guard<std::mutex> lock(s.mutex);
-    if (--s.uses <= 0) {
-      s.frame.reset();
-      s.heatmap.release();
-    }
-  }
-
-  std::vector<ScanIssue> TakeIssues() {
-    std::lock_guard<std::mutex> lock(issues_mutex_);
-    return std::move(issues_);
-  }
-
- private:
-  struct Slot {
-    std::mutex mutex;
-    bool loaded = false;
-    int uses = 0;
-    std::shared_ptr<const PreparedFrame> frame;
-    cv::Mat heatmap;
-  };
-
-  void Issue(size_t k, const std::string& message) {
-    std::lock_guard<std::mutex> lock(issues_mutex_);
-    issues_.push_back({"frames/" + scan_.frames[k].file, 0, message});
-  }
-
-  void Load(size_t k, Slot* s) {
-    Result<cv::Mat> image = LoadFrameImage(scan_, k);
-    if (!image.ok()) {
-      Issue(k, image.error().message);
-      return;
-    }
-    cv::Mat weight;
-    if (provider_) {
-      Result<cv::Mat> heat = provider_->Heatmap(scan_, k, *image);
-      if (heat.ok()) {
-        s->heatmap = *heat;
-        if (options_.weights.scheme != WeightScheme::kNone) weight = BeeWeightFromHeatmap(*heat, options_.weights);
-      } else {
-        Issue(k, "heatmap: " + heat.error().message);
-      }
-    }
-    Result<PreparedFrame> prepared = PrepareFrame(*image, weight, options_.preprocess);
-    if (!prepared.ok()) {
-      Issue(k, prepared.error().message);
-      return;
-    }
-    s->frame = std::make_shared<const PreparedFrame>(std::move(prepared).value());
-  }
-
-  const Scan& scan_;
-  const DiagnoseOptions& options_;
-  const HeatmapProvider* provider_;
-  std::vector<Slot> slots_;
-  std::mutex issues_mutex_;
-  std::vector<ScanIssue> issues_;
-};
-
-// Share of the pair's overlap (sampled on a 4-px lattice of frame j) that
-// either heatmap marks as bee.
-double HeatmapOcclusion(const cv::Mat& heat_i, const cv::Mat& heat_j, const Affine2& t, double threshold) {
-  const int thr = int(std::floor(threshold * 255.0));
-  size_t inside = 0, bee = 0;
-  for (int v = 0; v < heat_j.rows; v += 4) {
-    const uint8_t* hj = heat_j.ptr<uint8_t>(v);
-    for (int u = 0; u < heat_j.cols; u += 4) {
-      double x, y;
-      t.Apply(u, v, &x, &y);
-      const int xi = int(std::lround(x)), yi = int(std::lround(y));
-      if (xi < 0 || yi < 0 || xi >= heat_i.cols || yi >= heat_i.rows) continue;
-      ++inside;
-      if (hj[u] > thr || heat_i.at<uint8_t>(yi, xi) > thr) ++bee;
-    }
-  }
-  return inside ? double(bee) / double(inside) : 0.0;
-}
 
 // Closure error of a triangle: T_ik against T_ij T_jk at the points of a 5x5
 // grid over frame k that T_ik maps inside frame i (the three-way overlap,
@@ -280,115 +162,38 @@ void ApplyRowConsistency(const Scan& scan, const RowAssignment& rows, const Diag
 Result<Diagnosis> DiagnoseScan(const Scan& scan, const DiagnoseOptions& options, const DiagnoseProgress& progress) {
   std::string why;
   if (!options.IsValid(&why)) return Error{"diagnose options: " + why};
-  const auto started = std::chrono::steady_clock::now();
 
-  Diagnosis out;
-  out.scan_id = scan.meta.scan_id;
-  out.robot = scan.meta.robot;
-  out.side = scan.meta.side;
-  out.issues = scan.issues;
-
-  std::unique_ptr<HeatmapProvider> provider;
+  std::shared_ptr<const HeatmapProvider> provider;
   HeatmapSource source = options.heatmaps;
   if (source == HeatmapSource::kAuto) source = scan.has_heatmaps ? HeatmapSource::kScan : HeatmapSource::kNone;
   if (source == HeatmapSource::kScan) {
     if (!scan.has_heatmaps) return Error{scan.dir.string() + ": --heatmaps scan, but the scan has no heatmaps/"};
-    provider = std::make_unique<ScanHeatmapProvider>();
+    provider = std::make_shared<ScanHeatmapProvider>();
   } else if (source == HeatmapSource::kOnnx) {
     auto onnx = OnnxHeatmapProvider::Create(options.onnx);
     if (!onnx.ok()) return onnx.error();
     provider = std::move(onnx).value();
   }
-  out.heatmap_source = HeatmapSourceName(source);
 
-  const RowAssignment rows = AssignRows(scan, options.row_change_fraction);
+  // A recorded scan is the stream fed as fast as the workers take it.
+  StreamOptions stream;
+  stream.block_when_full = true;
+  stream.heatmap_source = HeatmapSourceName(source);
+  auto diagnosis = DiagnosisStream::Create(scan.meta, options, stream);
+  if (!diagnosis.ok()) return diagnosis.error();
+  size_t total_pairs = 0;
+  for (const auto& row : AssignRows(scan, options.row_change_fraction).rows)
+    for (size_t a = 0; a < row.size(); ++a) total_pairs += std::min<size_t>(size_t(options.neighbours), row.size() - 1 - a);
   for (size_t k = 0; k < scan.frames.size(); ++k) {
-    if (rows.row_of[k] < 0) {
-      out.issues.push_back({"frames.csv", 0,
-                            "frame " + std::to_string(scan.frames[k].index) + " has no position: not registered"});
-    }
+    if (progress) progress(std::min((*diagnosis)->pairs_done(), total_pairs), total_pairs);
+    StreamFrame f;
+    f.entry = scan.frames[k];
+    f.position_mm = scan.frame_position_mm[k];
+    f.image = [&scan, k] { return LoadFrameImage(scan, k); };
+    if (provider) f.heatmap = [&scan, k, provider](const cv::Mat& image) { return provider->Heatmap(scan, k, image); };
+    (*diagnosis)->AddFrame(std::move(f));
   }
-
-  // Pairs in row order, so the frames in use form a sliding window.
-  struct Job { size_t a, b; int step, row; };
-  std::vector<Job> jobs;
-  for (size_t r = 0; r < rows.rows.size(); ++r) {
-    const auto& row = rows.rows[r];
-    for (size_t a = 0; a < row.size(); ++a)
-      for (int n = 1; n <= options.neighbours && a + n < row.size(); ++n) jobs.push_back({row[a], row[a + n], n, int(r)});
-  }
-  // Prepare only the pyramid levels the KLT uses.
-  DiagnoseOptions prepared_options = options;
-  prepared_options.preprocess.levels = options.klt.levels;
-  FrameCache cache(scan, prepared_options, provider.get());
-  for (const Job& j : jobs) {
-    cache.AddUse(j.a);
-    cache.AddUse(j.b);
-  }
-
-  std::vector<std::optional<PairDiagnosis>> results(jobs.size());
-  std::atomic<size_t> next{0}, done{0};
-  std::mutex progress_mutex;
-  auto worker = [&]() {
-    for (size_t q = next++; q < jobs.size(); q = next++) {
-      const Job& job = jobs[q];
-      const auto fa = cache.Acquire(job.a);
-      const auto fb = cache.Acquire(job.b);
-      if (fa.frame && fb.frame) {
-        PairDiagnosis d;
-        d.i = scan.frames[job.a].index;
-        d.j = scan.frames[job.b].index;
-        d.step = job.step;
-        d.row = job.row;
-        d.direction = rows.row_direction[job.row];
-        const auto ti = *scan.OdometryPx(job.a), tj = *scan.OdometryPx(job.b);
-        d.T_odometry = Affine2::Translation(tj[0] - ti[0], tj[1] - ti[1]);
-        const auto t0 = std::chrono::steady_clock::now();
-        // The KLT's template is its second frame. Skip pairs (even steps) use the
-        // first one instead, so the three pairs of a triangle (i, j, k) have three
-        // different templates (j, k, i) and no two share a template's bias.
-        if (job.step % 2 == 0) {
-          d.klt = RegisterPair(*fb.frame, *fa.frame, d.T_odometry.Inverse(), options.klt);
-          d.klt.T = d.klt.T.Inverse();
-        } else {
-          d.klt = RegisterPair(*fa.frame, *fb.frame, d.T_odometry, options.klt);
-        }
-        d.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        d.criterion = d.klt.success;
-        d.correction_px = {d.klt.T.tx - d.T_odometry.tx, d.klt.T.ty - d.T_odometry.ty};
-        d.affine_deviation = d.klt.T.AffineDeviation();
-        d.parts = Decompose(d.klt.T);
-        if (!fa.heatmap.empty() && !fb.heatmap.empty()) {
-          d.occlusion = HeatmapOcclusion(fa.heatmap, fb.heatmap, d.klt.T, options.weights.threshold);
-          d.occlusion_from_heatmap = true;
-        } else {
-          d.occlusion = d.klt.changed_share;
-        }
-        results[q] = d;
-      }
-      cache.Release(job.a);
-      cache.Release(job.b);
-      const size_t finished = ++done;
-      if (progress) {
-        std::lock_guard<std::mutex> lock(progress_mutex);
-        progress(finished, jobs.size());
-      }
-    }
-  };
-  int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
-  threads = std::max(1, std::min<int>(threads, int(jobs.size())));
-  std::vector<std::thread> pool;
-  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
-
-  for (auto& r : results)
-    if (r) out.pairs.push_back(std::move(*r));
-  for (auto& issue : cache.TakeIssues()) out.issues.push_back(std::move(issue));
-  ApplyRowConsistency(scan, rows, options, out.pairs);
-  out.summary = Summarise(scan, rows, out.pairs, options);
-  out.summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  return out;
+  return (*diagnosis)->Finish(scan, progress);
 }
 
 ScanSummary Summarise(const Scan& scan, const RowAssignment& rows, const std::vector<PairDiagnosis>& pairs,
