@@ -67,6 +67,10 @@ struct ScanControlEvent {
   int64_t timestamp_ns = 0;
   int64_t scan_number = -1;          // from ScanControl; -1 when the source has none
   std::optional<ScanMeta> meta;      // replay: the recorded scan.json (robot, side, sizes, mm_to_px)
+  // Where the event falls in its PositionBatch (a batch may hold the end of
+  // one scan and the start of the next): after reports[0, report_index) and
+  // candump_lines[0, line_index), before the rest. Unused for GPIO events.
+  size_t report_index = 0, line_index = 0;
 };
 
 struct CanStats {

@@ -492,18 +492,7 @@ void InterpolateFramePositions(const std::vector<int>& line_of_frame, const std:
                                        std::to_string(last) + "]; it has no position");
       continue;
     }
-    const auto hi = std::lower_bound(pos.begin(), pos.end(), t,
-                                     [](const PositionSample& p, int64_t ts) { return p.timestamp_ns < ts; });
-    if (hi->timestamp_ns == t) {
-      scan->frame_position_mm[k] = std::array<double, 2>{hi->x_mm, hi->y_mm};
-      continue;
-    }
-    const auto lo = hi - 1;
-    // Unsigned differences: exact even when the int64 difference would overflow.
-    const double span = static_cast<double>(static_cast<uint64_t>(hi->timestamp_ns) - static_cast<uint64_t>(lo->timestamp_ns));
-    const double w = static_cast<double>(static_cast<uint64_t>(t) - static_cast<uint64_t>(lo->timestamp_ns)) / span;
-    scan->frame_position_mm[k] =
-        std::array<double, 2>{lo->x_mm + w * (hi->x_mm - lo->x_mm), lo->y_mm + w * (hi->y_mm - lo->y_mm)};
+    scan->frame_position_mm[k] = InterpolatePosition(pos, t);
   }
 }
 
@@ -739,6 +728,25 @@ Status RenameNoReplace(const fs::path& from, const fs::path& to) {
 std::string ScanIssue::ToString() const {
   if (line > 0) return file + ":" + std::to_string(line) + ": " + message;
   return file + ": " + message;
+}
+
+std::optional<std::array<double, 2>> InterpolatePosition(const std::vector<PositionSample>& pos, int64_t t) {
+  if (pos.empty() || t < pos.front().timestamp_ns || t > pos.back().timestamp_ns) return std::nullopt;
+  const auto hi = std::lower_bound(pos.begin(), pos.end(), t,
+                                   [](const PositionSample& p, int64_t ts) { return p.timestamp_ns < ts; });
+  if (hi->timestamp_ns == t) return std::array<double, 2>{hi->x_mm, hi->y_mm};
+  const auto lo = hi - 1;
+  // Unsigned differences: exact even when the int64 difference would overflow.
+  const double span = static_cast<double>(static_cast<uint64_t>(hi->timestamp_ns) - static_cast<uint64_t>(lo->timestamp_ns));
+  const double w = static_cast<double>(static_cast<uint64_t>(t) - static_cast<uint64_t>(lo->timestamp_ns)) / span;
+  return std::array<double, 2>{lo->x_mm + w * (hi->x_mm - lo->x_mm), lo->y_mm + w * (hi->y_mm - lo->y_mm)};
+}
+
+PositionSample RoundedAsRecorded(const PositionSample& p) {
+  char x[64], y[64];
+  std::snprintf(x, sizeof x, "%.6f", p.x_mm);
+  std::snprintf(y, sizeof y, "%.6f", p.y_mm);
+  return {p.timestamp_ns, std::strtod(x, nullptr), std::strtod(y, nullptr)};
 }
 
 std::optional<std::array<double, 2>> Scan::OdometryPx(size_t k) const {

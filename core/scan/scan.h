@@ -83,6 +83,15 @@ struct Scan {
   std::optional<std::array<double, 2>> OdometryPx(size_t k) const;
 };
 
+// The position at t_ns, linearly interpolated between the samples that
+// bracket it (time-ordered samples); nullopt outside their span. LoadScan
+// positions frames with it.
+std::optional<std::array<double, 2>> InterpolatePosition(const std::vector<PositionSample>& samples, int64_t t_ns);
+
+// The sample as positions.csv stores it (1e-6 mm), so that a recorder can use
+// exactly the values a reader of the scan will see.
+PositionSample RoundedAsRecorded(const PositionSample& p);
+
 // Reads and validates a scan directory (see file comment).
 Result<Scan> LoadScan(const std::filesystem::path& dir);
 

@@ -1,0 +1,1011 @@
+#include "daemon/lifecycle/daemon.h"
+
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/signalfd.h>
+#include <sys/statvfs.h>
+#include <sys/syscall.h>
+#include <sys/wait.h>
+#include <poll.h>
+#include <sched.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstring>
+#include <ctime>
+#include <deque>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <thread>
+#include <variant>
+
+#include "daemon/lifecycle/mapping_worker.h"
+#include "daemon/lifecycle/scan_session.h"
+#include "daemon/systemd/notifier.h"
+#include "diagnostics/health/health.h"
+#include "diagnostics/history/history.h"
+#include "diagnostics/metrics/metrics.h"
+#include "drivers/aravis/aravis_camera.h"
+#include "drivers/gpio/gpio_lines.h"
+#include "drivers/replay/replay.h"
+#include "drivers/socketcan/socketcan_positions.h"
+#include "drivers/v4l2/v4l2_camera.h"
+
+namespace fs = std::filesystem;
+
+namespace combwatch::daemon {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+int64_t NowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// ---- configuration -> library options ----
+
+combwatch::HealthThresholds ToThresholds(const HealthThresholds& h) {
+  combwatch::HealthThresholds t;
+  t.success_ratio_warn = h.success_ratio_warn;
+  t.success_ratio_error = h.success_ratio_error;
+  t.drift_px_per_step_warn = h.drift_px_per_step_warn;
+  t.drift_px_per_step_error = h.drift_px_per_step_error;
+  t.correction_median_px_warn = h.correction_px_warn;
+  t.correction_median_px_error = h.correction_px_error;
+  t.affine_deviation_warn = h.affine_deviation_warn;
+  t.affine_deviation_error = h.affine_deviation_error;
+  t.max_seconds_without_scan = h.seconds_without_scan_warn;
+  return t;
+}
+
+ScanMeta LiveScanMeta(const DaemonConfig& c, int64_t start_ns, int64_t scan_number) {
+  ScanMeta m;
+  char stamp[32];
+  const time_t secs = time_t(start_ns / 1000000000);
+  struct tm tm_utc;
+  gmtime_r(&secs, &tm_utc);
+  std::strftime(stamp, sizeof stamp, "%Y%m%dT%H%M%SZ", &tm_utc);
+  const std::string robot = c.labels.robot.empty() ? "robot" : c.labels.robot;
+  m.scan_id = robot + (c.labels.side.empty() ? "" : "-" + c.labels.side) + "-" + stamp;
+  if (scan_number >= 0) m.scan_id += "-" + std::to_string(scan_number);
+  m.robot = c.labels.robot;
+  m.side = c.labels.side;
+  m.pixel_size_um = c.scan.pixel_size_um;
+  m.width = c.scan.image_width;
+  m.height = c.scan.image_height;
+  if (c.scan.mm_to_px) {
+    m.mm_to_px = *c.scan.mm_to_px;
+  } else {
+    const double s = 1000.0 / c.scan.pixel_size_um;
+    m.mm_to_px = {s, 0, 0, s};
+  }
+  return m;
+}
+
+struct Drivers {
+  std::shared_ptr<drivers::Replay> replay;
+  std::unique_ptr<drivers::FrameSource> camera;
+  std::unique_ptr<drivers::PositionSource> positions;
+  std::unique_ptr<drivers::GpioLines> gpio;
+};
+
+Result<Drivers> MakeDrivers(const DaemonConfig& c) {
+  Drivers d;
+  const bool replay = c.camera.driver == CameraDriver::kReplay || c.positions.driver == PositionDriver::kReplay;
+  if (replay) {
+    if (c.camera.driver != CameraDriver::kReplay || c.positions.driver != PositionDriver::kReplay)
+      return Error{"camera.driver and positions.driver must both be \"replay\" to replay recorded scans"};
+    drivers::ReplayOptions o;
+    for (const auto& s : c.replay.scans) o.scan_dirs.emplace_back(s);
+    o.speed = c.replay.speed;
+    o.skip_unloadable_scans = true;  // the daemon never dies on data
+    auto r = drivers::Replay::Create(o);
+    if (!r.ok()) return r.error();
+    d.replay = *r;
+    d.camera = d.replay->Camera();
+    d.positions = d.replay->Positions();
+  } else {
+    if (c.camera.driver == CameraDriver::kAravis) {
+      drivers::AravisOptions o;
+      o.device_id = c.camera.device_id;
+      o.pixel_format = c.camera.pixel_format == PixelFormat::kMono16 ? drivers::AravisOptions::PixelFormat::kMono16
+                                                                     : drivers::AravisOptions::PixelFormat::kMono8;
+      o.region_x = c.camera.region.x;
+      o.region_y = c.camera.region.y;
+      o.region_width = c.camera.region.width;
+      o.region_height = c.camera.region.height;
+      o.exposure_us = c.camera.exposure_us;
+      o.gain_db = c.camera.gain_db;
+      o.trigger = c.camera.trigger == TriggerMode::kLine       ? drivers::AravisOptions::TriggerMode::kHardware
+                  : c.camera.trigger == TriggerMode::kSoftware ? drivers::AravisOptions::TriggerMode::kSoftware
+                                                               : drivers::AravisOptions::TriggerMode::kFreeRun;
+      o.packet_size_bytes = c.camera.packet_size;
+      std::string why;
+      if (!o.IsValid(&why)) return Error{"camera: " + why};
+      d.camera = drivers::MakeAravisCamera(o);
+    } else {
+      drivers::V4l2Options o;
+      o.device = c.camera.v4l2_device;
+      o.pixel_format = c.camera.v4l2_format == "Y16" ? drivers::V4l2PixelFormat::kY16 : drivers::V4l2PixelFormat::kGrey;
+      std::string why;
+      if (!o.IsValid(&why)) return Error{"camera: " + why};
+      d.camera = drivers::MakeV4l2Camera(o);
+    }
+    drivers::SocketCanOptions o;
+    o.interface = c.positions.interface;
+    o.dbc_file = c.positions.dbc_file;
+    auto p = drivers::MakeSocketCanPositions(o);
+    if (!p.ok()) return p.error();
+    d.positions = std::move(p).value();
+  }
+  if (!c.gpio.chip.empty() && (c.gpio.scan_active_line || c.gpio.fault_line)) {
+    drivers::GpioOptions o;
+    o.chip = c.gpio.chip;
+    o.scan_active_line = c.gpio.scan_active_line.value_or(-1);
+    o.scan_active_low = c.gpio.active_low;
+    o.fault_line = c.gpio.fault_line.value_or(-1);
+    std::string why;
+    if (!o.IsValid(&why)) return Error{"gpio: " + why};
+    d.gpio = drivers::MakeGpioLines(o);
+  }
+  return d;
+}
+
+// ---- events from the acquisition thread to the recorder ----
+
+struct FrameEvent {
+  drivers::CameraFrame frame;
+};
+struct BatchEvent {
+  drivers::PositionBatch batch;
+};
+struct ControlEvent {
+  drivers::ScanControlEvent control;
+};
+struct ParkEvent {  // SIGTERM: park the current scan
+  std::string reason;
+};
+using Event = std::variant<FrameEvent, BatchEvent, ControlEvent, ParkEvent>;
+
+// Bounded in frames (the large items); position batches and control always fit.
+class EventQueue {
+ public:
+  explicit EventQueue(size_t max_frames) : max_frames_(max_frames) {}
+
+  // False when the queue holds max_frames frames and `block` is false.
+  bool Push(Event e, bool block, const std::atomic<bool>* stop = nullptr) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    const bool is_frame = std::holds_alternative<FrameEvent>(e);
+    if (is_frame && frames_ >= max_frames_) {
+      if (!block) return false;
+      space_.wait(lock, [&] { return frames_ < max_frames_ || (stop && stop->load()); });
+      if (frames_ >= max_frames_) return false;
+    }
+    frames_ += is_frame;
+    events_.push_back(std::move(e));
+    ready_.notify_one();
+    return true;
+  }
+
+  std::optional<Event> Pop(std::chrono::milliseconds timeout) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (!ready_.wait_for(lock, timeout, [&] { return !events_.empty(); })) return std::nullopt;
+    Event e = std::move(events_.front());
+    events_.pop_front();
+    if (std::holds_alternative<FrameEvent>(e)) {
+      --frames_;
+      space_.notify_all();
+    }
+    return e;
+  }
+
+  size_t size() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return events_.size();
+  }
+  void WakeAll() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    space_.notify_all();
+    ready_.notify_all();
+  }
+
+ private:
+  const size_t max_frames_;
+  mutable std::mutex mutex_;
+  std::condition_variable ready_, space_;
+  std::deque<Event> events_;
+  size_t frames_ = 0;
+};
+
+// ---- the daemon ----
+
+class Daemon {
+ public:
+  Daemon(const DaemonOptions& options, Logger& log)
+      : options_(options), config_(options.config), log_(log), events_(size_t(std::max(1, config_.diagnostics.queue_frames))) {
+    thresholds_ = ToThresholds(config_.health);
+  }
+
+  int Run();
+
+ private:
+  // Threads.
+  void Acquisition();
+  void Recorder();
+  void Finisher();
+
+  // Recorder helpers.
+  void StartScan(const drivers::ScanControlEvent& control);
+  void StopScan(bool interrupted, const std::string& reason);
+  void HandOver(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason);
+  void StorageFailed(const std::string& what);
+
+  // Finisher helpers.
+  void Conclude(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason);
+  void ApplyRetention();
+  void RecoverPartialScans();
+
+  // Main loop helpers.
+  void Tick();
+  void Reload();
+  bool ReplayDone();
+  void UpdateDriverMetrics();
+
+  const DaemonOptions options_;
+  DaemonConfig config_;
+  Logger& log_;
+  combwatch::HealthThresholds thresholds_;
+  std::mutex thresholds_mutex_;
+
+  fs::path state_dir_, scans_dir_, diagnostics_dir_, maps_dir_;
+  Drivers drivers_;
+  std::unique_ptr<MetricsExporter> metrics_;
+  std::unique_ptr<HistoryDb> history_;
+  std::mutex history_mutex_;
+  std::unique_ptr<MappingWorker> mapping_;
+  std::shared_ptr<const OnnxHeatmapProvider> onnx_;
+  Notifier notifier_;
+
+  EventQueue events_;
+  std::atomic<bool> stop_{false};
+  std::atomic<bool> acquisition_done_{false};
+  std::atomic<int64_t> heartbeat_acq_{0}, heartbeat_rec_{0};
+
+  // Recorder state (recorder thread only).
+  std::unique_ptr<ScanSession> session_;
+  Clock::time_point last_frame_wall_ = Clock::now();
+  bool storage_blocked_ = false;  // recording stopped on a write error until space returns
+
+  // Finisher queue.
+  struct Stopped {
+    std::unique_ptr<ScanSession> session;
+    bool interrupted = false;
+    std::string reason;
+  };
+  std::mutex finish_mutex_;
+  std::condition_variable finish_cv_;
+  std::deque<Stopped> finish_queue_;
+  std::atomic<int> finishing_{0};
+  std::atomic<int64_t> scans_concluded_{0};
+
+  // Shared state for health (under state_mutex_).
+  std::mutex state_mutex_;
+  std::optional<ScanSummary> last_summary_;
+  int64_t last_scan_completed_ns_ = 0;
+  DriverState camera_state_, positions_state_;
+  bool storage_write_failed_ = false;
+  std::string storage_error_;
+  std::atomic<bool> scan_in_progress_{false};
+  std::string current_scan_id_;
+
+  // Driver statistics already exported (deltas go to the counters).
+  drivers::CameraStats camera_exported_;
+  drivers::CanStats can_exported_;
+  std::mutex stats_mutex_;
+  drivers::CameraStats camera_stats_;
+  drivers::CanStats can_stats_;
+  int64_t frames_dropped_backlog_ = 0, frames_dropped_no_scan_ = 0, frames_dropped_gap_ = 0;
+  int64_t exported_backlog_ = 0, exported_no_scan_ = 0, exported_gap_ = 0;
+};
+
+// ---------------------------------------------------------------------------
+// Acquisition: camera, positions and GPIO in one thread and one order.
+
+void Daemon::Acquisition() {
+  auto& cam = *drivers_.camera;
+  auto& pos = *drivers_.positions;
+  const bool replay = drivers_.replay != nullptr;
+  // A live source never waits for the recorder (frames dropped there are
+  // counted); a replay is not real time and waits instead of dropping.
+  const bool block = replay;
+  bool cam_open = false, pos_open = false, gpio_open = false;
+  Clock::time_point cam_retry = Clock::now(), pos_retry = Clock::now();
+  std::chrono::milliseconds cam_backoff{500}, pos_backoff{500};
+  bool cam_ever_opened = false;
+  std::optional<uint64_t> last_frame_id;
+  auto set_state = [&](DriverState& s, bool up) {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    if (s.up != up && !up) s.down_since_ns = NowNs();
+    s.up = up;
+  };
+  if (drivers_.gpio) {
+    if (Status st = drivers_.gpio->Open(); st) gpio_open = true;
+    else log_.Error("gpio", "cannot open: " + st.error().message);
+    if (metrics_) metrics_->SetDriverUp("gpio", gpio_open);
+  }
+  while (!stop_) {
+    heartbeat_acq_ = NowNs();
+    const auto now = Clock::now();
+    if (!pos_open && now >= pos_retry) {
+      if (Status st = pos.Open(); st) {
+        pos_open = true;
+        pos_backoff = std::chrono::milliseconds(500);
+        log_.Info("positions", pos.Name() + " open");
+      } else {
+        log_.Warn("positions", "cannot open " + pos.Name() + ": " + st.error().message);
+        pos_retry = now + pos_backoff;
+        pos_backoff = std::min(pos_backoff * 2, std::chrono::milliseconds(30000));
+      }
+      set_state(positions_state_, pos_open);
+      if (metrics_) metrics_->SetDriverUp("positions", pos_open);
+    }
+    if (!cam_open && now >= cam_retry) {
+      if (Status st = cam.Open(); st) {
+        cam_open = true;
+        if (cam_ever_opened && metrics_) metrics_->AddCameraReconnects(1);
+        cam_ever_opened = true;
+        cam_backoff = std::chrono::milliseconds(500);
+        log_.Info("camera", cam.Name() + " open");
+      } else {
+        log_.Warn("camera", "cannot open " + cam.Name() + ": " + st.error().message);
+        cam_retry = now + cam_backoff;
+        cam_backoff = std::min(cam_backoff * 2, std::chrono::milliseconds(30000));
+      }
+      set_state(camera_state_, cam_open);
+      if (metrics_) metrics_->SetDriverUp("camera", cam_open);
+    }
+
+    // Positions and GPIO first: whatever brackets the next frame is queued before it.
+    if (pos_open) {
+      drivers::PositionBatch batch;
+      if (Status st = pos.Read(&batch); !st) {
+        log_.Error("positions", pos.Name() + " lost: " + st.error().message);
+        pos.Close();
+        pos_open = false;
+        set_state(positions_state_, false);
+        if (metrics_) metrics_->SetDriverUp("positions", false);
+        pos_retry = Clock::now() + pos_backoff;
+      }
+      // A batch may end one scan and start the next: deliver it in the order
+      // the source saw it, reports and lines up to each control event first.
+      size_t r0 = 0, l0 = 0;
+      auto push_slice = [&](size_t r1, size_t l1) {
+        r1 = std::clamp(r1, r0, batch.reports.size());
+        l1 = std::clamp(l1, l0, batch.candump_lines.size());
+        if (r1 == r0 && l1 == l0) return;
+        drivers::PositionBatch slice;
+        slice.reports.assign(batch.reports.begin() + long(r0), batch.reports.begin() + long(r1));
+        slice.candump_lines.assign(batch.candump_lines.begin() + long(l0), batch.candump_lines.begin() + long(l1));
+        events_.Push(BatchEvent{std::move(slice)}, true);
+        r0 = r1;
+        l0 = l1;
+      };
+      for (auto& c : batch.control) {
+        push_slice(c.report_index, c.line_index);
+        events_.Push(ControlEvent{c}, true);
+      }
+      push_slice(batch.reports.size(), batch.candump_lines.size());
+    }
+    if (gpio_open) {
+      auto edges = drivers_.gpio->ReadEvents();
+      if (edges.ok()) {
+        for (auto& c : *edges) events_.Push(ControlEvent{c}, true);
+      } else {
+        log_.Error("gpio", edges.error().message);
+      }
+    }
+    if (cam_open) {
+      auto grabbed = cam.Grab(replay ? 5 : 20);
+      if (!grabbed.ok()) {
+        log_.Error("camera", cam.Name() + " lost: " + grabbed.error().message + "; reconnecting");
+        cam.Close();
+        cam_open = false;
+        set_state(camera_state_, false);
+        if (metrics_) metrics_->SetDriverUp("camera", false);
+        cam_retry = Clock::now() + cam_backoff;
+      } else if (*grabbed) {
+        drivers::CameraFrame& f = **grabbed;
+        if (last_frame_id && f.frame_id > *last_frame_id + 1) {
+          std::lock_guard<std::mutex> lock(stats_mutex_);
+          frames_dropped_gap_ += int64_t(f.frame_id - *last_frame_id - 1);
+        }
+        last_frame_id = f.frame_id;
+        if (metrics_) metrics_->AddFrames(1);
+        if (!events_.Push(FrameEvent{std::move(f)}, block, &stop_)) {
+          std::lock_guard<std::mutex> lock(stats_mutex_);
+          ++frames_dropped_backlog_;
+        }
+      }
+    } else {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    {
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      camera_stats_ = cam.Stats();
+      can_stats_ = pos.Stats();
+    }
+    if (replay && cam.Exhausted() && pos.Exhausted()) break;
+  }
+  acquisition_done_ = true;
+  if (drivers_.gpio && gpio_open) {
+    (void)drivers_.gpio->SetFault(false);
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Recorder: the current scan.
+
+void Daemon::StorageFailed(const std::string& what) {
+  log_.Error("storage", what + "; recording stops until the disk accepts writes again");
+  {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    storage_write_failed_ = true;
+    storage_error_ = what;
+  }
+  storage_blocked_ = true;
+  StopScan(/*interrupted=*/true, "write failed: " + what);
+}
+
+void Daemon::StartScan(const drivers::ScanControlEvent& control) {
+  if (session_) StopScan(/*interrupted=*/true, "a new scan started before this one stopped");
+  ScanMeta meta = control.meta ? *control.meta : LiveScanMeta(config_, control.timestamp_ns ? control.timestamp_ns : NowNs(), control.scan_number);
+  if (meta.robot.empty()) meta.robot = config_.labels.robot;
+  if (meta.side.empty()) meta.side = config_.labels.side;
+  if (storage_blocked_) {
+    // Try again: the disk may have space now.
+    std::error_code ec;
+    const auto space = fs::space(state_dir_, ec);
+    if (ec || space.available < 64ull << 20) {
+      log_.Error("storage", "scan " + meta.scan_id + " not recorded: the state directory is still full", meta.scan_id);
+      if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
+      return;
+    }
+    storage_blocked_ = false;
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    storage_write_failed_ = false;
+    storage_error_.clear();
+  }
+  StreamOptions stream;
+  // A replay as fast as possible is not real time: registration may take the
+  // time it needs. Anything live (or paced) must never hold up recording.
+  stream.block_when_full = drivers_.replay && config_.replay.speed == 0;
+  stream.heatmap_source = "none";
+  DiagnoseOptions d = config_.diagnostics.ToDiagnoseOptions();
+  ScanSession::HeatmapFn heatmap;
+  if (onnx_) {
+    stream.heatmap_source = "onnx";
+    heatmap = [p = onnx_](const cv::Mat& image) { return p->Run(image); };
+  } else if (d.heatmaps != HeatmapSource::kNone) {
+    stream.heatmap_source = "scan";  // the frames' own heatmaps (replay), where they have one
+  }
+  if (metrics_) stream.on_pair = [m = metrics_.get()](const PairDiagnosis& p) { m->ObservePairRegistration(p.seconds); };
+  auto s = ScanSession::Start(scans_dir_, meta, d, std::move(stream), heatmap);
+  if (!s.ok()) {
+    log_.Error("recorder", "cannot start scan " + meta.scan_id + ": " + s.error().message, meta.scan_id);
+    if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
+    return;
+  }
+  session_ = std::move(s).value();
+  last_frame_wall_ = Clock::now();
+  scan_in_progress_ = true;
+  {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    current_scan_id_ = session_->meta().scan_id;
+  }
+  if (metrics_) metrics_->SetScanInProgress(true);
+  log_.Info("recorder", "scan started in " + session_->dir().string(), session_->meta().scan_id);
+}
+
+void Daemon::StopScan(bool interrupted, const std::string& reason) {
+  if (!session_) return;
+  HandOver(std::move(session_), interrupted, reason);
+  scan_in_progress_ = false;
+  if (metrics_) metrics_->SetScanInProgress(false);
+}
+
+void Daemon::HandOver(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason) {
+  ++finishing_;
+  std::lock_guard<std::mutex> lock(finish_mutex_);
+  finish_queue_.push_back({std::move(session), interrupted, reason});
+  finish_cv_.notify_one();
+}
+
+void Daemon::Recorder() {
+  const auto inactivity = std::chrono::duration<double>(config_.scan.inactivity_timeout_s);
+  for (;;) {
+    heartbeat_rec_ = NowNs();
+    auto e = events_.Pop(std::chrono::milliseconds(100));
+    if (!e) {
+      if (session_ && Clock::now() - last_frame_wall_ > inactivity) {
+        log_.Warn("recorder", "no frame for " + std::to_string(config_.scan.inactivity_timeout_s) +
+                                  " s and no stop: scan ends as interrupted", session_->meta().scan_id);
+        StopScan(/*interrupted=*/true, "inactivity timeout");
+      }
+      if (stop_ && events_.size() == 0) break;
+      continue;
+    }
+    if (auto* f = std::get_if<FrameEvent>(&*e)) {
+      if (!session_) {
+        std::lock_guard<std::mutex> lock(stats_mutex_);
+        ++frames_dropped_no_scan_;
+        continue;
+      }
+      last_frame_wall_ = Clock::now();
+      if (Status st = session_->AddFrame(f->frame); !st) StorageFailed(st.error().message);
+    } else if (auto* b = std::get_if<BatchEvent>(&*e)) {
+      if (!session_) continue;  // between scans: the gantry's idle reports are not recorded
+      for (const auto& line : b->batch.candump_lines) {
+        if (Status st = session_->AddCanLine(line); !st) {
+          StorageFailed(st.error().message);
+          break;
+        }
+      }
+      if (!session_) continue;
+      for (const auto& r : b->batch.reports) {
+        if (Status st = session_->AddPosition(r); !st) {
+          StorageFailed(st.error().message);
+          break;
+        }
+      }
+    } else if (auto* c = std::get_if<ControlEvent>(&*e)) {
+      if (c->control.kind == drivers::ScanControlEvent::Kind::kStart) StartScan(c->control);
+      else StopScan(/*interrupted=*/false, "");
+    } else if (auto* p = std::get_if<ParkEvent>(&*e)) {
+      StopScan(/*interrupted=*/true, p->reason);
+    }
+  }
+  if (session_) StopScan(/*interrupted=*/true, "daemon stopping");
+}
+
+// ---------------------------------------------------------------------------
+// Finisher: everything that happens once a scan stopped.
+
+void Daemon::Finisher() {
+  for (;;) {
+    Stopped s;
+    {
+      std::unique_lock<std::mutex> lock(finish_mutex_);
+      finish_cv_.wait(lock, [&] { return !finish_queue_.empty() || (stop_ && finishing_ == 0); });
+      if (finish_queue_.empty()) return;
+      s = std::move(finish_queue_.front());
+      finish_queue_.pop_front();
+    }
+    Conclude(std::move(s.session), s.interrupted, s.reason);
+    --finishing_;
+    ++scans_concluded_;
+    finish_cv_.notify_all();
+  }
+}
+
+void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason) {
+  const std::string scan_id = session->meta().scan_id;
+  const ScanMeta meta = session->meta();
+  Result<SessionOutcome> outcome = interrupted ? session->Interrupt(reason) : session->Finish();
+  session.reset();
+  if (!outcome.ok()) {
+    log_.Error("recorder", "scan could not be closed: " + outcome.error().message, scan_id);
+    {
+      std::lock_guard<std::mutex> lock(state_mutex_);
+      storage_write_failed_ = true;
+      storage_error_ = outcome.error().message;
+    }
+    if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
+    return;
+  }
+  const SessionOutcome& o = *outcome;
+  if (o.counters.frames_recorded == 0) {
+    log_.Warn("recorder", "scan ended without a frame; nothing kept", scan_id);
+    if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
+    return;
+  }
+  const double duration_s = double(o.last_frame_ns - o.first_frame_ns) * 1e-9;
+  const int64_t completed_ns = NowNs();
+  if (metrics_ && o.skipped_pairs) metrics_->AddPairsSkipped(int64_t(o.skipped_pairs), {meta.robot, meta.side});
+
+  ScanRecord rec;
+  rec.scan_id = scan_id;
+  rec.robot = meta.robot;
+  rec.side = meta.side;
+  rec.start_ns = o.first_frame_ns;
+  rec.end_ns = o.last_frame_ns;
+  rec.frames = o.counters.frames_recorded;
+  rec.spool_dir = o.dir.string();
+  if (auto bytes = DirectoryBytes(o.dir); bytes.ok()) rec.spool_bytes = *bytes;
+  rec.outcome = interrupted ? ScanOutcome::kInterrupted : ScanOutcome::kComplete;
+
+  if (o.diagnosis) {
+    const Diagnosis& d = *o.diagnosis;
+    // diagnostics.json beside the spool, the same file `combwatch diagnose` writes.
+    const fs::path out = diagnostics_dir_ / scan_id;
+    std::error_code ec;
+    fs::create_directories(out, ec);
+    std::ofstream f(out / "diagnostics.json.tmp", std::ios::trunc);
+    f << ToJson(d).dump(1) << "\n";
+    if (f.flush()) {
+      f.close();
+      fs::rename(out / "diagnostics.json.tmp", out / "diagnostics.json", ec);
+    } else {
+      log_.Error("storage", "cannot write " + (out / "diagnostics.json").string(), scan_id);
+    }
+    for (const auto& issue : d.issues) log_.Warn("scan", issue.ToString(), scan_id);
+    if (metrics_) metrics_->PublishScan(d, duration_s, completed_ns, ScanOutcome::kComplete);
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    last_summary_ = d.summary;
+    last_scan_completed_ns_ = completed_ns;
+    log_.Info("diagnostics",
+              "scan diagnosed: " + std::to_string(d.summary.frames) + " frames, " + std::to_string(d.summary.pairs) +
+                  " adjacent pairs, success " + std::to_string(d.summary.success_ratio) + ", correction median " +
+                  std::to_string(d.summary.correction_norm.median) + " px",
+              scan_id);
+  } else if (metrics_) {
+    metrics_->CountScan(ScanOutcome::kInterrupted, {meta.robot, meta.side});
+    log_.Warn("recorder", "scan parked as interrupted (" + reason + "): " + o.dir.string(), scan_id);
+  }
+
+  if (history_) {
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    Status st = history_->RecordScan(rec, o.diagnosis ? &*o.diagnosis : nullptr);
+    if (!st) log_.Error("history", st.error().message, scan_id);
+    if (st && !interrupted && config_.mapping.backend != MappingBackend::kNone) {
+      auto job = history_->EnqueueJob(scan_id, MappingBackendName(config_.mapping.backend),
+                                      (maps_dir_ / scan_id).string(), completed_ns);
+      if (!job.ok()) log_.Error("mapping", "cannot queue the mapping job: " + job.error().message, scan_id);
+    }
+  }
+  if (mapping_) mapping_->Wake();
+  ApplyRetention();
+}
+
+void Daemon::ApplyRetention() {
+  if (!history_) return;
+  std::lock_guard<std::mutex> lock(history_mutex_);
+  auto entries = history_->RetentionCandidates();
+  if (!entries.ok()) {
+    log_.Error("retention", entries.error().message);
+    return;
+  }
+  int64_t total = 0;
+  for (const auto& e : *entries) total += e.spool_bytes;
+  size_t count = entries->size();
+  const int keep = config_.retention.keep_scans;
+  const double max_bytes = config_.retention.max_gb * 1e9;
+  for (const auto& e : *entries) {  // oldest first
+    const bool over_count = keep > 0 && count > size_t(keep);
+    const bool over_size = max_bytes > 0 && double(total) > max_bytes;
+    if (!over_count && !over_size) break;
+    if (e.job_pending) continue;  // never a scan whose mapping job is still to run
+    std::error_code ec;
+    const fs::path dir(e.spool_dir);
+    // Only ever inside our own spool.
+    if (dir.parent_path().lexically_normal() != scans_dir_.lexically_normal()) continue;
+    fs::remove_all(dir, ec);
+    if (ec) {
+      log_.Error("retention", "cannot remove " + e.spool_dir + ": " + ec.message(), e.scan_id);
+      continue;
+    }
+    (void)history_->MarkSpoolRemoved(e.scan_id);
+    log_.Info("retention", "removed " + e.spool_dir, e.scan_id);
+    total -= e.spool_bytes;
+    --count;
+  }
+}
+
+// Scans a previous run left `.partial` (crash, power loss, SIGKILL): kept as
+// they are, marked interrupted, and recorded once in the history.
+void Daemon::RecoverPartialScans() {
+  std::error_code ec;
+  if (!fs::is_directory(scans_dir_, ec)) return;
+  for (const auto& entry : fs::directory_iterator(scans_dir_, ec)) {
+    const std::string name = entry.path().filename().string();
+    const std::string suffix = ".partial";
+    if (!entry.is_directory() || name.size() <= suffix.size() ||
+        name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0)
+      continue;
+    const std::string scan_id = name.substr(0, name.size() - suffix.size());
+    if (!fs::exists(entry.path() / "interrupted", ec)) {
+      std::ofstream marker(entry.path() / "interrupted", std::ios::trunc);
+      marker << "the daemon stopped without closing the scan (crash or power loss)\n";
+    }
+    if (!history_) continue;
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    auto known = history_->FindScan(scan_id);
+    if (known.ok() && *known) continue;
+    ScanRecord rec;
+    rec.scan_id = scan_id;
+    rec.outcome = ScanOutcome::kInterrupted;
+    rec.spool_dir = entry.path().string();
+    if (auto scan = LoadScan(entry.path()); scan.ok()) {
+      rec.robot = scan->meta.robot;
+      rec.side = scan->meta.side;
+      rec.frames = int64_t(scan->frames.size());
+      if (!scan->frames.empty()) {
+        rec.start_ns = scan->frames.front().timestamp_ns;
+        rec.end_ns = scan->frames.back().timestamp_ns;
+      }
+    }
+    if (auto bytes = DirectoryBytes(entry.path()); bytes.ok()) rec.spool_bytes = *bytes;
+    if (Status st = history_->RecordScan(rec); !st) log_.Error("history", st.error().message, scan_id);
+    else log_.Warn("recorder", "found an unfinished scan from a previous run; recorded as interrupted", scan_id);
+    if (metrics_) metrics_->CountScan(ScanOutcome::kInterrupted, {rec.robot, rec.side});
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Main loop.
+
+void Daemon::UpdateDriverMetrics() {
+  if (!metrics_) return;
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  const auto& c = camera_stats_;
+  metrics_->AddFramesDropped("incomplete", c.incomplete - camera_exported_.incomplete);
+  metrics_->AddFramesDropped("wrong_format", c.wrong_format - camera_exported_.wrong_format);
+  metrics_->AddFramesDropped("unreadable", c.unreadable - camera_exported_.unreadable);
+  camera_exported_ = c;
+  metrics_->AddFramesDropped("recorder_backlog", frames_dropped_backlog_ - exported_backlog_);
+  metrics_->AddFramesDropped("no_scan", frames_dropped_no_scan_ - exported_no_scan_);
+  metrics_->AddFramesDropped("device_gap", frames_dropped_gap_ - exported_gap_);
+  exported_backlog_ = frames_dropped_backlog_;
+  exported_no_scan_ = frames_dropped_no_scan_;
+  exported_gap_ = frames_dropped_gap_;
+  metrics_->AddCanFrames(can_stats_.frames - can_exported_.frames);
+  for (const auto& [cls, n] : can_stats_.errors_by_class) {
+    const auto it = can_exported_.errors_by_class.find(cls);
+    metrics_->AddCanErrors(cls, n - (it == can_exported_.errors_by_class.end() ? 0 : it->second));
+  }
+  if (can_stats_.overflow_drops != can_exported_.overflow_drops)
+    metrics_->AddCanErrors("rx_overflow", can_stats_.overflow_drops - can_exported_.overflow_drops);
+  can_exported_ = can_stats_;
+}
+
+void Daemon::Tick() {
+  UpdateDriverMetrics();
+  HealthInputs in;
+  in.now_ns = NowNs();
+  {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    in.last_scan = last_summary_;
+    in.last_scan_completed_ns = last_scan_completed_ns_;
+    in.camera = camera_state_;
+    in.positions = positions_state_;
+    in.storage_write_failed = storage_write_failed_;
+    in.storage_error = storage_error_;
+  }
+  struct statvfs vfs;
+  if (statvfs(state_dir_.c_str(), &vfs) == 0) in.storage_free_bytes = double(vfs.f_bavail) * double(vfs.f_frsize);
+  if (mapping_) {
+    in.mapping_queue_depth = mapping_->QueueDepth();
+    in.last_mapping_job_failed = mapping_->LastFailed(&in.mapping_error);
+    if (metrics_) metrics_->SetMappingQueueDepth(int64_t(in.mapping_queue_depth));
+  }
+  combwatch::HealthThresholds t;
+  {
+    std::lock_guard<std::mutex> lock(thresholds_mutex_);
+    t = thresholds_;
+  }
+  const HealthReport report = EvaluateHealth(in, t);
+  if (metrics_) metrics_->PublishHealth(report);
+  if (drivers_.gpio) (void)drivers_.gpio->SetFault(report.AnyError());
+  std::string status = scan_in_progress_ ? "recording " + current_scan_id_ : "idle";
+  status += "; health " + std::string(ComponentStatusName(report.Worst()));
+  (void)notifier_.SetStatus(status);
+}
+
+void Daemon::Reload() {
+  (void)notifier_.Reloading();
+  if (options_.config_path.empty()) {
+    log_.Info("daemon", "SIGHUP: no configuration file to reload");
+  } else {
+    auto r = ReloadSettings(options_.config_path, options_.config_as_loaded);
+    if (!r.ok()) {
+      log_.Error("config", "reload failed, keeping the running settings: " + r.error().message);
+    } else {
+      log_.SetLevel(r->settings.log_level);
+      {
+        std::lock_guard<std::mutex> lock(thresholds_mutex_);
+        thresholds_ = ToThresholds(r->settings.health);
+      }
+      for (const auto& key : r->restart_required) log_.Warn("config", key + " changed: takes effect after a restart");
+      log_.Info("config", "reloaded log level and health thresholds");
+    }
+  }
+  (void)notifier_.Ready();
+}
+
+bool Daemon::ReplayDone() {
+  if (!drivers_.replay || !acquisition_done_) return false;
+  if (events_.size() != 0 || scan_in_progress_ || finishing_ != 0) return false;
+  if (options_.wait_for_mapping && mapping_ && mapping_->QueueDepth() != 0) return false;
+  return true;
+}
+
+int Daemon::Run() {
+  state_dir_ = config_.daemon.state_dir;
+  scans_dir_ = state_dir_ / "scans";
+  diagnostics_dir_ = state_dir_ / "diagnostics";
+  maps_dir_ = state_dir_ / "maps";
+  std::error_code ec;
+  for (const auto& d : {scans_dir_, diagnostics_dir_, maps_dir_}) {
+    fs::create_directories(d, ec);
+    if (ec) {
+      log_.Error("daemon", "cannot create " + d.string() + ": " + ec.message());
+      return 1;
+    }
+  }
+
+  // Signals arrive through a signalfd in the main loop only.
+  sigset_t mask;
+  sigemptyset(&mask);
+  sigaddset(&mask, SIGTERM);
+  sigaddset(&mask, SIGINT);
+  sigaddset(&mask, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &mask, nullptr);
+  const int sfd = signalfd(-1, &mask, SFD_CLOEXEC | SFD_NONBLOCK);
+  if (sfd < 0) {
+    log_.Error("daemon", std::string("signalfd: ") + std::strerror(errno));
+    return 1;
+  }
+
+  MetricsOptions mo;
+  mo.bind = config_.metrics.bind;
+  mo.build_version = options_.version;
+  if (!config_.labels.robot.empty()) mo.robot = config_.labels.robot;
+  if (!config_.labels.side.empty()) mo.side = config_.labels.side;
+  auto metrics = MetricsExporter::Create(mo);
+  if (!metrics.ok()) {
+    log_.Error("metrics", "cannot serve metrics on " + config_.metrics.bind + ": " + metrics.error().message);
+    close(sfd);
+    return 1;
+  }
+  metrics_ = std::move(metrics).value();
+  log_.Info("metrics", "serving /metrics on " + metrics_->address());
+
+  HistoryOptions ho;
+  ho.recover_running_jobs = true;  // a job a crashed daemon left running runs again
+  auto history = HistoryDb::Open(state_dir_ / "history.db", ho);
+  if (!history.ok()) {
+    // The daemon still records and exports; the history is reported as a storage fault.
+    log_.Error("history", history.error().message);
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    storage_write_failed_ = true;
+    storage_error_ = history.error().message;
+  } else {
+    history_ = std::move(history).value();
+    if (history_->recovered_jobs() > 0)
+      log_.Warn("mapping", std::to_string(history_->recovered_jobs()) + " mapping job(s) left running by a previous run queued again");
+  }
+  RecoverPartialScans();
+
+  if (config_.diagnostics.heatmaps == HeatmapSource::kOnnx) {
+    DiagnoseOptions d = config_.diagnostics.ToDiagnoseOptions();
+    auto onnx = OnnxHeatmapProvider::Create(d.onnx);
+    if (!onnx.ok()) {
+      log_.Error("diagnostics", "bee detector: " + onnx.error().message);
+      close(sfd);
+      return 1;
+    }
+    onnx_ = std::move(onnx).value();
+  }
+
+  auto drivers = MakeDrivers(config_);
+  if (!drivers.ok()) {
+    log_.Error("drivers", drivers.error().message);
+    close(sfd);
+    return 1;
+  }
+  drivers_ = std::move(drivers).value();
+  if (drivers_.replay) {
+    for (const auto& issue : drivers_.replay->Issues()) log_.Warn("replay", issue);
+  }
+  {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    camera_state_.down_since_ns = positions_state_.down_since_ns = NowNs();
+  }
+
+  if (history_ && config_.mapping.backend == MappingBackend::kLocal) {
+    MappingWorkerOptions wo;
+    wo.command = config_.mapping.command;
+    wo.extra_args = config_.mapping.extra_args;
+    wo.nice = config_.mapping.nice;
+    auto* hist = history_.get();
+    auto* m = metrics_.get();
+    mapping_ = std::make_unique<MappingWorker>(wo, *hist, history_mutex_, log_, [m](bool ok) {
+      m->CountMappingJob(ok ? MappingOutcome::kDone : MappingOutcome::kFailed);
+    });
+  }
+
+  std::thread recorder([this] { Recorder(); });
+  std::thread finisher([this] { Finisher(); });
+  std::thread acquisition([this] { Acquisition(); });
+  if (mapping_) mapping_->Start();
+
+  (void)notifier_.Ready("serving metrics on " + metrics_->address());
+  log_.Info("daemon", "ready");
+
+  std::optional<Clock::time_point> replay_done_at;
+  Clock::time_point next_tick = Clock::now();
+  bool stopping = false;
+  while (!stopping) {
+    pollfd p{sfd, POLLIN, 0};
+    const int wait_ms = int(std::max<int64_t>(
+        0, std::chrono::duration_cast<std::chrono::milliseconds>(next_tick - Clock::now()).count()));
+    const int n = poll(&p, 1, std::min(wait_ms, 250));
+    if (n > 0 && (p.revents & POLLIN)) {
+      signalfd_siginfo si;
+      while (read(sfd, &si, sizeof si) == ssize_t(sizeof si)) {
+        if (si.ssi_signo == SIGHUP) {
+          Reload();
+        } else {
+          log_.Info("daemon", std::string("signal ") + strsignal(int(si.ssi_signo)) + ": stopping");
+          stopping = true;
+        }
+      }
+    }
+    const auto now = Clock::now();
+    if (now >= next_tick) {
+      next_tick = now + std::chrono::milliseconds(500);
+      Tick();
+    }
+    // The watchdog is fed only while the threads doing the work are alive.
+    const int64_t stale_ns = 30'000'000'000;  // a loop that has not turned for 30 s is stuck
+    const int64_t t = NowNs();
+    const bool acq_ok = acquisition_done_ || t - heartbeat_acq_ < stale_ns;
+    const bool rec_ok = t - heartbeat_rec_ < stale_ns;
+    if (acq_ok && rec_ok) (void)notifier_.WatchdogIfDue();
+    if (options_.exit_after_replay && ReplayDone()) {
+      if (!replay_done_at) {
+        replay_done_at = now;
+        Tick();
+        log_.Info("daemon", "replay finished; exiting after the final scrape window (" +
+                                std::to_string(options_.final_scrape_seconds) + " s)");
+      } else if (now - *replay_done_at >= std::chrono::duration<double>(options_.final_scrape_seconds)) {
+        stopping = true;
+      }
+    }
+  }
+
+  (void)notifier_.Stopping("stopping");
+  stop_ = true;
+  events_.WakeAll();
+  acquisition.join();
+  // The current scan is parked (kept .partial, marked interrupted); queued events are dropped.
+  events_.Push(ParkEvent{"daemon stopping (SIGTERM)"}, false);
+  recorder.join();
+  {
+    std::lock_guard<std::mutex> lock(finish_mutex_);
+    finish_cv_.notify_all();
+  }
+  finisher.join();
+  if (mapping_) mapping_->Stop();
+  Tick();
+  drivers_.camera->Close();
+  drivers_.positions->Close();
+  if (drivers_.gpio) drivers_.gpio->Close();
+  close(sfd);
+  log_.Info("daemon", "stopped");
+  return 0;
+}
+
+}  // namespace
+
+int RunDaemon(const DaemonOptions& options, Logger& log) {
+  Daemon d(options, log);
+  return d.Run();
+}
+
+}  // namespace combwatch::daemon

@@ -1,0 +1,218 @@
+#include "daemon/lifecycle/mapping_worker.h"
+
+#include <fcntl.h>
+#include <sched.h>
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+
+namespace fs = std::filesystem;
+
+namespace combwatch::daemon {
+
+namespace {
+
+int64_t NowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+std::string DefaultCommand() {
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const fs::path sibling = self.parent_path() / "combwatch";
+    if (fs::exists(sibling, ec)) return sibling.string();
+  }
+  return "combwatch";  // from PATH
+}
+
+}  // namespace
+
+MappingWorker::MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
+                             std::function<void(bool)> on_finished)
+    : options_(std::move(options)), history_(history), history_mutex_(history_mutex), log_(log),
+      on_finished_(std::move(on_finished)) {
+  if (options_.command.empty()) options_.command = DefaultCommand();
+}
+
+MappingWorker::~MappingWorker() { Stop(); }
+
+void MappingWorker::Start() {
+  thread_ = std::thread([this] { Loop(); });
+}
+
+void MappingWorker::Stop() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (stop_ && !thread_.joinable()) return;
+    stop_ = true;
+  }
+  cv_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void MappingWorker::Wake() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  woken_ = true;
+  cv_.notify_all();
+}
+
+size_t MappingWorker::QueueDepth() const { return depth_; }
+
+bool MappingWorker::LastFailed(std::string* error) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (error) *error = last_error_;
+  return last_failed_;
+}
+
+std::vector<std::string> MappingWorker::CommandLine(const std::string& scan_dir, const std::string& out_dir) const {
+  std::vector<std::string> argv = {options_.command, "map", scan_dir, "--out", out_dir, "--threads", "1"};
+  for (const auto& a : options_.extra_args) argv.push_back(a);
+  return argv;
+}
+
+void MappingWorker::Loop() {
+  for (;;) {
+    {
+      std::lock_guard<std::mutex> lock(history_mutex_);
+      if (auto n = history_.PendingJobCount(); n.ok()) depth_ = size_t(*n);
+    }
+    std::optional<MappingJob> job;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (stop_) return;
+    }
+    {
+      std::lock_guard<std::mutex> lock(history_mutex_);
+      auto claimed = history_.ClaimNextJob(NowNs());
+      if (!claimed.ok()) log_.Error("mapping", "cannot claim a job: " + claimed.error().message);
+      else job = *claimed;
+    }
+    if (!job) {
+      std::unique_lock<std::mutex> lock(mutex_);
+      cv_.wait_for(lock, std::chrono::seconds(10), [&] { return stop_ || woken_; });
+      woken_ = false;
+      continue;
+    }
+    std::string error;
+    const bool ok = RunJob(*job, &error);
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (stop_ && !ok) return;  // interrupted by Stop: left running, queued again at the next start
+      last_failed_ = !ok;
+      last_error_ = error;
+    }
+    {
+      std::lock_guard<std::mutex> lock(history_mutex_);
+      if (Status st = history_.FinishJob(job->id, ok, error, NowNs()); !st)
+        log_.Error("mapping", "cannot record the job's outcome: " + st.error().message, job->scan_id);
+    }
+    if (ok) log_.Info("mapping", "map written to " + job->output_dir, job->scan_id);
+    else log_.Error("mapping", "mapping job failed: " + error, job->scan_id);
+    if (on_finished_) on_finished_(ok);
+  }
+}
+
+bool MappingWorker::RunJob(const MappingJob& job, std::string* error) {
+  std::string scan_dir;
+  {
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    auto rec = history_.FindScan(job.scan_id);
+    if (!rec.ok() || !*rec) {
+      *error = "scan " + job.scan_id + " is not in the history";
+      return false;
+    }
+    scan_dir = (*rec)->spool_dir;
+  }
+  if (scan_dir.empty()) {
+    *error = "the recorded scan was removed before it could be mapped";
+    return false;
+  }
+  const fs::path out(job.output_dir);
+  const fs::path partial = out.string() + ".partial";
+  std::error_code ec;
+  fs::remove_all(partial, ec);
+  fs::create_directories(partial, ec);
+  if (ec) {
+    *error = partial.string() + ": " + ec.message();
+    return false;
+  }
+  const std::vector<std::string> args = CommandLine(scan_dir, partial.string());
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  const std::string log_path = (partial / "map.log").string();
+  log_.Info("mapping", "running " + args[0] + " map " + scan_dir, job.scan_id);
+
+  const pid_t pid = fork();
+  if (pid < 0) {
+    *error = std::string("fork: ") + std::strerror(errno);
+    return false;
+  }
+  if (pid == 0) {
+    // Child: idle priority, output to map.log, default signal handling.
+    sigset_t none;
+    sigemptyset(&none);
+    sigprocmask(SIG_SETMASK, &none, nullptr);
+    (void)setpriority(PRIO_PROCESS, 0, options_.nice);
+    sched_param sp{};
+    (void)sched_setscheduler(0, SCHED_IDLE, &sp);
+    constexpr int kIoprioClassIdle = 3, kIoprioClassShift = 13, kIoprioWhoProcess = 1;
+    (void)syscall(SYS_ioprio_set, kIoprioWhoProcess, 0, kIoprioClassIdle << kIoprioClassShift);
+    const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0640);
+    if (fd >= 0) {
+      dup2(fd, 1);
+      dup2(fd, 2);
+    }
+    execv(argv[0], argv.data());
+    execvp(argv[0], argv.data());
+    _exit(127);
+  }
+  child_ = pid;
+  int status = 0;
+  std::optional<std::chrono::steady_clock::time_point> term_sent;
+  for (;;) {
+    const pid_t r = waitpid(pid, &status, WNOHANG);
+    if (r == pid) break;
+    if (r < 0 && errno != EINTR) break;
+    bool stopping;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stopping = stop_;
+    }
+    if (stopping) {
+      const auto now = std::chrono::steady_clock::now();
+      if (!term_sent) {
+        kill(pid, SIGTERM);
+        term_sent = now;
+      } else if (now - *term_sent > std::chrono::duration<double>(options_.stop_grace_seconds)) {
+        kill(pid, SIGKILL);
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  child_ = 0;
+  if (!(WIFEXITED(status) && (WEXITSTATUS(status) == 0 || WEXITSTATUS(status) == 3))) {
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 127) *error = args[0] + ": cannot execute";
+    else if (WIFEXITED(status)) *error = "combwatch map exited with status " + std::to_string(WEXITSTATUS(status)) + " (see " + log_path + ")";
+    else *error = "combwatch map killed by signal " + std::to_string(WTERMSIG(status));
+    return false;
+  }
+  // Exit 3: mapped, but the scan had defects (reported in map.log).
+  fs::remove_all(out, ec);
+  fs::rename(partial, out, ec);
+  if (ec) {
+    *error = "cannot rename " + partial.string() + ": " + ec.message();
+    return false;
+  }
+  return true;
+}
+
+}  // namespace combwatch::daemon

@@ -1,0 +1,70 @@
+// The local mapping worker: runs each queued mapping job as
+// `combwatch map SCAN --out DIR.partial --threads 1 [extra args]` in a child
+// process at idle priority (nice, SCHED_IDLE, idle I/O class), one at a
+// time, and renames DIR.partial to DIR when it succeeds. Job state lives in
+// the history database (claimed atomically, finished with the outcome), so
+// a job survives restarts: one left running by a killed daemon is queued
+// again when the database is opened. Stop() terminates a running child
+// (SIGTERM, then SIGKILL after a grace period) and leaves its job to be
+// claimed again by the next run.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <functional>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "daemon/log/logger.h"
+#include "diagnostics/history/history.h"
+
+namespace combwatch::daemon {
+
+struct MappingWorkerOptions {
+  std::string command;                  // the combwatch binary; empty = next to this executable
+  std::vector<std::string> extra_args;  // appended after the defaults
+  int nice = 19;
+  double stop_grace_seconds = 5;
+};
+
+class MappingWorker {
+ public:
+  // `history` and `history_mutex` outlive the worker; `on_finished(ok)` is
+  // called after each job (metrics).
+  MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
+                std::function<void(bool ok)> on_finished);
+  ~MappingWorker();
+  MappingWorker(const MappingWorker&) = delete;
+  MappingWorker& operator=(const MappingWorker&) = delete;
+
+  void Start();
+  void Stop();
+  void Wake();  // a job was queued
+  size_t QueueDepth() const;  // pending + running, as of the last look
+  bool LastFailed(std::string* error) const;
+
+  // The argument vector of one job (exposed for tests).
+  std::vector<std::string> CommandLine(const std::string& scan_dir, const std::string& out_dir) const;
+
+ private:
+  void Loop();
+  bool RunJob(const MappingJob& job, std::string* error);
+
+  MappingWorkerOptions options_;
+  HistoryDb& history_;
+  std::mutex& history_mutex_;
+  Logger& log_;
+  std::function<void(bool)> on_finished_;
+  std::thread thread_;
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  bool stop_ = false, woken_ = false;
+  std::atomic<size_t> depth_{0};
+  bool last_failed_ = false;
+  std::string last_error_;
+  std::atomic<int> child_{0};
+};
+
+}  // namespace combwatch::daemon
