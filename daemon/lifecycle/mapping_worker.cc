@@ -138,6 +138,12 @@ bool MappingWorker::RunJob(const MappingJob& job, std::string* error) {
   const fs::path out(job.output_dir);
   const fs::path partial = out.string() + ".partial";
   std::error_code ec;
+  // The rename below is the job's commit: a daemon killed after it but
+  // before recording the outcome left a finished map; do not run it again.
+  if (fs::is_directory(out, ec)) {
+    log_.Info("mapping", "map of a previous run found complete in " + out.string(), job.scan_id);
+    return true;
+  }
   fs::remove_all(partial, ec);
   fs::create_directories(partial, ec);
   if (ec) {
