@@ -28,7 +28,7 @@ int main(int argc, char** argv) {
   KeepLargeAllocations();
   CLI::App app{"combwatchd: records gantry scans, measures the hardware after each scan, exports it for Prometheus"};
   app.set_version_flag("--version", std::string("combwatchd ") + kVersion);
-  std::string config_path, log_level, state_dir, metrics_bind;
+  std::string config_path, log_level, state_dir, metrics_bind, replay_faults;
   std::vector<std::string> replay;
   double replay_speed = -1, final_scrape = 3.0;
   bool check_config = false, exit_after_replay = false, wait_mapping = false, no_mapping = false;
@@ -47,6 +47,8 @@ int main(int argc, char** argv) {
   app.add_option("--final-scrape-seconds", final_scrape, "The last scrape window of --exit-after-replay")
       ->check(CLI::Range(0.0, 3600.0));
   app.add_flag("--wait-for-mapping", wait_mapping, "With --exit-after-replay: also wait until the mapping queue is empty");
+  app.add_option("--replay-faults", replay_faults,
+                 "Fault injection for reliability tests: a JSON file of replay faults (docs/daemon.md)");
   app.add_flag("--no-mapping", no_mapping, "Do not queue mapping jobs (mapping.backend = \"none\")");
   try {
     app.parse(argc, argv);
@@ -112,5 +114,13 @@ int main(int argc, char** argv) {
   options.final_scrape_seconds = final_scrape;
   options.wait_for_mapping = wait_mapping;
   options.version = kVersion;
+  if (!replay_faults.empty()) {
+    auto faults = LoadReplayFaults(replay_faults);
+    if (!faults.ok()) {
+      std::fprintf(stderr, "combwatchd: %s\n", faults.error().message.c_str());
+      return 2;
+    }
+    options.replay_faults = *faults;
+  }
   return RunDaemon(options, log);
 }

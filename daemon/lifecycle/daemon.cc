@@ -24,6 +24,8 @@
 #include <thread>
 #include <variant>
 
+#include <nlohmann/json.hpp>
+
 #include "daemon/lifecycle/mapping_worker.h"
 #include "daemon/lifecycle/scan_session.h"
 #include "daemon/systemd/notifier.h"
@@ -95,7 +97,7 @@ struct Drivers {
   std::unique_ptr<drivers::GpioLines> gpio;
 };
 
-Result<Drivers> MakeDrivers(const DaemonConfig& c) {
+Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& faults) {
   Drivers d;
   const bool replay = c.camera.driver == CameraDriver::kReplay || c.positions.driver == PositionDriver::kReplay;
   if (replay) {
@@ -105,6 +107,7 @@ Result<Drivers> MakeDrivers(const DaemonConfig& c) {
     for (const auto& s : c.replay.scans) o.scan_dirs.emplace_back(s);
     o.speed = c.replay.speed;
     o.skip_unloadable_scans = true;  // the daemon never dies on data
+    o.faults = faults;
     auto r = drivers::Replay::Create(o);
     if (!r.ok()) return r.error();
     d.replay = *r;
@@ -250,6 +253,7 @@ class Daemon {
   void Conclude(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason);
   void ApplyRetention();
   void RecoverPartialScans();
+  void FlushHistory();
 
   // Main loop helpers.
   void Tick();
@@ -268,6 +272,13 @@ class Daemon {
   std::unique_ptr<MetricsExporter> metrics_;
   std::unique_ptr<HistoryDb> history_;
   std::mutex history_mutex_;
+  struct PendingRecord {
+    ScanRecord record;
+    std::optional<Diagnosis> diagnosis;
+    bool queue_job = false;
+  };
+  std::deque<PendingRecord> pending_records_;  // under history_mutex_
+  bool history_retrying_ = false;
   std::unique_ptr<MappingWorker> mapping_;
   std::shared_ptr<const OnnxHeatmapProvider> onnx_;
   Notifier notifier_;
@@ -658,18 +669,51 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
     log_.Warn("recorder", "scan parked as interrupted (" + reason + "): " + o.dir.string(), scan_id);
   }
 
-  if (history_) {
+  if (metrics_ && o.counters.frames_rejected)
+    metrics_->AddFramesDropped("wrong_format", o.counters.frames_rejected);
+  if (o.counters.frames_unpositioned)
+    log_.Warn("recorder", std::to_string(o.counters.frames_unpositioned) +
+                              " frame(s) without bracketing position reports: recorded, not registered", scan_id);
+  if (o.counters.positions_rejected)
+    log_.Warn("recorder", std::to_string(o.counters.positions_rejected) +
+                              " position report(s) duplicated, out of order or not finite: left out", scan_id);
+
+  PendingRecord pending{std::move(rec), o.diagnosis, !interrupted && config_.mapping.backend != MappingBackend::kNone};
+  {
     std::lock_guard<std::mutex> lock(history_mutex_);
-    Status st = history_->RecordScan(rec, o.diagnosis ? &*o.diagnosis : nullptr);
-    if (!st) log_.Error("history", st.error().message, scan_id);
-    if (st && !interrupted && config_.mapping.backend != MappingBackend::kNone) {
-      auto job = history_->EnqueueJob(scan_id, MappingBackendName(config_.mapping.backend),
-                                      (maps_dir_ / scan_id).string(), completed_ns);
-      if (!job.ok()) log_.Error("mapping", "cannot queue the mapping job: " + job.error().message, scan_id);
+    pending_records_.push_back(std::move(pending));
+  }
+  FlushHistory();
+  ApplyRetention();
+}
+
+// Writes the scans the history has not taken yet (busy, locked, full disk):
+// they are kept and retried on every tick, in order, never dropped.
+void Daemon::FlushHistory() {
+  if (!history_) return;
+  bool queued = false;
+  {
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    while (!pending_records_.empty()) {
+      PendingRecord& p = pending_records_.front();
+      Status st = history_->RecordScan(p.record, p.diagnosis ? &*p.diagnosis : nullptr);
+      if (!st) {
+        if (!history_retrying_) log_.Error("history", st.error().message + "; will retry", p.record.scan_id);
+        history_retrying_ = true;
+        return;
+      }
+      if (history_retrying_) log_.Info("history", "history write succeeded after retrying", p.record.scan_id);
+      history_retrying_ = false;
+      if (p.queue_job) {
+        auto job = history_->EnqueueJob(p.record.scan_id, MappingBackendName(config_.mapping.backend),
+                                        (maps_dir_ / p.record.scan_id).string(), NowNs());
+        if (!job.ok()) log_.Error("mapping", "cannot queue the mapping job: " + job.error().message, p.record.scan_id);
+        queued = true;
+      }
+      pending_records_.pop_front();
     }
   }
-  if (mapping_) mapping_->Wake();
-  ApplyRetention();
+  if (queued && mapping_) mapping_->Wake();
 }
 
 void Daemon::ApplyRetention() {
@@ -775,6 +819,7 @@ void Daemon::UpdateDriverMetrics() {
 
 void Daemon::Tick() {
   UpdateDriverMetrics();
+  FlushHistory();
   HealthInputs in;
   in.now_ns = NowNs();
   {
@@ -829,6 +874,10 @@ void Daemon::Reload() {
 
 bool Daemon::ReplayDone() {
   if (!drivers_.replay || !acquisition_done_) return false;
+  {
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    if (!pending_records_.empty()) return false;
+  }
   if (events_.size() != 0 || scan_in_progress_ || finishing_ != 0) return false;
   if (options_.wait_for_mapping && mapping_ && mapping_->QueueDepth() != 0) return false;
   return true;
@@ -902,7 +951,7 @@ int Daemon::Run() {
     onnx_ = std::move(onnx).value();
   }
 
-  auto drivers = MakeDrivers(config_);
+  auto drivers = MakeDrivers(config_, options_.replay_faults);
   if (!drivers.ok()) {
     log_.Error("drivers", drivers.error().message);
     close(sfd);
@@ -1002,6 +1051,49 @@ int Daemon::Run() {
 }
 
 }  // namespace
+
+Result<drivers::ReplayFaults> LoadReplayFaults(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) return Error{path.string() + ": cannot read"};
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::exception& e) {
+    return Error{path.string() + ": " + e.what()};
+  }
+  if (!j.is_object()) return Error{path.string() + ": expected a JSON object"};
+  drivers::ReplayFaults f;
+  auto ints = [&](const char* key, std::vector<int64_t>* out) -> Status {
+    if (!j.contains(key)) return Status::Ok();
+    if (!j[key].is_array()) return Error{path.string() + ": " + key + " must be an array of frame/report numbers"};
+    for (const auto& v : j[key]) {
+      if (!v.is_number_integer() || v.get<int64_t>() < 0) return Error{path.string() + ": " + key + ": expected integers >= 0"};
+      out->push_back(v.get<int64_t>());
+    }
+    return Status::Ok();
+  };
+  for (auto [key, out] : {std::pair{"drop_frames", &f.drop_frames}, std::pair{"wrong_size_frames", &f.wrong_size_frames},
+                          std::pair{"duplicate_timestamps", &f.duplicate_timestamps},
+                          std::pair{"out_of_order", &f.out_of_order}}) {
+    if (Status st = ints(key, out); !st) return st.error();
+  }
+  try {
+    for (const auto& d : j.value("disconnects", nlohmann::json::array()))
+      f.disconnects.push_back({d.at("before_frame").get<int64_t>(), d.value("grab_errors", 1)});
+    for (const auto& g : j.value("position_gaps", nlohmann::json::array()))
+      f.position_gaps.push_back({g.at("first").get<int64_t>(), g.at("count").get<int64_t>()});
+  } catch (const nlohmann::json::exception& e) {
+    return Error{path.string() + ": disconnects / position_gaps: " + e.what()};
+  }
+  for (const auto& [key, value] : j.items()) {
+    static const std::vector<std::string> known = {"drop_frames", "wrong_size_frames", "duplicate_timestamps",
+                                                   "out_of_order", "disconnects", "position_gaps"};
+    if (std::find(known.begin(), known.end(), key) == known.end()) return Error{path.string() + ": unknown key " + key};
+  }
+  std::string why;
+  if (!f.IsValid(&why)) return Error{path.string() + ": " + why};
+  return f;
+}
 
 int RunDaemon(const DaemonOptions& options, Logger& log) {
   Daemon d(options, log);

@@ -23,6 +23,7 @@
 
 #include "daemon/config/config.h"
 #include "daemon/log/logger.h"
+#include "drivers/replay/replay.h"
 
 namespace combwatch::daemon {
 
@@ -34,10 +35,16 @@ struct DaemonOptions {
   double final_scrape_seconds = 3.0;     // ...after this long, so a scraper sees the final values
   bool wait_for_mapping = false;         // ...and once the mapping queue is empty
   std::string version = "0.1.0";
+  drivers::ReplayFaults replay_faults;   // fault injection for the reliability tests (--replay-faults)
 };
 
 // Runs until SIGTERM/SIGINT (or the end of a replay with exit_after_replay).
 // Returns the process exit status: 0 clean, 1 failed to start.
 int RunDaemon(const DaemonOptions& options, Logger& log);
+
+// Reads a ReplayFaults JSON file: {"drop_frames": [k...], "wrong_size_frames": [k...],
+// "disconnects": [{"before_frame": k, "grab_errors": n}], "position_gaps": [{"first": k, "count": n}],
+// "duplicate_timestamps": [k...], "out_of_order": [k...]}. Errors name the file and the key.
+Result<drivers::ReplayFaults> LoadReplayFaults(const std::filesystem::path& path);
 
 }  // namespace combwatch::daemon

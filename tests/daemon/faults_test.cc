@@ -1,0 +1,228 @@
+// Faults injected through the replay driver and damaged recorded files, each
+// with its defined outcome: the daemon keeps running, records what it can,
+// counts what it could not, and says so.
+#include <signal.h>
+#include <sqlite3.h>
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <regex>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "core/scan/scan.h"
+#include "diagnostics/diagnose.h"
+#include "diagnostics/history/history.h"
+#include "tests/support/http_client.h"
+#include "tests/support/process.h"
+#include "tests/tests_common.h"
+
+namespace fs = std::filesystem;
+
+namespace combwatch {
+namespace {
+
+using namespace std::chrono_literals;
+
+std::string Bin(const std::string& name) { return testing::BinaryPath(name).string(); }
+
+fs::path SmallScan(const fs::path& dir, const std::string& id, uint64_t seed) {
+  const pid_t pid = testing::Spawn({Bin("combwatch"), "sim", "--preset", "small", "--seed", std::to_string(seed),
+                                    "--scan-id", id, "--out", dir.string(), "-q", "--threads", "2"});
+  EXPECT_EQ(testing::WaitExit(pid, 120s), std::optional<int>(0));
+  return dir;
+}
+
+// Sum of a metric's samples (all label sets) in an exposition text.
+double MetricSum(const std::string& exposition, const std::string& name, const std::string& label_filter = "") {
+  double sum = 0;
+  std::istringstream in(exposition);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    if (line.compare(0, name.size(), name) != 0) continue;
+    const char next = line.size() > name.size() ? line[name.size()] : ' ';
+    if (next != '{' && next != ' ') continue;
+    if (!label_filter.empty() && line.find(label_filter) == std::string::npos) continue;
+    sum += std::stod(line.substr(line.rfind(' ') + 1));
+  }
+  return sum;
+}
+
+struct Run {
+  int exit_code = -1;
+  std::string log;
+  std::string exposition;  // /metrics during the final scrape window
+  fs::path state;
+};
+
+// Replays `scans` with the given faults file (optional) until the end, scraping
+// /metrics once during the final window.
+Run Replay(const fs::path& work, const std::vector<fs::path>& scans, const std::string& faults_json = "",
+           std::vector<std::string> extra = {}) {
+  Run r;
+  r.state = work / "state";
+  const int port = testing::FreeLoopbackPort();
+  std::vector<std::string> args = {Bin("combwatchd"), "--state-dir", r.state.string(), "--metrics-bind",
+                                   "127.0.0.1:" + std::to_string(port), "--no-mapping", "--exit-after-replay",
+                                   "--final-scrape-seconds", "3"};
+  if (!faults_json.empty()) {
+    std::ofstream(work / "faults.json") << faults_json;
+    args.push_back("--replay-faults");
+    args.push_back((work / "faults.json").string());
+  }
+  for (auto& e : extra) args.push_back(std::move(e));
+  args.push_back("--replay");
+  for (const auto& s : scans) args.push_back(s.string());
+  testing::SpawnOptions so;
+  so.output = work / "combwatchd.log";
+  const pid_t pid = testing::Spawn(args, so);
+  // Scrape until the daemon has finished (the last good exposition counts).
+  for (;;) {
+    auto done = testing::WaitExit(pid, 300ms);
+    if (done) {
+      r.exit_code = *done;
+      break;
+    }
+    auto m = testing::HttpRequest("127.0.0.1", port, "GET", "/metrics", "", 1000);
+    if (m.ok() && m->status == 200) r.exposition = m->body;
+  }
+  r.log = testing::ReadFile(work / "combwatchd.log");
+  return r;
+}
+
+std::optional<Diagnosis> DiagnosisOf(const Run& r, const std::string& scan_id) {
+  std::ifstream in(r.state / "diagnostics" / scan_id / "diagnostics.json");
+  if (!in) return std::nullopt;
+  nlohmann::json j;
+  in >> j;
+  auto d = DiagnosisFromJson(j);
+  if (!d.ok()) return std::nullopt;
+  return *d;
+}
+
+size_t RecordedFrames(const fs::path& scan) {
+  auto s = LoadScan(scan);
+  return s.ok() ? s->frames.size() : 0;
+}
+
+TEST(DaemonFaults, CameraDisconnectMidScanReconnectsAndTheScanCompletes) {
+  const fs::path work = testing::TempDir("faults_disconnect");
+  const fs::path scan = SmallScan(work / "scan", "disc", 61);
+  const Run r = Replay(work, {scan}, R"({"disconnects": [{"before_frame": 8, "grab_errors": 3}]})");
+  ASSERT_EQ(r.exit_code, 0) << r.log;
+  EXPECT_GE(MetricSum(r.exposition, "combwatch_camera_reconnects_total"), 1.0) << r.exposition;
+  EXPECT_EQ(RecordedFrames(r.state / "scans/disc"), 24u) << r.log;  // no frame lost to the disconnect
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_scans_total", "outcome=\"complete\""), 1.0);
+}
+
+TEST(DaemonFaults, DroppedAndWrongSizeFramesAreCountedAndTheRestRecorded) {
+  const fs::path work = testing::TempDir("faults_frames");
+  const fs::path scan = SmallScan(work / "scan", "frames", 62);
+  const Run r = Replay(work, {scan}, R"({"drop_frames": [5], "wrong_size_frames": [9]})");
+  ASSERT_EQ(r.exit_code, 0) << r.log;
+  EXPECT_EQ(RecordedFrames(r.state / "scans/frames"), 22u) << r.log;
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_frames_dropped_total", "reason=\"device_gap\""), 1.0) << r.exposition;
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_frames_dropped_total", "reason=\"wrong_format\""), 1.0) << r.exposition;
+  auto d = DiagnosisOf(r, "frames");
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->summary.frames, 22u);
+  EXPECT_GT(d->summary.successes, 0u);
+}
+
+TEST(DaemonFaults, PositionGapsDuplicatesAndDisorderLoseNoFrame) {
+  const fs::path work = testing::TempDir("faults_positions");
+  const fs::path scan = SmallScan(work / "scan", "pos", 63);
+  auto loaded = LoadScan(scan);
+  ASSERT_TRUE(loaded.ok());
+  const int64_t reports = int64_t(loaded->positions.size());
+  // The last quarter of the reports never arrives: the frames after the last
+  // report are recorded but have no bracketing position.
+  const std::string faults = "{\"position_gaps\": [{\"first\": " + std::to_string(reports * 3 / 4) +
+                             ", \"count\": " + std::to_string(reports) + "}], \"duplicate_timestamps\": [5, 9],"
+                             " \"out_of_order\": [20]}";
+  const Run r = Replay(work, {scan}, faults);
+  ASSERT_EQ(r.exit_code, 0) << r.log;
+  EXPECT_EQ(RecordedFrames(r.state / "scans/pos"), 24u) << r.log;
+  auto d = DiagnosisOf(r, "pos");
+  ASSERT_TRUE(d);
+  EXPECT_LT(d->summary.positioned_frames, d->summary.frames);  // excluded from registration...
+  EXPECT_GT(d->summary.positioned_frames, 0u);
+  EXPECT_NE(r.log.find("without bracketing position"), std::string::npos) << r.log;  // ...and counted
+  EXPECT_NE(r.log.find("duplicated, out of order"), std::string::npos) << r.log;
+  // The recorded positions are strictly increasing in time (the file stays valid).
+  auto rec = LoadScan(r.state / "scans/pos");
+  ASSERT_TRUE(rec.ok());
+  for (const auto& issue : rec->issues) EXPECT_EQ(issue.file, "frames.csv") << issue.ToString();
+}
+
+TEST(DaemonFaults, DamagedRecordedFilesAreReportedOnceAndTheRestReplayed) {
+  const fs::path work = testing::TempDir("faults_files");
+  const fs::path scan = SmallScan(work / "scan", "files", 64);
+  // Truncated PNG; a PNG header claiming 100000x100000; a row escaping the scan.
+  fs::resize_file(scan / "frames/frame_000003.png", 100);
+  {
+    std::ifstream in(scan / "frames/frame_000007.png", std::ios::binary);
+    std::string png((std::istreambuf_iterator<char>(in)), {});
+    const uint32_t big = 100000;
+    for (int b = 0; b < 4; ++b) {
+      png[16 + b] = char((big >> (24 - 8 * b)) & 0xff);  // IHDR width
+      png[20 + b] = char((big >> (24 - 8 * b)) & 0xff);  // IHDR height
+    }
+    std::ofstream(scan / "frames/frame_000007.png", std::ios::binary) << png;
+  }
+  {
+    std::ofstream f(scan / "frames.csv", std::ios::app);
+    f << "24,999999999999999999,../../etc/passwd\n";
+  }
+  const Run r = Replay(work, {scan});
+  ASSERT_EQ(r.exit_code, 0) << r.log;
+  EXPECT_EQ(RecordedFrames(r.state / "scans/files"), 22u) << r.log;
+  EXPECT_NE(r.log.find("passwd"), std::string::npos) << r.log;  // the escaping row is named
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_frames_dropped_total", "reason=\"unreadable\""), 2.0) << r.exposition;
+  EXPECT_FALSE(fs::exists(r.state / "scans/etc"));
+  auto d = DiagnosisOf(r, "files");
+  ASSERT_TRUE(d);
+  EXPECT_GT(d->summary.successes, 0u);
+}
+
+TEST(DaemonFaults, LockedHistoryIsRetriedAndNothingIsLost) {
+  const fs::path work = testing::TempDir("faults_sqlite");
+  const fs::path a = SmallScan(work / "a", "lock-a", 65);
+  // Create the database first (one short run), then hold an exclusive lock
+  // through the next run's scan end, longer than the 5 s busy timeout.
+  Run first = Replay(work, {a});
+  ASSERT_EQ(first.exit_code, 0) << first.log;
+  const fs::path b = SmallScan(work / "b", "lock-b", 66);
+  fs::remove(work / "combwatchd.log");
+  // Once the daemon is up (it has opened the history), lock the database for
+  // longer than the 5 s busy timeout while the paced scan ends.
+  std::thread release([&] {
+    const auto deadline = std::chrono::steady_clock::now() + 60s;
+    while (testing::ReadFile(work / "combwatchd.log").find("ready") == std::string::npos &&
+           std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(50ms);
+    sqlite3* db = nullptr;
+    if (sqlite3_open((first.state / "history.db").c_str(), &db) != SQLITE_OK) return;
+    sqlite3_busy_timeout(db, 10000);
+    if (sqlite3_exec(db, "BEGIN EXCLUSIVE", nullptr, nullptr, nullptr) == SQLITE_OK) {
+      std::this_thread::sleep_for(15s);
+      sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr);
+    }
+    sqlite3_close(db);
+  });
+  const Run r = Replay(work, {b}, "", {"--replay-speed", "3"});
+  release.join();
+  ASSERT_EQ(r.exit_code, 0) << r.log;
+  EXPECT_NE(r.log.find("will retry"), std::string::npos) << r.log;
+  auto h = HistoryDb::Open(r.state / "history.db", {.read_only = true});
+  ASSERT_TRUE(h.ok());
+  auto rows = (*h)->Scans();
+  ASSERT_TRUE(rows.ok());
+  EXPECT_EQ(rows->size(), 2u);
+}
+
+}  // namespace
+}  // namespace combwatch
