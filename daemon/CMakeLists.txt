@@ -1,3 +1,9 @@
 # daemon/: the wiring layer. The `combwatch` CLI lives in daemon/cli (thin
 # subcommands over the libraries); combwatchd joins it in the daemon issue.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBSYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+
+add_subdirectory(log)
+add_subdirectory(systemd)
+add_subdirectory(config)
 add_subdirectory(cli)

@@ -21,3 +21,26 @@ endif()
 if(E2E_TESTS)
   add_dependencies(combwatch_e2e_tests combwatch)  # the CLI tests run the binary
 endif()
+
+# Test support shared by the daemon-side areas (the NOTIFY_SOCKET stand-in).
+add_library(combwatch_test_support STATIC support/notify_listener.cc)
+
+file(GLOB DAEMON_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/daemon/*_test.cc)
+if(DAEMON_TESTS)
+  combwatch_add_test(combwatch_daemon_tests SOURCES ${DAEMON_TESTS} tests_common.cc
+                     LIBS combwatch_config combwatch_log combwatch_systemd combwatch_test_support)
+endif()
+
+# tests/system: the CI checks of what gets installed on a robot PC (the unit
+# passes systemd-analyze verify and scores <= 2.5 in systemd-analyze security,
+# cmake --install puts every file in place).
+file(GLOB SYSTEM_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/system/*_test.cc)
+if(SYSTEM_TESTS)
+  combwatch_add_test(combwatch_system_tests SOURCES ${SYSTEM_TESTS} tests_common.cc
+                     LIBS combwatch_config LABELS system)
+  include(GNUInstallDirs)
+  target_compile_definitions(combwatch_system_tests PRIVATE
+    COMBWATCH_CMAKE_COMMAND="${CMAKE_COMMAND}"
+    COMBWATCH_INSTALL_FULL_BINDIR="${CMAKE_INSTALL_FULL_BINDIR}"
+    COMBWATCH_CONFIG_DIR="${COMBWATCH_CONFIG_DIR}")
+endif()

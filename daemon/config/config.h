@@ -213,7 +213,9 @@ struct Reload {
   std::vector<std::string> restart_required;  // dotted keys that differ from `running` outside the reloadable subset
 };
 
-// Loads `path` again. On any error the running settings stay as they are
+// Loads `path` again. `running` is the configuration as loaded from the file
+// at start, before command-line overrides (--log-level, --state-dir, ...),
+// so that an override does not show up as a change. On any error the running settings stay as they are
 // (the caller logs the error and keeps going); otherwise the caller applies
 // `settings` and warns about `restart_required`.
 Result<Reload> ReloadSettings(const std::filesystem::path& path, const DaemonConfig& running);

@@ -1,0 +1,877 @@
+#include "daemon/config/config.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <map>
+#include <sstream>
+#include <cstring>
+
+#include <toml++/toml.h>
+
+namespace combwatch::daemon {
+
+// ---- enum names ---------------------------------------------------------------------------------
+
+namespace {
+
+template <typename E>
+struct EnumName {
+  E value;
+  const char* name;
+};
+
+constexpr EnumName<CameraDriver> kCameraDrivers[] = {
+    {CameraDriver::kAravis, "aravis"}, {CameraDriver::kV4l2, "v4l2"}, {CameraDriver::kReplay, "replay"}};
+constexpr EnumName<PixelFormat> kPixelFormats[] = {{PixelFormat::kMono8, "Mono8"}, {PixelFormat::kMono16, "Mono16"}};
+constexpr EnumName<TriggerMode> kTriggerModes[] = {
+    {TriggerMode::kFreeRun, "free-run"}, {TriggerMode::kSoftware, "software"}, {TriggerMode::kLine, "line"}};
+constexpr EnumName<PositionDriver> kPositionDrivers[] = {{PositionDriver::kSocketCan, "socketcan"},
+                                                         {PositionDriver::kReplay, "replay"}};
+constexpr EnumName<MappingBackend> kMappingBackends[] = {{MappingBackend::kLocal, "local"},
+                                                         {MappingBackend::kNone, "none"}};
+constexpr EnumName<LogLevel> kLogLevels[] = {
+    {LogLevel::kError, "error"}, {LogLevel::kWarn, "warn"}, {LogLevel::kInfo, "info"}, {LogLevel::kDebug, "debug"}};
+constexpr EnumName<HeatmapSource> kHeatmapSources[] = {{HeatmapSource::kAuto, "auto"},
+                                                       {HeatmapSource::kScan, "scan"},
+                                                       {HeatmapSource::kOnnx, "onnx"},
+                                                       {HeatmapSource::kNone, "none"}};
+constexpr EnumName<WeightScheme> kWeightSchemes[] = {
+    {WeightScheme::kNone, "none"}, {WeightScheme::kBinary, "binary"}, {WeightScheme::kDistance, "distance"}};
+
+template <typename E, size_t N>
+const char* NameOf(const EnumName<E> (&table)[N], E v) {
+  for (const auto& e : table) {
+    if (e.value == v) return e.name;
+  }
+  return "?";
+}
+
+template <typename E>
+struct EnumTable;
+template <> struct EnumTable<CameraDriver> { static constexpr const auto& kNames = kCameraDrivers; };
+template <> struct EnumTable<PixelFormat> { static constexpr const auto& kNames = kPixelFormats; };
+template <> struct EnumTable<TriggerMode> { static constexpr const auto& kNames = kTriggerModes; };
+template <> struct EnumTable<PositionDriver> { static constexpr const auto& kNames = kPositionDrivers; };
+template <> struct EnumTable<MappingBackend> { static constexpr const auto& kNames = kMappingBackends; };
+template <> struct EnumTable<LogLevel> { static constexpr const auto& kNames = kLogLevels; };
+template <> struct EnumTable<HeatmapSource> { static constexpr const auto& kNames = kHeatmapSources; };
+template <> struct EnumTable<WeightScheme> { static constexpr const auto& kNames = kWeightSchemes; };
+
+}  // namespace
+
+const char* CameraDriverName(CameraDriver v) { return NameOf(kCameraDrivers, v); }
+const char* PixelFormatName(PixelFormat v) { return NameOf(kPixelFormats, v); }
+const char* TriggerModeName(TriggerMode v) { return NameOf(kTriggerModes, v); }
+const char* PositionDriverName(PositionDriver v) { return NameOf(kPositionDrivers, v); }
+const char* MappingBackendName(MappingBackend v) { return NameOf(kMappingBackends, v); }
+
+// ---- value conversion: one reader and one printer per C++ type -------------------------------------
+
+namespace {
+
+const char* TomlTypeName(const toml::node& node) {
+  switch (node.type()) {
+    case toml::node_type::table: return "a table";
+    case toml::node_type::array: return "an array";
+    case toml::node_type::string: return "a string";
+    case toml::node_type::integer: return "an integer";
+    case toml::node_type::floating_point: return "a float";
+    case toml::node_type::boolean: return "a boolean";
+    case toml::node_type::date: return "a date";
+    case toml::node_type::time: return "a time";
+    case toml::node_type::date_time: return "a date-time";
+    default: return "nothing";
+  }
+}
+
+std::string Expected(const char* what, const toml::node& node) {
+  return std::string("expected ") + what + ", got " + TomlTypeName(node);
+}
+
+std::string ShowDouble(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  char buf[64];
+  auto [end, ec] = std::to_chars(buf, buf + sizeof buf, v);
+  std::string s(buf, end);
+  if (s.find_first_of(".eE") == std::string::npos) s += ".0";
+  return s;
+}
+
+std::string ShowString(const std::string& v) {
+  std::string out = "\"";
+  for (char c : v) {
+    switch (c) {
+      case '"': out += "\\\""; break;
+      case '\\': out += "\\\\"; break;
+      case '\n': out += "\\n"; break;
+      case '\t': out += "\\t"; break;
+      default: out += c;
+    }
+  }
+  return out + "\"";
+}
+
+// Read: nullopt on success, else the type error. Show: TOML text, nullopt = unset.
+template <typename T, typename = void>
+struct Value;
+
+template <>
+struct Value<bool> {
+  static std::optional<std::string> Read(const toml::node& n, bool* v) {
+    if (!n.is_boolean()) return Expected("true or false", n);
+    *v = n.as_boolean()->get();
+    return std::nullopt;
+  }
+  static std::optional<std::string> Show(const bool& v) { return v ? "true" : "false"; }
+};
+
+template <>
+struct Value<int> {
+  static std::optional<std::string> Read(const toml::node& n, int* v) {
+    if (!n.is_integer()) return Expected("an integer", n);
+    const int64_t x = n.as_integer()->get();
+    if (x < INT32_MIN || x > INT32_MAX) return "integer out of range (got " + std::to_string(x) + ")";
+    *v = static_cast<int>(x);
+    return std::nullopt;
+  }
+  static std::optional<std::string> Show(const int& v) { return std::to_string(v); }
+};
+
+// CAN identifiers: an integer (hex in the file reads best: 0x310).
+template <>
+struct Value<uint32_t> {
+  static std::optional<std::string> Read(const toml::node& n, uint32_t* v) {
+    if (!n.is_integer()) return Expected("an integer", n);
+    const int64_t x = n.as_integer()->get();
+    if (x < 0 || x > 0x1FFFFFFF) return "must be a CAN id in 0..0x1FFFFFFF (got " + std::to_string(x) + ")";
+    *v = static_cast<uint32_t>(x);
+    return std::nullopt;
+  }
+  static std::optional<std::string> Show(const uint32_t& v) {
+    char buf[16];
+    std::snprintf(buf, sizeof buf, "0x%X", v);
+    return std::string(buf);
+  }
+};
+
+template <>
+struct Value<double> {
+  static std::optional<std::string> Read(const toml::node& n, double* v) {
+    if (n.is_floating_point()) *v = n.as_floating_point()->get();
+    else if (n.is_integer()) *v = static_cast<double>(n.as_integer()->get());
+    else return Expected("a number", n);
+    return std::nullopt;
+  }
+  static std::optional<std::string> Show(const double& v) { return ShowDouble(v); }
+};
+
+template <>
+struct Value<std::string> {
+  static std::optional<std::string> Read(const toml::node& n, std::string* v) {
+    if (!n.is_string()) return Expected("a string", n);
+    *v = n.as_string()->get();
+    return std::nullopt;
+  }
+  static std::optional<std::string> Show(const std::string& v) { return ShowString(v); }
+};
+
+template <>
+struct Value<std::vector<std::string>> {
+  static std::optional<std::string> Read(const toml::node& n, std::vector<std::string>* v) {
+    if (!n.is_array()) return Expected("an array of strings", n);
+    std::vector<std::string> out;
+    for (const toml::node& e : *n.as_array()) {
+      if (!e.is_string()) return Expected("an array of strings", n) + " element";
+      out.push_back(e.as_string()->get());
+    }
+    *v = std::move(out);
+    return std::nullopt;
+  }
+  static std::optional<std::string> Show(const std::vector<std::string>& v) {
+    std::string s = "[";
+    for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + ShowString(v[i]);
+    return s + "]";
+  }
+};
+
+template <>
+struct Value<std::optional<int>> {
+  static std::optional<std::string> Read(const toml::node& n, std::optional<int>* v) {
+    int x = 0;
+    if (auto e = Value<int>::Read(n, &x)) return e;
+    *v = x;
+    return std::nullopt;
+  }
+  static std::optional<std::string> Show(const std::optional<int>& v) {
+    if (!v) return std::nullopt;
+    return std::to_string(*v);
+  }
+};
+
+// Fixed-size numeric arrays: read from a flat TOML array of N numbers.
+template <typename T, size_t N>
+std::optional<std::string> ReadNumbers(const toml::node& n, std::array<T, N>* out, const char* what) {
+  const toml::array* a = n.as_array();
+  if (a == nullptr || a->size() != N) {
+    return std::string("expected ") + what + (a ? ", got " + std::to_string(a->size()) + " elements" : ", got " + std::string(TomlTypeName(n)));
+  }
+  for (size_t i = 0; i < N; ++i) {
+    if (auto e = Value<T>::Read((*a)[i], &(*out)[i])) return std::string("expected ") + what + " (element " + std::to_string(i) + ": " + *e + ")";
+  }
+  return std::nullopt;
+}
+
+template <typename T, size_t N>
+std::string ShowNumbers(const std::array<T, N>& v) {
+  std::string s = "[";
+  for (size_t i = 0; i < N; ++i) s += (i ? ", " : "") + *Value<T>::Show(v[i]);
+  return s + "]";
+}
+
+// mm_to_px: [[a, b], [c, d]] as in scan.json.
+template <>
+struct Value<std::optional<std::array<double, 4>>> {
+  static std::optional<std::string> Read(const toml::node& n, std::optional<std::array<double, 4>>* v) {
+    const toml::array* rows = n.as_array();
+    const char* what = "a 2x2 matrix [[a, b], [c, d]]";
+    if (rows == nullptr || rows->size() != 2) return std::string("expected ") + what;
+    std::array<double, 4> m{};
+    for (size_t r = 0; r < 2; ++r) {
+      std::array<double, 2> row{};
+      if (ReadNumbers((*rows)[r], &row, what)) return std::string("expected ") + what;
+      m[2 * r] = row[0];
+      m[2 * r + 1] = row[1];
+    }
+    *v = m;
+    return std::nullopt;
+  }
+  static std::optional<std::string> Show(const std::optional<std::array<double, 4>>& v) {
+    if (!v) return std::nullopt;
+    const auto& m = *v;
+    return "[[" + ShowDouble(m[0]) + ", " + ShowDouble(m[1]) + "], [" + ShowDouble(m[2]) + ", " + ShowDouble(m[3]) + "]]";
+  }
+};
+
+template <>
+struct Value<SensorRegion> {
+  static std::optional<std::string> Read(const toml::node& n, SensorRegion* v) {
+    std::array<int, 4> r{};
+    if (auto e = ReadNumbers(n, &r, "[x, y, width, height] integers")) return e;
+    *v = {r[0], r[1], r[2], r[3]};
+    return std::nullopt;
+  }
+  static std::optional<std::string> Show(const SensorRegion& v) {
+    return ShowNumbers(std::array<int, 4>{v.x, v.y, v.width, v.height});
+  }
+};
+
+template <typename E>
+struct Value<E, std::enable_if_t<std::is_enum_v<E>>> {
+  static std::string Choices() {
+    std::string s;
+    for (const auto& e : EnumTable<E>::kNames) s += std::string(s.empty() ? "" : " | ") + e.name;
+    return s;
+  }
+  static std::optional<std::string> Read(const toml::node& n, E* v) {
+    if (!n.is_string()) return Expected(("one of " + Choices()).c_str(), n);
+    const std::string s = n.as_string()->get();
+    for (const auto& e : EnumTable<E>::kNames) {
+      if (s == e.name) {
+        *v = e.value;
+        return std::nullopt;
+      }
+    }
+    if constexpr (std::is_same_v<E, LogLevel>) {
+      if (ParseLogLevel(s, v)) return std::nullopt;  // "warning"
+    }
+    return "must be one of " + Choices() + " (got \"" + s + "\")";
+  }
+  static std::optional<std::string> Show(const E& v) { return ShowString(NameOf(EnumTable<E>::kNames, v)); }
+};
+
+// ---- the field table: every key of the file, once ------------------------------------------------
+
+struct Field {
+  std::string key;  // "camera.exposure_us"
+  std::function<std::optional<std::string>(const toml::node&, DaemonConfig&)> read;
+  std::function<std::optional<std::string>(const DaemonConfig&)> show;
+};
+
+template <typename Access>
+Field MakeField(std::string key, Access access) {
+  using T = std::remove_reference_t<decltype(access(std::declval<DaemonConfig&>()))>;
+  return Field{std::move(key),
+               [access](const toml::node& n, DaemonConfig& c) { return Value<T>::Read(n, &access(c)); },
+               [access](const DaemonConfig& c) { return Value<T>::Show(access(const_cast<DaemonConfig&>(c))); }};
+}
+
+#define CW_FIELD(section, member) \
+  MakeField(#section "." #member, [](DaemonConfig& c) -> auto& { return c.section.member; })
+
+const std::vector<Field>& Fields() {
+  static const std::vector<Field> fields = [] {
+    std::vector<Field> f = {
+        CW_FIELD(daemon, state_dir),
+        CW_FIELD(daemon, log_level),
+        CW_FIELD(labels, robot),
+        CW_FIELD(labels, side),
+        CW_FIELD(camera, driver),
+        CW_FIELD(camera, device_id),
+        CW_FIELD(camera, pixel_format),
+        CW_FIELD(camera, region),
+        CW_FIELD(camera, exposure_us),
+        CW_FIELD(camera, gain_db),
+        CW_FIELD(camera, trigger),
+        CW_FIELD(camera, packet_size),
+        CW_FIELD(camera, socket_buffer_bytes),
+        CW_FIELD(camera, frame_timeout_ms),
+        CW_FIELD(camera, v4l2_device),
+        CW_FIELD(camera, v4l2_format),
+        CW_FIELD(positions, driver),
+        CW_FIELD(positions, interface),
+        CW_FIELD(positions, dbc_file),
+        CW_FIELD(positions, position_id),
+        CW_FIELD(positions, control_id),
+        CW_FIELD(positions, rate_hz),
+        CW_FIELD(gpio, chip),
+        CW_FIELD(gpio, scan_active_line),
+        CW_FIELD(gpio, active_low),
+        CW_FIELD(gpio, fault_line),
+        CW_FIELD(replay, scans),
+        CW_FIELD(replay, speed),
+        CW_FIELD(scan, inactivity_timeout_s),
+        CW_FIELD(scan, pixel_size_um),
+        CW_FIELD(scan, mm_to_px),
+    };
+    // scan.image_size = [width, height] lives in two ints.
+    f.push_back(Field{"scan.image_size",
+                      [](const toml::node& n, DaemonConfig& c) -> std::optional<std::string> {
+                        std::array<int, 2> wh{};
+                        if (auto e = ReadNumbers(n, &wh, "[width, height] integers")) return e;
+                        c.scan.image_width = wh[0];
+                        c.scan.image_height = wh[1];
+                        return std::nullopt;
+                      },
+                      [](const DaemonConfig& c) -> std::optional<std::string> {
+                        return ShowNumbers(std::array<int, 2>{c.scan.image_width, c.scan.image_height});
+                      }});
+    const std::vector<Field> rest = {
+        CW_FIELD(diagnostics, threads),
+        CW_FIELD(diagnostics, queue_frames),
+        CW_FIELD(diagnostics, neighbours),
+        CW_FIELD(diagnostics, require_consistency),
+        CW_FIELD(diagnostics, consistency_px),
+        CW_FIELD(diagnostics, visible_occlusion),
+        CW_FIELD(diagnostics, row_change_fraction),
+        CW_FIELD(diagnostics, heatmaps),
+        CW_FIELD(diagnostics, onnx_model),
+        CW_FIELD(diagnostics, weights),
+        CW_FIELD(diagnostics, robust),
+        CW_FIELD(diagnostics, klt_levels),
+        CW_FIELD(diagnostics, max_iterations),
+        CW_FIELD(diagnostics, min_unchanged_share),
+        CW_FIELD(metrics, bind),
+        CW_FIELD(health, success_ratio_warn),
+        CW_FIELD(health, success_ratio_error),
+        CW_FIELD(health, drift_px_per_step_warn),
+        CW_FIELD(health, drift_px_per_step_error),
+        CW_FIELD(health, correction_px_warn),
+        CW_FIELD(health, correction_px_error),
+        CW_FIELD(health, affine_deviation_warn),
+        CW_FIELD(health, affine_deviation_error),
+        CW_FIELD(health, seconds_without_scan_warn),
+        CW_FIELD(health, seconds_without_scan_error),
+        CW_FIELD(retention, keep_scans),
+        CW_FIELD(retention, max_gb),
+        CW_FIELD(mapping, backend),
+        CW_FIELD(mapping, command),
+        CW_FIELD(mapping, extra_args),
+        CW_FIELD(mapping, nice),
+    };
+    f.insert(f.end(), rest.begin(), rest.end());
+    return f;
+  }();
+  return fields;
+}
+
+#undef CW_FIELD
+
+const Field* FindField(std::string_view key) {
+  for (const Field& f : Fields()) {
+    if (f.key == key) return &f;
+  }
+  return nullptr;
+}
+
+std::vector<std::string> Sections() {
+  std::vector<std::string> out;
+  for (const Field& f : Fields()) {
+    std::string s = f.key.substr(0, f.key.find('.'));
+    if (std::find(out.begin(), out.end(), s) == out.end()) out.push_back(s);
+  }
+  return out;
+}
+
+size_t EditDistance(std::string_view a, std::string_view b) {
+  std::vector<size_t> prev(b.size() + 1), cur(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) prev[j] = j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    cur[0] = i;
+    for (size_t j = 1; j <= b.size(); ++j) {
+      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
+    }
+    std::swap(prev, cur);
+  }
+  return prev[b.size()];
+}
+
+// " (did you mean camera.exposure_us?)" or "".
+std::string Suggestion(const std::string& section, const std::string& name) {
+  std::string best;
+  size_t best_distance = 3;  // at most two edits
+  for (const Field& f : Fields()) {
+    const std::string fsection = f.key.substr(0, f.key.find('.'));
+    const std::string fname = f.key.substr(f.key.find('.') + 1);
+    if (fname == name && fsection != section) return " (it belongs in [" + fsection + "]: " + f.key + ")";
+    if (fsection != section) continue;
+    const size_t d = EditDistance(name, fname);
+    if (d < best_distance) {
+      best_distance = d;
+      best = f.key;
+    }
+  }
+  return best.empty() ? "" : " (did you mean " + best + "?)";
+}
+
+std::string SectionSuggestion(const std::string& name) {
+  for (const std::string& s : Sections()) {
+    if (EditDistance(name, s) <= 2) return " (did you mean [" + s + "]?)";
+  }
+  std::string all;
+  for (const std::string& s : Sections()) all += (all.empty() ? "" : ", ") + ("[" + s + "]");
+  return " (sections: " + all + ")";
+}
+
+// ---- validation -----------------------------------------------------------------------------------
+
+bool Finite(double v) { return std::isfinite(v); }
+
+std::string Got(double v) { return " (got " + ShowDouble(v) + ")"; }
+std::string Got(int v) { return " (got " + std::to_string(v) + ")"; }
+std::string Got(const std::string& v) { return " (got " + ShowString(v) + ")"; }
+
+bool HasControlChars(const std::string& s) {
+  return std::any_of(s.begin(), s.end(), [](unsigned char c) { return c < 0x20 || c == 0x7f; });
+}
+
+// The option name in a DiagnoseOptions / KltOptions / OnnxHeatmapOptions
+// IsValid message, to the key that sets it here.
+std::string DiagnosticsKeyFor(const std::string& message) {
+  static const std::pair<const char*, const char*> kMap[] = {
+      {"preprocess.levels", "diagnostics.klt_levels"}, {"klt: levels", "diagnostics.klt_levels"},
+      {"klt: max_iterations", "diagnostics.max_iterations"},
+      {"klt: min_unchanged_share", "diagnostics.min_unchanged_share"}, {"onnx: ", "diagnostics.onnx_model"},
+      {"weights: ", "diagnostics.weights"}, {"neighbours", "diagnostics.neighbours"},
+      {"consistency_px", "diagnostics.consistency_px"}, {"visible_occlusion", "diagnostics.visible_occlusion"},
+      {"row_change_fraction", "diagnostics.row_change_fraction"}, {"threads", "diagnostics.threads"}};
+  for (const auto& [prefix, key] : kMap) {
+    if (message.rfind(prefix, 0) == 0) return key;
+  }
+  return "diagnostics";
+}
+
+}  // namespace
+
+DiagnoseOptions DiagnosticsSection::ToDiagnoseOptions() const {
+  DiagnoseOptions o;
+  o.threads = threads;
+  o.neighbours = neighbours;
+  o.require_consistency = require_consistency;
+  o.consistency_px = consistency_px;
+  o.visible_occlusion = visible_occlusion;
+  o.row_change_fraction = row_change_fraction;
+  o.heatmaps = heatmaps;
+  o.onnx.model_path = onnx_model;
+  o.weights.scheme = weights;
+  o.klt.robust = robust;
+  o.klt.levels = klt_levels;
+  o.klt.max_iterations = max_iterations;
+  o.klt.min_unchanged_share = min_unchanged_share;
+  // The pyramid must reach the KLT's levels; an out-of-range klt_levels is
+  // left for KltOptions::IsValid to name.
+  o.preprocess.levels = std::max(o.preprocess.levels, std::clamp(klt_levels, 1, 8));
+  return o;
+}
+
+bool ParseBindAddress(std::string_view bind, std::string* host, int* port, std::string* error) {
+  const size_t colon = bind.rfind(':');
+  if (colon == std::string_view::npos || colon == 0) {
+    *error = "must be host:port (got \"" + std::string(bind) + "\")";
+    return false;
+  }
+  std::string h(bind.substr(0, colon));
+  const std::string_view p = bind.substr(colon + 1);
+  if (h.front() == '[') {
+    if (h.back() != ']' || h.size() < 3) {
+      *error = "an IPv6 host must be in brackets: [::1]:9464 (got \"" + std::string(bind) + "\")";
+      return false;
+    }
+  } else if (h.find(':') != std::string::npos) {
+    *error = "an IPv6 host must be in brackets: [::1]:9464 (got \"" + std::string(bind) + "\")";
+    return false;
+  }
+  int value = 0;
+  auto [end, ec] = std::from_chars(p.data(), p.data() + p.size(), value);
+  if (p.empty() || ec != std::errc() || end != p.data() + p.size() || value < 1 || value > 65535) {
+    *error = "port must be 1..65535 (got \"" + std::string(p) + "\")";
+    return false;
+  }
+  for (char c : h) {
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == ':' || c == '[' || c == ']')) {
+      *error = "host has a character that no address or host name has (got \"" + h + "\")";
+      return false;
+    }
+  }
+  *host = h;
+  *port = value;
+  return true;
+}
+
+std::vector<ConfigProblem> DaemonConfig::Problems() const {
+  std::vector<ConfigProblem> p;
+  auto add = [&p](const std::string& key, const std::string& message) { p.push_back({key, message}); };
+
+  // daemon
+  if (daemon.state_dir.empty() || daemon.state_dir.front() != '/') {
+    add("daemon.state_dir", "must be an absolute path" + Got(daemon.state_dir));
+  }
+  // labels: they become Prometheus label values
+  if (HasControlChars(labels.robot) || labels.robot.size() > 64) add("labels.robot", "must be one line of at most 64 characters");
+  if (HasControlChars(labels.side) || labels.side.size() > 64) add("labels.side", "must be one line of at most 64 characters");
+
+  // camera
+  const CameraSection& cam = camera;
+  if (!(Finite(cam.exposure_us) && cam.exposure_us > 0 && cam.exposure_us <= 1e7)) {
+    add("camera.exposure_us", "must be > 0 and <= 10000000 (10 s)" + Got(cam.exposure_us));
+  }
+  if (!(Finite(cam.gain_db) && cam.gain_db >= 0 && cam.gain_db <= 60)) {
+    add("camera.gain_db", "must be in [0, 60]" + Got(cam.gain_db));
+  }
+  const SensorRegion& r = cam.region;
+  if (r.x < 0 || r.y < 0 || r.width < 0 || r.height < 0) {
+    add("camera.region", "x, y, width and height must be >= 0");
+  } else if ((r.width == 0) != (r.height == 0)) {
+    add("camera.region", "width and height must both be 0 (full sensor) or both > 0");
+  } else if (r.width == 0 && (r.x != 0 || r.y != 0)) {
+    add("camera.region", "an offset needs a width and height");
+  }
+  if (cam.packet_size != 0 && (cam.packet_size < 576 || cam.packet_size > 65535)) {
+    add("camera.packet_size", "must be 0 (negotiate) or in 576..65535 bytes" + Got(cam.packet_size));
+  }
+  if (cam.socket_buffer_bytes != 0 && (cam.socket_buffer_bytes < 65536 || cam.socket_buffer_bytes > (1 << 30))) {
+    add("camera.socket_buffer_bytes", "must be 0 (automatic) or in 65536..1073741824" + Got(cam.socket_buffer_bytes));
+  }
+  if (cam.frame_timeout_ms < 10 || cam.frame_timeout_ms > 600000) {
+    add("camera.frame_timeout_ms", "must be in 10..600000" + Got(cam.frame_timeout_ms));
+  }
+  if (cam.v4l2_format != "GREY" && cam.v4l2_format != "Y16") {
+    add("camera.v4l2_format", "must be \"GREY\" or \"Y16\"" + Got(cam.v4l2_format));
+  } else if (cam.driver == CameraDriver::kV4l2) {
+    const PixelFormat delivered = cam.v4l2_format == "Y16" ? PixelFormat::kMono16 : PixelFormat::kMono8;
+    if (delivered != cam.pixel_format) {
+      add("camera.pixel_format", std::string("must be ") + PixelFormatName(delivered) + " with v4l2_format = \"" +
+                                     cam.v4l2_format + "\"" + Got(std::string(PixelFormatName(cam.pixel_format))));
+    }
+  }
+  if (cam.driver == CameraDriver::kV4l2 && (cam.v4l2_device.empty() || cam.v4l2_device.front() != '/')) {
+    add("camera.v4l2_device", "must be an absolute device path" + Got(cam.v4l2_device));
+  }
+
+  // positions
+  const bool camera_replay = cam.driver == CameraDriver::kReplay;
+  const bool positions_replay = positions.driver == PositionDriver::kReplay;
+  if (camera_replay != positions_replay) {
+    add("positions.driver", std::string("replay drives both camera and positions: camera.driver is \"") +
+                                CameraDriverName(cam.driver) + "\", positions.driver is \"" +
+                                PositionDriverName(positions.driver) + "\"");
+  }
+  if (positions.driver == PositionDriver::kSocketCan &&
+      (positions.interface.empty() || positions.interface.size() > 15 ||
+       positions.interface.find_first_of("/ \t") != std::string::npos)) {
+    add("positions.interface", "must be a network interface name of 1..15 characters" + Got(positions.interface));
+  }
+  if (!positions.dbc_file.empty() && positions.dbc_file.front() != '/') {
+    add("positions.dbc_file", "must be an absolute path (or empty for the default 0x310 layout)" + Got(positions.dbc_file));
+  }
+  if (positions.dbc_file.empty() && positions.position_id == positions.control_id) {
+    add("positions.control_id", "must differ from positions.position_id");
+  }
+  if (!(Finite(positions.rate_hz) && positions.rate_hz > 0 && positions.rate_hz <= 10000)) {
+    add("positions.rate_hz", "must be > 0 and <= 10000" + Got(positions.rate_hz));
+  }
+
+  // gpio
+  const bool any_line = gpio.scan_active_line.has_value() || gpio.fault_line.has_value();
+  if (gpio.scan_active_line && (*gpio.scan_active_line < 0 || *gpio.scan_active_line > 1023)) {
+    add("gpio.scan_active_line", "must be a line offset in 0..1023" + Got(*gpio.scan_active_line));
+  }
+  if (gpio.fault_line && (*gpio.fault_line < 0 || *gpio.fault_line > 1023)) {
+    add("gpio.fault_line", "must be a line offset in 0..1023" + Got(*gpio.fault_line));
+  }
+  if (gpio.scan_active_line && gpio.fault_line && *gpio.scan_active_line == *gpio.fault_line) {
+    add("gpio.fault_line", "must differ from gpio.scan_active_line");
+  }
+  if (any_line && gpio.chip.empty()) {
+    add(gpio.scan_active_line ? "gpio.scan_active_line" : "gpio.fault_line", "needs gpio.chip");
+  }
+  if (!gpio.chip.empty() && !any_line) add("gpio.chip", "is set but neither scan_active_line nor fault_line is");
+
+  // replay
+  if (!(Finite(replay.speed) && replay.speed >= 0 && replay.speed <= 1000)) {
+    add("replay.speed", "must be 0 (as fast as possible) or a factor up to 1000" + Got(replay.speed));
+  }
+  if (camera_replay && replay.scans.empty()) add("replay.scans", "must name at least one scan directory with the replay driver");
+  for (const std::string& s : replay.scans) {
+    if (s.empty()) add("replay.scans", "has an empty entry");
+  }
+
+  // scan
+  if (!(Finite(scan.inactivity_timeout_s) && scan.inactivity_timeout_s >= 1 && scan.inactivity_timeout_s <= 3600)) {
+    add("scan.inactivity_timeout_s", "must be in [1, 3600]" + Got(scan.inactivity_timeout_s));
+  }
+  if (!(Finite(scan.pixel_size_um) && scan.pixel_size_um > 0 && scan.pixel_size_um <= 10000)) {
+    add("scan.pixel_size_um", "must be > 0 and <= 10000" + Got(scan.pixel_size_um));
+  }
+  if (scan.mm_to_px) {
+    const auto& m = *scan.mm_to_px;
+    if (!std::all_of(m.begin(), m.end(), Finite) || std::abs(m[0] * m[3] - m[1] * m[2]) < 1e-9) {
+      add("scan.mm_to_px", "must be finite and invertible");
+    }
+  }
+  if (scan.image_width < 16 || scan.image_width > 65535 || scan.image_height < 16 || scan.image_height > 65535) {
+    add("scan.image_size", "width and height must be in 16..65535");
+  }
+
+  // diagnostics: the daemon-only knobs here, the registration ones through
+  // DiagnoseOptions::IsValid (the ranges `combwatch diagnose` enforces).
+  if (diagnostics.queue_frames < 2 || diagnostics.queue_frames > 100000) {
+    add("diagnostics.queue_frames", "must be in 2..100000" + Got(diagnostics.queue_frames));
+  }
+  if (diagnostics.heatmaps == HeatmapSource::kOnnx && diagnostics.onnx_model.empty()) {
+    add("diagnostics.onnx_model", "must name an .onnx file when diagnostics.heatmaps = \"onnx\"");
+  } else {
+    std::string why;
+    if (!diagnostics.ToDiagnoseOptions().IsValid(&why)) add(DiagnosticsKeyFor(why), why);
+  }
+
+  // metrics
+  {
+    std::string host, why;
+    int port = 0;
+    if (!ParseBindAddress(metrics.bind, &host, &port, &why)) add("metrics.bind", why);
+  }
+
+  // health: finite, in range, and the error level beyond the warning level
+  const HealthThresholds& h = health;
+  auto ratio = [&](const char* key, double v) {
+    if (!(Finite(v) && v >= 0 && v <= 1)) add(key, "must be in [0, 1]" + Got(v));
+  };
+  auto nonneg = [&](const char* key, double v) {
+    if (!(Finite(v) && v >= 0)) add(key, "must be >= 0" + Got(v));
+  };
+  ratio("health.success_ratio_warn", h.success_ratio_warn);
+  ratio("health.success_ratio_error", h.success_ratio_error);
+  if (h.success_ratio_error > h.success_ratio_warn) {
+    add("health.success_ratio_error", "must be <= health.success_ratio_warn (" + ShowDouble(h.success_ratio_warn) +
+                                          "): a ratio is worse when lower" + Got(h.success_ratio_error));
+  }
+  const struct { const char* warn_key; double warn; const char* error_key; double error; } above[] = {
+      {"health.drift_px_per_step_warn", h.drift_px_per_step_warn, "health.drift_px_per_step_error", h.drift_px_per_step_error},
+      {"health.correction_px_warn", h.correction_px_warn, "health.correction_px_error", h.correction_px_error},
+      {"health.affine_deviation_warn", h.affine_deviation_warn, "health.affine_deviation_error", h.affine_deviation_error},
+      {"health.seconds_without_scan_warn", h.seconds_without_scan_warn, "health.seconds_without_scan_error",
+       h.seconds_without_scan_error},
+  };
+  for (const auto& a : above) {
+    nonneg(a.warn_key, a.warn);
+    nonneg(a.error_key, a.error);
+    if (a.error < a.warn) {
+      add(a.error_key, std::string("must be >= ") + a.warn_key + " (" + ShowDouble(a.warn) + ")" + Got(a.error));
+    }
+  }
+
+  // retention
+  if (retention.keep_scans < 0) add("retention.keep_scans", "must be >= 0 (0 = no count limit)" + Got(retention.keep_scans));
+  if (!(Finite(retention.max_gb) && retention.max_gb >= 0)) {
+    add("retention.max_gb", "must be >= 0 (0 = no size limit)" + Got(retention.max_gb));
+  }
+
+  // mapping
+  if (!mapping.command.empty() && mapping.command.front() != '/') {
+    add("mapping.command", "must be an absolute path (or empty for the installed combwatch)" + Got(mapping.command));
+  }
+  if (mapping.nice < 0 || mapping.nice > 19) add("mapping.nice", "must be in 0..19" + Got(mapping.nice));
+  for (const std::string& a : mapping.extra_args) {
+    if (a.empty()) add("mapping.extra_args", "has an empty argument");
+  }
+  return p;
+}
+
+bool DaemonConfig::IsValid(std::string* error) const {
+  const std::vector<ConfigProblem> p = Problems();
+  if (p.empty()) return true;
+  *error = p.front().key + ": " + p.front().message;
+  return false;
+}
+
+// ---- loading --------------------------------------------------------------------------------------
+
+namespace {
+
+std::string Where(const std::string& source, const toml::source_region& region) {
+  if (region.begin.line == 0) return source;
+  return source + ":" + std::to_string(region.begin.line) + ":" + std::to_string(region.begin.column);
+}
+
+}  // namespace
+
+Result<DaemonConfig> ParseDaemonConfig(std::string_view text, const std::string& source,
+                                       std::vector<std::string>* all_problems) {
+  // Problems in file order; those without a place (a default involved in a
+  // cross-field check) after them.
+  struct Located {
+    toml::source_position at;
+    std::string text;
+  };
+  std::vector<Located> problems;
+  auto report = [&](const toml::source_region& region, const std::string& what) {
+    problems.push_back({region.begin, Where(source, region) + ": " + what});
+  };
+  auto finish = [&]() -> Result<DaemonConfig> {
+    std::stable_sort(problems.begin(), problems.end(), [](const Located& a, const Located& b) {
+      const auto key = [](const toml::source_position& p) {
+        return std::pair(p.line == 0 ? std::numeric_limits<uint32_t>::max() : uint32_t(p.line), uint32_t(p.column));
+      };
+      return key(a.at) < key(b.at);
+    });
+    std::vector<std::string> lines;
+    for (const Located& p : problems) lines.push_back(p.text);
+    if (all_problems) *all_problems = lines;
+    return Error{lines.front()};
+  };
+
+  toml::table root;
+  try {
+    root = toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    report(e.source(), std::string(e.description()));
+    return finish();
+  }
+
+  DaemonConfig config;
+  std::map<std::string, toml::source_region> written;  // key -> where its value is
+  const std::vector<std::string> sections = Sections();
+  for (auto&& [section_key, section_node] : root) {
+    const std::string section(section_key.str());
+    if (std::find(sections.begin(), sections.end(), section) == sections.end()) {
+      report(section_key.source(), section + ": unknown " + (section_node.is_table() ? "section" : "key") +
+                                       SectionSuggestion(section));
+      continue;
+    }
+    const toml::table* table = section_node.as_table();
+    if (table == nullptr) {
+      report(section_node.source(), section + ": " + Expected(("a section [" + section + "]").c_str(), section_node));
+      continue;
+    }
+    for (auto&& [key, node] : *table) {
+      const std::string name(key.str());
+      const std::string dotted = section + "." + name;
+      const Field* field = FindField(dotted);
+      if (field == nullptr) {
+        report(key.source(), dotted + ": unknown key" + Suggestion(section, name));
+        continue;
+      }
+      if (auto error = field->read(node, config)) {
+        report(node.source(), dotted + ": " + *error);
+        continue;
+      }
+      written[dotted] = node.source();
+    }
+  }
+
+  for (const ConfigProblem& p : config.Problems()) {
+    auto it = written.find(p.key);
+    report(it != written.end() ? it->second : toml::source_region{}, p.key + ": " + p.message);
+  }
+  if (!problems.empty()) return finish();
+  if (all_problems) all_problems->clear();
+  return config;
+}
+
+Result<DaemonConfig> LoadDaemonConfig(const std::filesystem::path& path, std::vector<std::string>* all_problems) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    Error e{path.string() + ": cannot open the configuration file: " + std::strerror(errno)};
+    if (all_problems) *all_problems = {e.message};
+    return e;
+  }
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) {
+    Error e{path.string() + ": read error"};
+    if (all_problems) *all_problems = {e.message};
+    return e;
+  }
+  return ParseDaemonConfig(text.str(), path.string(), all_problems);
+}
+
+std::vector<std::pair<std::string, std::string>> FlattenConfig(const DaemonConfig& config) {
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const Field& f : Fields()) {
+    if (auto v = f.show(config)) out.emplace_back(f.key, *v);
+  }
+  return out;
+}
+
+std::vector<std::string> ConfigKeys() {
+  std::vector<std::string> out;
+  for (const Field& f : Fields()) out.push_back(f.key);
+  return out;
+}
+
+std::vector<std::string> DifferingKeys(const DaemonConfig& a, const DaemonConfig& b) {
+  std::vector<std::string> out;
+  for (const Field& f : Fields()) {
+    if (f.show(a) != f.show(b)) out.push_back(f.key);
+  }
+  return out;
+}
+
+ReloadableSettings ReloadableSettings::From(const DaemonConfig& config) {
+  ReloadableSettings s;
+  s.log_level = config.daemon.log_level;
+  s.health = config.health;
+  return s;
+}
+
+Result<Reload> ReloadSettings(const std::filesystem::path& path, const DaemonConfig& running) {
+  Result<DaemonConfig> loaded = LoadDaemonConfig(path);
+  if (!loaded.ok()) return loaded.error();
+  Reload reload;
+  reload.config = std::move(loaded).value();
+  reload.settings = ReloadableSettings::From(reload.config);
+  for (const std::string& key : DifferingKeys(running, reload.config)) {
+    if (key == "daemon.log_level" || key.rfind("health.", 0) == 0) continue;
+    reload.restart_required.push_back(key);
+  }
+  return reload;
+}
+
+}  // namespace combwatch::daemon
