@@ -27,6 +27,7 @@ install(CODE "
   if(EXISTS \"\${_cfg}\")
     message(STATUS \"Keeping existing: \${_cfg}\")
   else()
-    file(INSTALL \"${CMAKE_CURRENT_SOURCE_DIR}/combwatchd.toml\" DESTINATION \"\$ENV{DESTDIR}${COMBWATCH_CONFIG_DIR}\")
+    # file(INSTALL) prepends DESTDIR to an absolute destination itself.
+    file(INSTALL \"${CMAKE_CURRENT_SOURCE_DIR}/combwatchd.toml\" DESTINATION \"${COMBWATCH_CONFIG_DIR}\")
   endif()" COMPONENT systemd)
 install(FILES ${CMAKE_SOURCE_DIR}/docs/daemon.md DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT systemd)

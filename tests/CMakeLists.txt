@@ -31,6 +31,14 @@ if(DAEMON_TESTS)
                      LIBS combwatch_config combwatch_log combwatch_systemd combwatch_test_support)
 endif()
 
+# tests/systemd: logger and sd_notify. Kept apart from the OpenCV-linked
+# areas so each of its many small test processes starts in milliseconds.
+file(GLOB SYSTEMD_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/systemd/*_test.cc)
+if(SYSTEMD_TESTS)
+  combwatch_add_test(combwatch_systemd_tests SOURCES ${SYSTEMD_TESTS} tests_common.cc
+                     LIBS combwatch_log combwatch_systemd combwatch_test_support)
+endif()
+
 # tests/system: the CI checks of what gets installed on a robot PC (the unit
 # passes systemd-analyze verify and scores <= 2.5 in systemd-analyze security,
 # cmake --install puts every file in place).

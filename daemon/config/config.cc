@@ -816,6 +816,12 @@ Result<DaemonConfig> ParseDaemonConfig(std::string_view text, const std::string&
 }
 
 Result<DaemonConfig> LoadDaemonConfig(const std::filesystem::path& path, std::vector<std::string>* all_problems) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    Error e{path.string() + ": is a directory, not a configuration file"};
+    if (all_problems) *all_problems = {e.message};
+    return e;
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     Error e{path.string() + ": cannot open the configuration file: " + std::strerror(errno)};

@@ -160,7 +160,7 @@ struct MappingSection {
   MappingBackend backend = MappingBackend::kLocal;
   std::string command;               // empty: the `combwatch` installed next to combwatchd
   std::vector<std::string> extra_args;  // appended to `combwatch map SCAN ...`
-  int nice = 19;                     // 0..19; the worker also runs at SCHED_IDLE I/O priority
+  int nice = 19;                     // 0..19: the mapping worker's nice level
 };
 
 struct ConfigProblem {

@@ -262,6 +262,10 @@ TEST(DaemonConfig, AMissingFileIsNamed) {
   EXPECT_EQ(r.error().message,
             "/nonexistent/combwatchd.toml: cannot open the configuration file: No such file or directory");
   EXPECT_EQ(all, std::vector<std::string>{r.error().message});
+  const fs::path dir = testing::TempDir("config_dir");
+  Result<DaemonConfig> d = LoadDaemonConfig(dir);
+  ASSERT_FALSE(d.ok());
+  EXPECT_EQ(d.error().message, dir.string() + ": is a directory, not a configuration file");
 }
 
 TEST(DaemonConfig, LogLevelAcceptsWarningAndRejectsOthers) {
