@@ -45,9 +45,21 @@ bool FdIsJournalStream(const char* journal_stream, int fd) {
   return static_cast<unsigned long long>(st.st_dev) == dev && static_cast<unsigned long long>(st.st_ino) == ino;
 }
 
-LogSink DetectLogSink() {
-  return FdIsJournalStream(std::getenv("JOURNAL_STREAM"), STDERR_FILENO) ? LogSink::kJournal : LogSink::kStderr;
+namespace {
+
+// sd_journal_sendv returns success and drops the event when journald's
+// socket does not exist (it "fails silently" on ENOENT), so the journal sink
+// is only used where that socket is present.
+constexpr const char* kJournalSocket = "/run/systemd/journal/socket";
+bool JournalListening() { return ::access(kJournalSocket, W_OK) == 0; }
+
+}  // namespace
+
+LogSink ChooseLogSink(const char* journal_stream, int fd, bool journal_listening) {
+  return journal_listening && FdIsJournalStream(journal_stream, fd) ? LogSink::kJournal : LogSink::kStderr;
 }
+
+LogSink DetectLogSink() { return ChooseLogSink(std::getenv("JOURNAL_STREAM"), STDERR_FILENO, JournalListening()); }
 
 bool LoggerOptions::IsValid(std::string* error) const {
   if (stderr_fd < 0) { *error = "stderr_fd must be >= 0"; return false; }
@@ -105,7 +117,9 @@ std::string OneLine(std::string_view v) {
 Logger::Logger(LoggerOptions options)
     : options_(std::move(options)),
       sink_(options_.detect_sink ? DetectLogSink() : options_.sink),
-      level_(options_.level) {}
+      level_(options_.level) {
+  if (sink_ == LogSink::kJournal && !options_.journal_writer && !JournalListening()) sink_ = LogSink::kStderr;
+}
 
 std::vector<std::string> Logger::JournalFields(LogLevel level, std::string_view component, std::string_view message,
                                                std::string_view scan_id, const std::vector<LogField>& fields,
@@ -130,7 +144,7 @@ std::string Logger::StderrLine(int64_t time_ns, LogLevel level, std::string_view
   const int millis = static_cast<int>((time_ns % 1000000000) / 1000000);
   struct tm utc {};
   gmtime_r(&seconds, &utc);
-  char stamp[40];
+  char stamp[64];
   std::snprintf(stamp, sizeof stamp, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", utc.tm_year + 1900, utc.tm_mon + 1,
                 utc.tm_mday, utc.tm_hour, utc.tm_min, utc.tm_sec, millis);
   std::string line = stamp;
@@ -196,7 +210,16 @@ void Logger::Log(LogLevel level, std::string_view component, std::string_view me
   const int64_t now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
                              std::chrono::system_clock::now().time_since_epoch())
                              .count();
-  WriteStderr(StderrLine(now_ns, level, component, message, scan_id, fields));
+  std::string line = StderrLine(now_ns, level, component, message, scan_id, fields);
+  // On the journal's stream (a failed send), a "<priority>" prefix keeps the
+  // level: journald parses it (SyslogLevelPrefix=yes, the default).
+  if (sink_ == LogSink::kJournal) {
+    std::string prefix(1, '<');
+    prefix += std::to_string(static_cast<int>(level));
+    prefix += '>';
+    line.insert(0, prefix);
+  }
+  WriteStderr(line);
 }
 
 }  // namespace combwatch::daemon

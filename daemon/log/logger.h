@@ -2,14 +2,16 @@
 // fields when stderr is connected to it, as plain stderr lines otherwise.
 //
 // Sink selection: systemd sets $JOURNAL_STREAM to "<device>:<inode>" of the
-// stream it connected to stderr. When that matches fstat(2) of fd 2, the
-// logger sends each event with sd_journal_sendv: MESSAGE, PRIORITY (syslog
+// stream it connected to stderr. When that matches fstat(2) of fd 2 (and
+// journald's socket exists: sd_journal_sendv drops events silently without
+// it, so a journal sink is never used there), the logger sends each event with sd_journal_sendv: MESSAGE, PRIORITY (syslog
 // level), SYSLOG_IDENTIFIER, COMPONENT, SCAN_ID (when given), CODE_FILE,
 // CODE_LINE, CODE_FUNC and any extra fields (names upper-cased, characters
 // outside [A-Z0-9_] replaced by '_', as journald requires). Otherwise (a
 // terminal, a pipe, a test, StandardError=file:) each event is one line:
 //   2026-12-13T19:40:00.123Z warn camera: frame timeout (scan_id=s1 device=cam0)
-// If a journal send fails, that event goes to stderr instead: nothing is lost.
+// If a journal send fails, that event goes to stderr instead, prefixed with
+// "<priority>" so journald still files it at its level: nothing is lost.
 //
 // The level is an atomic and may change at any time (--log-level, SIGHUP
 // reload); Log and SetLevel may be called from any thread, lines never
@@ -40,7 +42,10 @@ enum class LogSink { kStderr, kJournal };
 // True when `journal_stream` (the value of $JOURNAL_STREAM, may be null)
 // names the device and inode of `fd`. Exposed for tests.
 bool FdIsJournalStream(const char* journal_stream, int fd);
-// kJournal when stderr is the journal stream, kStderr otherwise.
+// The decision itself: kJournal when `fd` is the journal stream and
+// journald's socket is there. Exposed for tests.
+LogSink ChooseLogSink(const char* journal_stream, int fd, bool journal_listening);
+// ChooseLogSink for fd 2, $JOURNAL_STREAM and /run/systemd/journal/socket.
 LogSink DetectLogSink();
 
 // One extra structured field: {"DEVICE", "cam0"}.

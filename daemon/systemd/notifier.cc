@@ -64,6 +64,10 @@ Status Notifier::Stopping(const std::string& status) {
   return Send(state);
 }
 
+Status Notifier::ExtendTimeout(std::chrono::microseconds d) {
+  return Send("EXTEND_TIMEOUT_USEC=" + std::to_string(d.count() > 0 ? d.count() : 0));
+}
+
 Status Notifier::Watchdog() {
   if (!watchdog_timeout_) return Status::Ok();
   last_watchdog_ = Clock::now();

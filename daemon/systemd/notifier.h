@@ -16,6 +16,8 @@
 //   Reloading()       RELOADING=1 + MONOTONIC_USEC=<CLOCK_MONOTONIC us>
 //                     before a SIGHUP reload; Ready() again after it
 //   Stopping("...")   STOPPING=1 when the shutdown begins
+//   ExtendTimeout(d)  EXTEND_TIMEOUT_USEC=: more time for the step in
+//                     progress (parking a long scan after SIGTERM)
 // Send errors (the socket went away) come back as values; the caller logs
 // them and carries on: losing the manager is not a reason to stop recording.
 // Not thread-safe for the watchdog bookkeeping; call it from the main loop.
@@ -48,6 +50,9 @@ class Notifier {
   Status SetStatus(const std::string& status);
   Status Reloading();
   Status Stopping(const std::string& status = {});
+  // EXTEND_TIMEOUT_USEC=<d>: the current start-up, reload or stop step
+  // may take `d` longer than its TimeoutSec (resend before it runs out).
+  Status ExtendTimeout(std::chrono::microseconds d);
   // WATCHDOG=1 now (no-op when the watchdog is off).
   Status Watchdog();
   // WATCHDOG=1 when at least WatchdogPeriod() passed since the last one (or

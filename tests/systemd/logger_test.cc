@@ -138,7 +138,24 @@ TEST(Logger, AFailedJournalSendGoesToStderr) {
   log.Error("metrics", "bind failed", "", {{"bind", "127.0.0.1:9464"}});
   const auto lines = file.Lines();
   ASSERT_EQ(lines.size(), 1u);
+  EXPECT_EQ(lines[0].substr(0, 3), "<3>");
   EXPECT_EQ(WithoutTime(lines[0]), "error metrics: bind failed (bind=127.0.0.1:9464)");
+}
+
+TEST(Logger, WithoutJournaldTheJournalSinkIsNotUsed) {
+  // sd_journal_sendv reports success and drops the event when journald's
+  // socket is missing (this sandbox, a container), so asking for the journal
+  // there must give stderr lines instead.
+  if (fs::exists("/run/systemd/journal/socket")) GTEST_SKIP() << "a journal is running here";
+  LogFile file("logger_real_journal");
+  LoggerOptions o = StderrTo(file.fd());
+  o.sink = LogSink::kJournal;
+  Logger log(o);
+  EXPECT_EQ(log.sink(), LogSink::kStderr);
+  log.Warn("can", "bus off", "s9");
+  const auto lines = file.Lines();
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_EQ(WithoutTime(lines[0]), "warn can: bus off (scan_id=s9)");
 }
 
 TEST(Logger, JournalStreamMatchesOnlyTheSameDeviceAndInode) {
@@ -154,6 +171,10 @@ TEST(Logger, JournalStreamMatchesOnlyTheSameDeviceAndInode) {
   EXPECT_FALSE(FdIsJournalStream((same + "x").c_str(), file.fd()));
   EXPECT_FALSE(FdIsJournalStream("garbage", file.fd()));
   EXPECT_FALSE(FdIsJournalStream(same.c_str(), 987));  // not open
+  EXPECT_EQ(ChooseLogSink(same.c_str(), file.fd(), true), LogSink::kJournal);
+  EXPECT_EQ(ChooseLogSink(same.c_str(), file.fd(), false), LogSink::kStderr);
+  EXPECT_EQ(ChooseLogSink(other.c_str(), file.fd(), true), LogSink::kStderr);
+  EXPECT_EQ(ChooseLogSink(nullptr, file.fd(), true), LogSink::kStderr);
 
   // DetectLogSink looks at fd 2 and $JOURNAL_STREAM (as systemd sets them).
   struct stat err {};
@@ -161,7 +182,8 @@ TEST(Logger, JournalStreamMatchesOnlyTheSameDeviceAndInode) {
   const char* saved = std::getenv("JOURNAL_STREAM");
   const std::string saved_value = saved ? saved : "";
   setenv("JOURNAL_STREAM", (std::to_string(err.st_dev) + ":" + std::to_string(err.st_ino)).c_str(), 1);
-  EXPECT_EQ(DetectLogSink(), LogSink::kJournal);
+  const bool journald = fs::exists("/run/systemd/journal/socket");
+  EXPECT_EQ(DetectLogSink(), journald ? LogSink::kJournal : LogSink::kStderr);
   setenv("JOURNAL_STREAM", other.c_str(), 1);
   EXPECT_EQ(DetectLogSink(), LogSink::kStderr);
   unsetenv("JOURNAL_STREAM");

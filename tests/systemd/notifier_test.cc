@@ -60,6 +60,7 @@ TEST(Notifier, OutsideSystemdEverythingIsANoOp) {
   EXPECT_TRUE(n.WatchdogIfDue().ok());
   EXPECT_TRUE(n.Reloading().ok());
   EXPECT_TRUE(n.Stopping().ok());
+  EXPECT_TRUE(n.ExtendTimeout(std::chrono::seconds(1)).ok());
 }
 
 TEST(Notifier, SendsTheLifecycleToTheManagerSocket) {
@@ -78,6 +79,7 @@ TEST(Notifier, SendsTheLifecycleToTheManagerSocket) {
     ASSERT_TRUE(n.Reloading().ok());
     ASSERT_TRUE(n.Ready().ok());
     ASSERT_TRUE(n.Stopping("parking scan").ok());
+    ASSERT_TRUE(n.ExtendTimeout(std::chrono::seconds(30)).ok());
 
     std::optional<NotifyMessage> ready = listener->Next(2s);
     ASSERT_TRUE(ready);
@@ -107,8 +109,12 @@ TEST(Notifier, SendsTheLifecycleToTheManagerSocket) {
     EXPECT_TRUE(stopping->Has("STOPPING", "1"));
     EXPECT_TRUE(stopping->Has("STATUS", "parking scan"));
 
+    std::optional<NotifyMessage> extend = listener->Next(2s);
+    ASSERT_TRUE(extend);
+    EXPECT_EQ(extend->text, "EXTEND_TIMEOUT_USEC=30000000");
+
     EXPECT_FALSE(listener->Next(20ms)) << "nothing else was sent";
-    EXPECT_EQ(listener->messages().size(), 5u);
+    EXPECT_EQ(listener->messages().size(), 6u);
   }
 }
 
