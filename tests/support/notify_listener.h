@@ -8,6 +8,10 @@
 // the sender's pid (SO_PASSCRED, as NotifyAccess=main checks it). Messages
 // are kept in arrival order; Next / WaitFor block with a timeout. Not
 // thread-safe: one test thread owns it.
+//
+// For a daemon started as a child: put socket_name() in its NOTIFY_SOCKET
+// and, to switch its watchdog on, WATCHDOG_USEC without WATCHDOG_PID (an
+// unset WATCHDOG_PID means "whoever reads it"; a set one must be the child's pid).
 #pragma once
 
 #include <sys/types.h>
