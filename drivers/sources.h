@@ -36,6 +36,12 @@ struct CameraStats {
   int64_t missing_packets = 0;  // GigE Vision stream statistics where available
   int64_t resent_packets = 0;
   int64_t reconnects = 0;       // successful Open() after the first
+  // Added with the drivers: stream statistics where the device library has
+  // them (Aravis: arv_stream_get_statistics), and unreadable recorded frames.
+  int64_t stream_completed = 0;
+  int64_t stream_failures = 0;
+  int64_t stream_underruns = 0;
+  int64_t unreadable = 0;       // replay: frame files that could not be read, skipped
 };
 
 class FrameSource {
