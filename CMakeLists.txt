@@ -46,6 +46,7 @@ endfunction()
 
 add_subdirectory(core)
 add_subdirectory(sim)
+add_subdirectory(drivers)
 add_subdirectory(diagnostics)
 add_subdirectory(bench)
 add_subdirectory(daemon)

@@ -7,6 +7,12 @@ if(SIM_TESTS)
   combwatch_add_test(combwatch_sim_tests SOURCES ${SIM_TESTS} tests_common.cc LIBS combwatch_sim)
 endif()
 
+file(GLOB DRIVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/drivers/*_test.cc)
+if(DRIVER_TESTS)
+  combwatch_add_test(combwatch_drivers_tests SOURCES ${DRIVER_TESTS} tests_common.cc
+                     LIBS combwatch_drivers combwatch_sim PkgConfig::ARAVIS PkgConfig::GPIODCXX)
+endif()
+
 file(GLOB DIAG_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/diagnostics/*_test.cc)
 if(DIAG_TESTS)
   combwatch_add_test(combwatch_diagnostics_tests SOURCES ${DIAG_TESTS} tests_common.cc

@@ -4,7 +4,8 @@
 //  - one scan per directory, in the given order; the PositionSource delivers
 //    a kStart event carrying the recorded ScanMeta before the scan's first
 //    report and a kStop after its last report, and only once the camera has
-//    delivered (or skipped) the scan's last frame;
+//    skipped the scan's last frame or, having returned it, called Grab again
+//    (so the consumer has handled that frame before it can see the stop);
 //  - a frame is released only once the PositionSource has delivered the
 //    scan's kStart and the first report at or after the frame's timestamp
 //    (or all of the scan's reports), i.e. the reports that bracket it;
