@@ -6,6 +6,7 @@
 #include <cstring>
 #include <ctime>
 #include <mutex>
+#include <thread>
 
 namespace combwatch::drivers {
 
@@ -195,13 +196,21 @@ class AravisCamera : public FrameSource {
       closed_totals_ = stats_;  // the next stream's counters start at zero
       stream_live_ = {};
     }
-    if (camera_) arv_camera_stop_acquisition(camera_, nullptr);
-    if (stream_) g_object_unref(stream_);
-    stream_ = nullptr;
-    if (camera_) {
-      if (control_lost_handler_) g_signal_handler_disconnect(arv_camera_get_device(camera_), control_lost_handler_);
-      g_object_unref(camera_);
+    if (camera_ && control_lost_handler_) g_signal_handler_disconnect(arv_camera_get_device(camera_), control_lost_handler_);
+    if (control_lost_ && (camera_ || stream_)) {
+      // A lost device only times out on AcquisitionStop and on releasing
+      // control (seconds of GVCP retries): let it go off the caller's thread,
+      // so the daemon's reopen does not wait for it.
+      std::thread([camera = camera_, stream = stream_] {
+        if (stream) g_object_unref(stream);
+        if (camera) g_object_unref(camera);
+      }).detach();
+    } else {
+      if (camera_) arv_camera_stop_acquisition(camera_, nullptr);
+      if (stream_) g_object_unref(stream_);
+      if (camera_) g_object_unref(camera_);
     }
+    stream_ = nullptr;
     control_lost_handler_ = 0;
     camera_ = nullptr;
   }

@@ -13,6 +13,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <fstream>
 #include <thread>
 
 extern char** environ;
@@ -200,14 +201,25 @@ class FakeGvCamera {
   pid_t pid_ = -1;
 };
 
-// Opens until the fake has bound its socket (it takes a moment to start).
+// True once a UDP socket is bound to 127.0.0.1:3956 (/proc/net/udp lists
+// it as 0100007F:0F74), i.e. the fake is ready for Open.
+bool FakeListening() {
+  std::ifstream udp("/proc/net/udp");
+  std::string line;
+  while (std::getline(udp, line))
+    if (line.find(" 0100007F:0F74 ") != std::string::npos) return true;
+  return false;
+}
+
+// Opens once the fake has bound its socket (it takes a moment to start).
 Status OpenWithin(FrameSource& camera, int ms) {
-  Status s = Error{"not tried"};
   const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
-  while (std::chrono::steady_clock::now() < until) {
-    s = camera.Open();
-    if (s.ok()) return s;
+  while (!FakeListening() && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  Status s = camera.Open();
+  while (!s.ok() && std::chrono::steady_clock::now() < until) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    s = camera.Open();
   }
   return s;
 }
