@@ -1,0 +1,125 @@
+// MetricsExporter: the daemon's Prometheus endpoint (prometheus-cpp, pull).
+//
+// Create() binds an HTTP server (civetweb inside prometheus-cpp) to
+// "HOST:PORT" (port 0 = an ephemeral port; port() tells which) and serves the
+// text exposition at GET /metrics only. Other paths answer 404 and other
+// methods on /metrics 405 (civetweb's default for a handler without them);
+// nothing a client sends changes state. Bind failures come back as an Error,
+// never as an exception.
+//
+// Every metric carries the labels `robot` and `side`. Per-scan metrics take
+// them from the scan (Diagnosis::robot / side, or ScanLabels), falling back to
+// MetricsOptions::robot / side when the scan has none; device metrics (frames,
+// CAN, drivers, queue, components, build info) use MetricsOptions'. Label
+// values that come from outside (drop reasons, CAN error classes, driver
+// names) are reduced to [a-z0-9_] and capped at kMaxLabelValues distinct
+// values per metric (further ones count as "other"): no unbounded labels.
+//
+// Per last completed scan (gauges, set by PublishScan from the Diagnosis that
+// `combwatch diagnose` computes; never recomputed here):
+//   combwatch_scan_registration_success_ratio{kind}  kind="intra": summary.success_ratio,
+//       "intra_visible": success_ratio_visible (the health figure), "intra_criterion": criterion_ratio
+//   combwatch_scan_odometry_correction_pixels{axis="x|y|norm",stat="median|mean|p95"}
+//   combwatch_scan_odometry_correction_meters{axis,stat}   the same x pixel_size_um * 1e-6
+//   combwatch_scan_drift_pixels_per_step{axis="x|y",direction="forward|reverse"}
+//   combwatch_scan_affine_deviation{stat="median"}
+//   combwatch_scan_rotation_radians, combwatch_scan_scale_deviation, combwatch_scan_shear  (medians)
+//   combwatch_scan_pairs{kind}  kind="intra": adjacent pairs, "intra_visible": visible ones
+//   combwatch_scan_frames, combwatch_scan_duration_seconds, combwatch_scan_completed_timestamp_seconds
+// Counters: combwatch_frames_total, combwatch_frames_dropped_total{reason},
+//   combwatch_can_frames_total, combwatch_can_errors_total{class},
+//   combwatch_camera_reconnects_total, combwatch_scans_total{outcome},
+//   combwatch_pairs_skipped_total, combwatch_mapping_jobs_total{outcome}.
+// Others: combwatch_pair_registration_seconds (histogram),
+//   combwatch_component_status{component} (0 OK, 1 WARN, 2 ERROR, 3 STALE),
+//   combwatch_driver_up{driver}, combwatch_scan_in_progress,
+//   combwatch_mapping_queue_depth, combwatch_build_info{version} (always 1).
+//
+// Thread safety: every method may be called from any thread (prometheus-cpp
+// metrics are atomic; the label caches are under a mutex). The exporter owns
+// its server thread(s); destroying it stops them.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/result.h"
+#include "diagnostics/diagnose.h"
+#include "diagnostics/health/health.h"
+#include "diagnostics/outcomes.h"
+
+namespace combwatch {
+
+inline constexpr size_t kMaxLabelValues = 16;
+
+struct MetricsOptions {
+  std::string bind = "127.0.0.1:9464";  // HOST:PORT; port 0 = ephemeral
+  std::string build_version = "0.1.0";  // combwatch_build_info{version}
+  std::string robot = "unknown";        // labels when the scan carries none
+  std::string side = "unknown";
+  int server_threads = 2;
+  // combwatch_pair_registration_seconds bucket upper bounds, increasing.
+  std::vector<double> registration_buckets = {0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5};
+
+  bool IsValid(std::string* error) const;
+};
+
+// robot / side of a scan; empty fields fall back to MetricsOptions'.
+struct ScanLabels {
+  std::string robot, side;
+};
+
+class MetricsExporter {
+ public:
+  // Binds the endpoint. Error: invalid options or the address cannot be bound.
+  static Result<std::unique_ptr<MetricsExporter>> Create(const MetricsOptions& options);
+  // Shorthand for the daemon: bind "127.0.0.1:PORT" and the build version.
+  static Result<std::unique_ptr<MetricsExporter>> Create(const std::string& bind, const std::string& build_version);
+  ~MetricsExporter();
+  MetricsExporter(const MetricsExporter&) = delete;
+  MetricsExporter& operator=(const MetricsExporter&) = delete;
+
+  int port() const;                       // the bound port (the ephemeral one for port 0)
+  std::string address() const;            // "HOST:PORT" as bound
+  const MetricsOptions& options() const;
+
+  // The per-last-scan gauges from a Diagnosis (labels from the scan),
+  // scan_duration_seconds = end - start of the recording, completed_ns = its
+  // end (Unix epoch ns). Also counts scans_total{outcome} once.
+  void PublishScan(const Diagnosis& diagnosis, double scan_duration_seconds, int64_t completed_ns,
+                   ScanOutcome outcome = ScanOutcome::kComplete);
+  // A scan that produced no diagnosis (interrupted before any pair, failed):
+  // counts scans_total{outcome} and leaves the last scan's gauges alone.
+  void CountScan(ScanOutcome outcome, const ScanLabels& labels);
+
+  void AddFrames(int64_t n);
+  void AddFramesDropped(const std::string& reason, int64_t n);  // "incomplete", "wrong_format", "device_gap", ...
+  void AddCanFrames(int64_t n);
+  void AddCanErrors(const std::string& error_class, int64_t n);  // CanStats::errors_by_class keys
+  void AddCameraReconnects(int64_t n);
+  void AddPairsSkipped(int64_t n, const ScanLabels& labels);
+  void CountMappingJob(MappingOutcome outcome);
+  void ObservePairRegistration(double seconds);
+  void SetComponentStatus(Component component, ComponentStatus status);
+  void PublishHealth(const HealthReport& report);  // every component at once
+  void SetDriverUp(const std::string& driver, bool up);  // "camera", "positions", "gpio", ...
+  void SetScanInProgress(bool in_progress);
+  void SetMappingQueueDepth(int64_t depth);
+
+  // The exposition text as a scrape would return it (tests, --dump).
+  std::string Exposition() const;
+
+  // Every metric family name the exporter defines (the dashboard and rule
+  // tests check their expressions against it). Histograms add _bucket, _sum
+  // and _count to their name when queried.
+  static std::vector<std::string> MetricNames();
+
+ private:
+  struct Impl;
+  explicit MetricsExporter(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace combwatch
