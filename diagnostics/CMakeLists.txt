@@ -14,8 +14,10 @@ target_link_libraries(combwatch_diagnostics PUBLIC combwatch_core)
 file(GLOB METRICS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/metrics/*.cc)
 if(METRICS_SOURCES)
   find_package(prometheus-cpp CONFIG REQUIRED)
+  find_package(civetweb CONFIG REQUIRED)  # the exposer's server: a request filter (metrics.cc)
   add_library(combwatch_metrics STATIC ${METRICS_SOURCES})
-  target_link_libraries(combwatch_metrics PUBLIC combwatch_diagnostics PRIVATE prometheus-cpp::pull)
+  target_link_libraries(combwatch_metrics PUBLIC combwatch_diagnostics
+                        PRIVATE prometheus-cpp::pull civetweb::civetweb-cpp civetweb::civetweb)
 endif()
 
 # combwatch_history: the SQLite history and mapping job queue.

@@ -12,7 +12,7 @@ PACKAGES="
   libgtest-dev libgmock-dev
   python3 python3-onnx python3-numpy
   libaravis-dev aravis-tools aravis-tools-cli libusb-1.0-0-dev
-  libgpiod-dev libsystemd-dev systemd prometheus-cpp-dev libsqlite3-dev sqlite3
+  libgpiod-dev libsystemd-dev systemd prometheus-cpp-dev libcivetweb-dev libsqlite3-dev sqlite3
   prometheus
   chromium
 "

@@ -21,3 +21,27 @@ endif()
 if(E2E_TESTS)
   add_dependencies(combwatch_e2e_tests combwatch)  # the CLI tests run the binary
 endif()
+
+# Test support shared with the daemon's end-to-end tests: a loopback HTTP
+# client and a real Prometheus server run for the duration of a test.
+file(GLOB SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cc)
+if(SUPPORT_SOURCES AND COMBWATCH_BUILD_TESTS)
+  add_library(combwatch_test_support STATIC ${SUPPORT_SOURCES})
+  target_link_libraries(combwatch_test_support PUBLIC combwatch_core nlohmann_json::nlohmann_json)
+endif()
+
+file(GLOB METRICS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/metrics/*_test.cc)
+if(METRICS_TESTS)
+  combwatch_add_test(combwatch_metrics_tests SOURCES ${METRICS_TESTS} tests_common.cc
+                     LIBS combwatch_metrics combwatch_test_support combwatch_sim)
+endif()
+# The alert rules: promtool check rules + promtool test rules over
+# tests/metrics/*.test.yml (exit 77 = skipped when promtool is absent).
+add_test(NAME metrics.alert_rules
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/metrics/check_rules.sh ${CMAKE_SOURCE_DIR})
+set_tests_properties(metrics.alert_rules PROPERTIES SKIP_RETURN_CODE 77)
+
+file(GLOB HISTORY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/history/*_test.cc)
+if(HISTORY_TESTS)
+  combwatch_add_test(combwatch_history_tests SOURCES ${HISTORY_TESTS} tests_common.cc LIBS combwatch_history)
+endif()

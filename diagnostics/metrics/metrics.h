@@ -2,10 +2,13 @@
 //
 // Create() binds an HTTP server (civetweb inside prometheus-cpp) to
 // "HOST:PORT" (port 0 = an ephemeral port; port() tells which) and serves the
-// text exposition at GET /metrics only. Other paths answer 404 and other
-// methods on /metrics 405 (civetweb's default for a handler without them);
-// nothing a client sends changes state. Bind failures come back as an Error,
-// never as an exception.
+// text exposition at GET /metrics only (a query string is ignored). A request
+// filter runs before civetweb's own routing, which would otherwise answer
+// /metricsx or /metrics/x too (prefix match) and 404 some methods: every other
+// path answers 404, every other method on /metrics (HEAD, POST, PUT, ...) 405
+// with Allow: GET. Nothing a client sends changes state. Bind failures come
+// back as an Error, never as an exception. Destruction takes up to ~2 s
+// (civetweb's master thread polls its sockets in 2 s quanta).
 //
 // Every metric carries the labels `robot` and `side`. Per-scan metrics take
 // them from the scan (Diagnosis::robot / side, or ScanLabels), falling back to

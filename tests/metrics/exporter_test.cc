@@ -1,0 +1,303 @@
+// MetricsExporter over loopback HTTP: what a scrape returns, that the gauges
+// are the Diagnosis' numbers, that the exposition passes `promtool check
+// metrics`, and that nothing but GET /metrics answers or changes state.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include "diagnostics/metrics/metrics.h"
+#include "tests/metrics/exposition.h"
+#include "tests/support/http_client.h"
+#include "tests/tests_common.h"
+
+namespace combwatch {
+namespace {
+
+using testing::HttpRequest;
+
+std::unique_ptr<MetricsExporter> Exporter(MetricsOptions o = {}) {
+  o.bind = "127.0.0.1:0";
+  o.robot = "r1";
+  o.side = "config_side";
+  o.build_version = "9.8.7";
+  auto e = MetricsExporter::Create(o);
+  EXPECT_TRUE(e.ok()) << (e.ok() ? "" : e.error().message);
+  return e.ok() ? std::move(*e) : nullptr;
+}
+
+std::string Scrape(const MetricsExporter& e) {
+  auto r = HttpRequest("127.0.0.1", e.port(), "GET", "/metrics");
+  EXPECT_TRUE(r.ok()) << (r.ok() ? "" : r.error().message);
+  if (!r.ok()) return "";
+  EXPECT_EQ(r->status, 200);
+  return r->body;
+}
+
+// A Diagnosis whose every exported field has its own value.
+Diagnosis Distinct() {
+  Diagnosis d;
+  d.scan_id = "scan-7";
+  d.robot = "hive-robot";
+  d.side = "A";
+  ScanSummary& s = d.summary;
+  s.frames = 123;
+  s.pairs = 40;
+  s.visible_pairs = 31;
+  s.success_ratio = 0.875;
+  s.success_ratio_visible = 0.9375;
+  s.criterion_ratio = 0.95;
+  s.correction_x = {0.11, 0.12, 0.01, 0.13, 40};
+  s.correction_y = {0.21, 0.22, 0.02, 0.23, 40};
+  s.correction_norm = {0.31, 0.32, 0.03, 0.33, 40};
+  s.affine_deviation = {0.0041, 0.0042, 0.0001, 0.0043, 40};
+  s.rotation_rad = {-0.0015, 0, 0, 0, 40};
+  s.scale_deviation = {0.0025, 0, 0, 0, 40};
+  s.shear = {0.0035, 0, 0, 0, 40};
+  s.forward.drift_px_per_step = {0.5, -0.25};
+  s.reverse.drift_px_per_step = {-0.75, 0.125};
+  s.pixel_size_um = 40;
+  return d;
+}
+
+TEST(MetricsExporter, EphemeralPortServesMetricsWithBuildInfo) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  EXPECT_GT(e->port(), 0);
+  EXPECT_EQ(e->address(), "127.0.0.1:" + std::to_string(e->port()));
+  auto r = HttpRequest("127.0.0.1", e->port(), "GET", "/metrics");
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r->status, 200);
+  EXPECT_NE(r->headers["content-type"].find("text/plain"), std::string::npos);
+  const Exposition x = Exposition::Parse(r->body);
+  EXPECT_EQ(x.Value("combwatch_build_info", {{"version", "9.8.7"}, {"robot", "r1"}, {"side", "config_side"}}), 1);
+  EXPECT_EQ(x.Value("combwatch_scan_in_progress", {}), 0);
+  EXPECT_EQ(x.Value("combwatch_scans_total", {{"outcome", "interrupted"}}), 0);
+  // No per-scan gauge before a scan: a dashboard shows "no data", not zeros.
+  EXPECT_EQ(x.Count("combwatch_scan_frames"), 0u);
+}
+
+TEST(MetricsExporter, PerScanGaugesEqualTheDiagnosis) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  const Diagnosis d = Distinct();
+  e->PublishScan(d, 612.5, 1'765'000'000'123'000'000, ScanOutcome::kComplete);
+  const Exposition x = Exposition::Parse(Scrape(*e));
+  const Labels scan = {{"robot", "hive-robot"}, {"side", "A"}};
+  auto with = [&](Labels extra) {
+    extra.insert(scan.begin(), scan.end());
+    return extra;
+  };
+  const ScanSummary& s = d.summary;
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_registration_success_ratio", with({{"kind", "intra"}})), s.success_ratio);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_registration_success_ratio", with({{"kind", "intra_visible"}})),
+                   s.success_ratio_visible);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_registration_success_ratio", with({{"kind", "intra_criterion"}})),
+                   s.criterion_ratio);
+  const std::map<std::string, const Stats*> axes = {
+      {"x", &s.correction_x}, {"y", &s.correction_y}, {"norm", &s.correction_norm}};
+  for (const auto& [axis, st] : axes) {
+    const std::map<std::string, double> stats = {{"median", st->median}, {"mean", st->mean}, {"p95", st->p95}};
+    for (const auto& [stat, v] : stats) {
+      EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_odometry_correction_pixels", with({{"axis", axis}, {"stat", stat}})), v)
+          << axis << " " << stat;
+      EXPECT_NEAR(x.Value("combwatch_scan_odometry_correction_meters", with({{"axis", axis}, {"stat", stat}})),
+                  v * 40e-6, 1e-15);
+    }
+  }
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_drift_pixels_per_step", with({{"axis", "x"}, {"direction", "forward"}})), 0.5);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_drift_pixels_per_step", with({{"axis", "y"}, {"direction", "forward"}})),
+                   -0.25);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_drift_pixels_per_step", with({{"axis", "x"}, {"direction", "reverse"}})),
+                   -0.75);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_drift_pixels_per_step", with({{"axis", "y"}, {"direction", "reverse"}})),
+                   0.125);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_affine_deviation", with({{"stat", "median"}})), 0.0041);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_rotation_radians", scan), -0.0015);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_scale_deviation", scan), 0.0025);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_shear", scan), 0.0035);
+  EXPECT_EQ(x.Value("combwatch_scan_pairs", with({{"kind", "intra"}})), 40);
+  EXPECT_EQ(x.Value("combwatch_scan_pairs", with({{"kind", "intra_visible"}})), 31);
+  EXPECT_EQ(x.Value("combwatch_scan_frames", scan), 123);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_duration_seconds", scan), 612.5);
+  EXPECT_NEAR(x.Value("combwatch_scan_completed_timestamp_seconds", scan), 1765000000.123, 1e-3);
+  EXPECT_EQ(x.Value("combwatch_scans_total", with({{"outcome", "complete"}})), 1);
+}
+
+TEST(MetricsExporter, ScanWithoutRobotOrSideTakesTheConfiguredLabels) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  Diagnosis d = Distinct();
+  d.robot.clear();
+  d.side.clear();
+  e->PublishScan(d, 1, 0);
+  const Exposition x = Exposition::Parse(Scrape(*e));
+  EXPECT_EQ(x.Value("combwatch_scan_frames", {{"robot", "r1"}, {"side", "config_side"}}), 123);
+}
+
+TEST(MetricsExporter, CountersGaugesAndHistogram) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  e->AddFrames(10);
+  e->AddFrames(5);
+  e->AddFramesDropped("incomplete", 2);
+  e->AddFramesDropped("Wrong-Format", 1);  // sanitised to wrong_format
+  e->AddCanFrames(100);
+  e->AddCanErrors("bus_off", 3);
+  e->AddCameraReconnects(1);
+  e->CountScan(ScanOutcome::kInterrupted, {"hive-robot", "B"});
+  e->AddPairsSkipped(4, {"hive-robot", "B"});
+  e->CountMappingJob(MappingOutcome::kDone);
+  e->CountMappingJob(MappingOutcome::kFailed);
+  e->CountMappingJob(MappingOutcome::kFailed);
+  e->ObservePairRegistration(0.015);
+  e->ObservePairRegistration(0.3);
+  e->ObservePairRegistration(-1);  // ignored
+  e->SetComponentStatus(Component::kMount, ComponentStatus::kError);
+  e->SetDriverUp("camera", true);
+  e->SetDriverUp("positions", false);
+  e->SetScanInProgress(true);
+  e->SetMappingQueueDepth(3);
+  const Exposition x = Exposition::Parse(Scrape(*e));
+  EXPECT_EQ(x.Value("combwatch_frames_total", {}), 15);
+  EXPECT_EQ(x.Value("combwatch_frames_dropped_total", {{"reason", "incomplete"}}), 2);
+  EXPECT_EQ(x.Value("combwatch_frames_dropped_total", {{"reason", "wrong_format"}}), 1);
+  EXPECT_EQ(x.Value("combwatch_can_frames_total", {}), 100);
+  EXPECT_EQ(x.Value("combwatch_can_errors_total", {{"class", "bus_off"}}), 3);
+  EXPECT_EQ(x.Value("combwatch_camera_reconnects_total", {}), 1);
+  EXPECT_EQ(x.Value("combwatch_scans_total", {{"outcome", "interrupted"}, {"side", "B"}}), 1);
+  EXPECT_EQ(x.Value("combwatch_pairs_skipped_total", {{"side", "B"}}), 4);
+  EXPECT_EQ(x.Value("combwatch_mapping_jobs_total", {{"outcome", "done"}}), 1);
+  EXPECT_EQ(x.Value("combwatch_mapping_jobs_total", {{"outcome", "failed"}}), 2);
+  EXPECT_EQ(x.Value("combwatch_pair_registration_seconds_count", {}), 2);
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_pair_registration_seconds_sum", {}), 0.315);
+  EXPECT_EQ(x.Value("combwatch_pair_registration_seconds_bucket", {{"le", "0.02"}}), 1);
+  EXPECT_EQ(x.Value("combwatch_pair_registration_seconds_bucket", {{"le", "+Inf"}}), 2);
+  EXPECT_EQ(x.Value("combwatch_component_status", {{"component", "mount"}}), 2);
+  EXPECT_EQ(x.Value("combwatch_driver_up", {{"driver", "camera"}}), 1);
+  EXPECT_EQ(x.Value("combwatch_driver_up", {{"driver", "positions"}}), 0);
+  EXPECT_EQ(x.Value("combwatch_scan_in_progress", {}), 1);
+  EXPECT_EQ(x.Value("combwatch_mapping_queue_depth", {}), 3);
+}
+
+TEST(MetricsExporter, PublishHealthSetsEveryComponent) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  HealthInputs in;  // no scan yet: scan components STALE; drivers down for 0 s: WARN
+  HealthReport report = EvaluateHealth(in, HealthThresholds{});
+  e->PublishHealth(report);
+  const Exposition x = Exposition::Parse(Scrape(*e));
+  for (const ComponentHealth& c : report.components) {
+    EXPECT_EQ(x.Value("combwatch_component_status", {{"component", ComponentName(c.component)}}),
+              double(static_cast<int>(c.status)))
+        << ComponentName(c.component);
+  }
+  EXPECT_EQ(x.Value("combwatch_component_status", {{"component", "registration"}}), 3);
+}
+
+TEST(MetricsExporter, LabelsFromOutsideStayBounded) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  for (int i = 0; i < 40; ++i) e->AddCanErrors("class" + std::to_string(i), 1);
+  const Exposition x = Exposition::Parse(Scrape(*e));
+  EXPECT_LE(x.Count("combwatch_can_errors_total"), kMaxLabelValues);
+  EXPECT_GE(x.Value("combwatch_can_errors_total", {{"class", "other"}}), 40 - double(kMaxLabelValues));
+}
+
+TEST(MetricsExporter, OnlyGetMetricsAnswersAndNothingChangesState) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  e->PublishScan(Distinct(), 10, 5'000'000'000);
+  const std::string before = Exposition::Parse(Scrape(*e)).Combwatch();
+  struct Probe { std::string method, target; int status; };
+  // civetweb alone would answer /metricsx and /metrics/x with the exposition
+  // (prefix match) and POST with 404; the exporter's request filter makes it strict.
+  for (const Probe& p : {Probe{"GET", "/", 404}, Probe{"GET", "/metricsx", 404}, Probe{"GET", "/metrics/x", 404},
+                         Probe{"GET", "/debug", 404}, Probe{"GET", "/metrics?name=x", 200},
+                         Probe{"HEAD", "/metrics", 405}, Probe{"POST", "/metrics", 405},
+                         Probe{"PUT", "/metrics", 405}, Probe{"DELETE", "/metrics", 405},
+                         Probe{"POST", "/", 404}}) {
+    auto r = HttpRequest("127.0.0.1", e->port(), p.method, p.target, p.method == "GET" ? "" : "x=1");
+    ASSERT_TRUE(r.ok()) << p.method << " " << p.target << ": " << r.error().message;
+    EXPECT_EQ(r->status, p.status) << p.method << " " << p.target;
+    if (p.status == 405) {
+      EXPECT_EQ(r->headers["allow"], "GET");
+    }
+  }
+  EXPECT_EQ(Exposition::Parse(Scrape(*e)).Combwatch(), before);
+}
+
+TEST(MetricsExporter, BindErrorsComeBackAsValues) {
+  auto first = Exporter();
+  ASSERT_TRUE(first);
+  auto again = MetricsExporter::Create("127.0.0.1:" + std::to_string(first->port()), "1");
+  ASSERT_FALSE(again.ok());
+  EXPECT_NE(again.error().message.find("cannot listen on 127.0.0.1:"), std::string::npos) << again.error().message;
+  auto bad = MetricsExporter::Create("localhost", "1");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().message.find("HOST:PORT"), std::string::npos);
+  auto big = MetricsExporter::Create("127.0.0.1:70000", "1");
+  EXPECT_FALSE(big.ok());
+  MetricsOptions o;
+  o.registration_buckets = {0.1, 0.05};
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+}
+
+TEST(MetricsExporter, ExpositionPassesPromtoolCheckMetrics) {
+  if (std::system("command -v promtool > /dev/null 2>&1") != 0) GTEST_SKIP() << "promtool not installed";
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  e->PublishScan(Distinct(), 10, 5'000'000'000);
+  e->AddFramesDropped("incomplete", 1);
+  e->AddCanErrors("bus_off", 1);
+  e->ObservePairRegistration(0.02);
+  e->PublishHealth(EvaluateHealth(HealthInputs{}, HealthThresholds{}));
+  e->SetDriverUp("camera", true);
+  const std::filesystem::path dir = testing::TempDir("promtool-metrics");
+  const std::filesystem::path file = dir / "exposition.txt";
+  std::ofstream(file) << Scrape(*e);
+  const std::string cmd = "promtool check metrics < '" + file.string() + "' > '" + (dir / "out.txt").string() + "' 2>&1";
+  const int rc = std::system(cmd.c_str());
+  std::ifstream out(dir / "out.txt");
+  const std::string text((std::istreambuf_iterator<char>(out)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(rc, 0) << text;
+  EXPECT_EQ(text, "") << "promtool lint findings";
+}
+
+TEST(MetricsExporter, MetricNamesMatchTheExposition) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  e->PublishScan(Distinct(), 10, 5'000'000'000);
+  e->AddFramesDropped("incomplete", 1);
+  e->AddCanErrors("bus_off", 1);
+  e->PublishHealth(EvaluateHealth(HealthInputs{}, HealthThresholds{}));
+  e->SetDriverUp("camera", true);
+  const Exposition x = Exposition::Parse(e->Exposition());
+  std::set<std::string> exposed;
+  for (const auto& s : x.samples) {
+    if (s.name.rfind("combwatch_", 0) != 0) continue;
+    std::string n = s.name;
+    for (const char* suffix : {"_bucket", "_sum", "_count"}) {
+      const std::string base = n.substr(0, n.size() - std::strlen(suffix));
+      if (n.size() > std::strlen(suffix) && n.compare(n.size() - std::strlen(suffix), std::string::npos, suffix) == 0 &&
+          base == "combwatch_pair_registration_seconds") {
+        n = base;
+      }
+    }
+    exposed.insert(n);
+  }
+  const auto names = MetricsExporter::MetricNames();
+  EXPECT_EQ(exposed, std::set<std::string>(names.begin(), names.end()));
+  // Every series carries robot and side.
+  for (const auto& s : x.samples) {
+    if (s.name.rfind("combwatch_", 0) != 0) continue;
+    EXPECT_TRUE(s.labels.count("robot") && s.labels.count("side")) << s.name;
+  }
+}
+
+}  // namespace
+}  // namespace combwatch
