@@ -1,0 +1,183 @@
+// EvaluateHealth: each component's verdict and reason from its inputs.
+#include <gtest/gtest.h>
+
+#include "diagnostics/health/health.h"
+
+namespace combwatch {
+namespace {
+
+constexpr int64_t kSecond = 1'000'000'000;
+
+// A healthy scan that finished a minute before now; both drivers up.
+HealthInputs Healthy() {
+  HealthInputs in;
+  in.now_ns = 1000 * kSecond;
+  in.last_scan_completed_ns = in.now_ns - 60 * kSecond;
+  ScanSummary s;
+  s.pairs = 40;
+  s.visible_pairs = 30;
+  s.success_ratio = 0.9;
+  s.success_ratio_visible = 0.95;
+  s.forward = {20, 0.95, {0.3, -0.1}};
+  s.reverse = {20, 0.95, {-0.2, 0.1}};
+  s.correction_norm = {0.5, 0.5, 0.1, 0.9, 38};
+  s.affine_deviation = {0.002, 0.002, 0.001, 0.004, 38};
+  in.last_scan = s;
+  in.camera.up = true;
+  in.positions.up = true;
+  in.storage_free_bytes = 100e9;
+  return in;
+}
+
+TEST(Health, HealthyInputsAreOkEverywhere) {
+  const HealthReport r = EvaluateHealth(Healthy(), HealthThresholds{});
+  for (const ComponentHealth& c : r.components) EXPECT_EQ(c.status, ComponentStatus::kOk) << ComponentName(c.component);
+  EXPECT_FALSE(r.AnyError());
+  EXPECT_EQ(r.Worst(), ComponentStatus::kOk);
+  EXPECT_EQ(r.Summary(), "registration=OK odometry=OK mount=OK camera=OK positions=OK storage=OK mapping=OK");
+}
+
+TEST(Health, RegistrationUsesTheVisiblePairsAndBothLevels) {
+  HealthInputs in = Healthy();
+  in.last_scan->success_ratio_visible = 0.7;
+  in.last_scan->success_ratio = 0.99;  // not the health figure while pairs were visible
+  HealthReport r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kRegistration).status, ComponentStatus::kWarn);
+  EXPECT_EQ(r.Of(Component::kRegistration).reason, "visible-pair success ratio 0.70 < 0.80 (warn)");
+  in.last_scan->success_ratio_visible = 0.4;
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kRegistration).status, ComponentStatus::kError);
+  EXPECT_TRUE(r.AnyError());
+  // No visible pair (a bee carpet): the all-pairs ratio decides.
+  in.last_scan->visible_pairs = 0;
+  in.last_scan->success_ratio = 0.85;
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kRegistration).status, ComponentStatus::kOk);
+}
+
+TEST(Health, OdometryDriftPerAxisAndDirectionAndMedianCorrection) {
+  HealthInputs in = Healthy();
+  in.last_scan->reverse.drift_px_per_step = {-2.5, 0.1};
+  HealthReport r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kOdometry).status, ComponentStatus::kWarn);
+  EXPECT_EQ(r.Of(Component::kOdometry).reason, "drift x reverse |2.50| px/step > 2.00 (warn)");
+  in.last_scan->forward.drift_px_per_step = {0, 5.5};
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kOdometry).status, ComponentStatus::kError);
+  EXPECT_EQ(r.Of(Component::kOdometry).reason, "drift y forward |5.50| px/step > 5.00 (error)");
+  in = Healthy();
+  in.last_scan->correction_norm.median = 4;
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kOdometry).status, ComponentStatus::kWarn);
+  EXPECT_EQ(r.Of(Component::kOdometry).reason, "median correction 4.00 px > 3.00 (warn)");
+  // A direction without a successful pair has no drift figure.
+  in = Healthy();
+  in.last_scan->reverse = {10, 0.0, {9, 9}};
+  EXPECT_EQ(EvaluateHealth(in, HealthThresholds{}).Of(Component::kOdometry).status, ComponentStatus::kOk);
+}
+
+TEST(Health, MountFromAffineDeviation) {
+  HealthInputs in = Healthy();
+  in.last_scan->affine_deviation.median = 0.02;
+  EXPECT_EQ(EvaluateHealth(in, HealthThresholds{}).Of(Component::kMount).status, ComponentStatus::kWarn);
+  in.last_scan->affine_deviation.median = 0.05;
+  const HealthReport r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kMount).status, ComponentStatus::kError);
+  EXPECT_EQ(r.Of(Component::kMount).reason, "median affine deviation 0.0500 > 0.0300 (error)");
+}
+
+TEST(Health, ScanComponentsGoStale) {
+  HealthInputs in = Healthy();
+  in.last_scan.reset();
+  HealthReport r = EvaluateHealth(in, HealthThresholds{});
+  for (Component c : {Component::kRegistration, Component::kOdometry, Component::kMount}) {
+    EXPECT_EQ(r.Of(c).status, ComponentStatus::kStale);
+    EXPECT_EQ(r.Of(c).reason, "no completed scan yet");
+  }
+  EXPECT_EQ(r.Of(Component::kCamera).status, ComponentStatus::kOk);
+  in = Healthy();
+  in.last_scan->success_ratio_visible = 0.1;  // would be ERROR, but is too old to judge
+  in.now_ns = in.last_scan_completed_ns + 7 * 3600 * kSecond;
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kRegistration).status, ComponentStatus::kStale);
+  EXPECT_EQ(r.Of(Component::kRegistration).reason, "last scan 25200 s ago (stale after 21600 s)");
+  EXPECT_EQ(r.Worst(), ComponentStatus::kStale);
+  in = Healthy();
+  in.last_scan->pairs = 3;
+  EXPECT_EQ(EvaluateHealth(in, HealthThresholds{}).Of(Component::kMount).status, ComponentStatus::kStale);
+}
+
+TEST(Health, DriversWarnThenErrorWhenDownTooLong) {
+  HealthInputs in = Healthy();
+  in.camera.up = false;
+  in.camera.down_since_ns = in.now_ns - 10 * kSecond;
+  HealthReport r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kCamera).status, ComponentStatus::kWarn);
+  in.camera.down_since_ns = in.now_ns - 31 * kSecond;
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kCamera).status, ComponentStatus::kError);
+  EXPECT_EQ(r.Of(Component::kCamera).reason, "driver down for 31 s (error after 30 s)");
+  in.positions = {false, false, 0};  // not configured
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kPositions).status, ComponentStatus::kOk);
+  EXPECT_EQ(r.Of(Component::kPositions).reason, "not configured");
+}
+
+TEST(Health, StorageAndMapping) {
+  HealthInputs in = Healthy();
+  in.storage_free_bytes = 10e9;
+  EXPECT_EQ(EvaluateHealth(in, HealthThresholds{}).Of(Component::kStorage).status, ComponentStatus::kWarn);
+  in.storage_free_bytes = 1e9;
+  EXPECT_EQ(EvaluateHealth(in, HealthThresholds{}).Of(Component::kStorage).status, ComponentStatus::kError);
+  in = Healthy();
+  in.storage_write_failed = true;
+  in.storage_error = "scans/x.partial/frames/0001.png: No space left on device";
+  HealthReport r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kStorage).status, ComponentStatus::kError);
+  EXPECT_EQ(r.Of(Component::kStorage).reason, "write failed: scans/x.partial/frames/0001.png: No space left on device");
+  in = Healthy();
+  in.last_mapping_job_failed = true;
+  in.mapping_error = "combwatch map exited 1";
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kMapping).status, ComponentStatus::kWarn);
+  EXPECT_EQ(r.Of(Component::kMapping).reason, "last mapping job failed: combwatch map exited 1");
+  in = Healthy();
+  in.mapping_queue_depth = 6;
+  EXPECT_EQ(EvaluateHealth(in, HealthThresholds{}).Of(Component::kMapping).status, ComponentStatus::kWarn);
+}
+
+TEST(Health, ThresholdsValidate) {
+  std::string why;
+  EXPECT_TRUE(HealthThresholds{}.IsValid(&why)) << why;
+  HealthThresholds t;
+  t.success_ratio_error = 0.9;  // above warn: lower is worse
+  EXPECT_FALSE(t.IsValid(&why));
+  EXPECT_NE(why.find("success_ratio_error"), std::string::npos);
+  t = {};
+  t.drift_px_per_step_warn = 6;
+  EXPECT_FALSE(t.IsValid(&why));
+  EXPECT_EQ(why, "drift_px_per_step_warn must not exceed its _error");
+  t = {};
+  t.affine_deviation_error = -1;
+  EXPECT_FALSE(t.IsValid(&why));
+  t = {};
+  t.storage_free_bytes_error = 50e9;
+  EXPECT_FALSE(t.IsValid(&why));
+  t = {};
+  t.max_seconds_without_scan = 0;
+  EXPECT_FALSE(t.IsValid(&why));
+}
+
+TEST(Health, NamesRoundTrip) {
+  for (Component c : kAllComponents) {
+    Component back;
+    ASSERT_TRUE(ParseComponent(ComponentName(c), &back));
+    EXPECT_EQ(back, c);
+  }
+  Component c;
+  EXPECT_FALSE(ParseComponent("gantry", &c));
+  EXPECT_STREQ(ComponentStatusName(ComponentStatus::kStale), "STALE");
+}
+
+}  // namespace
+}  // namespace combwatch
