@@ -43,5 +43,7 @@ set_tests_properties(metrics.alert_rules PROPERTIES SKIP_RETURN_CODE 77)
 
 file(GLOB HISTORY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/history/*_test.cc)
 if(HISTORY_TESTS)
-  combwatch_add_test(combwatch_history_tests SOURCES ${HISTORY_TESTS} tests_common.cc LIBS combwatch_history)
+  find_package(SQLite3 REQUIRED)  # the tests build odd files with SQLite directly
+  combwatch_add_test(combwatch_history_tests SOURCES ${HISTORY_TESTS} tests_common.cc
+                     LIBS combwatch_history SQLite::SQLite3)
 endif()

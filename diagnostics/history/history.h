@@ -16,8 +16,8 @@
 // than this build knows is refused; older ones are migrated on open).
 // ClaimNextJob takes the oldest pending job and marks it running in one
 // BEGIN IMMEDIATE transaction, so two workers never get the same job. Open()
-// puts jobs a crashed daemon left `running` back to `pending` (their attempt
-// stays counted): a job is never lost, and never runs twice at once; a job
+// with recover_running_jobs puts jobs a crashed daemon left `running` back to
+// `pending` (their attempt stays counted): a job is never lost, and never runs twice at once; a job
 // that is done is never handed out again.
 // Times are Unix epoch ns (int64). Every call returns errors as values that
 // name the database file and the SQLite message. Not thread safe: one
@@ -45,6 +45,11 @@ struct HistoryOptions {
   int busy_timeout_ms = 5000;
   bool read_only = false;  // the CLI: never creates or migrates the file
   int max_job_attempts = 3;  // a job failing this often stays failed
+  // Put jobs left `running` back to `pending` at Open. Only the process that
+  // owns the queue sets this, once, at start (the daemon); a second handle in
+  // the same process, or the CLI, must leave it off or it would hand out a job
+  // that is still running.
+  bool recover_running_jobs = false;
 
   bool IsValid(std::string* error) const;
 };
