@@ -28,8 +28,33 @@ if(E2E_TESTS)
   add_dependencies(combwatch_e2e_tests combwatch)  # the CLI tests run the binary
 endif()
 
-# Test support shared by the daemon-side areas (the NOTIFY_SOCKET stand-in).
-add_library(combwatch_test_support STATIC support/notify_listener.cc)
+# Test support shared by the daemon-side areas: the NOTIFY_SOCKET stand-in, a
+# loopback HTTP client, a real Prometheus server run for the duration of a
+# test, child processes.
+file(GLOB SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cc)
+if(SUPPORT_SOURCES AND COMBWATCH_BUILD_TESTS)
+  add_library(combwatch_test_support STATIC ${SUPPORT_SOURCES})
+  target_link_libraries(combwatch_test_support PUBLIC combwatch_core nlohmann_json::nlohmann_json)
+endif()
+
+file(GLOB METRICS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/metrics/*_test.cc)
+if(METRICS_TESTS)
+  combwatch_add_test(combwatch_metrics_tests SOURCES ${METRICS_TESTS} tests_common.cc
+                     LIBS combwatch_metrics combwatch_test_support combwatch_sim)
+endif()
+# The alert rules: promtool check rules + promtool test rules over
+# tests/metrics/*.test.yml (exit 77 = skipped when promtool is absent).
+add_test(NAME metrics.alert_rules
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/metrics/check_rules.sh ${CMAKE_SOURCE_DIR})
+set_tests_properties(metrics.alert_rules PROPERTIES SKIP_RETURN_CODE 77)
+
+file(GLOB HISTORY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/history/*_test.cc)
+if(HISTORY_TESTS)
+  find_package(SQLite3 REQUIRED)  # the tests build odd files with SQLite directly
+  combwatch_add_test(combwatch_history_tests SOURCES ${HISTORY_TESTS} tests_common.cc
+                     LIBS combwatch_history SQLite::SQLite3)
+endif()
+
 
 file(GLOB DAEMON_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/daemon/*_test.cc)
 if(DAEMON_TESTS)
@@ -57,4 +82,13 @@ if(SYSTEM_TESTS)
     COMBWATCH_CMAKE_COMMAND="${CMAKE_COMMAND}"
     COMBWATCH_INSTALL_FULL_BINDIR="${CMAKE_INSTALL_FULL_BINDIR}"
     COMBWATCH_CONFIG_DIR="${COMBWATCH_CONFIG_DIR}")
+endif()
+
+# tests/combwatchd: the daemon end to end (replayed scans, Prometheus, sd_notify, faults, kills).
+file(GLOB COMBWATCHD_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/combwatchd/*_test.cc)
+if(COMBWATCHD_TESTS)
+  find_package(SQLite3 REQUIRED)
+  combwatch_add_test(combwatch_combwatchd_tests SOURCES ${COMBWATCHD_TESTS} tests_common.cc
+                     LIBS combwatch_history combwatch_test_support SQLite::SQLite3 LABELS e2e)
+  add_dependencies(combwatch_combwatchd_tests combwatchd combwatch)
 endif()

@@ -322,6 +322,8 @@ Status ReplayImpl::Read(PositionBatch* batch) {
       start.kind = ScanControlEvent::Kind::kStart;
       start.timestamp_ns = p.t0_ns;
       start.meta = p.scan->meta;
+      start.report_index = batch->reports.size();
+      start.line_index = batch->candump_lines.size();
       batch->control.push_back(std::move(start));
       started_ = true;
       reports_sent_ = 0;
@@ -376,7 +378,9 @@ Status ReplayImpl::Read(PositionBatch* batch) {
     ScanControlEvent stop;
     stop.kind = ScanControlEvent::Kind::kStop;
     stop.timestamp_ns = p.t_end_ns;
-    batch->control.push_back(std::move(stop));
+    stop.report_index = batch->reports.size();
+      stop.line_index = batch->candump_lines.size();
+      batch->control.push_back(std::move(stop));
     ++pos_scan_;
     started_ = false;
     next_start_ns_ = now + static_cast<int64_t>(options_.inter_scan_gap_ms) * 1000000;

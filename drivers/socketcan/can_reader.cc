@@ -114,6 +114,8 @@ Status CanReader::ReadAvailable(PositionBatch* batch, CanStats* stats) {
       e.kind = c->start ? ScanControlEvent::Kind::kStart : ScanControlEvent::Kind::kStop;
       e.timestamp_ns = timestamp_ns;
       e.scan_number = c->scan_number;
+      e.report_index = batch->reports.size();
+      e.line_index = batch->candump_lines.size();
       batch->control.push_back(std::move(e));
       ++stats->control_messages;
     }
