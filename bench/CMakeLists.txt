@@ -9,3 +9,7 @@ target_link_libraries(combwatch_bench PUBLIC combwatch_tiles combwatch_sim)
 
 add_executable(klt_explore klt_explore.cc)
 target_link_libraries(klt_explore PRIVATE combwatch_bench)
+
+# The replay driver's own throughput and memory (docs/drivers.md).
+add_executable(replay_bench replay_bench.cc)
+target_link_libraries(replay_bench PRIVATE combwatch_drivers)

@@ -53,6 +53,7 @@ bool ReplayOptions::IsValid(std::string* error) const {
   if (scan_dirs.empty()) return fail("replay: no scan directory given");
   if (!(speed >= 0) || speed > 1e6) return fail("replay: speed must be 0 (as fast as possible) or in (0, 1e6]");
   if (inter_scan_gap_ms < 0) return fail("replay: inter_scan_gap_ms must not be negative");
+  if (max_items_per_read < 1) return fail("replay: max_items_per_read must be at least 1");
   if (image_limits.max_width < 1 || image_limits.max_height < 1) return fail("replay: image limits must be positive");
   return faults.IsValid(error);
 }
@@ -341,7 +342,14 @@ Status ReplayImpl::Read(PositionBatch* batch) {
       progressed = true;
     }
     int64_t next_due = -1;
+    // Bounded batches: a long scan's reports (or a huge can.log) in fast mode
+    // arrive over several Reads, the timer firing at once for the rest.
+    bool capped = false;
     while (reports_sent_ < p.reports.size()) {
+      if (batch->reports.size() >= static_cast<size_t>(options_.max_items_per_read)) {
+        capped = true;
+        break;
+      }
       const int64_t due = DueNs(p.reports[reports_sent_].timestamp_ns);
       if (due > now) {
         next_due = due;
@@ -353,7 +361,11 @@ Status ReplayImpl::Read(PositionBatch* batch) {
     }
     std::string line;
     int64_t line_ns = 0;
-    while (NextCanLine(&line, &line_ns)) {
+    while (!capped && NextCanLine(&line, &line_ns)) {
+      if (batch->candump_lines.size() >= static_cast<size_t>(options_.max_items_per_read)) {
+        capped = true;
+        break;
+      }
       const int64_t due = DueNs(line_ns);
       if (due > now) {
         next_due = next_due < 0 ? due : std::min(next_due, due);
@@ -362,6 +374,10 @@ Status ReplayImpl::Read(PositionBatch* batch) {
       batch->candump_lines.push_back(std::move(line));
       have_pending_line_ = false;
       ++can_stats_.frames;
+    }
+    if (capped) {
+      ArmTimer(0);
+      break;
     }
     const bool all_sent = reports_sent_ == p.reports.size() && can_log_done_ && !have_pending_line_;
     if (!all_sent || !camera_done_[pos_scan_]) {

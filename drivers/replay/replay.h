@@ -64,6 +64,7 @@ struct ReplayOptions {
   int inter_scan_gap_ms = 0;      // paced mode: pause between a kStop and the next kStart
   bool heatmaps = true;           // deliver recorded heatmaps when present
   bool skip_unloadable_scans = false;  // false: Create fails naming the directory
+  int max_items_per_read = 65536;      // reports (and candump lines) per Read; the fd stays readable for the rest
   ImageLimits image_limits;
   ReplayFaults faults;
 

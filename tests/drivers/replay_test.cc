@@ -202,6 +202,32 @@ TEST(Replay, SingleThreadedAlternationNeverDeadlocks) {
   EXPECT_TRUE(positions->Exhausted());
 }
 
+TEST(Replay, ReadsAreBoundedAndTheFdStaysReadableForTheRest) {
+  const fs::path root = testing::TempDir("replay-bounded");
+  ScanSpec spec;
+  spec.can_log = true;
+  ReplayOptions options;
+  options.scan_dirs = {WriteScan(root, spec)};
+  options.max_items_per_read = 3;
+  auto replay = Replay::Create(options);
+  ASSERT_TRUE(replay.ok());
+  auto positions = (*replay)->Positions();
+  const size_t total = (*replay)->Scans()[0].positions.size();
+  size_t reports = 0, lines = 0;
+  for (int i = 0; i < 100 && (reports < total || lines < total); ++i) {
+    pollfd p{positions->Fd(), POLLIN, 0};
+    ASSERT_EQ(::poll(&p, 1, 1000), 1) << "fd not readable with " << reports << " of " << total << " delivered";
+    PositionBatch batch;
+    ASSERT_TRUE(positions->Read(&batch).ok());
+    EXPECT_LE(batch.reports.size(), 3u);
+    EXPECT_LE(batch.candump_lines.size(), 3u);
+    reports += batch.reports.size();
+    lines += batch.candump_lines.size();
+  }
+  EXPECT_EQ(reports, total);
+  EXPECT_EQ(lines, total);
+}
+
 TEST(Replay, HeatmapsAndCanLogLinesAreReplayed) {
   const fs::path root = testing::TempDir("replay-extras");
   ScanSpec spec;
