@@ -219,6 +219,26 @@ TEST(DaemonConfig, RegistrationRangesComeFromDiagnoseOptions) {
   EXPECT_TRUE(o.IsValid(&why)) << why;
 }
 
+TEST(DaemonConfig, DiagnosticsDefaultsAreThoseOfCombwatchDiagnose) {
+  // The daemon and `combwatch diagnose` must compute the same numbers on a
+  // scan unless the operator changes a knob.
+  const DiagnoseOptions daemon = DiagnosticsSection{}.ToDiagnoseOptions();
+  const DiagnoseOptions cli;
+  EXPECT_EQ(daemon.threads, cli.threads);
+  EXPECT_EQ(daemon.neighbours, cli.neighbours);
+  EXPECT_EQ(daemon.require_consistency, cli.require_consistency);
+  EXPECT_EQ(daemon.consistency_px, cli.consistency_px);
+  EXPECT_EQ(daemon.visible_occlusion, cli.visible_occlusion);
+  EXPECT_EQ(daemon.row_change_fraction, cli.row_change_fraction);
+  EXPECT_EQ(daemon.heatmaps, cli.heatmaps);
+  EXPECT_EQ(daemon.weights.scheme, cli.weights.scheme);
+  EXPECT_EQ(daemon.klt.robust, cli.klt.robust);
+  EXPECT_EQ(daemon.klt.levels, cli.klt.levels);
+  EXPECT_EQ(daemon.klt.max_iterations, cli.klt.max_iterations);
+  EXPECT_EQ(daemon.klt.min_unchanged_share, cli.klt.min_unchanged_share);
+  EXPECT_EQ(daemon.preprocess.levels, cli.preprocess.levels);
+}
+
 TEST(DaemonConfig, CrossFieldProblemsPointAtAKeyThatWasWritten) {
   EXPECT_EQ(OnlyError("[health]\nsuccess_ratio_warn = 0.7\nsuccess_ratio_error = 0.75\n"),
             "test.toml:3:23: health.success_ratio_error: must be <= health.success_ratio_warn (0.7): a ratio is worse "
