@@ -23,6 +23,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <map>
 #include <memory>
 #include <optional>
@@ -153,11 +154,19 @@ struct Row {
   int lost = 0, recovered = 0, recovered_right = 0;
   int recovered_wrong_cell = 0;                  // recovered at more than a quarter cell from truth
   int lost_registrable = 0, recovered_registrable = 0, recovered_registrable_right = 0;
-  double evaluations = 0, abc_ms = 0, klt_ms = 0;
+  double evaluations = 0, abc_ms = 0, klt_ms = 0, abc_cpu_ms = 0, klt_cpu_ms = 0;
 };
 
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+// CPU time of this thread, ms: on a shared machine the wall clock also
+// counts other people's work.
+double ThreadCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
 std::vector<double> ParseList(const std::string& s) {
@@ -319,11 +328,16 @@ int main(int argc, char** argv) {
           Row& row = table[e];
           ++row.pairs;
           const auto t0 = std::chrono::steady_clock::now();
+          const double c0 = ThreadCpuMs();
           const KltResult plain = RegisterPair(*fi, *fj, start, klt);
           const auto t1 = std::chrono::steady_clock::now();
+          const double c1 = ThreadCpuMs();
           abc.seed = rng();
           auto r = AbcRecover(*fi, *fj, start, abc, klt);
           const auto t2 = std::chrono::steady_clock::now();
+          const double c2 = ThreadCpuMs();
+          row.klt_cpu_ms += c1 - c0;
+          row.abc_cpu_ms += c2 - c1;
           if (!r.ok()) {
             std::fprintf(stderr, "%s\n", r.error().message.c_str());
             return 1;
@@ -373,21 +387,21 @@ int main(int argc, char** argv) {
               all_pairs);
   std::printf("| error (cells) | pairs | KLT ok | KLT right | ABC+KLT ok | ABC+KLT right | lost by KLT | recovered "
               "| recovered/lost | wrong recovered (>1 px) | wrong cell (>1/4 cell) | ambiguous "
-              "| registrable lost | recovered of those | wrong of those | evals/pair | ABC ms/pair | KLT ms/pair |\n");
+              "| registrable lost | recovered of those | wrong of those | evals/pair | ABC ms/pair CPU (wall) | KLT ms/pair CPU (wall) |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const Row& r : table) {
     const double n = std::max(1, r.pairs);
     const int wrong = r.recovered - r.recovered_right;
     const int reg_wrong = r.recovered_registrable - r.recovered_registrable_right;
     std::printf("| %.2f | %d | %d | %d | %d | %d | %d | %d | %.1f%% | %d (%.1f%%) | %d (%.1f%%) | %d | %d | %d (%.1f%%) "
-                "| %d (%.1f%%) | %.0f | %.1f | %.1f |\n",
+                "| %d (%.1f%%) | %.0f | %.0f (%.0f) | %.1f (%.1f) |\n",
                 r.error_cells, r.pairs, r.klt_success, r.klt_right, r.abc_success, r.abc_right, r.lost, r.recovered,
                 r.lost ? 100.0 * r.recovered / r.lost : 0.0, wrong, r.recovered ? 100.0 * wrong / r.recovered : 0.0,
                 r.recovered_wrong_cell, r.recovered ? 100.0 * r.recovered_wrong_cell / r.recovered : 0.0,
                 r.abc_ambiguous, r.lost_registrable, r.recovered_registrable,
                 r.lost_registrable ? 100.0 * r.recovered_registrable / r.lost_registrable : 0.0, reg_wrong,
                 r.recovered_registrable ? 100.0 * reg_wrong / r.recovered_registrable : 0.0, r.evaluations / n,
-                r.abc_ms / n, r.klt_ms / n);
+                r.abc_cpu_ms / n, r.abc_ms / n, r.klt_cpu_ms / n, r.klt_ms / n);
   }
   return 0;
 }

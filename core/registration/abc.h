@@ -29,6 +29,10 @@
 //    images, weighted by the bee weight maps when the frames carry them; the
 //    final decision is the KLT's robust criterion, never the coarse score.
 //
+// Cost: population * (1 + 2 * cycles) evaluations plus at most one scout per
+// cycle (about 2570 with the defaults), then up to klt_starts fine KLT runs
+// (docs/abc.md has the measured ms per pair).
+//
 // Deterministic for a given seed (own generator, no std distributions).
 #pragma once
 
