@@ -13,3 +13,6 @@ target_link_libraries(klt_explore PRIVATE combwatch_bench)
 # The replay driver's own throughput and memory (docs/drivers.md).
 add_executable(replay_bench replay_bench.cc)
 target_link_libraries(replay_bench PRIVATE combwatch_drivers)
+
+# Bee-colony recovery of inter-row pairs against the plain KLT (docs/abc.md).
+add_subdirectory(abc_recovery)

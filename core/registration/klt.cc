@@ -74,8 +74,11 @@ bool RowInterval(const Affine2& t, int v, int template_w, int w, int h, double m
   };
   clip(t.a, t.b * v + t.tx, margin, w - 1 - margin);
   clip(t.c, t.d * v + t.ty, margin, h - 1 - margin);
-  *u0 = int(std::ceil(lo));
-  *u1 = int(std::floor(hi));
+  // A near-zero slope puts a bound far outside int's range; nothing outside
+  // [0, template_w) matters, so clamp before converting (NaN: empty row).
+  if (!(lo <= hi)) return false;
+  *u0 = int(std::ceil(std::clamp(lo, -1.0, double(template_w))));
+  *u1 = int(std::floor(std::clamp(hi, -1.0, double(template_w))));
   return *u0 <= *u1;
 }
 
