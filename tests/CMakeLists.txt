@@ -46,4 +46,5 @@ if(HISTORY_TESTS)
   find_package(SQLite3 REQUIRED)  # the tests build odd files with SQLite directly
   combwatch_add_test(combwatch_history_tests SOURCES ${HISTORY_TESTS} tests_common.cc
                      LIBS combwatch_history SQLite::SQLite3)
+  add_dependencies(combwatch_history_tests combwatch)  # history_cli_test runs the binary
 endif()

@@ -1,6 +1,6 @@
 # The `combwatch` command line: thin subcommands over the libraries, one cmd_*.cc each.
 file(GLOB CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_executable(combwatch ${CLI_SOURCES} ../process/memory.cc)
-target_link_libraries(combwatch PRIVATE combwatch_diagnostics combwatch_sim combwatch_bench CLI11::CLI11)
+target_link_libraries(combwatch PRIVATE combwatch_diagnostics combwatch_history combwatch_sim combwatch_bench CLI11::CLI11)
 set_target_properties(combwatch PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 install(TARGETS combwatch RUNTIME DESTINATION bin)

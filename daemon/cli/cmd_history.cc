@@ -1,0 +1,114 @@
+// combwatch history: the per-scan trend table from the daemon's SQLite history.
+// Opens the database read-only (never creates, migrates or re-queues), so it
+// is safe to run while combwatchd writes to it.
+#include <cstdio>
+#include <ctime>
+
+#include "daemon/cli/cli_common.h"
+#include "diagnostics/history/history.h"
+
+namespace combwatch::cli {
+namespace {
+
+// The daemon's StateDirectory=combwatch.
+constexpr const char* kDefaultDb = "/var/lib/combwatch/history.sqlite";
+
+struct HistoryArgs {
+  std::string db = kDefaultDb;
+  int last = 20;
+  std::string robot, side;
+  bool json = false;
+};
+
+void Bind(CLI::App& c, HistoryArgs& a) {
+  c.add_option("--db", a.db, "History database (combwatchd's STATE_DIR/history.sqlite)")->capture_default_str();
+  c.add_option("--last", a.last, "Newest N scans (0 = all)")->capture_default_str()->check(CLI::NonNegativeNumber);
+  c.add_option("--robot", a.robot, "Only this robot");
+  c.add_option("--side", a.side, "Only this side");
+  c.add_flag("--json", a.json, "One JSON array instead of the table");
+}
+
+std::string Date(int64_t ns) {
+  const std::time_t t = std::time_t(ns / 1'000'000'000);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M", &tm);
+  return buf;
+}
+
+nlohmann::json RowJson(const ScanRecord& r, const std::string& mapping) {
+  nlohmann::json j = {{"scan_id", r.scan_id},       {"robot", r.robot},     {"side", r.side},
+                      {"start_ns", r.start_ns},     {"end_ns", r.end_ns},   {"outcome", ScanOutcomeName(r.outcome)},
+                      {"frames", r.frames},         {"health", r.health},   {"worst_health", r.worst_health},
+                      {"mapping", mapping},         {"spool_dir", r.spool_dir}};
+  if (r.has_summary) {
+    const ScanSummary& s = r.summary;
+    j["success_ratio"] = s.success_ratio;
+    j["success_ratio_visible"] = s.success_ratio_visible;
+    j["correction_median_px"] = {s.correction_x.median, s.correction_y.median};
+    j["drift_px_per_step"] = {{"forward", {s.forward.drift_px_per_step[0], s.forward.drift_px_per_step[1]}},
+                              {"reverse", {s.reverse.drift_px_per_step[0], s.reverse.drift_px_per_step[1]}}};
+    j["affine_deviation_median"] = s.affine_deviation.median;
+  }
+  return j;
+}
+
+int Run(const HistoryArgs& a) {
+  HistoryOptions o;
+  o.read_only = true;
+  auto db = HistoryDb::Open(a.db, o);
+  if (!db.ok()) return Fail(db.error().message);
+  auto scans = (*db)->Scans({a.last, a.robot, a.side});
+  if (!scans.ok()) return Fail(scans.error().message);
+  auto jobs = (*db)->Jobs();
+  if (!jobs.ok()) return Fail(jobs.error().message);
+  std::map<std::string, std::string> mapping;
+  for (const MappingJob& j : *jobs) mapping[j.scan_id] = JobStateName(j.state);
+  auto mapping_of = [&](const std::string& id) {
+    auto it = mapping.find(id);
+    return it == mapping.end() ? std::string("-") : it->second;
+  };
+
+  if (a.json) {
+    nlohmann::json out = nlohmann::json::array();
+    for (const ScanRecord& r : *scans) out.push_back(RowJson(r, mapping_of(r.scan_id)));
+    std::printf("%s\n", out.dump(2).c_str());
+    return 0;
+  }
+  if (scans->empty()) {
+    std::printf("no scans in %s\n", a.db.c_str());
+    return 0;
+  }
+  std::printf("%-16s  %-24s %6s %7s %7s %13s %15s %15s %8s %-7s %-8s\n", "date (UTC)", "scan", "frames", "success",
+              "visible", "corr x/y px", "drift fwd px", "drift rev px", "affine", "health", "mapping");
+  for (const ScanRecord& r : *scans) {
+    const std::string id = r.scan_id.size() > 24 ? r.scan_id.substr(0, 23) + "~" : r.scan_id;
+    if (!r.has_summary) {
+      std::printf("%-16s  %-24s %6lld %7s %7s %13s %15s %15s %8s %-7s %-8s\n", Date(r.end_ns).c_str(), id.c_str(),
+                  (long long)r.frames, "-", "-", "-", "-", "-", "-",
+                  r.worst_health.empty() ? ScanOutcomeName(r.outcome) : r.worst_health.c_str(),
+                  mapping_of(r.scan_id).c_str());
+      continue;
+    }
+    const ScanSummary& s = r.summary;
+    char corr[32], fwd[32], rev[32];
+    std::snprintf(corr, sizeof corr, "%.2f/%.2f", s.correction_x.median, s.correction_y.median);
+    std::snprintf(fwd, sizeof fwd, "%+.2f/%+.2f", s.forward.drift_px_per_step[0], s.forward.drift_px_per_step[1]);
+    std::snprintf(rev, sizeof rev, "%+.2f/%+.2f", s.reverse.drift_px_per_step[0], s.reverse.drift_px_per_step[1]);
+    std::printf("%-16s  %-24s %6lld %6.1f%% %6.1f%% %13s %15s %15s %8.4f %-7s %-8s\n", Date(r.end_ns).c_str(),
+                id.c_str(), (long long)r.frames, 100 * s.success_ratio, 100 * s.success_ratio_visible, corr, fwd, rev,
+                s.affine_deviation.median, r.worst_health.empty() ? "-" : r.worst_health.c_str(),
+                mapping_of(r.scan_id).c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+void AddHistoryCommand(CLI::App& app, Subcommands& out) {
+  Register<HistoryArgs>(app, out, "history", "Print the per-scan trend table from combwatchd's history database",
+                        Bind, Run);
+}
+
+}  // namespace combwatch::cli
