@@ -66,7 +66,7 @@ CREATE INDEX mapping_jobs_by_state ON mapping_jobs (state, id);
 // One prepared statement; finalised on scope exit.
 class Stmt {
  public:
-  Stmt(sqlite3* db, const char* sql) : db_(db) { rc_ = sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr); }
+  Stmt(sqlite3* db, const char* sql) { rc_ = sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr); }
   ~Stmt() { sqlite3_finalize(stmt_); }
   Stmt(const Stmt&) = delete;
   Stmt& operator=(const Stmt&) = delete;
@@ -105,7 +105,6 @@ class Stmt {
   void Check(int rc) {
     if (rc != SQLITE_OK && rc_ == SQLITE_OK) rc_ = rc;
   }
-  sqlite3* db_;
   sqlite3_stmt* stmt_ = nullptr;
   int rc_ = SQLITE_OK;
 };
