@@ -11,7 +11,7 @@ namespace combwatch::cli {
 namespace {
 
 // The daemon's StateDirectory=combwatch.
-constexpr const char* kDefaultDb = "/var/lib/combwatch/history.sqlite";
+constexpr const char* kDefaultDb = "/var/lib/combwatch/history.db";
 
 struct HistoryArgs {
   std::string db = kDefaultDb;
@@ -21,7 +21,7 @@ struct HistoryArgs {
 };
 
 void Bind(CLI::App& c, HistoryArgs& a) {
-  c.add_option("--db", a.db, "History database (combwatchd's STATE_DIR/history.sqlite)")->capture_default_str();
+  c.add_option("--db", a.db, "History database (combwatchd's STATE_DIR/history.db)")->capture_default_str();
   c.add_option("--last", a.last, "Newest N scans (0 = all)")->capture_default_str()->check(CLI::NonNegativeNumber);
   c.add_option("--robot", a.robot, "Only this robot");
   c.add_option("--side", a.side, "Only this side");
