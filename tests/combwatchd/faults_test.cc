@@ -51,7 +51,7 @@ double MetricSum(const std::string& exposition, const std::string& name, const s
   return sum;
 }
 
-struct Run {
+struct DaemonRun {
   int exit_code = -1;
   std::string log;
   std::string exposition;  // /metrics during the final scrape window
@@ -60,9 +60,9 @@ struct Run {
 
 // Replays `scans` with the given faults file (optional) until the end, scraping
 // /metrics once during the final window.
-Run Replay(const fs::path& work, const std::vector<fs::path>& scans, const std::string& faults_json = "",
+DaemonRun Replay(const fs::path& work, const std::vector<fs::path>& scans, const std::string& faults_json = "",
            std::vector<std::string> extra = {}) {
-  Run r;
+  DaemonRun r;
   r.state = work / "state";
   const int port = testing::FreeLoopbackPort();
   std::vector<std::string> args = {Bin("combwatchd"), "--state-dir", r.state.string(), "--metrics-bind",
@@ -93,7 +93,7 @@ Run Replay(const fs::path& work, const std::vector<fs::path>& scans, const std::
   return r;
 }
 
-std::optional<Diagnosis> DiagnosisOf(const Run& r, const std::string& scan_id) {
+std::optional<Diagnosis> DiagnosisOf(const DaemonRun& r, const std::string& scan_id) {
   std::ifstream in(r.state / "diagnostics" / scan_id / "diagnostics.json");
   if (!in) return std::nullopt;
   nlohmann::json j;
@@ -111,7 +111,7 @@ size_t RecordedFrames(const fs::path& scan) {
 TEST(DaemonFaults, CameraDisconnectMidScanReconnectsAndTheScanCompletes) {
   const fs::path work = testing::TempDir("faults_disconnect");
   const fs::path scan = SmallScan(work / "scan", "disc", 61);
-  const Run r = Replay(work, {scan}, R"({"disconnects": [{"before_frame": 8, "grab_errors": 3}]})");
+  const DaemonRun r = Replay(work, {scan}, R"({"disconnects": [{"before_frame": 8, "grab_errors": 3}]})");
   ASSERT_EQ(r.exit_code, 0) << r.log;
   EXPECT_GE(MetricSum(r.exposition, "combwatch_camera_reconnects_total"), 1.0) << r.exposition;
   EXPECT_EQ(RecordedFrames(r.state / "scans/disc"), 24u) << r.log;  // no frame lost to the disconnect
@@ -121,7 +121,7 @@ TEST(DaemonFaults, CameraDisconnectMidScanReconnectsAndTheScanCompletes) {
 TEST(DaemonFaults, DroppedAndWrongSizeFramesAreCountedAndTheRestRecorded) {
   const fs::path work = testing::TempDir("faults_frames");
   const fs::path scan = SmallScan(work / "scan", "frames", 62);
-  const Run r = Replay(work, {scan}, R"({"drop_frames": [5], "wrong_size_frames": [9]})");
+  const DaemonRun r = Replay(work, {scan}, R"({"drop_frames": [5], "wrong_size_frames": [9]})");
   ASSERT_EQ(r.exit_code, 0) << r.log;
   EXPECT_EQ(RecordedFrames(r.state / "scans/frames"), 22u) << r.log;
   EXPECT_EQ(MetricSum(r.exposition, "combwatch_frames_dropped_total", "reason=\"device_gap\""), 1.0) << r.exposition;
@@ -143,7 +143,7 @@ TEST(DaemonFaults, PositionGapsDuplicatesAndDisorderLoseNoFrame) {
   const std::string faults = "{\"position_gaps\": [{\"first\": " + std::to_string(reports * 3 / 4) +
                              ", \"count\": " + std::to_string(reports) + "}], \"duplicate_timestamps\": [5, 9],"
                              " \"out_of_order\": [20]}";
-  const Run r = Replay(work, {scan}, faults);
+  const DaemonRun r = Replay(work, {scan}, faults);
   ASSERT_EQ(r.exit_code, 0) << r.log;
   EXPECT_EQ(RecordedFrames(r.state / "scans/pos"), 24u) << r.log;
   auto d = DiagnosisOf(r, "pos");
@@ -177,7 +177,7 @@ TEST(DaemonFaults, DamagedRecordedFilesAreReportedOnceAndTheRestReplayed) {
     std::ofstream f(scan / "frames.csv", std::ios::app);
     f << "24,999999999999999999,../../etc/passwd\n";
   }
-  const Run r = Replay(work, {scan});
+  const DaemonRun r = Replay(work, {scan});
   ASSERT_EQ(r.exit_code, 0) << r.log;
   EXPECT_EQ(RecordedFrames(r.state / "scans/files"), 22u) << r.log;
   EXPECT_NE(r.log.find("passwd"), std::string::npos) << r.log;  // the escaping row is named
@@ -193,7 +193,7 @@ TEST(DaemonFaults, LockedHistoryIsRetriedAndNothingIsLost) {
   const fs::path a = SmallScan(work / "a", "lock-a", 65);
   // Create the database first (one short run), then hold an exclusive lock
   // through the next run's scan end, longer than the 5 s busy timeout.
-  Run first = Replay(work, {a});
+  DaemonRun first = Replay(work, {a});
   ASSERT_EQ(first.exit_code, 0) << first.log;
   const fs::path b = SmallScan(work / "b", "lock-b", 66);
   fs::remove(work / "combwatchd.log");
@@ -213,7 +213,7 @@ TEST(DaemonFaults, LockedHistoryIsRetriedAndNothingIsLost) {
     }
     sqlite3_close(db);
   });
-  const Run r = Replay(work, {b}, "", {"--replay-speed", "3"});
+  const DaemonRun r = Replay(work, {b}, "", {"--replay-speed", "3"});
   release.join();
   ASSERT_EQ(r.exit_code, 0) << r.log;
   EXPECT_NE(r.log.find("will retry"), std::string::npos) << r.log;

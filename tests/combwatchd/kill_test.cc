@@ -57,7 +57,10 @@ std::map<std::string, std::vector<std::string>> CheckSpool(const fs::path& scans
         continue;
       }
     } else {
-      ASSERT_TRUE(scan.ok()) << name << " looks complete but does not load: " << scan.error().message;
+      if (!scan.ok()) {
+        ADD_FAILURE() << name << " looks complete but does not load: " << scan.error().message;
+        continue;
+      }
       EXPECT_EQ(scan->frames.size(), frames_per_scan) << name << " looks complete but is not";
       EXPECT_TRUE(scan->issues.empty()) << name << ": " << scan->issues.front().ToString();
     }
