@@ -76,38 +76,6 @@ Stats Stats::Of(std::vector<double> v) {
   return s;
 }
 
-RowAssignment AssignRows(const Scan& scan, double row_change_fraction) {
-  RowAssignment out;
-  out.row_of.assign(scan.frames.size(), -1);
-  const double row_step_px = row_change_fraction * scan.meta.height;
-  std::optional<std::array<double, 2>> last;
-  int row_dir = 0;  // direction of travel seen so far in the current row
-  for (size_t k = 0; k < scan.frames.size(); ++k) {
-    const auto t = scan.OdometryPx(k);
-    if (!t) continue;
-    bool new_row = !last.has_value();
-    if (last) {
-      const double dx = (*t)[0] - (*last)[0], dy = (*t)[1] - (*last)[1];
-      const int dir = std::abs(dx) > 1e-6 ? (dx > 0 ? 1 : -1) : 0;
-      if (std::abs(dy) > row_step_px || (row_dir != 0 && dir != 0 && dir != row_dir)) {
-        new_row = true;
-        row_dir = 0;
-      } else if (row_dir == 0) {
-        row_dir = dir;
-      }
-    }
-    if (new_row) {
-      out.rows.emplace_back();
-      out.row_direction.push_back(1);
-    }
-    out.rows.back().push_back(k);
-    out.row_of[k] = int(out.rows.size()) - 1;
-    if (row_dir != 0) out.row_direction.back() = row_dir;
-    last = t;
-  }
-  return out;
-}
-
 namespace {
 
 // Prepared frames, loaded on first use and released after their last pair, so
@@ -194,25 +162,6 @@ class FrameCache {
   std::mutex issues_mutex_;
   std::vector<ScanIssue> issues_;
 };
-
-// Share of the pair's overlap (sampled on a 4-px lattice of frame j) that
-// either heatmap marks as bee.
-double HeatmapOcclusion(const cv::Mat& heat_i, const cv::Mat& heat_j, const Affine2& t, double threshold) {
-  const int thr = int(std::floor(threshold * 255.0));
-  size_t inside = 0, bee = 0;
-  for (int v = 0; v < heat_j.rows; v += 4) {
-    const uint8_t* hj = heat_j.ptr<uint8_t>(v);
-    for (int u = 0; u < heat_j.cols; u += 4) {
-      double x, y;
-      t.Apply(u, v, &x, &y);
-      const int xi = int(std::lround(x)), yi = int(std::lround(y));
-      if (xi < 0 || yi < 0 || xi >= heat_i.cols || yi >= heat_i.rows) continue;
-      ++inside;
-      if (hj[u] > thr || heat_i.at<uint8_t>(yi, xi) > thr) ++bee;
-    }
-  }
-  return inside ? double(bee) / double(inside) : 0.0;
-}
 
 // Closure error of a triangle: T_ik against T_ij T_jk at the points of a 5x5
 // grid over frame k that T_ik maps inside frame i (the three-way overlap,
@@ -359,7 +308,7 @@ Result<Diagnosis> DiagnoseScan(const Scan& scan, const DiagnoseOptions& options,
         d.affine_deviation = d.klt.T.AffineDeviation();
         d.parts = Decompose(d.klt.T);
         if (!fa.heatmap.empty() && !fb.heatmap.empty()) {
-          d.occlusion = HeatmapOcclusion(fa.heatmap, fb.heatmap, d.klt.T, options.weights.threshold);
+          d.occlusion = PairBeeShare(fa.heatmap, fb.heatmap, d.klt.T, options.weights.threshold);
           d.occlusion_from_heatmap = true;
         } else {
           d.occlusion = d.klt.changed_share;

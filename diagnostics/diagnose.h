@@ -33,6 +33,7 @@
 #include "core/registration/klt.h"
 #include "core/registration/weights.h"
 #include "core/result.h"
+#include "core/scan/rows.h"
 #include "core/scan/scan.h"
 
 namespace combwatch {
@@ -135,14 +136,7 @@ struct Diagnosis {
 
 using DiagnoseProgress = std::function<void(size_t done, size_t total)>;
 
-// Row of every frame from odometry (-1 for an unpositioned frame), and the
-// direction of each row. Exposed for tests and the mapping job.
-struct RowAssignment {
-  std::vector<int> row_of;         // parallel to scan.frames
-  std::vector<int> row_direction;  // per row, +1 / -1
-  std::vector<std::vector<size_t>> rows;  // positions in scan.frames, capture order
-};
-RowAssignment AssignRows(const Scan& scan, double row_change_fraction);
+// Rows come from core/scan/rows.h (AssignRows), shared with the mapping job.
 
 // Runs the whole diagnosis. Fails only on invalid options or an ONNX model that
 // does not load; frame-level problems become issues.

@@ -106,4 +106,21 @@ double BeeShare(const cv::Mat& heatmap, double threshold, const cv::Rect& roi) {
   return static_cast<double>(cv::countNonZero(bee)) / static_cast<double>(area.area());
 }
 
+double PairBeeShare(const cv::Mat& heat_i, const cv::Mat& heat_j, const Affine2& t, double threshold) {
+  const int thr = int(std::floor(threshold * 255.0));
+  size_t inside = 0, bee = 0;
+  for (int v = 0; v < heat_j.rows; v += 4) {
+    const uint8_t* hj = heat_j.ptr<uint8_t>(v);
+    for (int u = 0; u < heat_j.cols; u += 4) {
+      double x, y;
+      t.Apply(u, v, &x, &y);
+      const int xi = int(std::lround(x)), yi = int(std::lround(y));
+      if (xi < 0 || yi < 0 || xi >= heat_i.cols || yi >= heat_i.rows) continue;
+      ++inside;
+      if (hj[u] > thr || heat_i.at<uint8_t>(yi, xi) > thr) ++bee;
+    }
+  }
+  return inside ? double(bee) / double(inside) : 0.0;
+}
+
 }  // namespace combwatch

@@ -12,6 +12,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "core/affine.h"
+
 namespace combwatch {
 
 enum class WeightScheme {
@@ -39,5 +41,10 @@ cv::Mat BeeWeightFromHeatmap(const cv::Mat& heatmap, const WeightOptions& option
 // Share of pixels the heatmap marks as bee (confidence > threshold) inside `roi`
 // (the whole image when empty).
 double BeeShare(const cv::Mat& heatmap, double threshold, const cv::Rect& roi = cv::Rect());
+
+// Share of a pair's overlap (frame j sampled on a 4-px lattice, mapped into
+// frame i by T_ij) that either heatmap (CV_8UC1) marks as bee: the occlusion
+// of the pair. 0 when the frames do not overlap.
+double PairBeeShare(const cv::Mat& heat_i, const cv::Mat& heat_j, const Affine2& T_ij, double threshold);
 
 }  // namespace combwatch
