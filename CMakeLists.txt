@@ -18,6 +18,7 @@ option(COMBWATCH_BUILD_TESTS "Build the test suite" ON)
 
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs video dnn)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Ceres REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)

@@ -9,3 +9,9 @@ target_link_libraries(combwatch_bench PUBLIC combwatch_tiles combwatch_sim)
 
 add_executable(klt_explore klt_explore.cc)
 target_link_libraries(klt_explore PRIVATE combwatch_bench)
+
+# The pose-graph scaling benchmark (bench/mapping): synthetic graphs with truth.
+add_library(combwatch_bench_graph STATIC mapping/synthetic_graph.cc)
+target_link_libraries(combwatch_bench_graph PUBLIC combwatch_core)
+add_executable(graph_bench mapping/graph_bench.cc)
+target_link_libraries(graph_bench PRIVATE combwatch_bench_graph)
