@@ -1,9 +1,12 @@
 #include "diagnostics/evaluate.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <map>
 #include <sstream>
+
+#include "core/posegraph/pose_graph.h"
 
 namespace combwatch {
 
@@ -67,6 +70,45 @@ std::string Evaluation::ToText() const {
                 odometry_error.p95);
   o << buf;
   return o.str();
+}
+
+Result<PoseEvaluation> EvaluatePoses(const Scan& scan, const std::map<int, Affine2>& map_poses) {
+  if (!scan.has_truth) return Error{scan.dir.string() + ": no truth.csv to evaluate against"};
+  PoseEvaluation ev;
+  struct Frame { Affine2 odometry, map, truth; };
+  std::vector<Frame> frames;
+  for (size_t k = 0; k < scan.frames.size(); ++k) {
+    const int index = scan.frames[k].index;
+    const auto it = map_poses.find(index);
+    const auto t = scan.OdometryPx(k);
+    if (it == map_poses.end() || !t || index < 0 || size_t(index) >= scan.truth.size()) continue;
+    if (frames.empty()) ev.reference_index = index;
+    frames.push_back({Affine2::Translation((*t)[0], (*t)[1]), it->second, scan.truth[size_t(index)]});
+  }
+  if (frames.empty()) return Error{"poses.csv names no positioned frame of " + scan.dir.string() + " with truth"};
+  double ss_odo = 0, ss_map = 0;
+  const int w = scan.meta.width, h = scan.meta.height;
+  for (const Frame& f : frames) {
+    const double eo = RelativePoseErrorPx(frames[0].odometry, f.odometry, frames[0].truth, f.truth, w, h);
+    const double em = RelativePoseErrorPx(frames[0].map, f.map, frames[0].truth, f.truth, w, h);
+    ss_odo += eo * eo;
+    ss_map += em * em;
+    ev.odometry_max_px = std::max(ev.odometry_max_px, eo);
+    ev.map_max_px = std::max(ev.map_max_px, em);
+  }
+  ev.frames = frames.size();
+  ev.odometry_rms_px = std::sqrt(ss_odo / double(frames.size()));
+  ev.map_rms_px = std::sqrt(ss_map / double(frames.size()));
+  return ev;
+}
+
+std::string PoseEvaluation::ToText() const {
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "pose error vs truth relative to frame %d (RMS of the 3x3 grid, px) over %zu frames:\n"
+                "  odometry: RMS %.3f, worst %.3f\n  map:      RMS %.3f, worst %.3f\n",
+                reference_index, frames, odometry_rms_px, odometry_max_px, map_rms_px, map_max_px);
+  return buf;
 }
 
 }  // namespace combwatch

@@ -3,9 +3,11 @@
 // the frame (the largest displacement of a 3x3 grid over the image, px).
 #pragma once
 
+#include <map>
 #include <string>
 #include <vector>
 
+#include "core/affine.h"
 #include "core/scan/scan.h"
 #include "diagnostics/diagnose.h"
 
@@ -31,6 +33,20 @@ struct Evaluation {
   double wrong_px = 1.0;
   std::string ToText() const;
 };
+
+// Comparison of a map's poses (poses.csv of `combwatch map`) with truth.csv:
+// per frame, the RMS over the 3x3 grid of the pose relative to the reference
+// frame (the first mapped frame, the map's fixed node) against the true
+// relative pose (RelativePoseErrorPx), for the odometry poses and the map.
+struct PoseEvaluation {
+  int reference_index = 0;  // frames.csv index of the reference frame
+  size_t frames = 0;        // frames compared (mapped, positioned, with truth)
+  double odometry_rms_px = 0, map_rms_px = 0;  // RMS over frames
+  double odometry_max_px = 0, map_max_px = 0;  // worst frame
+  std::string ToText() const;
+};
+
+Result<PoseEvaluation> EvaluatePoses(const Scan& scan, const std::map<int, Affine2>& map_poses);
 
 Result<Evaluation> Evaluate(const Scan& scan, const Diagnosis& diagnosis, double wrong_px = 1.0,
                             double visible_occlusion = 0.6);

@@ -101,7 +101,25 @@ Result<SimOptions> SimOptions::Preset(const std::string& name) {
     e.squareness_rad = 0.0004;
     return o;
   }
-  return Error{"unknown simulator preset '" + name + "' (known: small, dense, hive)"};
+  if (name == "drift") {
+    // The hive's serpentine with odometry that drifts by tens of px, at a
+    // size that maps in seconds: 6 rows x 30 cols of 640x360 at 40 um.
+    o.scan_id = "sim-drift";
+    o.gantry.rows = 6;
+    o.gantry.cols = 30;
+    o.comb.margin_mm = 5.0;
+    OdometryErrorOptions& e = o.odometry;
+    e.scale_error_x = 0.008;    // 37 px short at the end of a 4640 px row
+    e.scale_error_y = -0.004;
+    e.backlash_mm = 0.08;
+    e.row_drift_mm = 0.15;      // a 3.75 px random walk per row
+    e.noise_mm = 0.01;
+    e.jump_probability = 0.01;  // about two 7.5 px jumps per scan
+    e.jump_mm = 0.3;
+    e.squareness_rad = 0.002;   // 9 px of y across a row
+    return o;
+  }
+  return Error{"unknown simulator preset '" + name + "' (known: small, dense, hive, drift)"};
 }
 
 bool SimOptions::IsValid(std::string* error) const {

@@ -131,6 +131,9 @@ struct SimOptions {
   //   dense: small with bee coverage 1.0, mostly in multi-layer clusters.
   //   hive:  20 rows x 450 cols = 9000 frames of 1920x1080 at 20 um
   //          (overlap 0.975 / 0.2: a ~470 x 370 mm comb), coverage 0.4, rare jumps.
+  //   drift: the hive's serpentine at 6 x 30 frames of 640x360 with odometry
+  //          drifting by tens of px (scale, squareness, row walk, jumps): the
+  //          mapping job's accuracy test.
   static Result<SimOptions> Preset(const std::string& name);
   // False with a message naming the offending field ("gantry.overlap_x must be in (0, 1), got 1").
   bool IsValid(std::string* error) const;

@@ -2,6 +2,7 @@
 #include <cstdio>
 #include <fstream>
 
+#include "core/mapping/map_job.h"
 #include "daemon/cli/cli_common.h"
 #include "diagnostics/diagnose.h"
 #include "diagnostics/evaluate.h"
@@ -18,14 +19,12 @@ struct EvaluateArgs {
 
 void Bind(CLI::App& c, EvaluateArgs& a) {
   c.add_option("scan", a.scan, "Scan directory with truth.csv")->required();
-  c.add_option("dir", a.dir, "Directory holding diagnostics.json")->required();
+  c.add_option("dir", a.dir, "Directory holding diagnostics.json (combwatch diagnose) and/or poses.csv (combwatch map)")
+      ->required();
   c.add_option("--wrong-px", a.wrong_px, "Error above which an accepted pair counts as wrong")->capture_default_str();
 }
 
-int Run(const EvaluateArgs& a) {
-  auto scan = LoadScan(a.scan);
-  if (!scan.ok()) return Fail(scan.error().message);
-  const fs::path path = fs::path(a.dir) / "diagnostics.json";
+int EvaluateDiagnosis(const Scan& scan, const fs::path& path, double wrong_px) {
   std::ifstream in(path);
   if (!in) return Fail(path.string() + ": cannot read");
   nlohmann::json j;
@@ -36,16 +35,39 @@ int Run(const EvaluateArgs& a) {
   }
   auto d = DiagnosisFromJson(j);
   if (!d.ok()) return Fail(path.string() + ": " + d.error().message);
-  auto ev = Evaluate(*scan, *d, a.wrong_px);
+  auto ev = Evaluate(scan, *d, wrong_px);
   if (!ev.ok()) return Fail(ev.error().message);
   std::printf("%s", ev->ToText().c_str());
+  return 0;
+}
+
+int EvaluateMap(const Scan& scan, const fs::path& path) {
+  auto poses = ReadPosesCsv(path);
+  if (!poses.ok()) return Fail(poses.error().message);
+  auto ev = EvaluatePoses(scan, *poses);
+  if (!ev.ok()) return Fail(ev.error().message);
+  std::printf("%s", ev->ToText().c_str());
+  return 0;
+}
+
+int Run(const EvaluateArgs& a) {
+  auto scan = LoadScan(a.scan);
+  if (!scan.ok()) return Fail(scan.error().message);
+  const fs::path diagnostics = fs::path(a.dir) / "diagnostics.json", poses = fs::path(a.dir) / "poses.csv";
+  const bool has_diagnostics = fs::exists(diagnostics), has_poses = fs::exists(poses);
+  if (!has_diagnostics && !has_poses) return Fail(a.dir + ": neither diagnostics.json nor poses.csv to evaluate");
+  if (has_diagnostics) {
+    const int rc = EvaluateDiagnosis(*scan, diagnostics, a.wrong_px);
+    if (rc != 0) return rc;
+  }
+  if (has_poses) return EvaluateMap(*scan, poses);
   return 0;
 }
 
 }  // namespace
 
 void AddEvaluateCommand(CLI::App& app, Subcommands& out) {
-  Register<EvaluateArgs>(app, out, "evaluate", "Compare diagnose outputs with the scan's truth.csv", Bind, Run);
+  Register<EvaluateArgs>(app, out, "evaluate", "Compare diagnose or map outputs with the scan's truth.csv", Bind, Run);
 }
 
 }  // namespace combwatch::cli

@@ -19,7 +19,7 @@ struct SimArgs {
 };
 
 void Bind(CLI::App& c, SimArgs& a) {
-  c.add_option("--preset", a.preset, "small | hive | dense")->capture_default_str();
+  c.add_option("--preset", a.preset, "small | hive | dense | drift")->capture_default_str();
   c.add_option("--out", a.out, "Scan directory to write (must not exist)")->required();
   c.add_option("--seed", a.seed, "Random seed (same seed, same scan)")->capture_default_str();
   c.add_option("--rows", a.rows, "Override the preset's rows");

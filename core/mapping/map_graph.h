@@ -1,0 +1,140 @@
+// Graph construction of the mapping job: nodes, candidate pairs, parallel
+// pairwise registration, recovery of lost inter-row pairs.
+//
+// Nodes: the positioned frames (capture order) with their odometry poses
+// (pure translations, SCAN_FORMAT.md); node 0 is the first positioned frame.
+// Rows: AssignRows (core/scan/rows.h), the same rows the diagnostics use.
+// Candidate pairs (i earlier than j in capture order):
+//   intra: each frame with the next 1..intra_neighbours frames of its row
+//          (so every frame has N_r neighbours left and right);
+//   inter: for two adjacent rows, each frame with the inter_neighbours
+//          frames of the other row nearest to it in odometry x (the union
+//          over both rows, so a frame pairs with N_i frames above and N_i
+//          below).
+// Each pair is registered with the core KLT from the odometry prediction
+// (intra_klt: 1 level; inter_klt: 3 levels, the wider basin across rows).
+// An inter-row pair the KLT lost goes to the injected `recover` hook (the
+// bee colony, core/registration/abc.h) when one is set; its result counts
+// only if it passes the core's criterion (result.success). Only successful
+// pairs become pose-graph edges; every candidate is reported.
+//
+// Memory: frames are prepared (CLAHE, pyramid, gradients) on demand into a
+// bounded LRU of cache_frames entries shared by the worker threads; pairs are
+// processed row pair by row pair, swept along x, so the frames a pair needs
+// are the recently prepared ones. Peak memory is about (cache_frames + 2 x
+// threads) prepared frames, whatever the scan's length. A frame that does not
+// load becomes an issue and loses its pairs, nothing else.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/affine.h"
+#include "core/image/preprocess.h"
+#include "core/registration/klt.h"
+#include "core/registration/weights.h"
+#include "core/result.h"
+#include "core/scan/rows.h"
+#include "core/scan/scan.h"
+
+namespace combwatch {
+
+// Recovery of a lost inter-row pair: frames as prepared for inter_klt, the
+// odometry start T_ij. Returns the registration it found (success set by
+// the core's criterion), or nullopt when it has none.
+using RecoveryHook =
+    std::function<std::optional<KltResult>(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& start)>;
+
+// done/total of the current stage; called from worker threads under a lock.
+using MappingProgress = std::function<void(size_t done, size_t total)>;
+
+struct MappingOptions {
+  int intra_neighbours = 1;   // N_r
+  int inter_neighbours = 2;   // N_i, 0 = no inter-row pairs
+  double row_change_fraction = 0.3;  // as in the diagnostics
+  KltOptions intra_klt = [] { KltOptions k; k.levels = 1; return k; }();
+  // Across rows the overlap is a thin strip (20 % of the height on the sim
+  // layouts): the affine is poorly conditioned there and the KLT converges
+  // slowly. With 50 iterations 20 of the 34 inter-row pairs of the sim small
+  // scan ran out of budget at E_grad 0.07-0.4. The same strip leaves the
+  // affine's far corners loose (the KLT's predicted error is over the whole
+  // frame), so the guard is 3 px there: the pose graph uses an inter-row
+  // edge only over its overlap (GraphEdge::region), where it is tight.
+  KltOptions inter_klt = [] {
+    KltOptions k;
+    k.levels = 3;
+    k.max_iterations = 200;
+    k.max_predicted_error_px = 3.0;
+    return k;
+  }();
+  PreprocessOptions preprocess;      // levels >= both KLTs' levels
+  // Pixel weights from the scan's heatmaps/ (when it has them); heatmaps
+  // always give the pairs' occlusion. kNone: the KLT's model-free weighting
+  // only, the diagnostics' default.
+  WeightOptions weights = {WeightScheme::kNone};
+  RecoveryHook recover;              // empty: no recovery
+  std::string recover_name = "abc";  // what edges.csv names as recovered_by
+  int threads = 0;                   // 0: all cores
+  int cache_frames = 16;             // prepared frames kept (LRU)
+
+  bool IsValid(std::string* error) const;
+};
+
+enum class PairKind { kIntra, kInter };
+const char* PairKindName(PairKind kind);
+
+struct MapPair {
+  int i = 0, j = 0;            // frames.csv indices
+  int node_i = 0, node_j = 0;  // node indices
+  PairKind kind = PairKind::kIntra;
+  KltResult klt;               // the result that counts (the recovery's when it recovered the pair)
+  bool registered = false;     // both frames loaded and the KLT ran
+  bool recovery_tried = false;
+  std::string recovered_by;    // recover_name when the hook recovered the pair, else empty
+  Affine2 T_odometry;          // the start
+  double e_grad_odometry = 1.0;  // E_grad under the odometry T_ij (prior weights)
+  double occlusion = 0;        // heatmap share of the overlap, or the KLT's changed share
+  // Bounding box [u0, v0, u1, v1] in frame j of the part T_ij maps inside
+  // frame i (the pose graph's grid region), from the measured T when successful.
+  std::array<double, 4> overlap_box{0, 0, 0, 0};
+  bool success() const { return registered && klt.success; }
+};
+
+struct MapGraph {
+  RowAssignment rows;
+  std::vector<size_t> node_frame;   // node -> position in scan.frames
+  std::vector<int> frame_node;      // position in scan.frames -> node, -1 if not a node
+  std::vector<Affine2> odometry;    // per node
+  std::vector<MapPair> pairs;       // every candidate, in processing order
+  std::vector<ScanIssue> issues;    // frames that did not load or have no position
+  size_t frames_prepared = 0;       // preparations (a frame evicted and needed again counts twice)
+  double prepare_seconds = 0;       // summed over threads
+  double seconds = 0;               // wall time
+};
+
+// Bounding box in frame j (w x h) of the pixels T_ij maps inside frame i,
+// sampled on a 16-px lattice; all zero when they do not overlap.
+std::array<double, 4> OverlapBox(const Affine2& T_ij, int width, int height);
+
+// Builds the graph and registers every candidate pair (see file comment).
+// Fails only on invalid options or a scan without positioned frames.
+Result<MapGraph> BuildMapGraph(const Scan& scan, const MappingOptions& options,
+                               const MappingProgress& progress = nullptr);
+
+// The thesis's map consistency metric E: mean E_grad (GradientError, core
+// KLT) over the inter-row candidate pairs whose frames load, under the
+// relative transforms the per-node `poses` imply (T_ij = P_i^-1 P_j).
+// nullopt when there is no inter-row pair.
+struct ConsistencyResult {
+  std::optional<double> e;
+  size_t pairs = 0;
+  double seconds = 0;
+};
+ConsistencyResult MapConsistency(const Scan& scan, const MapGraph& graph, const std::vector<Affine2>& poses,
+                                 const MappingOptions& options, const MappingProgress& progress = nullptr);
+
+}  // namespace combwatch

@@ -1,0 +1,209 @@
+#include "core/mapping/map_job.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+namespace combwatch {
+
+bool MapJobOptions::IsValid(std::string* error) const {
+  std::string why;
+  if (!mapping.IsValid(&why)) { *error = "mapping: " + why; return false; }
+  if (!graph.IsValid(&why)) { *error = "graph: " + why; return false; }
+  return true;
+}
+
+Result<MapResult> RunMapping(const Scan& scan, const MapJobOptions& options, const MapStageProgress& progress) {
+  std::string why;
+  if (!options.IsValid(&why)) return Error{"map options: " + why};
+  const auto started = std::chrono::steady_clock::now();
+  MapResult out;
+  out.issues = scan.issues;
+
+  auto stage = [&](const char* name) -> MappingProgress {
+    if (!progress) return nullptr;
+    return [&progress, name](size_t done, size_t total) { progress(name, done, total); };
+  };
+
+  auto graph = BuildMapGraph(scan, options.mapping, stage("register"));
+  if (!graph.ok()) return graph.error();
+  out.graph = std::move(graph).value();
+  out.register_seconds = out.graph.seconds;
+  for (const auto& issue : out.graph.issues) out.issues.push_back(issue);
+
+  std::vector<GraphEdge> edges;
+  out.pair_edge.assign(out.graph.pairs.size(), -1);
+  double e_sum = 0;
+  size_t e_count = 0;
+  for (size_t q = 0; q < out.graph.pairs.size(); ++q) {
+    const MapPair& p = out.graph.pairs[q];
+    MapCounts& c = p.kind == PairKind::kIntra ? out.intra : out.inter;
+    ++c.candidates;
+    c.registered += p.registered;
+    c.recovery_tried += p.recovery_tried;
+    c.recovered += !p.recovered_by.empty();
+    if (p.kind == PairKind::kInter && p.registered) {
+      e_sum += p.e_grad_odometry;
+      ++e_count;
+    }
+    if (!p.success()) {
+      c.failed += p.registered;
+      continue;
+    }
+    ++c.success;
+    out.pair_edge[q] = int(edges.size());
+    edges.push_back({p.node_i, p.node_j, p.klt.T, 1.0, p.overlap_box});
+  }
+  if (e_count) out.e_odometry = e_sum / double(e_count);
+
+  if (progress) progress("solve", 0, 1);
+  auto solved = SolvePoseGraph(out.graph.odometry, edges, scan.meta.width, scan.meta.height, options.graph);
+  if (!solved.ok()) return solved.error();
+  out.solution = std::move(solved).value();
+  out.solve_seconds = out.solution.seconds;
+  if (progress) progress("solve", 1, 1);
+
+  if (options.consistency) {
+    const ConsistencyResult after =
+        MapConsistency(scan, out.graph, out.solution.poses, options.mapping, stage("consistency"));
+    out.e_optimised = after.e;
+    out.e_pairs = after.pairs;
+    out.consistency_seconds = after.seconds;
+  }
+  out.total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return out;
+}
+
+namespace {
+
+std::string Number(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.10g", v);
+  return buf;
+}
+
+void AppendAffine(std::ostringstream& o, const Affine2& t) {
+  o << Number(t.a) << ',' << Number(t.b) << ',' << Number(t.tx) << ',' << Number(t.c) << ',' << Number(t.d) << ','
+    << Number(t.ty);
+}
+
+nlohmann::json CountsJson(const MapCounts& c) {
+  return {{"candidates", c.candidates}, {"registered", c.registered}, {"success", c.success},
+          {"failed", c.failed},         {"recovery_tried", c.recovery_tried}, {"recovered", c.recovered}};
+}
+
+nlohmann::json Optional(const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); }
+
+}  // namespace
+
+std::string PosesCsv(const Scan& scan, const MapResult& result) {
+  std::ostringstream o;
+  o << "index,a,b,tx,c,d,ty\n";
+  for (size_t n = 0; n < result.solution.poses.size(); ++n) {
+    o << scan.frames[result.graph.node_frame[n]].index << ',';
+    AppendAffine(o, result.solution.poses[n]);
+    o << '\n';
+  }
+  return o.str();
+}
+
+std::string EdgesCsv(const MapResult& result) {
+  std::ostringstream o;
+  o << "i,j,kind,success,iterations,e_grad,recovered_by,a,b,tx,c,d,ty,residual_px,occlusion,failure\n";
+  for (size_t q = 0; q < result.graph.pairs.size(); ++q) {
+    const MapPair& p = result.graph.pairs[q];
+    o << p.i << ',' << p.j << ',' << PairKindName(p.kind) << ',' << (p.success() ? 1 : 0) << ',' << p.klt.iterations
+      << ',' << Number(p.klt.e_grad) << ',' << p.recovered_by << ',';
+    AppendAffine(o, p.klt.T);
+    o << ',';
+    if (result.pair_edge[q] >= 0) o << Number(result.solution.edge_residual_px[size_t(result.pair_edge[q])]);
+    std::string failure = p.registered ? p.klt.failure : "frame not loaded";
+    std::replace(failure.begin(), failure.end(), ',', ';');
+    o << ',' << Number(p.occlusion) << ',' << failure << '\n';
+  }
+  return o.str();
+}
+
+nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptions& options) {
+  nlohmann::json j;
+  j["format"] = kMapFormat;
+  j["scan_id"] = scan.meta.scan_id;
+  j["frames"] = scan.frames.size();
+  j["nodes"] = r.graph.node_frame.size();
+  j["rows"] = r.graph.rows.rows.size();
+  j["edges"] = {{"intra", CountsJson(r.intra)}, {"inter", CountsJson(r.inter)}, {"in_graph", r.solution.edge_residual_px.size()},
+                {"inliers", r.solution.inliers}};
+  j["consistency"] = {{"e_odometry", Optional(r.e_odometry)},
+                      {"e_optimised", Optional(r.e_optimised)},
+                      {"inter_row_pairs", r.e_pairs},
+                      {"improvement", r.e_odometry && r.e_optimised && *r.e_odometry > 0
+                                          ? nlohmann::json(1.0 - *r.e_optimised / *r.e_odometry)
+                                          : nlohmann::json(nullptr)}};
+  j["solve"] = {{"seconds", r.solution.seconds},       {"rounds", r.solution.rounds},
+                {"iterations", r.solution.iterations}, {"huber_px", r.solution.huber_px},
+                {"initial_cost", r.solution.initial_cost}, {"final_cost", r.solution.final_cost},
+                {"threads", options.graph.threads}};
+  j["stages_seconds"] = {{"register", r.register_seconds},
+                         {"prepare_cpu", r.graph.prepare_seconds},
+                         {"solve", r.solve_seconds},
+                         {"consistency", r.consistency_seconds},
+                         {"total", r.total_seconds}};
+  j["frames_prepared"] = r.graph.frames_prepared;
+  j["options"] = {{"intra_neighbours", options.mapping.intra_neighbours},
+                  {"inter_neighbours", options.mapping.inter_neighbours},
+                  {"weights", WeightSchemeName(options.mapping.weights.scheme)},
+                  {"recovery", options.mapping.recover ? options.mapping.recover_name : std::string()},
+                  {"lambda_aff", options.graph.lambda_aff},
+                  {"odometry_sigma_px", options.graph.odometry_sigma_px},
+                  {"cache_frames", options.mapping.cache_frames}};
+  nlohmann::json issues = nlohmann::json::array();
+  for (const auto& issue : r.issues) issues.push_back(issue.ToString());
+  j["issues"] = issues;
+  return j;
+}
+
+Result<std::map<int, Affine2>> ReadPosesCsv(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  const std::string name = path.string();
+  if (!in) return Error::At(name, 0, "cannot read");
+  std::string line;
+  if (!std::getline(in, line)) return Error::At(name, 1, "empty file");
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  if (line != "index,a,b,tx,c,d,ty") return Error::At(name, 1, "header must be index,a,b,tx,c,d,ty");
+  std::map<int, Affine2> poses;
+  int number = 1;
+  while (std::getline(in, line)) {
+    ++number;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    std::istringstream s(line);
+    std::string field;
+    std::vector<std::string> fields;
+    while (std::getline(s, field, ',')) fields.push_back(field);
+    if (fields.size() != 7) return Error::At(name, number, "expected 7 fields, got " + std::to_string(fields.size()));
+    std::array<double, 6> p{};
+    long index = 0;
+    try {
+      size_t used = 0;
+      index = std::stol(fields[0], &used);
+      if (used != fields[0].size() || index < 0 || index > 100000000) throw std::invalid_argument("index");
+      for (int k = 0; k < 6; ++k) {
+        p[size_t(k)] = std::stod(fields[size_t(k + 1)], &used);
+        if (used != fields[size_t(k + 1)].size() || !std::isfinite(p[size_t(k)])) throw std::invalid_argument("v");
+      }
+    } catch (const std::exception&) {
+      return Error::At(name, number, "not an index and six finite numbers: '" + line + "'");
+    }
+    const Affine2 pose = Affine2::FromArray(p);
+    if (!(std::abs(pose.Determinant()) > 1e-9)) return Error::At(name, number, "singular pose");
+    if (!poses.emplace(int(index), pose).second) {
+      return Error::At(name, number, "index " + std::to_string(index) + " appears twice");
+    }
+  }
+  return poses;
+}
+
+}  // namespace combwatch
