@@ -21,3 +21,9 @@ endif()
 if(E2E_TESTS)
   add_dependencies(combwatch_e2e_tests combwatch)  # the CLI tests run the binary
 endif()
+
+file(GLOB MAPPING_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/mapping/*_test.cc)
+if(MAPPING_TESTS)
+  combwatch_add_test(combwatch_mapping_tests SOURCES ${MAPPING_TESTS} tests_common.cc
+                     LIBS combwatch_diagnostics combwatch_sim combwatch_bench_graph)
+endif()

@@ -1,0 +1,157 @@
+#include "core/mapping/map_job.h"
+
+#include <atomic>
+#include <fstream>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "diagnostics/evaluate.h"
+#include "sim/sim.h"
+#include "tests/tests_common.h"
+
+namespace combwatch {
+namespace {
+namespace fs = std::filesystem;
+
+// One simulated small scan shared by the tests of this file.
+const fs::path& SmallScan() {
+  static const fs::path dir = [] {
+    const fs::path d = testing::TempDir("map_small") / "scan";
+    auto o = sim::SimOptions::Preset("small");
+    EXPECT_TRUE(o.ok());
+    Status st = sim::WriteSimScan(*o, d, 2);
+    EXPECT_TRUE(st.ok()) << st.error().message;
+    return d;
+  }();
+  return dir;
+}
+
+MapJobOptions Options() {
+  MapJobOptions o;
+  o.mapping.threads = 2;
+  return o;
+}
+
+TEST(MapJob, SmallPresetMapsBetterThanOdometry) {
+  auto scan = LoadScan(SmallScan());
+  ASSERT_TRUE(scan.ok()) << scan.error().message;
+  auto r = RunMapping(*scan, Options());
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r->graph.node_frame.size(), 24u);
+  EXPECT_EQ(r->intra.candidates, 21u);  // 3 rows of 8, N_r = 1
+  EXPECT_GT(r->intra.success, 18u);
+  EXPECT_GT(r->inter.success, 10u);
+  ASSERT_TRUE(r->e_odometry && r->e_optimised);
+  EXPECT_LT(*r->e_optimised, *r->e_odometry);
+
+  std::map<int, Affine2> poses;
+  for (size_t n = 0; n < r->solution.poses.size(); ++n)
+    poses[scan->frames[r->graph.node_frame[n]].index] = r->solution.poses[n];
+  auto ev = EvaluatePoses(*scan, poses);
+  ASSERT_TRUE(ev.ok()) << ev.error().message;
+  EXPECT_LT(ev->map_rms_px, 1.0);
+  EXPECT_LT(ev->map_rms_px, ev->odometry_rms_px);
+
+  // poses.csv round-trips through the reader evaluate uses.
+  const fs::path out = testing::TempDir("map_small_out");
+  {
+    std::ofstream f(out / "poses.csv");
+    f << PosesCsv(*scan, *r);
+  }
+  auto back = ReadPosesCsv(out / "poses.csv");
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  ASSERT_EQ(back->size(), 24u);
+  EXPECT_NEAR((*back)[5].tx, poses[5].tx, 1e-6);
+
+  const nlohmann::json report = MapReport(*scan, *r, Options());
+  EXPECT_EQ(report["format"], kMapFormat);
+  EXPECT_EQ(report["edges"]["intra"]["success"].get<size_t>(), r->intra.success);
+  EXPECT_EQ(report["edges"]["in_graph"].get<size_t>(), r->intra.success + r->inter.success);
+}
+
+TEST(MapJob, RecoveryHookRunsOnLostInterRowPairsOnly) {
+  auto scan = LoadScan(SmallScan());
+  ASSERT_TRUE(scan.ok());
+  // Without recovery, to know which inter-row pairs the KLT loses.
+  MapJobOptions plain = Options();
+  plain.mapping.inter_klt.max_iterations = 20;  // a KLT that loses pairs
+  plain.consistency = false;
+  auto base = RunMapping(*scan, plain);
+  ASSERT_TRUE(base.ok());
+  ASSERT_GT(base->inter.failed, 0u);
+
+  // A hook of our own: the full-budget KLT from the same start.
+  std::atomic<int> calls{0};
+  MapJobOptions o = plain;
+  o.mapping.recover_name = "test-hook";
+  o.mapping.recover = [&](const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& start) {
+    ++calls;
+    KltOptions k = MappingOptions{}.inter_klt;
+    return std::optional<KltResult>(RegisterPair(fi, fj, start, k));
+  };
+  auto r = RunMapping(*scan, o);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(size_t(calls.load()), base->inter.failed);
+  EXPECT_EQ(r->inter.recovery_tried, base->inter.failed);
+  EXPECT_GT(r->inter.recovered, 0u);
+  EXPECT_EQ(r->inter.success, base->inter.success + r->inter.recovered);
+  EXPECT_EQ(r->intra.recovery_tried, 0u);
+  const std::string edges = EdgesCsv(*r);
+  size_t named = 0;
+  for (size_t p = edges.find(",test-hook,"); p != std::string::npos; p = edges.find(",test-hook,", p + 1)) ++named;
+  EXPECT_EQ(named, r->inter.recovered);
+  EXPECT_EQ(MapReport(*scan, *r, o)["edges"]["inter"]["recovered"].get<size_t>(), r->inter.recovered);
+}
+
+TEST(MapJob, MissingFrameIsAnIssueNotAFailure) {
+  const fs::path dir = testing::TempDir("map_missing") / "scan";
+  fs::copy(SmallScan(), dir, fs::copy_options::recursive);
+  fs::remove(dir / "frames" / "frame_000009.png");
+  auto scan = LoadScan(dir);
+  ASSERT_TRUE(scan.ok());
+  MapJobOptions o = Options();
+  o.mapping.cache_frames = 2;  // smallest LRU: frames are prepared again, results unchanged
+  auto r = RunMapping(*scan, o);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  bool named = false;
+  for (const auto& issue : r->issues) named |= issue.ToString().find("frame_000009.png") != std::string::npos;
+  EXPECT_TRUE(named);
+  EXPECT_EQ(r->graph.node_frame.size(), 23u);  // LoadScan left the frame out
+  for (const MapPair& p : r->graph.pairs) EXPECT_TRUE(p.i != 9 && p.j != 9);
+  EXPECT_GT(r->graph.frames_prepared, 23u);  // the small LRU prepared frames again
+}
+
+TEST(MapJob, PosesCsvErrorsNameFileAndLine) {
+  const fs::path d = testing::TempDir("poses_bad");
+  auto write = [&](const std::string& text) {
+    std::ofstream(d / "poses.csv") << text;
+    return ReadPosesCsv(d / "poses.csv");
+  };
+  auto bad_header = write("index,a,b\n");
+  ASSERT_FALSE(bad_header.ok());
+  EXPECT_NE(bad_header.error().message.find("poses.csv:1"), std::string::npos);
+  auto bad_number = write("index,a,b,tx,c,d,ty\n0,1,0,0,0,1,0\n1,1,0,x,0,1,0\n");
+  ASSERT_FALSE(bad_number.ok());
+  EXPECT_NE(bad_number.error().message.find("poses.csv:3"), std::string::npos);
+  auto twice = write("index,a,b,tx,c,d,ty\n0,1,0,0,0,1,0\n0,1,0,0,0,1,0\n");
+  ASSERT_FALSE(twice.ok());
+  EXPECT_NE(twice.error().message.find("twice"), std::string::npos);
+  auto singular = write("index,a,b,tx,c,d,ty\n0,0,0,0,0,0,0\n");
+  EXPECT_FALSE(singular.ok());
+  EXPECT_FALSE(ReadPosesCsv(d / "absent.csv").ok());
+}
+
+TEST(MapJob, InvalidOptionsAreRejected) {
+  MapJobOptions o;
+  o.mapping.inter_neighbours = -1;
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("inter_neighbours"), std::string::npos);
+  o = MapJobOptions{};
+  o.mapping.preprocess.levels = 1;  // the inter-row KLT needs 3
+  EXPECT_FALSE(o.IsValid(&why));
+}
+
+}  // namespace
+}  // namespace combwatch
