@@ -16,3 +16,9 @@ target_link_libraries(replay_bench PRIVATE combwatch_drivers)
 
 # Bee-colony recovery of inter-row pairs against the plain KLT (docs/abc.md).
 add_subdirectory(abc_recovery)
+
+# The pose-graph scaling benchmark (bench/mapping): synthetic graphs with truth.
+add_library(combwatch_bench_graph STATIC mapping/synthetic_graph.cc)
+target_link_libraries(combwatch_bench_graph PUBLIC combwatch_core)
+add_executable(graph_bench mapping/graph_bench.cc)
+target_link_libraries(graph_bench PRIVATE combwatch_bench_graph)

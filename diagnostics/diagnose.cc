@@ -78,22 +78,6 @@ Stats Stats::Of(std::vector<double> v) {
   return s;
 }
 
-RowAssignment AssignRows(const Scan& scan, double row_change_fraction) {
-  RowAssignment out;
-  out.row_of.assign(scan.frames.size(), -1);
-  RowTracker tracker(row_change_fraction, scan.meta.height);
-  for (size_t k = 0; k < scan.frames.size(); ++k) {
-    const auto t = scan.OdometryPx(k);
-    if (!t) continue;
-    const int row = tracker.Add(*t);
-    if (row >= int(out.rows.size())) out.rows.emplace_back();
-    out.rows.back().push_back(k);
-    out.row_of[k] = row;
-  }
-  for (int r = 0; r < tracker.rows(); ++r) out.row_direction.push_back(tracker.direction(r));
-  return out;
-}
-
 namespace {
 
 // Closure error of a triangle: T_ik against T_ij T_jk at the points of a 5x5

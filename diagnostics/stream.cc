@@ -17,51 +17,7 @@ std::array<double, 2> OdometryPx(const ScanMeta& meta, const std::array<double, 
   return {m[0] * p[0] + m[1] * p[1], m[2] * p[0] + m[3] * p[1]};
 }
 
-RowTracker::RowTracker(double row_change_fraction, int image_height)
-    : row_step_px_(row_change_fraction * image_height) {}
-
-int RowTracker::Add(const std::array<double, 2>& t) {
-  bool new_row = !last_.has_value();
-  if (last_) {
-    const double dx = t[0] - (*last_)[0], dy = t[1] - (*last_)[1];
-    const int dir = std::abs(dx) > 1e-6 ? (dx > 0 ? 1 : -1) : 0;
-    if (std::abs(dy) > row_step_px_ || (row_dir_ != 0 && dir != 0 && dir != row_dir_)) {
-      new_row = true;
-      row_dir_ = 0;
-    } else if (row_dir_ == 0) {
-      row_dir_ = dir;
-    }
-  }
-  if (new_row) directions_.push_back(1);
-  if (row_dir_ != 0) directions_.back() = row_dir_;
-  last_ = t;
-  return int(directions_.size()) - 1;
-}
-
-int RowTracker::direction(int row) const {
-  return row >= 0 && row < int(directions_.size()) ? directions_[size_t(row)] : 1;
-}
-
 namespace {
-
-// Share of the pair's overlap (sampled on a 4-px lattice of frame j) that
-// either heatmap marks as bee.
-double HeatmapOcclusion(const cv::Mat& heat_i, const cv::Mat& heat_j, const Affine2& t, double threshold) {
-  const int thr = int(std::floor(threshold * 255.0));
-  size_t inside = 0, bee = 0;
-  for (int v = 0; v < heat_j.rows; v += 4) {
-    const uint8_t* hj = heat_j.ptr<uint8_t>(v);
-    for (int u = 0; u < heat_j.cols; u += 4) {
-      double x, y;
-      t.Apply(u, v, &x, &y);
-      const int xi = int(std::lround(x)), yi = int(std::lround(y));
-      if (xi < 0 || yi < 0 || xi >= heat_i.cols || yi >= heat_i.rows) continue;
-      ++inside;
-      if (hj[u] > thr || heat_i.at<uint8_t>(yi, xi) > thr) ++bee;
-    }
-  }
-  return inside ? double(bee) / double(inside) : 0.0;
-}
 
 enum class SlotState { kPending, kReady, kFailed, kSkipped };
 
@@ -223,7 +179,7 @@ struct DiagnosisStream::Impl {
     d.affine_deviation = d.klt.T.AffineDeviation();
     d.parts = Decompose(d.klt.T);
     if (!a.heatmap.empty() && !b.heatmap.empty()) {
-      d.occlusion = HeatmapOcclusion(a.heatmap, b.heatmap, d.klt.T, options.weights.threshold);
+      d.occlusion = PairBeeShare(a.heatmap, b.heatmap, d.klt.T, options.weights.threshold);
       d.occlusion_from_heatmap = true;
     } else {
       d.occlusion = d.klt.changed_share;

@@ -31,6 +31,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/result.h"
+#include "core/scan/rows.h"
 #include "core/scan/scan.h"
 #include "diagnostics/diagnose.h"
 
@@ -79,25 +80,6 @@ class DiagnosisStream {
   struct Impl;
   explicit DiagnosisStream(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
-};
-
-// The causal row rule shared by AssignRows and the stream: a new row starts
-// when odometry y jumps by more than row_change_fraction of the image height
-// or x reverses direction.
-class RowTracker {
- public:
-  RowTracker(double row_change_fraction, int image_height);
-  // Row of a positioned frame (odometry in world px); rows count from 0.
-  int Add(const std::array<double, 2>& odometry_px);
-  // Direction (+1 / -1) of `row` as seen so far (+1 until known).
-  int direction(int row) const;
-  int rows() const { return int(directions_.size()); }
-
- private:
-  double row_step_px_;
-  std::optional<std::array<double, 2>> last_;
-  int row_dir_ = 0;
-  std::vector<int> directions_;
 };
 
 // mm -> world px through meta.mm_to_px (Scan::OdometryPx for a loose position).

@@ -93,3 +93,9 @@ if(COMBWATCHD_TESTS)
                      LIBS combwatch_history combwatch_test_support SQLite::SQLite3 LABELS e2e)
   add_dependencies(combwatch_combwatchd_tests combwatchd combwatch)
 endif()
+
+file(GLOB MAPPING_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/mapping/*_test.cc)
+if(MAPPING_TESTS)
+  combwatch_add_test(combwatch_mapping_tests SOURCES ${MAPPING_TESTS} tests_common.cc
+                     LIBS combwatch_diagnostics combwatch_sim combwatch_bench_graph)
+endif()

@@ -72,5 +72,6 @@ void AddDiagnoseCommand(CLI::App& app, Subcommands& out);
 void AddEvaluateCommand(CLI::App& app, Subcommands& out);
 void AddBenchCommands(CLI::App& app, Subcommands& out);
 void AddHistoryCommand(CLI::App& app, Subcommands& out);
+void AddMapCommand(CLI::App& app, Subcommands& out);
 
 }  // namespace combwatch::cli

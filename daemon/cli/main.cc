@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   AddEvaluateCommand(app, commands);
   AddBenchCommands(app, commands);
   AddHistoryCommand(app, commands);
+  AddMapCommand(app, commands);
 
   try {
     app.parse(argc, argv);
