@@ -507,13 +507,11 @@ void InterpolateFramePositions(const std::vector<int>& line_of_frame, const std:
   }
 }
 
-void LoadTruth(const fs::path& path, Scan* scan) {
-  IssueSink issues(&scan->issues, "truth.csv");
-  auto opened = scan_detail::OpenRegularFile(path, kMaxCsvBytes);
-  if (!opened) return issues.Add(0, opened.error().message);
-  LineReader reader(std::move(opened->file));
-  std::vector<std::pair<int, Affine2>> rows;
-  const bool header_ok = ForEachCsvRow(reader, kTruthHeader, issues, [&](int line, std::string_view text) {
+// The rows of a pose file (truth.csv, poses.csv: index,a,b,tx,c,d,ty, indices
+// increasing). Bad rows are reported and left out. False when the header is
+// wrong (reported too): then the file is ignored.
+bool ReadPoseRows(LineReader& reader, IssueSink& issues, std::vector<std::pair<int, Affine2>>* rows) {
+  return ForEachCsvRow(reader, kTruthHeader, issues, [&](int line, std::string_view text) {
     std::string_view f[7];
     const size_t n = SplitFields(text, f, 7);
     if (n != 7) return issues.Add(line, "expected 7 columns (index,a,b,tx,c,d,ty), got " + std::to_string(n));
@@ -523,11 +521,20 @@ void LoadTruth(const fs::path& path, Scan* scan) {
     for (int i = 0; i < 6; ++i)
       if (!ParseFiniteDouble(f[i + 1], &p[i]))
         return issues.Add(line, "value " + Printable(f[i + 1]) + " is not a finite number");
-    if (!rows.empty() && index <= rows.back().first)
+    if (!rows->empty() && index <= rows->back().first)
       return issues.Add(line, "index " + std::to_string(index) + " not increasing (previous " +
-                                  std::to_string(rows.back().first) + ")");
-    rows.emplace_back(index, Affine2::FromArray(p));
+                                  std::to_string(rows->back().first) + ")");
+    rows->emplace_back(index, Affine2::FromArray(p));
   });
+}
+
+void LoadTruth(const fs::path& path, Scan* scan) {
+  IssueSink issues(&scan->issues, "truth.csv");
+  auto opened = scan_detail::OpenRegularFile(path, kMaxCsvBytes);
+  if (!opened) return issues.Add(0, opened.error().message);
+  LineReader reader(std::move(opened->file));
+  std::vector<std::pair<int, Affine2>> rows;
+  const bool header_ok = ReadPoseRows(reader, issues, &rows);
   if (!header_ok) return;
   scan->has_truth = true;
   size_t size = rows.empty() ? 0 : static_cast<size_t>(rows.back().first) + 1;
@@ -794,6 +801,23 @@ Result<cv::Mat> LoadFrameImage(const Scan& scan, size_t k, const ImageLimits& li
 
 Result<cv::Mat> LoadHeatmap(const Scan& scan, size_t k, const ImageLimits& limits) {
   return LoadCheckedImage(scan, k, "heatmaps", /*eight_bit_only=*/true, limits);
+}
+
+Result<PoseTable> ReadPoseCsv(const fs::path& path) {
+  auto opened = scan_detail::OpenRegularFile(path, kMaxCsvBytes);
+  if (!opened) return Error::At(path.string(), 0, opened.error().message);
+  PoseTable table;
+  std::vector<std::pair<int, Affine2>> rows;
+  bool header_ok = false;
+  {
+    IssueSink issues(&table.issues, path.string());
+    LineReader reader(std::move(opened->file));
+    header_ok = ReadPoseRows(reader, issues, &rows);
+  }
+  if (!header_ok) return Error{table.issues.back().ToString()};
+  table.poses.resize(rows.empty() ? 0 : static_cast<size_t>(rows.back().first) + 1);
+  for (const auto& [index, pose] : rows) table.poses[index] = pose;
+  return table;
 }
 
 // ---------------------------------------------------------------------------

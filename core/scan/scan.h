@@ -102,6 +102,17 @@ Result<cv::Mat> LoadFrameImage(const Scan& scan, size_t k, const ImageLimits& li
 // if absent or malformed.
 Result<cv::Mat> LoadHeatmap(const Scan& scan, size_t k, const ImageLimits& limits = {});
 
+// A pose file in the columns of truth.csv (`index,a,b,tx,c,d,ty`, indices
+// increasing): poses.csv of a map, or truth.csv itself.
+struct PoseTable {
+  std::vector<std::optional<Affine2>> poses;  // by frame index; nullopt where the file has no valid row
+  std::vector<ScanIssue> issues;              // bad rows ("<path>:<line>: ..."), left out
+};
+
+// Reads a pose file. An error when it cannot be opened or its header is not
+// the one above; every bad row becomes an issue and the rest is read.
+Result<PoseTable> ReadPoseCsv(const std::filesystem::path& path);
+
 // Writes a scan directory. Used by the simulator and the daemon's recorder.
 // Images are written to a temporary name and renamed, and each frames.csv row
 // is appended and flushed only after its image is in place, so a crash leaves
