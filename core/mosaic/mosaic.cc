@@ -1,0 +1,249 @@
+#include "core/mosaic/mosaic.h"
+
+#include <cctype>
+#include <cerrno>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <system_error>
+
+#include <vips/vips.h>
+
+#include "core/mosaic/page.h"
+#include "core/mosaic/render.h"
+
+namespace combwatch {
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr const char* kStagingDir = ".mosaic.partial";
+constexpr const char* kViewerDirName = "openseadragon";
+
+// libvips wants one initialisation per process before any use; it is the one
+// piece of process state core touches, done once and thread-safely here.
+Status InitVips() {
+  static std::once_flag once;
+  static std::string failure;
+  std::call_once(once, [] {
+    if (VIPS_INIT("combwatch") != 0) failure = "libvips failed to initialise";
+  });
+  if (!failure.empty()) return Error{"mosaic: " + failure};
+  return Status::Ok();
+}
+
+// libvips's accumulated error text as one line (and clears it).
+std::string VipsErrorText() {
+  char* text = vips_error_buffer_copy();
+  std::string s = text ? text : "";
+  g_free(text);
+  for (char& c : s)
+    if (c == '\n') c = ' ';
+  while (!s.empty() && s.back() == ' ') s.pop_back();
+  return s.empty() ? "unknown libvips error" : s;
+}
+
+struct VipsUnref {
+  void operator()(VipsImage* image) const { g_object_unref(image); }
+};
+using VipsImagePtr = std::unique_ptr<VipsImage, VipsUnref>;
+
+struct FileCloser {
+  void operator()(std::FILE* f) const { std::fclose(f); }
+};
+
+bool ValidLayerName(const std::string& name) {
+  if (name.empty() || name.size() > 64) return false;
+  for (const char c : name)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-')) return false;
+  return true;
+}
+
+Status CheckLayers(const Scan& scan, const std::vector<MosaicLayer>& layers) {
+  if (layers.empty()) return Error{"mosaic: no layer to render"};
+  std::set<std::string> names;
+  for (const auto& layer : layers) {
+    if (!ValidLayerName(layer.name))
+      return Error{"mosaic: layer name '" + layer.name + "' must be 1-64 letters, digits, '_' or '-'"};
+    if (!names.insert(layer.name).second) return Error{"mosaic: layer name '" + layer.name + "' used twice"};
+    if (layer.poses.size() != scan.frames.size())
+      return Error{"mosaic: layer '" + layer.name + "' has " + std::to_string(layer.poses.size()) + " poses for " +
+                   std::to_string(scan.frames.size()) + " frames"};
+  }
+  return Status::Ok();
+}
+
+// Renders one layer into a raw 8-bit file, band by band.
+Result<LayerRender> RenderToRaw(const Scan& scan, const MosaicLayer& layer, const MosaicCanvas& canvas,
+                                const MosaicOptions& options, const fs::path& raw,
+                                const std::function<void()>& on_draw) {
+  std::unique_ptr<std::FILE, FileCloser> file(std::fopen(raw.c_str(), "wb"));
+  if (!file) return Error::At(raw.string(), 0, std::string("cannot create: ") + std::strerror(errno));
+  auto render = RenderLayer(
+      scan, layer, canvas, options,
+      [&](int, const cv::Mat& band) -> Status {
+        for (int r = 0; r < band.rows; ++r) {
+          if (std::fwrite(band.ptr(r), 1, size_t(band.cols), file.get()) != size_t(band.cols))
+            return Error::At(raw.string(), 0, std::string("write failed: ") + std::strerror(errno));
+        }
+        return Status::Ok();
+      },
+      on_draw);
+  if (!render.ok()) return render;
+  if (std::fflush(file.get()) != 0 || std::ferror(file.get()))
+    return Error::At(raw.string(), 0, std::string("write failed: ") + std::strerror(errno));
+  return render;
+}
+
+// Deep Zoom pyramid `<stem>.dzi` + `<stem>_files/` of a raw canvas, and the preview.
+Status TileRaw(const fs::path& raw, const MosaicCanvas& canvas, const MosaicOptions& options, const fs::path& stem,
+               const fs::path* preview) {
+  VipsImage* loaded = nullptr;
+  if (vips_rawload(raw.c_str(), &loaded, canvas.width, canvas.height, 1, "format", VIPS_FORMAT_UCHAR,
+                   "interpretation", VIPS_INTERPRETATION_B_W, nullptr) != 0)
+    return Error{"mosaic: reading " + raw.string() + ": " + VipsErrorText()};
+  VipsImagePtr image(loaded);
+  const std::string suffix = ".jpg[Q=" + std::to_string(options.tile_quality) + ",strip]";
+  if (vips_dzsave(image.get(), stem.c_str(), "tile_size", options.tile_size, "overlap", options.tile_overlap,
+                  "suffix", suffix.c_str(), nullptr) != 0)
+    return Error{"mosaic: writing " + stem.string() + ".dzi: " + VipsErrorText()};
+  if (preview) {
+    VipsImage* small = nullptr;
+    if (vips_thumbnail_image(image.get(), &small, options.preview_max_px, "height", VIPS_MAX_COORD, "size",
+                             VIPS_SIZE_DOWN, nullptr) != 0)
+      return Error{"mosaic: shrinking the preview: " + VipsErrorText()};
+    VipsImagePtr thumbnail(small);
+    if (vips_pngsave(thumbnail.get(), preview->c_str(), "compression", 6, nullptr) != 0)
+      return Error{"mosaic: writing " + preview->string() + ": " + VipsErrorText()};
+  }
+  return Status::Ok();
+}
+
+// Replaces out_dir/<name> by staging/<name>.
+Status MoveIntoPlace(const fs::path& staging, const fs::path& out_dir, const std::string& name) {
+  std::error_code ec;
+  const fs::path target = out_dir / name;
+  fs::remove_all(target, ec);
+  if (ec) return Error::At(target.string(), 0, "cannot replace: " + ec.message());
+  fs::rename(staging / name, target, ec);
+  if (ec) return Error::At(target.string(), 0, "cannot move into place: " + ec.message());
+  return Status::Ok();
+}
+
+}  // namespace
+
+bool MosaicOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(scale > 0 && scale <= 1)) return fail("scale must be in (0, 1], got " + std::to_string(scale));
+  if (tile_size < 16 || tile_size > 8192) return fail("tile_size must be in 16..8192, got " + std::to_string(tile_size));
+  if (tile_overlap < 0 || tile_overlap > tile_size / 2)
+    return fail("tile_overlap must be in 0..tile_size/2, got " + std::to_string(tile_overlap));
+  if (tile_quality < 1 || tile_quality > 100)
+    return fail("tile_quality must be in 1..100, got " + std::to_string(tile_quality));
+  if (preview_max_px < 16) return fail("preview_max_px must be at least 16, got " + std::to_string(preview_max_px));
+  if (band_height_px < 16) return fail("band_height_px must be at least 16, got " + std::to_string(band_height_px));
+  if (background < 0 || background > 255) return fail("background must be in 0..255, got " + std::to_string(background));
+  if (threads < 1 || threads > 256) return fail("threads must be in 1..256, got " + std::to_string(threads));
+  if (max_canvas_side_px < 1 || max_canvas_side_px > VIPS_MAX_COORD)
+    return fail("max_canvas_side_px must be in 1.." + std::to_string(VIPS_MAX_COORD));
+  if (max_canvas_pixels < 1) return fail("max_canvas_pixels must be positive");
+  if (write_page && viewer_dir.empty()) return fail("write_page needs viewer_dir (the OpenSeadragon build)");
+  return true;
+}
+
+Result<MosaicReport> WriteMosaic(const Scan& scan, const std::vector<MosaicLayer>& layers,
+                                 const MosaicOptions& options, const fs::path& out_dir,
+                                 const MosaicProgress& progress) {
+  const auto started = std::chrono::steady_clock::now();
+  std::string why;
+  if (!options.IsValid(&why)) return Error{"mosaic: " + why};
+  if (Status st = CheckLayers(scan, layers); !st.ok()) return st.error();
+  if (options.write_page && !fs::is_regular_file(options.viewer_dir / "openseadragon.min.js"))
+    return Error::At(options.viewer_dir.string(), 0, "no openseadragon.min.js: not an OpenSeadragon build");
+  if (Status st = InitVips(); !st.ok()) return st.error();
+  auto canvas = PlanCanvas(scan, layers, options);
+  if (!canvas.ok()) return canvas.error();
+
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) return Error::At(out_dir.string(), 0, "cannot create: " + ec.message());
+  const fs::path staging = out_dir / kStagingDir;
+  fs::remove_all(staging, ec);  // left by an interrupted run
+  fs::create_directory(staging, ec);
+  if (ec) return Error::At(staging.string(), 0, "cannot create: " + ec.message());
+  // The staging folder goes whatever happens below.
+  struct RemoveStaging {
+    fs::path dir;
+    ~RemoveStaging() {
+      std::error_code ignored;
+      fs::remove_all(dir, ignored);
+    }
+  } remove_staging{staging};
+
+  size_t total = 0, done = 0;
+  for (const auto& layer : layers) total += CountLayerDraws(scan, layer, *canvas, options);
+  const auto on_draw = [&] {
+    ++done;
+    if (progress) progress(done, total);
+  };
+
+  MosaicReport report;
+  report.origin_x = canvas->origin_x;
+  report.origin_y = canvas->origin_y;
+  std::vector<std::string> outputs;
+  std::set<std::string> reported;  // an unreadable frame is reported once, not once per layer
+  for (size_t i = 0; i < layers.size(); ++i) {
+    const MosaicLayer& layer = layers[i];
+    const fs::path raw = staging / (layer.name + ".raw");
+    auto render = RenderToRaw(scan, layer, *canvas, options, raw, on_draw);
+    if (!render.ok()) return render.error();
+    const fs::path preview = staging / "preview.png";
+    if (Status st = TileRaw(raw, *canvas, options, staging / layer.name, i == 0 ? &preview : nullptr); !st.ok())
+      return st.error();
+    fs::remove(raw, ec);
+    for (auto& issue : render->issues)
+      if (reported.insert(issue.ToString()).second) report.issues.push_back(std::move(issue));
+    report.layers.push_back({layer.name, canvas->width, canvas->height, render->frames_drawn});
+    outputs.push_back(layer.name + ".dzi");
+    outputs.push_back(layer.name + "_files");
+  }
+  outputs.push_back("preview.png");
+
+  if (options.write_page) {
+    std::vector<PageLayer> page_layers;
+    for (size_t i = 0; i < layers.size(); ++i)
+      page_layers.push_back({layers[i].name, layers[i].label.empty() ? layers[i].name : layers[i].label,
+                             report.layers[i].width, report.layers[i].height, report.layers[i].frames});
+    PageOptions page;
+    page.title = scan.meta.scan_id.empty() ? scan.dir.filename().string() : scan.meta.scan_id;
+    page.tile_size = options.tile_size;
+    page.tile_overlap = options.tile_overlap;
+    page.scale = canvas->scale;
+    page.origin_x = canvas->origin_x;
+    page.origin_y = canvas->origin_y;
+    const fs::path index = staging / "index.html";
+    {
+      std::unique_ptr<std::FILE, FileCloser> file(std::fopen(index.c_str(), "wb"));
+      const std::string html = MosaicPageHtml(page, page_layers);
+      if (!file || std::fwrite(html.data(), 1, html.size(), file.get()) != html.size() ||
+          std::fflush(file.get()) != 0)
+        return Error::At(index.string(), 0, std::string("cannot write: ") + std::strerror(errno));
+    }
+    fs::copy(options.viewer_dir, staging / kViewerDirName, fs::copy_options::recursive, ec);
+    if (ec) return Error::At(options.viewer_dir.string(), 0, "cannot copy the viewer: " + ec.message());
+    outputs.push_back(kViewerDirName);
+    outputs.push_back("index.html");  // last: a page never points at tiles not in place yet
+  }
+  for (const auto& name : outputs)
+    if (Status st = MoveIntoPlace(staging, out_dir, name); !st.ok()) return st.error();
+  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return report;
+}
+
+}  // namespace combwatch

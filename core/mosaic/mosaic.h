@@ -1,0 +1,88 @@
+// Deep Zoom mosaic of a scan under one or more pose sets (libvips dzsave).
+//
+// Poses: T_i maps pixels of frame i to world pixels (SCAN_FORMAT.md; T_ij =
+// T_i^-1 T_j). All layers share one canvas: the bounding box of every layer's
+// warped frames at `scale` output pixels per world pixel, so one output pixel
+// is the same world position in every layer and the page can switch between
+// them without moving the view (MosaicReport::origin_x/y give the world pixel
+// of output pixel (0, 0)'s centre). In each layer later frames are drawn on
+// top of earlier ones (capture order = the order of scan.frames); uncovered
+// canvas is `background`. A layer is written as `<layer.name>.dzi` +
+// `<layer.name>_files/` (8-bit grey; 16-bit frames are shown as value / 257).
+// The first layer also gives `preview.png` (at most preview_max_px wide).
+// With write_page, `index.html` and a copy of the OpenSeadragon build in
+// `viewer_dir` (as `openseadragon/`) make out_dir a self-contained viewer of
+// all layers, switchable; it loads over HTTP (`combwatch serve DIR`).
+//
+// Memory is bounded by the band, not the scan: each layer is rendered
+// band_height_px output rows at a time; for each band the frames that reach
+// it are loaded (LoadFrameImage), warped (OpenCV, bilinear) and released, a
+// few at a time (`threads` decode in parallel), and the band is appended to a
+// temporary raw file in out_dir that libvips then tiles. A frame that spans
+// two bands is loaded twice. Disk: one output pixel per byte for the
+// temporary file of the layer being written, removed afterwards.
+//
+// Frames without a pose (nullopt) are left out silently: the caller decided.
+// Frames that cannot be read, and poses that are singular, become issues and
+// are left out. An error (nothing written but what was complete) when an
+// option is invalid, the canvas would exceed the size limits (a runaway pose)
+// or writing fails. Existing `<name>.dzi` / `<name>_files/` / preview.png /
+// index.html in out_dir are replaced only once the new one is complete.
+// Thread-safe: libvips is initialised once per process.
+#pragma once
+
+#include <cstddef>
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/affine.h"
+#include "core/result.h"
+#include "core/scan/scan.h"
+
+namespace combwatch {
+
+struct MosaicOptions {
+  double scale = 1.0;           // output px per frame px, (0, 1]
+  int tile_size = 254;          // Deep Zoom tile size
+  int tile_overlap = 1;
+  int tile_quality = 85;        // JPEG quality of the tiles, 1..100
+  int preview_max_px = 4096;    // preview.png width limit
+  int band_height_px = 2048;    // rows of the output rendered at once
+  int background = 0;           // grey level of canvas no frame covers, 0..255
+  int threads = 1;              // frames decoded in parallel within a band
+  int64_t max_canvas_side_px = 1'000'000;      // larger means a runaway pose, not a comb
+  int64_t max_canvas_pixels = 16'000'000'000;  // bytes of the temporary file of one layer
+  bool write_page = true;                      // index.html + openseadragon/ (needs viewer_dir)
+  std::filesystem::path viewer_dir;            // OpenSeadragon build: openseadragon.min.js, images/
+  bool IsValid(std::string* error) const;
+};
+
+struct MosaicLayer {
+  std::string name;   // file stem and label: "mosaic" (optimised), "odometry"
+  std::string label;  // shown in the page
+  std::vector<std::optional<Affine2>> poses;  // parallel to scan.frames
+};
+
+struct MosaicReport {
+  struct Layer {
+    std::string name;
+    int width = 0, height = 0;  // output pixels
+    size_t frames = 0;          // frames drawn
+  };
+  std::vector<Layer> layers;
+  std::vector<ScanIssue> issues;  // frames that could not be read (left out)
+  double origin_x = 0, origin_y = 0;  // world px of the centre of output pixel (0, 0)
+  double seconds = 0;
+};
+
+// done/total count frame draws (a frame drawn into two bands counts twice).
+using MosaicProgress = std::function<void(size_t done, size_t total)>;
+
+Result<MosaicReport> WriteMosaic(const Scan& scan, const std::vector<MosaicLayer>& layers,
+                                 const MosaicOptions& options, const std::filesystem::path& out_dir,
+                                 const MosaicProgress& progress = nullptr);
+
+}  // namespace combwatch
