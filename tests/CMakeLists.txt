@@ -21,3 +21,17 @@ endif()
 if(E2E_TESTS)
   add_dependencies(combwatch_e2e_tests combwatch)  # the CLI tests run the binary
 endif()
+
+# The mosaic: renderer and files (core), and the page in headless Chromium
+# against the combwatch binary and the static server.
+file(GLOB MOSAIC_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/mosaic/*_test.cc)
+if(MOSAIC_TESTS)
+  combwatch_add_test(combwatch_mosaic_tests SOURCES ${MOSAIC_TESTS} tests_common.cc
+                     LIBS combwatch_core combwatch_http)
+  add_dependencies(combwatch_mosaic_tests combwatch)  # the page test runs the binary (and its viewer)
+endif()
+
+file(GLOB HTTP_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/http/*_test.cc)
+if(HTTP_TESTS)
+  combwatch_add_test(combwatch_http_tests SOURCES ${HTTP_TESTS} tests_common.cc LIBS combwatch_http)
+endif()

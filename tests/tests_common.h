@@ -15,6 +15,10 @@ std::optional<std::filesystem::path> BeesbookDir();
 // unless COMBWATCH_KEEP_TEST_DIRS is set.
 std::filesystem::path TempDir(const std::string& name);
 
+// Sends `request` as it is to 127.0.0.1:port and returns everything the
+// server sends back until it closes (empty on a connection failure).
+std::string RawHttp(int port, const std::string& request);
+
 // Path of a built binary (e.g. "combwatch") in the build tree.
 std::filesystem::path BinaryPath(const std::string& name);
 
