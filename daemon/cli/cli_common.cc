@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <thread>
@@ -21,6 +22,24 @@ void PrintIssues(const std::vector<ScanIssue>& issues) {
 }
 
 int HardwareThreads() { return int(std::max(1u, std::thread::hardware_concurrency())); }
+
+Result<fs::path> FindViewerDir() {
+  std::vector<fs::path> candidates;
+  if (const char* env = std::getenv("COMBWATCH_WEB_DIR")) candidates.push_back(fs::path(env) / "openseadragon");
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    candidates.push_back(exe.parent_path() / "web" / "openseadragon");
+    candidates.push_back(exe.parent_path().parent_path() / "share" / "combwatch" / "web" / "openseadragon");
+  }
+  std::string looked;
+  for (const auto& c : candidates) {
+    if (fs::is_regular_file(c / "openseadragon.min.js", ec)) return c;
+    looked += (looked.empty() ? "" : ", ") + c.string();
+  }
+  return Error{"the OpenSeadragon viewer is not installed (looked in " + looked +
+               "); build the combwatch_web target or set COMBWATCH_WEB_DIR"};
+}
 
 Status WriteText(const fs::path& path, const std::string& text) {
   const fs::path tmp = path.string() + ".tmp";

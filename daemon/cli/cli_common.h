@@ -29,6 +29,11 @@ void PrintIssues(const std::vector<ScanIssue>& issues);
 
 int HardwareThreads();
 
+// The OpenSeadragon build the map page copies: $COMBWATCH_WEB_DIR/openseadragon,
+// else web/openseadragon beside the binary (build tree), else
+// ../share/combwatch/web/openseadragon (installed). An error lists where it looked.
+Result<std::filesystem::path> FindViewerDir();
+
 // Writes through a temporary file and a rename: readers never see half a file.
 Status WriteText(const std::filesystem::path& path, const std::string& text);
 
@@ -71,5 +76,7 @@ void AddSimCommand(CLI::App& app, Subcommands& out);
 void AddDiagnoseCommand(CLI::App& app, Subcommands& out);
 void AddEvaluateCommand(CLI::App& app, Subcommands& out);
 void AddBenchCommands(CLI::App& app, Subcommands& out);
+void AddMosaicCommands(CLI::App& app, Subcommands& out);
+void AddServeCommand(CLI::App& app, Subcommands& out);
 
 }  // namespace combwatch::cli

@@ -23,6 +23,8 @@ int main(int argc, char** argv) {
   AddDiagnoseCommand(app, commands);
   AddEvaluateCommand(app, commands);
   AddBenchCommands(app, commands);
+  AddMosaicCommands(app, commands);
+  AddServeCommand(app, commands);
 
   try {
     app.parse(argc, argv);

@@ -1,0 +1,223 @@
+// The mosaic as a user sees it: `combwatch sim` + `combwatch mosaic` write a
+// map folder, the static server serves it, and Debian's headless Chromium
+// loads index.html: the page opens, tiles are requested and drawn, nothing
+// logs a console message or an error, and a screenshot is kept in
+// <build>/test-artifacts/mosaic-page.png to look at. Skips when chromium is absent.
+// Also `combwatch serve` as a process, and the mosaic command's exit codes.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <mutex>
+#include <optional>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "daemon/http/static_server.h"
+#include "tests/tests_common.h"
+
+namespace combwatch {
+namespace {
+namespace fs = std::filesystem;
+
+int RunCli(const std::string& args) {
+  const std::string cmd = testing::BinaryPath("combwatch").string() + " " + args + " >/dev/null 2>&1";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+std::string ReadAll(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+std::optional<fs::path> Chromium() {
+  for (const char* p : {"/usr/bin/chromium", "/usr/bin/chromium-browser"})
+    if (fs::exists(p)) return fs::path(p);
+  return std::nullopt;
+}
+
+// A map folder of the small simulated scan: truth poses and odometry.
+fs::path SmallMap(const fs::path& dir) {
+  EXPECT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  EXPECT_EQ(RunCli("mosaic " + (dir / "scan").string() + " --poses " + (dir / "scan" / "truth.csv").string() +
+                   " --label truth --odometry --quiet --out " + (dir / "map").string()),
+            0);
+  return dir / "map";
+}
+
+struct Browser {
+  fs::path chromium, profile, log;
+  // Headless Chromium as root needs --no-sandbox; no GPU, no first-run noise.
+  // Console messages go to stderr (--enable-logging=stderr --v=0) as
+  // "...:INFO:CONSOLE(line)] "message", source: url". The virtual time budget
+  // lets the page's tile loading finish before the DOM or the picture is taken.
+  int Run(const std::string& what, const std::string& url, const fs::path& stdout_file) const {
+    const std::string cmd = "timeout 120 " + chromium.string() +
+                            " --headless --no-sandbox --disable-gpu --no-first-run --no-default-browser-check"
+                            " --disable-extensions --disable-background-networking --disable-component-update"
+                            " --disable-sync --mute-audio --user-data-dir=" + profile.string() +
+                            " --enable-logging=stderr --v=0 --virtual-time-budget=8000 " + what + " '" + url +
+                            "' >" + stdout_file.string() + " 2>>" + log.string();
+    const int rc = std::system(cmd.c_str());
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  }
+};
+
+// The value of attribute `name` of the element with id="status" in a dumped DOM.
+std::optional<std::string> StatusAttribute(const std::string& dom, const std::string& name) {
+  const size_t at = dom.find("id=\"status\"");
+  if (at == std::string::npos) return std::nullopt;
+  const size_t open = dom.rfind('<', at), close = dom.find('>', at);
+  const std::string tag = dom.substr(open, close - open);
+  std::smatch m;
+  if (!std::regex_search(tag, m, std::regex(name + "=\"([^\"]*)\""))) return std::nullopt;
+  return m[1].str();
+}
+
+std::vector<std::string> ConsoleLines(const fs::path& log) {
+  std::vector<std::string> out;
+  std::istringstream in(ReadAll(log));
+  std::string line;
+  while (std::getline(in, line))
+    if (line.find(":CONSOLE") != std::string::npos || line.find("Uncaught") != std::string::npos) out.push_back(line);
+  return out;
+}
+
+TEST(MosaicPage, LoadsTilesWithoutErrorsInHeadlessChromium) {
+  const auto chromium = Chromium();
+  if (!chromium) GTEST_SKIP() << "chromium is not installed (apt-get install chromium)";
+  const auto dir = testing::TempDir("mosaic-page");
+  const fs::path map = SmallMap(dir);
+  ASSERT_TRUE(fs::exists(map / "index.html"));
+
+  std::mutex m;
+  std::vector<http::AccessLogEntry> requests;
+  auto server = http::StaticFileServer::Start(map, http::StaticServerOptions{"127.0.0.1:0"},
+                                              [&](const http::AccessLogEntry& e) {
+                                                std::lock_guard<std::mutex> lock(m);
+                                                requests.push_back(e);
+                                              });
+  ASSERT_TRUE(server.ok()) << server.error().message;
+  const std::string url = (*server)->url() + "index.html";
+  const fs::path artifacts = fs::path(COMBWATCH_BINARY_DIR) / "test-artifacts";
+  fs::create_directories(artifacts);
+  Browser browser{*chromium, dir / "profile", artifacts / "mosaic-page-chromium.log"};
+  fs::remove(browser.log);
+
+  // 1. The DOM after loading, the second layer picked through the URL as an
+  // operator's link would: the page's own counters.
+  ASSERT_EQ(browser.Run("--dump-dom", url + "#layer=odometry", dir / "dom.html"), 0) << ReadAll(browser.log);
+  const std::string dom = ReadAll(dir / "dom.html");
+  ASSERT_TRUE(StatusAttribute(dom, "data-tiles-loaded")) << dom;
+  EXPECT_GT(std::stoi(*StatusAttribute(dom, "data-tiles-loaded")), 0) << dom;
+  EXPECT_EQ(StatusAttribute(dom, "data-tiles-failed"), "0") << dom;
+  EXPECT_EQ(StatusAttribute(dom, "data-errors"), "0") << dom;
+  EXPECT_EQ(StatusAttribute(dom, "data-layer"), "odometry") << dom;
+  EXPECT_NE(dom.find("truth (24 frames)"), std::string::npos);
+  EXPECT_NE(dom.find("odometry only (24 frames)"), std::string::npos);
+
+  // 2. A screenshot of the first layer, kept as an artefact.
+  const fs::path shot = artifacts / "mosaic-page.png";
+  fs::remove(shot);
+  ASSERT_EQ(browser.Run("--window-size=1280,800 --screenshot=" + shot.string(), url, dir / "shot.txt"), 0);
+  const cv::Mat image = cv::imread(shot.string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(image.empty()) << shot;
+  EXPECT_EQ(image.cols, 1280);
+  EXPECT_EQ(image.rows, 800);
+  // The comb fills the middle of the viewer: texture, not a blank canvas.
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(image(cv::Rect(440, 300, 400, 200)), mean, stddev);
+  EXPECT_GT(stddev[0], 10.0) << shot << " looks blank";
+  (*server)->Stop();
+
+  // 3. The server saw the tiles of both layers and nothing that failed
+  // (but the browser's own /favicon.ico probe, which the page does not make).
+  size_t mosaic_tiles = 0, odometry_tiles = 0;
+  for (const auto& e : requests) {
+    if (e.target != "/favicon.ico") EXPECT_EQ(e.status, 200) << e.method << " " << e.target;
+    mosaic_tiles += e.target.rfind("/mosaic_files/", 0) == 0;
+    odometry_tiles += e.target.rfind("/odometry_files/", 0) == 0;
+  }
+  EXPECT_GT(mosaic_tiles, 0u);
+  EXPECT_GT(odometry_tiles, 0u);
+
+  // 4. No console message at all: the page logs nothing when it works.
+  const auto console = ConsoleLines(browser.log);
+  EXPECT_TRUE(console.empty()) << console.size() << " console lines, first: " << console.front();
+}
+
+// `combwatch serve` as a process: prints its URL, serves, stops on SIGTERM with 0.
+TEST(ServeCommand, ServesAFolderUntilTerminated) {
+  const auto dir = testing::TempDir("serve-cli");
+  std::ofstream(dir / "index.html") << "<p>map</p>";
+  int out[2];
+  ASSERT_EQ(::pipe(out), 0);
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    ::dup2(out[1], 1);
+    ::close(out[0]);
+    ::close(out[1]);
+    const std::string bin = testing::BinaryPath("combwatch").string(), root = dir.string();
+    ::execl(bin.c_str(), bin.c_str(), "serve", root.c_str(), "--bind", "127.0.0.1:0", static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  ::close(out[1]);
+  std::FILE* from = ::fdopen(out[0], "r");
+  char line[512] = {};
+  ASSERT_NE(std::fgets(line, sizeof line, from), nullptr);
+  std::smatch match;
+  const std::string first(line);
+  ASSERT_TRUE(std::regex_search(first, match, std::regex("http://127\\.0\\.0\\.1:([0-9]+)/"))) << first;
+  const int port = std::stoi(match[1].str());
+  const std::string response = testing::RawHttp(port, "GET /index.html HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_EQ(response.rfind("HTTP/1.1 200 OK", 0), 0u) << response;
+  EXPECT_NE(response.find("<p>map</p>"), std::string::npos);
+  ASSERT_NE(std::fgets(line, sizeof line, from), nullptr);  // the access log line
+  EXPECT_NE(std::string(line).find("GET /index.html 200 10"), std::string::npos) << line;
+  ::kill(pid, SIGTERM);
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  std::fclose(from);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
+
+  EXPECT_EQ(RunCli("serve " + dir.string() + " --bind 0.0.0.0:0"), 1);  // not loopback: refused
+  EXPECT_EQ(RunCli("serve " + (dir / "missing").string() + " --bind 127.0.0.1:0"), 1);
+}
+
+TEST(MosaicCommand, ExitCodesAndDamagedInput) {
+  const auto dir = testing::TempDir("mosaic-cli");
+  ASSERT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  const std::string scan = (dir / "scan").string();
+  EXPECT_EQ(RunCli("mosaic " + scan + " --out " + (dir / "a").string()), 2);  // no layer asked for
+  EXPECT_EQ(RunCli("mosaic " + scan + " --poses " + (dir / "nosuch.csv").string() + " --out " + (dir / "a").string()),
+            1);
+  EXPECT_FALSE(fs::exists(dir / "a" / "index.html"));
+  // A damaged frame and a damaged pose row: reported (exit 3), the rest is drawn.
+  std::ofstream(dir / "scan" / "frames" / "frame_000004.png", std::ios::trunc) << "not a png";
+  std::string truth = ReadAll(dir / "scan" / "truth.csv");
+  const size_t row = truth.find("\n7,");
+  ASSERT_NE(row, std::string::npos);
+  truth.insert(row + 3, "x");
+  std::ofstream(dir / "poses.csv") << truth;
+  EXPECT_EQ(RunCli("mosaic " + scan + " --poses " + (dir / "poses.csv").string() + " --quiet --out " +
+                   (dir / "b").string()),
+            3);
+  EXPECT_TRUE(fs::exists(dir / "b" / "mosaic.dzi"));
+  EXPECT_TRUE(fs::exists(dir / "b" / "index.html"));
+  EXPECT_TRUE(fs::exists(dir / "b" / "openseadragon" / "openseadragon.min.js"));
+  for (const char* sub : {"mosaic", "serve", "bench-mosaic"}) EXPECT_EQ(RunCli(std::string(sub) + " --help"), 0) << sub;
+}
+
+}  // namespace
+}  // namespace combwatch
