@@ -25,6 +25,8 @@ int main(int argc, char** argv) {
   AddBenchCommands(app, commands);
   AddHistoryCommand(app, commands);
   AddMapCommand(app, commands);
+  AddMosaicCommands(app, commands);
+  AddServeCommand(app, commands);
 
   try {
     app.parse(argc, argv);
