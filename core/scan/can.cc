@@ -245,8 +245,17 @@ void ForEachBitMsbFirst(const DbcSignal& s, F&& f) {
 
 }  // namespace
 
+namespace {
+// A signal the parser would accept: 1..64 bits starting inside a 64-byte
+// frame. Checked before walking the bits, so that a DbcSignal built by hand
+// with a huge start bit cannot overflow `start_bit + i`.
+bool PlausibleLayout(const DbcSignal& s) {
+  return s.length >= 1 && s.length <= 64 && s.start_bit >= 0 && s.start_bit < 8 * kFdMaxLen;
+}
+}  // namespace
+
 bool DbcSignal::FitsIn(int len) const {
-  if (length <= 0 || length > 64 || start_bit < 0) return false;
+  if (!PlausibleLayout(*this)) return false;
   bool fits = true;
   ForEachBitMsbFirst(*this, [&](int bit) {
     if (bit < 0 || bit / 8 >= len) fits = false;
@@ -255,7 +264,7 @@ bool DbcSignal::FitsIn(int len) const {
 }
 
 double DbcSignal::Decode(const uint8_t* data, int len) const {
-  if (length <= 0 || length > 64) return offset;
+  if (!PlausibleLayout(*this)) return offset;
   uint64_t raw = 0;
   ForEachBitMsbFirst(*this, [&](int bit) {
     const int byte = bit / 8;

@@ -383,20 +383,41 @@ void LoadFrames(LineReader& reader, Scan* scan, std::vector<int>* line_of_frame)
   });
 }
 
-// Appends a sample, keeping positions strictly time-ordered; false if out of order.
-bool AddPositionSample(std::vector<PositionSample>* positions, const PositionSample& p) {
-  if (!positions->empty() && p.timestamp_ns <= positions->back().timestamp_ns) return false;
-  positions->push_back(p);
-  return true;
-}
+// Appends the samples of one file to scan->positions, keeping them strictly
+// time-ordered and at most `max_samples` in all: the file size bounds alone
+// would let a 4 GiB can.log hold ~10^8 samples (2.4 GB). Samples out of order
+// or beyond the bound are reported and left out.
+class PositionAppender {
+ public:
+  PositionAppender(std::vector<PositionSample>* positions, IssueSink* issues, size_t max_samples)
+      : positions_(positions), issues_(issues), max_samples_(max_samples) {}
 
-std::string NotIncreasing(int64_t ts, int64_t previous) {
-  return "timestamp_ns " + std::to_string(ts) + " not increasing (previous " + std::to_string(previous) +
-         "); row left out";
-}
+  void Add(int line, const PositionSample& p) {
+    if (!positions_->empty() && p.timestamp_ns <= positions_->back().timestamp_ns) {
+      issues_->Add(line, "timestamp_ns " + std::to_string(p.timestamp_ns) + " not increasing (previous " +
+                             std::to_string(positions_->back().timestamp_ns) + "); row left out");
+      return;
+    }
+    if (positions_->size() >= max_samples_) {
+      if (!capped_)
+        issues_->Add(line, "more than " + std::to_string(max_samples_) +
+                               " position samples; this and all later samples are left out");
+      capped_ = true;
+      return;
+    }
+    positions_->push_back(p);
+  }
 
-void LoadPositionsCsv(const fs::path& path, Scan* scan) {
+ private:
+  std::vector<PositionSample>* positions_;
+  IssueSink* issues_;
+  size_t max_samples_;
+  bool capped_ = false;
+};
+
+void LoadPositionsCsv(const fs::path& path, size_t max_samples, Scan* scan) {
   IssueSink issues(&scan->issues, "positions.csv");
+  PositionAppender positions(&scan->positions, &issues, max_samples);
   auto opened = scan_detail::OpenRegularFile(path, kMaxCsvBytes);
   if (!opened) return issues.Add(0, opened.error().message);
   LineReader reader(std::move(opened->file));
@@ -409,8 +430,7 @@ void LoadPositionsCsv(const fs::path& path, Scan* scan) {
       return issues.Add(line, "timestamp_ns " + Printable(f[0]) + " is not an integer");
     if (!ParseFiniteDouble(f[1], &p.x_mm)) return issues.Add(line, "x_mm " + Printable(f[1]) + " is not a finite number");
     if (!ParseFiniteDouble(f[2], &p.y_mm)) return issues.Add(line, "y_mm " + Printable(f[2]) + " is not a finite number");
-    const int64_t previous = scan->positions.empty() ? 0 : scan->positions.back().timestamp_ns;
-    if (!AddPositionSample(&scan->positions, p)) issues.Add(line, NotIncreasing(p.timestamp_ns, previous));
+    positions.Add(line, p);
   });
 }
 
@@ -440,9 +460,10 @@ std::optional<PositionDecoder> MakePositionDecoder(const fs::path& dir, std::vec
   return *decoder;
 }
 
-void LoadCanLog(const fs::path& dir, Scan* scan) {
+void LoadCanLog(const fs::path& dir, size_t max_samples, Scan* scan) {
   const std::optional<PositionDecoder> decoder = MakePositionDecoder(dir, &scan->issues);
   IssueSink issues(&scan->issues, "can.log");
+  PositionAppender positions(&scan->positions, &issues, max_samples);
   auto opened = scan_detail::OpenRegularFile(dir / "can.log", kMaxCanLogBytes);
   if (!opened) return issues.Add(0, opened.error().message);
   LineReader reader(std::move(opened->file));
@@ -467,8 +488,7 @@ void LoadCanLog(const fs::path& dir, Scan* scan) {
     }
     ++stats.position_reports;
     const PositionSample p{frame->timestamp_ns, (*position)[0], (*position)[1]};
-    const int64_t previous = scan->positions.empty() ? 0 : scan->positions.back().timestamp_ns;
-    if (!AddPositionSample(&scan->positions, p)) issues.Add(line, NotIncreasing(p.timestamp_ns, previous));
+    positions.Add(line, p);
   });
 }
 
@@ -756,7 +776,9 @@ std::optional<std::array<double, 2>> Scan::OdometryPx(size_t k) const {
   return std::array<double, 2>{m[0] * p[0] + m[1] * p[1], m[2] * p[0] + m[3] * p[1]};
 }
 
-Result<Scan> LoadScan(const fs::path& dir) {
+Result<Scan> LoadScan(const fs::path& dir) { return scan_detail::LoadScanBounded(dir, scan_detail::ScanReadBounds()); }
+
+Result<Scan> scan_detail::LoadScanBounded(const fs::path& dir, const ScanReadBounds& bounds) {
   Scan scan;
   scan.dir = dir;
 
@@ -778,10 +800,10 @@ Result<Scan> LoadScan(const fs::path& dir) {
   std::string position_source;
   if (fs::exists(dir / "positions.csv", ec)) {
     position_source = "positions.csv";
-    LoadPositionsCsv(dir / "positions.csv", &scan);
+    LoadPositionsCsv(dir / "positions.csv", bounds.max_position_samples, &scan);
   } else if (fs::exists(dir / "can.log", ec)) {
     position_source = "can.log";
-    LoadCanLog(dir, &scan);
+    LoadCanLog(dir, bounds.max_position_samples, &scan);
   } else {
     scan.issues.push_back({"positions.csv", 0, "neither positions.csv nor can.log exists; no frame has a position"});
   }

@@ -11,6 +11,7 @@
 
 #include "core/result.h"
 #include "core/scan/can.h"
+#include "core/scan/scan.h"
 
 namespace combwatch::scan_detail {
 
@@ -39,5 +40,14 @@ struct DbcParseError {
   std::string what;
 };
 std::variant<Dbc, DbcParseError> ParseDbcText(std::string_view text);
+
+// Bounds of LoadScan that are too large to reach in a unit test; LoadScan
+// uses the defaults, tests call LoadScanBounded with small ones.
+struct ScanReadBounds {
+  // Position samples kept from positions.csv or can.log (24 bytes each, so
+  // 240 MB; at a 1 kHz report rate 2.7 hours of scanning).
+  size_t max_position_samples = 10'000'000;
+};
+Result<Scan> LoadScanBounded(const std::filesystem::path& dir, const ScanReadBounds& bounds);
 
 }  // namespace combwatch::scan_detail

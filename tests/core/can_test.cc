@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <climits>
+
 #include <string>
 #include <vector>
 
@@ -388,6 +390,31 @@ TEST(DbcSignalDecode, FitsIn) {
   motorola.length = 2;
   EXPECT_TRUE(motorola.FitsIn(2));
   EXPECT_FALSE(motorola.FitsIn(1));
+}
+
+// A hand-built signal outside what the parser accepts (start bit near
+// INT_MAX) neither fits nor decodes to anything but the offset; before the
+// layout check `start_bit + i` overflowed (signed overflow, UBSan). Huge
+// lengths and negative start bits are refused the same way.
+TEST(DbcSignalDecode, ImplausibleLayoutNeitherFitsNorDecodes) {
+  const uint8_t data[64] = {0xFF, 0x00, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF};
+  for (bool little_endian : {true, false}) {
+    DbcSignal s;
+    s.little_endian = little_endian;
+    s.length = 64;
+    s.offset = -7;
+    for (int start_bit : {512, 1 << 20, INT_MAX, -1, INT_MIN}) {
+      s.start_bit = start_bit;
+      EXPECT_FALSE(s.FitsIn(64)) << start_bit;
+      EXPECT_EQ(s.Decode(data, 64), -7.0) << start_bit;
+    }
+    s.start_bit = 0;
+    s.length = INT_MAX;
+    EXPECT_FALSE(s.FitsIn(64));
+    EXPECT_EQ(s.Decode(data, 64), -7.0);
+    s.length = 8;  // and a plausible one still decodes: Intel byte 0; Motorola bit 0, then byte 1 bits 7..1
+    EXPECT_EQ(s.Decode(data, 64), little_endian ? 255.0 - 7.0 : 128.0 - 7.0);
+  }
 }
 
 // ---------------------------------------------------------------------------

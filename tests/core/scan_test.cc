@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/scan/can.h"
+#include "core/scan/scan_internal.h"
 #include "tests/tests_common.h"
 
 namespace combwatch {
@@ -610,6 +611,47 @@ TEST(ScanPositionsCsv, MalformedRowsBecomeIssues) {
   EXPECT_TRUE(HasIssue(scan, "positions.csv", 7, "not increasing"));
   EXPECT_EQ(CountIssues(scan, "positions.csv"), 6) << AllIssues(scan);
   EXPECT_EQ(CountIssues(scan, "frames.csv"), 0) << AllIssues(scan);
+}
+
+// Bounded input (docs/security.md, "Input bounds"): the samples kept from
+// positions.csv or can.log are capped; the first one beyond is reported and
+// the rest left out, the kept prefix still positions frames.
+TEST(ScanPositionsCsv, SampleCountIsBounded) {
+  const fs::path dir = MakeBaseScan("positions_bounded");
+  WriteFile(dir / "positions.csv", "timestamp_ns,x_mm,y_mm\n0,0,0\n2500,25,0\n5000,50,0\n7500,75,0\n");
+  scan_detail::ScanReadBounds bounds;
+  bounds.max_position_samples = 2;
+  auto r = scan_detail::LoadScanBounded(dir, bounds);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  ASSERT_EQ(r->positions.size(), 2u);
+  EXPECT_EQ(r->positions.back().timestamp_ns, 2500);
+  EXPECT_TRUE(HasIssue(*r, "positions.csv", 4, "more than 2 position samples")) << AllIssues(*r);
+  EXPECT_EQ(CountIssues(*r, "positions.csv"), 1) << AllIssues(*r);
+  ASSERT_TRUE(r->frame_position_mm[1].has_value());  // 2000 ns lies inside [0, 2500]
+  EXPECT_DOUBLE_EQ((*r->frame_position_mm[1])[0], 20.0);
+  EXPECT_FALSE(r->frame_position_mm[2].has_value());  // 3000 ns: beyond the kept span
+}
+
+TEST(ScanCanLog, SampleCountIsBounded) {
+  const fs::path dir = MakeBaseScan("can_log_bounded");
+  fs::remove(dir / "positions.csv");
+  std::string log;
+  for (int k = 0; k < 4; ++k) {
+    CanFrame frame;
+    frame.timestamp_ns = 2000 * k;
+    frame.id = 0x310;
+    frame.len = 8;
+    frame.data[0] = static_cast<uint8_t>(k);
+    log += FormatCandumpLine(frame) + "\n";
+  }
+  WriteFile(dir / "can.log", log);
+  scan_detail::ScanReadBounds bounds;
+  bounds.max_position_samples = 3;
+  auto r = scan_detail::LoadScanBounded(dir, bounds);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r->positions.size(), 3u);
+  EXPECT_EQ(r->can.position_reports, 4);  // every report was read and decoded
+  EXPECT_TRUE(HasIssue(*r, "can.log", 4, "more than 3 position samples")) << AllIssues(*r);
 }
 
 TEST(ScanPositionsCsv, WrongHeaderLeavesFramesUnpositioned) {
