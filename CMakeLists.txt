@@ -16,6 +16,29 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 option(COMBWATCH_BUILD_TESTS "Build the test suite" ON)
 
+# Sanitizer builds (scripts/sanitize.sh): COMBWATCH_SANITIZE=address,undefined
+# or thread adds -fsanitize=<list> to every target, compiled and linked alike.
+set(COMBWATCH_SANITIZE "" CACHE STRING "Sanitizers for every target: address,undefined | thread | empty")
+if(COMBWATCH_SANITIZE)
+  if(COMBWATCH_SANITIZE MATCHES "thread" AND COMBWATCH_SANITIZE MATCHES "address")
+    message(FATAL_ERROR "COMBWATCH_SANITIZE: thread cannot be combined with address")
+  endif()
+  add_compile_options(-fsanitize=${COMBWATCH_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${COMBWATCH_SANITIZE})
+endif()
+
+# libFuzzer targets in tests/fuzz (scripts/fuzz.sh). They need clang: the
+# fuzzer runtime is clang's, and every library is instrumented for coverage
+# (-fsanitize=fuzzer-no-link) so that the parsers in core guide the fuzzer.
+option(COMBWATCH_FUZZ "Build the libFuzzer targets (clang only)" OFF)
+if(COMBWATCH_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "COMBWATCH_FUZZ=ON needs clang (cmake -DCMAKE_CXX_COMPILER=clang++-14)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs video dnn)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
@@ -51,4 +74,7 @@ add_subdirectory(bench)
 add_subdirectory(daemon)
 if(COMBWATCH_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+if(COMBWATCH_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -4,7 +4,8 @@
 # and only when something is missing. Works as root or through sudo.
 set -eu
 
-# Build and test dependencies, by area.
+# Build and test dependencies, by area (clang-14 and its runtime: the libFuzzer
+# targets, scripts/fuzz.sh).
 PACKAGES="
   ca-certificates build-essential cmake pkg-config
   libopencv-dev libeigen3-dev libceres-dev libvips-dev
@@ -15,6 +16,7 @@ PACKAGES="
   libgpiod-dev libsystemd-dev systemd prometheus-cpp-dev libsqlite3-dev sqlite3
   prometheus
   chromium
+  clang-14 libclang-rt-14-dev
 "
 # Benchmark peers only (PCL for the 3D registration benchmark): `setup.sh --bench`.
 if [ "${1:-}" = "--bench" ]; then

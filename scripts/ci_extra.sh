@@ -1,0 +1,26 @@
+#!/bin/sh
+# The CI steps after the README test command (for .ci/run to call):
+#   1. a brief libFuzzer run of every target (scripts/fuzz.sh, FUZZ_SECONDS each, default 30),
+#   2. the whole test suite under AddressSanitizer + UBSan (scripts/sanitize.sh asan).
+# Each step prints its wall time; the run fails if either step fails.
+# Set CI_EXTRA_SKIP="fuzz" or "asan" to leave a step out.
+set -eu
+cd "$(dirname "$0")/.."
+FUZZ_SECONDS=${FUZZ_SECONDS:-30}
+SKIP=${CI_EXTRA_SKIP:-}
+status=0
+
+step() {
+  name=$1
+  shift
+  case " $SKIP " in *" $name "*) echo "== ci_extra: $name skipped"; return 0 ;; esac
+  start=$(date +%s)
+  rc=0
+  "$@" || rc=$?
+  echo "== ci_extra: $name took $(($(date +%s) - start)) s, exit $rc"
+  [ "$rc" -eq 0 ] || status=1
+}
+
+step fuzz sh scripts/fuzz.sh "$FUZZ_SECONDS"
+step asan sh scripts/sanitize.sh asan
+exit $status

@@ -1,0 +1,71 @@
+#!/bin/sh
+# Builds the libFuzzer targets (tests/fuzz) with clang into a separate build
+# directory and runs each for SECONDS (default 30), one after the other.
+#
+#   sh scripts/fuzz.sh [SECONDS] [TARGET...]      TARGET: candump dbc scan image_header ...
+#
+# Each target starts from its committed seed corpus (tests/fuzz/corpus/<target>,
+# read only) and keeps what it finds in $BUILD_DIR/corpus/<target>; crash,
+# leak and timeout inputs go to $BUILD_DIR/artifacts/<target>/. Prints per
+# target: executions, coverage (cov: edges, ft: features) and crashes. Exits 1
+# if any target found a crash, leak or timeout (or failed to run).
+# Environment: BUILD_DIR (default build-fuzz), CXX (default clang++-14 or clang++).
+set -eu
+cd "$(dirname "$0")/.."
+SECONDS_PER_TARGET=${1:-30}
+[ $# -gt 0 ] && shift
+BUILD_DIR=${BUILD_DIR:-build-fuzz}
+sh scripts/setup.sh >/dev/null  # clang-14 and libclang-rt-14-dev among them
+if [ -z "${CXX:-}" ]; then
+  if command -v clang++-14 >/dev/null 2>&1; then CXX=clang++-14; else CXX=clang++; fi
+fi
+case $SECONDS_PER_TARGET in
+  ''|*[!0-9]*) echo "fuzz.sh: SECONDS must be a whole number, got '$SECONDS_PER_TARGET'" >&2; exit 2 ;;
+esac
+
+TARGETS=${*:-$(for f in tests/fuzz/fuzz_*.cc; do n=$(basename "$f" .cc); echo "${n#fuzz_}"; done)}
+
+cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER="$CXX" \
+  -DCOMBWATCH_FUZZ=ON -DCOMBWATCH_BUILD_TESTS=OFF >/dev/null
+BUILD_TARGETS=""
+for t in $TARGETS; do BUILD_TARGETS="$BUILD_TARGETS fuzz_$t"; done
+# shellcheck disable=SC2086 # one word per target
+cmake --build "$BUILD_DIR" -j "$(nproc)" --target $BUILD_TARGETS
+
+# A report from any sanitizer is a finding: stop at the first one.
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:allocator_may_return_null=0}
+export UBSAN_OPTIONS=${UBSAN_OPTIONS:-halt_on_error=1:abort_on_error=1:print_stacktrace=1}
+
+status=0
+SUMMARY=""
+for t in $TARGETS; do
+  bin="$BUILD_DIR/fuzz/fuzz_$t"
+  seeds="tests/fuzz/corpus/$t"
+  work="$BUILD_DIR/corpus/$t"
+  artifacts="$BUILD_DIR/artifacts/$t"
+  log="$BUILD_DIR/logs/$t.log"
+  rm -rf "$artifacts"  # findings of an earlier run were reported then
+  mkdir -p "$work" "$artifacts" "$(dirname "$log")"
+  [ -d "$seeds" ] || { echo "fuzz.sh: no seed corpus $seeds" >&2; exit 1; }
+  echo "== fuzz_$t for ${SECONDS_PER_TARGET}s (log: $log)"
+  rc=0
+  "$bin" -max_total_time="$SECONDS_PER_TARGET" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
+    -print_final_stats=1 -artifact_prefix="$artifacts/" "$work" "$seeds" >"$log" 2>&1 || rc=$?
+  execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)
+  covline=$(grep -E '^#[0-9]+' "$log" | grep 'cov:' | tail -n 1 || true)
+  cov=$(echo "$covline" | sed -n 's/.*cov: \([0-9]*\).*/\1/p')
+  ft=$(echo "$covline" | sed -n 's/.*ft: \([0-9]*\).*/\1/p')
+  crashes=$(find "$artifacts" -type f | wc -l)
+  line="fuzz_$t: execs=${execs:-?} cov=${cov:-?} ft=${ft:-?} crashes=$crashes exit=$rc"
+  echo "$line"
+  SUMMARY="$SUMMARY$line
+"
+  if [ "$rc" -ne 0 ] || [ "$crashes" -ne 0 ]; then
+    status=1
+    grep -E 'ERROR: |SUMMARY: |runtime error|invariant' "$log" | head -n 5 || true
+    find "$artifacts" -type f | sed 's/^/  artifact: /'
+  fi
+done
+echo "== summary (${SECONDS_PER_TARGET}s per target)"
+printf '%s' "$SUMMARY"
+exit $status

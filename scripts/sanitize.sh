@@ -1,0 +1,56 @@
+#!/bin/sh
+# Sanitizer runs of the test suite; any sanitizer report fails the run.
+#
+#   sh scripts/sanitize.sh asan   # AddressSanitizer + UBSan (+ LeakSanitizer), the whole suite, in build-asan
+#   sh scripts/sanitize.sh tsan   # ThreadSanitizer, the tests labelled daemon or diagnostics, in build-tsan
+#
+# Suppressions live in scripts/sanitizers/ and are kept to what a library
+# outside this repository needs (each entry says why).
+# Environment: BUILD_DIR (default build-asan / build-tsan), CTEST_ARGS (extra ctest arguments).
+set -eu
+cd "$(dirname "$0")/.."
+KIND=${1:-asan}
+SUPP=$(pwd)/scripts/sanitizers
+case $KIND in
+  asan)
+    SANITIZE=address,undefined
+    BUILD_DIR=${BUILD_DIR:-build-asan}
+    TARGETS=""  # everything: the whole suite
+    SELECT=""
+    ;;
+  tsan)
+    SANITIZE=thread
+    BUILD_DIR=${BUILD_DIR:-build-tsan}
+    # The multi-threaded parts: the diagnosis stream and pair workers, the daemon.
+    SELECT="-L daemon|diagnostics"
+    TARGETS="combwatch_diagnostics_tests"
+    ;;
+  *)
+    echo "usage: sh scripts/sanitize.sh asan|tsan" >&2
+    exit 2
+    ;;
+esac
+
+sh scripts/setup.sh
+cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOMBWATCH_SANITIZE=$SANITIZE >/dev/null
+if [ -n "$TARGETS" ]; then
+  # Test executables of the selected areas that exist in this checkout.
+  EXISTING=""
+  for t in $TARGETS combwatch_daemon_tests; do
+    if cmake --build "$BUILD_DIR" --target help | grep -q "^\.\.\. $t\$"; then EXISTING="$EXISTING $t"; fi
+  done
+  # shellcheck disable=SC2086 # one word per target
+  cmake --build "$BUILD_DIR" -j "$(nproc)" --target $EXISTING
+else
+  cmake --build "$BUILD_DIR" -j "$(nproc)"
+fi
+
+# halt_on_error / abort_on_error: the first report ends the test process with
+# a failure, so ctest fails; nothing is merely printed.
+export ASAN_OPTIONS="halt_on_error=1:abort_on_error=1:detect_leaks=1:detect_stack_use_after_return=1:strict_string_checks=1:check_initialization_order=1"
+export LSAN_OPTIONS="suppressions=$SUPP/lsan.supp:print_suppressions=0"
+export UBSAN_OPTIONS="halt_on_error=1:abort_on_error=1:print_stacktrace=1:suppressions=$SUPP/ubsan.supp"
+export TSAN_OPTIONS="halt_on_error=1:abort_on_error=1:second_deadlock_stack=1:suppressions=$SUPP/tsan.supp"
+
+# shellcheck disable=SC2086 # SELECT and CTEST_ARGS are word lists
+ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$(nproc)" --timeout 1800 $SELECT ${CTEST_ARGS:-}
