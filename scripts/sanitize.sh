@@ -2,7 +2,7 @@
 # Sanitizer runs of the test suite; any sanitizer report fails the run.
 #
 #   sh scripts/sanitize.sh asan   # AddressSanitizer + UBSan (+ LeakSanitizer), the whole suite, in build-asan
-#   sh scripts/sanitize.sh tsan   # ThreadSanitizer, the tests labelled daemon or diagnostics, in build-tsan
+#   sh scripts/sanitize.sh tsan   # ThreadSanitizer: the daemon, diagnostics and end-to-end tests, in build-tsan
 #
 # Suppressions live in scripts/sanitizers/ and are kept to what a library
 # outside this repository needs (each entry says why).
@@ -21,9 +21,11 @@ case $KIND in
   tsan)
     SANITIZE=thread
     BUILD_DIR=${BUILD_DIR:-build-tsan}
-    # The multi-threaded parts: the diagnosis stream and pair workers, the daemon.
-    SELECT="-L daemon|diagnostics"
-    TARGETS="combwatch_diagnostics_tests"
+    # The multi-threaded parts: the diagnosis stream and pair workers, the
+    # daemon (config tests labelled daemon; its end-to-end tests, which run
+    # combwatchd, labelled e2e with the CLI's).
+    SELECT="-L daemon|diagnostics|e2e"
+    TARGETS="combwatch_diagnostics_tests combwatch_daemon_tests combwatch_combwatchd_tests combwatch_e2e_tests"
     ;;
   *)
     echo "usage: sh scripts/sanitize.sh asan|tsan" >&2
@@ -36,7 +38,7 @@ cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOMBWATCH_SANITIZ
 if [ -n "$TARGETS" ]; then
   # Test executables of the selected areas that exist in this checkout.
   EXISTING=""
-  for t in $TARGETS combwatch_daemon_tests; do
+  for t in $TARGETS; do
     if cmake --build "$BUILD_DIR" --target help | grep -q "^\.\.\. $t\$"; then EXISTING="$EXISTING $t"; fi
   done
   # shellcheck disable=SC2086 # one word per target

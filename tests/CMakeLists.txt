@@ -7,6 +7,12 @@ if(SIM_TESTS)
   combwatch_add_test(combwatch_sim_tests SOURCES ${SIM_TESTS} tests_common.cc LIBS combwatch_sim)
 endif()
 
+file(GLOB DRIVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/drivers/*_test.cc)
+if(DRIVER_TESTS)
+  combwatch_add_test(combwatch_drivers_tests SOURCES ${DRIVER_TESTS} tests_common.cc
+                     LIBS combwatch_drivers PkgConfig::ARAVIS PkgConfig::GPIODCXX)
+endif()
+
 file(GLOB DIAG_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/diagnostics/*_test.cc)
 if(DIAG_TESTS)
   combwatch_add_test(combwatch_diagnostics_tests SOURCES ${DIAG_TESTS} tests_common.cc
@@ -20,6 +26,71 @@ if(E2E_TESTS)
 endif()
 if(E2E_TESTS)
   add_dependencies(combwatch_e2e_tests combwatch)  # the CLI tests run the binary
+endif()
+
+# Test support shared by the daemon-side areas: the NOTIFY_SOCKET stand-in, a
+# loopback HTTP client, a real Prometheus server run for the duration of a
+# test, child processes.
+file(GLOB SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cc)
+if(SUPPORT_SOURCES AND COMBWATCH_BUILD_TESTS)
+  add_library(combwatch_test_support STATIC ${SUPPORT_SOURCES})
+  target_link_libraries(combwatch_test_support PUBLIC combwatch_core nlohmann_json::nlohmann_json)
+endif()
+
+file(GLOB METRICS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/metrics/*_test.cc)
+if(METRICS_TESTS)
+  combwatch_add_test(combwatch_metrics_tests SOURCES ${METRICS_TESTS} tests_common.cc
+                     LIBS combwatch_metrics combwatch_test_support combwatch_sim)
+endif()
+# The alert rules: promtool check rules + promtool test rules over
+# tests/metrics/*.test.yml (exit 77 = skipped when promtool is absent).
+add_test(NAME metrics.alert_rules
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/metrics/check_rules.sh ${CMAKE_SOURCE_DIR})
+set_tests_properties(metrics.alert_rules PROPERTIES SKIP_RETURN_CODE 77)
+
+file(GLOB HISTORY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/history/*_test.cc)
+if(HISTORY_TESTS)
+  find_package(SQLite3 REQUIRED)  # the tests build odd files with SQLite directly
+  combwatch_add_test(combwatch_history_tests SOURCES ${HISTORY_TESTS} tests_common.cc
+                     LIBS combwatch_history SQLite::SQLite3)
+endif()
+
+
+file(GLOB DAEMON_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/daemon/*_test.cc)
+if(DAEMON_TESTS)
+  combwatch_add_test(combwatch_daemon_tests SOURCES ${DAEMON_TESTS} tests_common.cc
+                     LIBS combwatch_config combwatch_log combwatch_systemd combwatch_test_support LABELS daemon)
+endif()
+
+# tests/systemd: logger and sd_notify. Kept apart from the OpenCV-linked
+# areas so each of its many small test processes starts in milliseconds.
+file(GLOB SYSTEMD_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/systemd/*_test.cc)
+if(SYSTEMD_TESTS)
+  combwatch_add_test(combwatch_systemd_tests SOURCES ${SYSTEMD_TESTS} tests_common.cc
+                     LIBS combwatch_log combwatch_systemd combwatch_test_support)
+endif()
+
+# tests/system: the CI checks of what gets installed on a robot PC (the unit
+# passes systemd-analyze verify and scores <= 2.5 in systemd-analyze security,
+# cmake --install puts every file in place).
+file(GLOB SYSTEM_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/system/*_test.cc)
+if(SYSTEM_TESTS)
+  combwatch_add_test(combwatch_system_tests SOURCES ${SYSTEM_TESTS} tests_common.cc
+                     LIBS combwatch_config LABELS system)
+  include(GNUInstallDirs)
+  target_compile_definitions(combwatch_system_tests PRIVATE
+    COMBWATCH_CMAKE_COMMAND="${CMAKE_COMMAND}"
+    COMBWATCH_INSTALL_FULL_BINDIR="${CMAKE_INSTALL_FULL_BINDIR}"
+    COMBWATCH_CONFIG_DIR="${COMBWATCH_CONFIG_DIR}")
+endif()
+
+# tests/combwatchd: the daemon end to end (replayed scans, Prometheus, sd_notify, faults, kills).
+file(GLOB COMBWATCHD_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/combwatchd/*_test.cc)
+if(COMBWATCHD_TESTS)
+  find_package(SQLite3 REQUIRED)
+  combwatch_add_test(combwatch_combwatchd_tests SOURCES ${COMBWATCHD_TESTS} tests_common.cc
+                     LIBS combwatch_history combwatch_test_support SQLite::SQLite3 LABELS e2e)
+  add_dependencies(combwatch_combwatchd_tests combwatchd combwatch)
 endif()
 
 # The fuzz targets' committed corpus (tests/fuzz/corpus/<name>, crash inputs
