@@ -23,10 +23,11 @@ case $SECONDS_PER_TARGET in
   ''|*[!0-9]*) echo "fuzz.sh: SECONDS must be a whole number, got '$SECONDS_PER_TARGET'" >&2; exit 2 ;;
 esac
 
-TARGETS=${*:-$(for f in tests/fuzz/fuzz_*.cc; do n=$(basename "$f" .cc); echo "${n#fuzz_}"; done)}
-
 cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER="$CXX" \
   -DCOMBWATCH_FUZZ=ON -DCOMBWATCH_BUILD_TESTS=OFF >/dev/null
+# Default: every target this compiler can build (tests/fuzz/CMakeLists.txt
+# says which it leaves out and why).
+TARGETS=${*:-$(cmake --build "$BUILD_DIR" --target help | sed -n 's/^\.\.\. fuzz_\([a-z_]*\)$/\1/p')}
 BUILD_TARGETS=""
 for t in $TARGETS; do BUILD_TARGETS="$BUILD_TARGETS fuzz_$t"; done
 # shellcheck disable=SC2086 # one word per target
