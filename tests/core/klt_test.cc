@@ -37,7 +37,8 @@ double World(double x, double y, uint32_t seed) {
   }
   const double to_wall = cell / 2 - edge;  // 0 on the wall centre line
   const double wall = std::exp(-to_wall * to_wall / (2 * 1.5 * 1.5));
-  const uint32_t h = uint32_t(bq * 73856093) ^ uint32_t(br * 19349663) ^ (seed * 83492791u);
+  // Hashed in uint32_t: the same bits as before, without signed overflow (UBSan).
+  const uint32_t h = (uint32_t(bq) * 73856093u) ^ (uint32_t(br) * 19349663u) ^ (seed * 83492791u);
   const double depth = 0.15 + 0.2 * double(h % 1000) / 1000.0;
   const double shade = 0.08 * std::sin(0.013 * x + seed) * std::cos(0.017 * y + 2 * seed);
   return depth + 0.5 * wall + shade + 0.1;
