@@ -21,6 +21,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
+find_package(nanoflann REQUIRED)  # header-only k-d tree of the 3D registration's ICP
 
 # Sources include headers by their path from the repository root: "core/affine.h".
 include_directories(${CMAKE_SOURCE_DIR})

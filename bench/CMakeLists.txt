@@ -9,3 +9,4 @@ target_link_libraries(combwatch_bench PUBLIC combwatch_tiles combwatch_sim)
 
 add_executable(klt_explore klt_explore.cc)
 target_link_libraries(klt_explore PRIVATE combwatch_bench)
+add_subdirectory(register3d)

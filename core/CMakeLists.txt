@@ -2,7 +2,7 @@
 # Depends on OpenCV, Eigen (and later Ceres, libvips) only.
 file(GLOB_RECURSE CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_library(combwatch_core STATIC ${CORE_SOURCES})
-target_link_libraries(combwatch_core PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(combwatch_core PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads nanoflann::nanoflann)
 target_include_directories(combwatch_core PUBLIC ${OpenCV_INCLUDE_DIRS})
 # Reductions in the KLT's accumulation loop vectorise under `omp simd` without
 # pulling in the OpenMP runtime; sqrt in the image loops vectorises only when

@@ -1,0 +1,160 @@
+// register3d_bench: success rate and time of the scant-overlap registration
+// over random predicted motions, for abc, ga, icp (ours) and, when built with
+// PCL, pcl::IterativeClosestPoint from the same starts on the same sifted sets.
+//
+//   register3d_bench --case bunny=PATH.pcd --case table=PATH.pcd [--starts 50] [--seed 1]
+//
+// Per case: one view pair (MakeViewPair, seed), `starts` predicted motions off
+// the truth (PerturbedMotion), each method run from every one of them. Success:
+// rotation error < 2 deg and translation error < 2% of the cloud's extent.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "bench/register3d/views.h"
+#include "core/pointcloud/pointcloud.h"
+#include "core/register3d/register3d.h"
+
+#ifdef COMBWATCH_HAVE_PCL
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/registration/icp.h>
+#endif
+
+using namespace combwatch;
+
+namespace {
+
+struct Row {
+  int runs = 0, successes = 0;
+  std::vector<double> ms, rot_err, trans_err_pct;
+};
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+#ifdef COMBWATCH_HAVE_PCL
+Result<Eigen::Matrix4d> PclIcp(const bench3d::ViewPair& pair, const register3d::PlanarMotion& start,
+                               const register3d::Register3dOptions& o) {
+  auto sifted = register3d::SiftOverlap(pair.model, pair.scene, start, o);
+  if (!sifted.ok()) return sifted.error();
+  auto to_pcl = [](const std::vector<Eigen::Vector3f>& pts) {
+    pcl::PointCloud<pcl::PointXYZ>::Ptr c(new pcl::PointCloud<pcl::PointXYZ>);
+    c->reserve(pts.size());
+    for (const auto& p : pts) c->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+    return c;
+  };
+  pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> icp;
+  icp.setInputSource(to_pcl(sifted->scene));
+  icp.setInputTarget(to_pcl(sifted->model));
+  icp.setMaxCorrespondenceDistance(sifted->translation_range);  // the same capture range as our icp
+  icp.setMaximumIterations(o.icp_max_iterations);
+  icp.setTransformationEpsilon(1e-10);
+  pcl::PointCloud<pcl::PointXYZ> aligned;
+  icp.align(aligned, sifted->predicted.cast<float>());
+  Eigen::Matrix4d Rh = Eigen::Matrix4d::Identity();
+  Rh.topLeftCorner<3, 3>() = sifted->rectification;
+  return Eigen::Matrix4d(Rh.inverse() * icp.getFinalTransformation().cast<double>() * Rh);
+}
+#endif
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"register3d_bench: success and time of abc, ga, icp and PCL ICP over random starts"};
+  std::vector<std::string> cases;
+  int starts = 50;
+  uint64_t seed = 1;
+  double theta_error = 15, translation_error = 0.08, overlap = 0.2;
+  int ga_generations = 100;
+  app.add_option("--case", cases, "NAME=FILE (.pcd or .ply), repeatable")->required();
+  app.add_option("--starts", starts, "Random predicted motions per case")->capture_default_str();
+  app.add_option("--seed", seed, "Seed of the view pair and the starts")->capture_default_str();
+  app.add_option("--theta-error-deg", theta_error, "Prediction error in theta, uniform +-")->capture_default_str();
+  app.add_option("--translation-error", translation_error, "Prediction error in tx and tz, uniform +- this * extent")->capture_default_str();
+  app.add_option("--overlap", overlap, "Shared share of the points, |A and B| / |A or B|")->capture_default_str();
+  app.add_option("--ga-generations", ga_generations, "GA generations")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+
+  std::vector<std::string> methods = {"abc", "ga", "icp"};
+#ifdef COMBWATCH_HAVE_PCL
+  methods.push_back("pcl-icp");
+#endif
+  std::map<std::string, std::map<std::string, Row>> table;
+  std::vector<std::string> case_names;
+  for (const auto& spec : cases) {
+    const auto eq = spec.find('=');
+    if (eq == std::string::npos) { std::fprintf(stderr, "register3d_bench: --case wants NAME=FILE, got '%s'\n", spec.c_str()); return 2; }
+    const std::string name = spec.substr(0, eq), file = spec.substr(eq + 1);
+    auto cloud = pointcloud::ReadPointCloud(file);
+    if (!cloud.ok()) { std::fprintf(stderr, "register3d_bench: %s\n", cloud.error().message.c_str()); return 1; }
+    bench3d::ViewPairOptions vo;
+    vo.seed = seed;
+    vo.overlap_fraction = overlap;
+    auto pair = bench3d::MakeViewPair(*cloud, vo);
+    if (!pair.ok()) { std::fprintf(stderr, "register3d_bench: %s: %s\n", file.c_str(), pair.error().message.c_str()); return 1; }
+    case_names.push_back(name);
+    std::fprintf(stderr, "%s: %zu finite points read, model %zu, scene %zu, truth theta %.1f deg, extent %.4g\n", name.c_str(),
+                 pointcloud::RemoveNonFinite(*cloud).size(), pair->model.size(), pair->scene.size(),
+                 pair->truth_motion.theta_rad * 180 / 3.14159265358979, pair->extent);
+    std::mt19937_64 rng(seed * 7919 + 17);
+    bench3d::StartOptions so;
+    so.theta_error_deg = theta_error;
+    so.translation_error_fraction = translation_error;
+    for (int s = 0; s < starts; ++s) {
+      const register3d::PlanarMotion start = bench3d::PerturbedMotion(*pair, so, rng);
+      for (const auto& m : methods) {
+        register3d::Register3dOptions o;
+        o.method = m == "abc" ? register3d::Method::kAbc : m == "ga" ? register3d::Method::kGa : register3d::Method::kIcp;
+        o.abc.seed = o.ga.seed = seed + s;
+        o.ga.generations = ga_generations;
+        const auto t0 = std::chrono::steady_clock::now();
+        Eigen::Matrix4d estimate;
+        bool ran = true;
+        if (m == "pcl-icp") {
+#ifdef COMBWATCH_HAVE_PCL
+          auto r = PclIcp(*pair, start, o);
+          ran = r.ok();
+          if (ran) estimate = *r;
+#endif
+        } else {
+          auto r = register3d::Register3d(pair->model, pair->scene, start, o);
+          ran = r.ok();
+          if (ran) estimate = r->transform;
+        }
+        const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+        Row& row = table[name][m];
+        ++row.runs;
+        row.ms.push_back(ms);
+        if (!ran) continue;
+        double rot, trans;
+        row.successes += bench3d::Succeeded(estimate, *pair, &rot, &trans);
+        row.rot_err.push_back(rot);
+        row.trans_err_pct.push_back(100 * trans / pair->extent);
+      }
+      std::fprintf(stderr, "\r%s: %d/%d starts", name.c_str(), s + 1, starts);
+    }
+    std::fprintf(stderr, "\n");
+  }
+  std::printf("| case | method | success | rate | median ms | mean ms | median rot err (deg) | median trans err (%% extent) |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  for (const auto& c : case_names) {
+    for (const auto& m : methods) {
+      const Row& r = table[c][m];
+      double mean = 0;
+      for (double v : r.ms) mean += v;
+      mean /= std::max<size_t>(1, r.ms.size());
+      std::printf("| %s | %s | %d/%d | %.0f%% | %.1f | %.1f | %.2f | %.2f |\n", c.c_str(), m.c_str(), r.successes, r.runs,
+                  100.0 * r.successes / std::max(1, r.runs), Median(r.ms), mean, Median(r.rot_err), Median(r.trans_err_pct));
+    }
+  }
+  return 0;
+}

@@ -1,0 +1,273 @@
+#include "core/register3d/register3d.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <random>
+
+#include <Eigen/Eigenvalues>
+
+namespace combwatch::register3d {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+std::vector<Eigen::Vector3f> Finite(const pointcloud::PointCloud& c) { return pointcloud::RemoveNonFinite(c).points; }
+
+void Bounds(const std::vector<Eigen::Vector3f>& pts, Eigen::Vector3f* lo, Eigen::Vector3f* hi) {
+  *lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::infinity());
+  *hi = -*lo;
+  for (const auto& p : pts) { *lo = lo->cwiseMin(p); *hi = hi->cwiseMax(p); }
+}
+
+float Quantile(std::vector<float> v, double q) {
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1)));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+bool Inside(const Eigen::Vector3f& p, const Eigen::Vector3f& lo, const Eigen::Vector3f& hi) {
+  return (p.array() >= lo.array()).all() && (p.array() <= hi.array()).all();
+}
+
+void Subsample(std::vector<Eigen::Vector3f>* pts, size_t max_points, std::mt19937_64& rng) {
+  if (pts->size() <= max_points) return;
+  std::shuffle(pts->begin(), pts->end(), rng);
+  pts->resize(max_points);
+}
+
+std::vector<Eigen::Vector3f> Transformed(const std::vector<Eigen::Vector3f>& pts, const Eigen::Matrix4d& T) {
+  const Eigen::Matrix3f R = T.topLeftCorner<3, 3>().cast<float>();
+  const Eigen::Vector3f t = T.topRightCorner<3, 1>().cast<float>();
+  std::vector<Eigen::Vector3f> out;
+  out.reserve(pts.size());
+  for (const auto& p : pts) out.push_back(R * p + t);
+  return out;
+}
+
+}  // namespace
+
+bool Register3dOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) { *error = "register3d: " + m; return false; };
+  if (!(max_tilt_deg >= 0 && max_tilt_deg <= 90)) return fail("max_tilt_deg must be in [0, 90]");
+  if (!(theta_range_deg >= 0 && theta_range_deg <= 180)) return fail("theta_range_deg must be in [0, 180]");
+  if (!(translation_range_fraction > 0)) return fail("translation_range_fraction must be > 0");
+  if (!(y_trim_fraction >= 0 && y_trim_fraction < 0.5)) return fail("y_trim_fraction must be in [0, 0.5)");
+  if (!(box_range_fraction >= 0)) return fail("box_range_fraction must be >= 0");
+  if (max_sifted_points < 10) return fail("max_sifted_points must be >= 10");
+  if (!(cell_fraction > 0 && cell_fraction < 1)) return fail("cell_fraction must be in (0, 1)");
+  if (!(truncation_cells >= 1)) return fail("truncation_cells must be >= 1");
+  if (!(inlier_cells > 0 && inlier_cells <= truncation_cells)) return fail("inlier_cells must be in (0, truncation_cells]");
+  if (!(min_overlap_fraction > 0 && min_overlap_fraction <= 1)) return fail("min_overlap_fraction must be in (0, 1]");
+  if (sensor_range < 0) return fail("sensor_range must be >= 0");
+  if (icp_max_iterations < 1) return fail("icp_max_iterations must be >= 1");
+  std::string why;
+  if (method == Method::kAbc && !abc.IsValid(&why)) return fail(why);
+  if (method == Method::kGa && !ga.IsValid(&why)) return fail(why);
+  return true;
+}
+
+Eigen::Matrix3d LevellingRotation(const std::vector<Eigen::Vector3f>& points, double max_tilt_deg) {
+  if (points.size() < 3) return Eigen::Matrix3d::Identity();
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : points) mean += p.cast<double>();
+  mean /= points.size();
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& p : points) {
+    const Eigen::Vector3d d = p.cast<double>() - mean;
+    cov += d * d.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+  int best = 0;
+  for (int k = 1; k < 3; ++k)
+    if (std::abs(eig.eigenvectors()(1, k)) > std::abs(eig.eigenvectors()(1, best))) best = k;
+  Eigen::Vector3d v = eig.eigenvectors().col(best);
+  if (v.y() < 0) v = -v;
+  const double tilt_deg = std::acos(std::clamp(v.y(), -1.0, 1.0)) * 180 / kPi;
+  if (tilt_deg > max_tilt_deg) return Eigen::Matrix3d::Identity();
+  return Eigen::Quaterniond::FromTwoVectors(v, Eigen::Vector3d::UnitY()).toRotationMatrix();
+}
+
+Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model_cloud, const pointcloud::PointCloud& scene_cloud,
+                               const PlanarMotion& predicted, const Register3dOptions& o) {
+  std::string why;
+  if (!o.IsValid(&why)) return Error{why};
+  SiftedPair out;
+  std::vector<Eigen::Vector3f> model = Finite(model_cloud), scene = Finite(scene_cloud);
+  out.model_points = model.size();
+  out.scene_points = scene.size();
+  if (model.size() < 10 || scene.size() < 10)
+    return Error{"register3d: need at least 10 finite points in each cloud (model " + std::to_string(model.size()) +
+                 ", scene " + std::to_string(scene.size()) + ")"};
+  std::mt19937_64 rng(o.seed);
+
+  // 1. Rectification and the predicted pose in the rectified frames.
+  const Eigen::Matrix3d R = o.rectify == RectifyMode::kShared ? LevellingRotation(model, o.max_tilt_deg) : Eigen::Matrix3d::Identity();
+  out.rectification = R;
+  Eigen::Matrix4d Rh = Eigen::Matrix4d::Identity();
+  Rh.topLeftCorner<3, 3>() = R;
+  if (!R.isIdentity()) {
+    model = Transformed(model, Rh);
+    scene = Transformed(scene, Rh);
+  }
+  const Eigen::Vector3d t_pred = R * Eigen::Vector3d(predicted.tx, 0, predicted.tz);
+  const Eigen::Matrix4d P = PlanarPose(predicted.theta_rad, t_pred.x(), t_pred.z()).matrix();
+  out.predicted = P;
+  Eigen::Vector3f mlo, mhi;
+  Bounds(model, &mlo, &mhi);
+  out.extent = (mhi - mlo).norm();
+  if (!(out.extent > 0)) return Error{"register3d: the model's points all coincide"};
+
+  // 2. Overlap box and sifting.
+  const double range_t = o.translation_range_fraction * out.extent;
+  out.translation_range = range_t;
+  const std::vector<Eigen::Vector3f> scene_pred = Transformed(scene, P);
+  Eigen::Vector3f slo, shi;
+  Bounds(scene_pred, &slo, &shi);
+  const Eigen::Vector3f grow = Eigen::Vector3f(range_t, 0, range_t);
+  Eigen::Vector3f box_lo = mlo.cwiseMax(slo - grow), box_hi = mhi.cwiseMin(shi + grow);
+  {
+    std::vector<float> ys;
+    ys.reserve(model.size());
+    for (const auto& p : model) ys.push_back(p.y());
+    box_lo.y() = std::max(box_lo.y(), Quantile(ys, o.y_trim_fraction));
+    box_hi.y() = std::min(box_hi.y(), Quantile(ys, 1 - o.y_trim_fraction));
+  }
+  if ((box_lo.array() >= box_hi.array()).any())
+    return Error{"register3d: the predicted motion leaves no overlap between the clouds' bounding boxes"};
+  out.box_lower = box_lo;
+  out.box_upper = box_hi;
+  for (const auto& p : model)
+    if (Inside(p, box_lo, box_hi)) out.model.push_back(p);
+  // The scene is cut wider: its predicted position is off by up to the prediction's error.
+  const Eigen::Vector3f scene_grow = 2 * grow + Eigen::Vector3f(0, range_t, 0) * 0.5f;
+  for (size_t i = 0; i < scene.size(); ++i)
+    if (Inside(scene_pred[i], box_lo - scene_grow, box_hi + scene_grow)) out.scene.push_back(scene[i]);
+  Subsample(&out.model, o.max_sifted_points, rng);
+  Subsample(&out.scene, o.max_sifted_points, rng);
+  if (out.model.size() < 10 || out.scene.size() < 10)
+    return Error{"register3d: the predicted overlap holds too few points (model " + std::to_string(out.model.size()) +
+                 ", scene " + std::to_string(out.scene.size()) + "); check the predicted motion"};
+  return out;
+}
+
+Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, const pointcloud::PointCloud& scene_cloud,
+                                    const PlanarMotion& predicted, const Register3dOptions& o) {
+  const auto t_start = std::chrono::steady_clock::now();
+  std::string why;
+  auto sifted_or = SiftOverlap(model_cloud, scene_cloud, predicted, o);
+  if (!sifted_or.ok()) return sifted_or.error();
+  SiftedPair& sp = *sifted_or;
+  Register3dReport rep;
+  rep.model_points = sp.model_points;
+  rep.scene_points = sp.scene_points;
+  rep.extent = sp.extent;
+  rep.rectification = sp.rectification;
+  rep.sifted_model = sp.model.size();
+  rep.sifted_scene = sp.scene.size();
+  rep.seconds.sift = Seconds(t_start);  // rectification and sifting
+  const Eigen::Matrix3d R = sp.rectification;
+  Eigen::Matrix4d Rh = Eigen::Matrix4d::Identity();
+  Rh.topLeftCorner<3, 3>() = R;
+  const Eigen::Matrix4d P = sp.predicted;
+  const Eigen::Vector3f box_lo = sp.box_lower, box_hi = sp.box_upper;
+  const double range_t = sp.translation_range;
+  std::vector<Eigen::Vector3f>& sifted_model = sp.model;
+  const std::vector<Eigen::Vector3f>& sifted_scene = sp.scene;
+  auto t0 = std::chrono::steady_clock::now();
+
+  // 3. Quantisation on the GCP grid.
+  t0 = std::chrono::steady_clock::now();
+  rep.cell_size = o.cell_fraction * rep.extent;
+  const std::vector<Eigen::Vector3f> quant_model = VoxelDownsample(sifted_model, rep.cell_size);
+  const std::vector<Eigen::Vector3f> quant_scene = VoxelDownsample(sifted_scene, rep.cell_size);
+  rep.quantised_model = quant_model.size();
+  rep.quantised_scene = quant_scene.size();
+  GcpGrid grid;
+  GcpOptions gcp;
+  gcp.cell_size = rep.cell_size;
+  gcp.max_distance = o.truncation_cells * rep.cell_size;
+  if (o.method != Method::kIcp && !grid.Build(quant_model, gcp, &why)) return Error{"register3d: " + why};
+  rep.seconds.quantise = Seconds(t0);
+
+  // 4. Global search.
+  t0 = std::chrono::steady_clock::now();
+  Eigen::Matrix4d start = P;
+  if (o.method != Method::kIcp) {
+    CostOptions co;
+    co.inlier_distance = o.inlier_cells * rep.cell_size;
+    co.min_overlap = std::max<size_t>(1, static_cast<size_t>(o.min_overlap_fraction * quant_scene.size()));
+    co.sensor_range = o.sensor_range > 0 ? o.sensor_range : rep.extent;
+    OverlapCost cost(grid, quant_scene, co);
+    const double range_box = o.box_range_fraction * rep.extent;
+    const double range_theta = o.theta_range_deg * kPi / 180;
+    SearchBounds b;
+    SourceVector seed;
+    for (int k = 0; k < 3; ++k) {
+      seed[k] = box_hi[k];
+      seed[3 + k] = box_lo[k];
+      b.lower[k] = box_hi[k] - range_box;
+      b.upper[k] = box_hi[k] + range_box;
+      b.lower[3 + k] = box_lo[k] - range_box;
+      b.upper[3 + k] = box_lo[k] + range_box;
+    }
+    seed[6] = predicted.theta_rad;
+    seed[7] = P(0, 3);
+    seed[8] = P(2, 3);
+    b.lower[6] = seed[6] - range_theta;
+    b.upper[6] = seed[6] + range_theta;
+    for (int k = 7; k < 9; ++k) {
+      b.lower[k] = seed[k] - range_t;
+      b.upper[k] = seed[k] + range_t;
+    }
+    if (!b.IsValid(&why)) return Error{"register3d: " + why};
+    SearchResult found = o.method == Method::kAbc ? AbcSearch(cost, b, seed, o.abc) : GaSearch(cost, b, seed, o.ga);
+    rep.global_cost = found.best.cost;
+    rep.global_overlap = found.best.overlap;
+    rep.global_iterations = found.iterations;
+    rep.evaluations = found.evaluations;
+    start = PlanarPose(found.best.x[6], found.best.x[7], found.best.x[8]).matrix();
+  }
+  rep.seconds.global = Seconds(t0);
+
+  // 5. ICP on the sifted sets.
+  t0 = std::chrono::steady_clock::now();
+  ModelIndex index(std::move(sifted_model));
+  IcpOptions io;
+  io.max_iterations = o.icp_max_iterations;
+  io.max_correspondence_distance = o.method == Method::kIcp ? range_t : o.truncation_cells * rep.cell_size;
+  io.min_correspondence_distance = o.inlier_cells * rep.cell_size;
+  const IcpResult icp = Icp(index, sifted_scene, start, io);
+  rep.icp_iterations = icp.iterations;
+  rep.icp_converged = icp.converged;
+  rep.rms = icp.rms;
+  rep.overlap = icp.pairs;
+  rep.seconds.icp = Seconds(t0);
+
+  // Back to the input frames: T = R^-1 T' R.
+  Eigen::Matrix4d Rinv = Eigen::Matrix4d::Identity();
+  Rinv.topLeftCorner<3, 3>() = R.transpose();
+  rep.transform = Rinv * icp.transform * Rh;
+  rep.seconds.total = Seconds(t_start);
+  return rep;
+}
+
+pointcloud::PointCloud Merge(const pointcloud::PointCloud& model, const pointcloud::PointCloud& scene,
+                             const Eigen::Matrix4d& transform) {
+  pointcloud::PointCloud out = pointcloud::RemoveNonFinite(model);
+  const auto moved = Transformed(pointcloud::RemoveNonFinite(scene).points, transform);
+  out.points.insert(out.points.end(), moved.begin(), moved.end());
+  return out;
+}
+
+void TransformError(const Eigen::Matrix4d& estimate, const Eigen::Matrix4d& truth, double* rotation_deg, double* translation) {
+  const Eigen::Matrix3d dR = estimate.topLeftCorner<3, 3>().transpose() * truth.topLeftCorner<3, 3>();
+  *rotation_deg = std::acos(std::clamp((dR.trace() - 1) / 2, -1.0, 1.0)) * 180 / kPi;
+  *translation = (estimate.topRightCorner<3, 1>() - truth.topRightCorner<3, 1>()).norm();
+}
+
+}  // namespace combwatch::register3d

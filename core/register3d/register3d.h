@@ -1,0 +1,133 @@
+// Scant-overlap registration of two point clouds (the three-stage bee-colony
+// scheme): pose prediction and principal-axis rectification, overlap sifting,
+// uniform quantisation on a grid-closest-point (GCP) grid, a global search
+// (artificial bee colony, or the GA baseline) over the cut box and the planar
+// pose, then ICP on the sifted sets, then the merge.
+//
+// Frames: the result `transform` takes SCENE points into MODEL's frame
+// (p_model = transform * p_scene). The predicted motion is the robot's: a
+// rotation theta about the vertical y axis, then a translation [tx, 0, tz],
+// taking SCENE into MODEL's frame. Units are the clouds'.
+//
+// Rectification (RectifyMode::kShared, the default) estimates the sensor's
+// tilt from the model's principal axes: the principal axis nearest y is taken
+// as the vertical when it is within max_tilt_deg of y, and the rotation that
+// levels it is applied to both clouds (the same mount took both). A cloud
+// with no principal axis that close to y is left as it is.
+//
+// Method kIcp skips the global search: ICP starts from the prediction, with a
+// correspondence distance as wide as the prediction's translation range.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/pointcloud/pointcloud.h"
+#include "core/register3d/gcp.h"
+#include "core/register3d/icp.h"
+#include "core/register3d/search.h"
+#include "core/result.h"
+
+namespace combwatch::register3d {
+
+struct PlanarMotion {
+  double theta_rad = 0;
+  double tx = 0, tz = 0;
+};
+
+enum class Method { kAbc, kGa, kIcp };
+enum class RectifyMode { kNone, kShared };
+
+// Lengths given as fractions are of the model's extent (its bounding-box diagonal).
+struct Register3dOptions {
+  Method method = Method::kAbc;
+  RectifyMode rectify = RectifyMode::kShared;
+  double max_tilt_deg = 10;
+
+  // Prediction uncertainty: the search covers theta +- theta_range and t +- translation_range.
+  double theta_range_deg = 25;
+  double translation_range_fraction = 0.15;
+
+  // Sifting: the box is the overlap of the model's and the predicted scene's
+  // bounding boxes, grown by the translation range, with the lowest and highest
+  // y_trim_fraction of the model's y values (floor, ceiling) cut off; the search
+  // may move each box face by box_range_fraction.
+  double y_trim_fraction = 0.02;
+  double box_range_fraction = 0.1;
+  size_t max_sifted_points = 20000;  // random subsample above this (ICP input)
+
+  // GCP: cell size as a fraction of extent; truncation and inlier distance in cells.
+  double cell_fraction = 1.0 / 64;
+  double truncation_cells = 3;
+  double inlier_cells = 1;
+  double min_overlap_fraction = 0.25;  // a_th as a share of the sifted, quantised scene
+  double sensor_range = 0;             // d1; 0 = the model's extent
+
+  AbcOptions abc;
+  GaOptions ga;
+  int icp_max_iterations = 50;
+  uint64_t seed = 1;  // subsampling; abc/ga keep their own seeds
+
+  bool IsValid(std::string* error) const;
+};
+
+struct StageSeconds {
+  double sift = 0;  // rectification and sifting
+  double quantise = 0, global = 0, icp = 0, total = 0;
+};
+
+struct Register3dReport {
+  Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
+  double rms = 0;           // RMS closest-point distance of the sifted scene's pairs (final ICP distance)
+  size_t overlap = 0;       // those pairs
+  size_t global_overlap = 0;  // a_o of the best source
+  double global_cost = 0;
+  int global_iterations = 0;  // ABC cycles or GA generations (0 for kIcp)
+  size_t evaluations = 0;
+  int icp_iterations = 0;
+  bool icp_converged = false;
+  size_t model_points = 0, scene_points = 0;          // finite input points
+  size_t sifted_model = 0, sifted_scene = 0;          // after the box cut (and subsample)
+  size_t quantised_model = 0, quantised_scene = 0;    // after the GCP quantisation
+  double extent = 0, cell_size = 0;
+  Eigen::Matrix3d rectification = Eigen::Matrix3d::Identity();
+  StageSeconds seconds;
+};
+
+// Stages 1 and 2: the clouds rectified, the predicted pose in the rectified
+// frames, the overlap box and the points of each cloud it keeps (randomly
+// subsampled to max_sifted_points). Scene points stay in the scene's
+// rectified frame; `box_lower/upper` are in the model's.
+struct SiftedPair {
+  std::vector<Eigen::Vector3f> model, scene;
+  Eigen::Matrix3d rectification = Eigen::Matrix3d::Identity();  // R: rectified = R * input
+  Eigen::Matrix4d predicted = Eigen::Matrix4d::Identity();      // in the rectified frames
+  Eigen::Vector3f box_lower = Eigen::Vector3f::Zero(), box_upper = Eigen::Vector3f::Zero();
+  size_t model_points = 0, scene_points = 0;  // finite input points
+  double extent = 0;                           // the model's bounding-box diagonal
+  double translation_range = 0;                // the prediction's, in units
+};
+Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model, const pointcloud::PointCloud& scene,
+                               const PlanarMotion& predicted, const Register3dOptions& options);
+
+// Rotation that levels the cloud: maps its principal axis nearest y onto y
+// (the smallest such rotation); identity when that axis is more than
+// max_tilt_deg from y or the cloud has fewer than 3 points.
+Eigen::Matrix3d LevellingRotation(const std::vector<Eigen::Vector3f>& points, double max_tilt_deg);
+
+// Fails on invalid options, clouds with fewer than 10 finite points, or an
+// empty sifted overlap (the prediction puts the clouds apart).
+Result<Register3dReport> Register3d(const pointcloud::PointCloud& model, const pointcloud::PointCloud& scene,
+                                    const PlanarMotion& predicted, const Register3dOptions& options);
+
+// MODEL's finite points followed by SCENE's finite points moved by transform.
+pointcloud::PointCloud Merge(const pointcloud::PointCloud& model, const pointcloud::PointCloud& scene,
+                             const Eigen::Matrix4d& transform);
+
+// Rotation angle (degrees) and translation distance between two rigid transforms.
+void TransformError(const Eigen::Matrix4d& estimate, const Eigen::Matrix4d& truth, double* rotation_deg,
+                    double* translation);
+
+}  // namespace combwatch::register3d
