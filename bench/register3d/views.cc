@@ -36,7 +36,7 @@ Result<ViewPair> MakeViewPair(const pointcloud::PointCloud& full_cloud, const Vi
   pair.truth = register3d::PlanarPose(theta, tx, tz).matrix();
   const Eigen::Matrix4f inv = pair.truth.inverse().cast<float>();
   std::normal_distribution<float> noise(0, static_cast<float>(o.noise_fraction * pair.extent));
-  auto noisy = [&](Eigen::Vector3f p) { return p + Eigen::Vector3f(noise(rng), noise(rng), noise(rng)); };
+  auto noisy = [&](const Eigen::Vector3f& p) -> Eigen::Vector3f { return p + Eigen::Vector3f(noise(rng), noise(rng), noise(rng)); };
   for (const auto& p : pts) {
     if (p.x() <= cut_a) pair.model.points.push_back(noisy(p));
     if (p.x() >= cut_b) pair.scene.points.push_back(noisy(inv.topLeftCorner<3, 3>() * p + inv.topRightCorner<3, 1>()));

@@ -56,13 +56,13 @@ struct Register3dOptions {
   // may move each box face by box_range_fraction.
   double y_trim_fraction = 0.02;
   double box_range_fraction = 0.1;
-  size_t max_sifted_points = 20000;  // random subsample above this (ICP input)
+  size_t max_sifted_points = 8000;   // random subsample above this (ICP input)
 
   // GCP: cell size as a fraction of extent; truncation and inlier distance in cells.
   double cell_fraction = 1.0 / 64;
   double truncation_cells = 3;
   double inlier_cells = 1;
-  double min_overlap_fraction = 0.25;  // a_th as a share of the sifted, quantised scene
+  double min_overlap_fraction = 0.1;   // a_th as a share of the sifted, quantised scene
   double sensor_range = 0;             // d1; 0 = the model's extent
 
   AbcOptions abc;

@@ -42,7 +42,9 @@ void OverlapCost::Evaluate(FoodSource* s) const {
     s->cost = 2 * d1;
     return;
   }
-  const double e = sum / inside;
+  // Scene points the box leaves out count at the truncation distance: a box cut
+  // down to a small patch that happens to fit must not look better than the overlap.
+  const double e = (sum + static_cast<double>(scene_.size() - inside) * grid_.max_distance()) / scene_.size();
   const double a_th = static_cast<double>(options_.min_overlap);
   s->cost = overlap >= options_.min_overlap ? e : e + d1 * (a_th - overlap) / a_th;
 }

@@ -6,11 +6,13 @@
 //
 // Cost of a source: the scene points (already sifted and quantised) are moved
 // by the pose; those inside the box are looked up in the model's GcpGrid. With
-// n the points inside, e their mean truncated closest-point distance and a_o
-// the number closer than `inlier_distance`:
+// e the mean truncated closest-point distance over all scene points (those
+// outside the box count at the truncation distance, so shrinking the box onto
+// a patch that happens to fit gains nothing) and a_o the number of points in
+// the box closer than `inlier_distance`:
 //   a_o >= a_th:      cost = e
 //   0 < a_o < a_th:   cost = e + d1 * (a_th - a_o) / a_th
-//   a_o = 0 (or n=0): cost = 2 * d1
+//   a_o = 0:          cost = 2 * d1
 // with a_th = `min_overlap` and d1 = `sensor_range`; any source with enough
 // overlap beats any without, and among those without, more overlap wins.
 //

@@ -71,5 +71,6 @@ void AddSimCommand(CLI::App& app, Subcommands& out);
 void AddDiagnoseCommand(CLI::App& app, Subcommands& out);
 void AddEvaluateCommand(CLI::App& app, Subcommands& out);
 void AddBenchCommands(CLI::App& app, Subcommands& out);
+void AddRegister3dCommand(CLI::App& app, Subcommands& out);
 
 }  // namespace combwatch::cli

@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   AddDiagnoseCommand(app, commands);
   AddEvaluateCommand(app, commands);
   AddBenchCommands(app, commands);
+  AddRegister3dCommand(app, commands);
 
   try {
     app.parse(argc, argv);

@@ -1,0 +1,136 @@
+// combwatch register3d: scant-overlap registration of two point clouds.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "core/pointcloud/pointcloud.h"
+#include "core/register3d/register3d.h"
+#include "daemon/cli/cli_common.h"
+
+namespace combwatch::cli {
+namespace {
+
+struct Register3dArgs {
+  std::string model, scene, out, method = "abc", motion = "0,0,0", rectify = "shared";
+  int population = 50, cycles = 25, generations = 100;
+  double theta_range_deg = 25, translation_range = 0.15, cell_fraction = 1.0 / 64;
+  uint64_t seed = 1;
+  bool quiet = false;
+};
+
+void Bind(CLI::App& c, Register3dArgs& a) {
+  c.add_option("MODEL", a.model, "Model cloud (.ply or .pcd)")->required();
+  c.add_option("SCENE", a.scene, "Scene cloud (.ply or .pcd), registered into MODEL's frame")->required();
+  c.add_option("--motion", a.motion, "Predicted motion THETA_DEG,TX,TZ taking SCENE into MODEL's frame (rotation about y)")->capture_default_str();
+  c.add_option("--out", a.out, "Output directory (created if missing)")->required();
+  c.add_option("--method", a.method, "abc | ga | icp")->capture_default_str();
+  c.add_option("--rectify", a.rectify, "shared | none (principal-axis levelling)")->capture_default_str();
+  c.add_option("--population", a.population, "Colony / GA population")->capture_default_str();
+  c.add_option("--cycles", a.cycles, "ABC cycles")->capture_default_str();
+  c.add_option("--generations", a.generations, "GA generations")->capture_default_str();
+  c.add_option("--theta-range-deg", a.theta_range_deg, "Search range around the predicted theta")->capture_default_str();
+  c.add_option("--translation-range", a.translation_range, "Search range around the predicted translation, share of the model's extent")->capture_default_str();
+  c.add_option("--cell", a.cell_fraction, "GCP cell size, share of the model's extent")->capture_default_str();
+  c.add_option("--seed", a.seed, "Random seed (same seed, same result)")->capture_default_str();
+  c.add_flag("-q,--quiet", a.quiet, "No summary");
+}
+
+Result<register3d::PlanarMotion> ParseMotion(const std::string& text) {
+  std::stringstream in(text);
+  std::string part;
+  double v[3];
+  int n = 0;
+  while (std::getline(in, part, ',')) {
+    char* end = nullptr;
+    if (n == 3 || part.empty()) return Error{"--motion: want THETA_DEG,TX,TZ, got '" + text + "'"};
+    v[n] = std::strtod(part.c_str(), &end);
+    if (*end != '\0' || !std::isfinite(v[n])) return Error{"--motion: '" + part + "' is not a number"};
+    ++n;
+  }
+  if (n != 3) return Error{"--motion: want THETA_DEG,TX,TZ, got '" + text + "'"};
+  return register3d::PlanarMotion{v[0] * M_PI / 180, v[1], v[2]};
+}
+
+int Run(const Register3dArgs& a) {
+  auto motion = ParseMotion(a.motion);
+  if (!motion.ok()) return Fail(motion.error().message);
+  register3d::Register3dOptions o;
+  if (a.method == "abc") o.method = register3d::Method::kAbc;
+  else if (a.method == "ga") o.method = register3d::Method::kGa;
+  else if (a.method == "icp") o.method = register3d::Method::kIcp;
+  else return Fail("--method: want abc, ga or icp, got '" + a.method + "'");
+  if (a.rectify == "shared") o.rectify = register3d::RectifyMode::kShared;
+  else if (a.rectify == "none") o.rectify = register3d::RectifyMode::kNone;
+  else return Fail("--rectify: want shared or none, got '" + a.rectify + "'");
+  o.abc.population = o.ga.population = a.population;
+  o.abc.cycles = a.cycles;
+  o.ga.generations = a.generations;
+  o.abc.seed = o.ga.seed = o.seed = a.seed;
+  o.theta_range_deg = a.theta_range_deg;
+  o.translation_range_fraction = a.translation_range;
+  o.cell_fraction = a.cell_fraction;
+  std::string why;
+  if (!o.IsValid(&why)) return Fail(why);
+
+  auto model = pointcloud::ReadPointCloud(a.model);
+  if (!model.ok()) return Fail(model.error().message);
+  auto scene = pointcloud::ReadPointCloud(a.scene);
+  if (!scene.ok()) return Fail(scene.error().message);
+  auto rep = register3d::Register3d(*model, *scene, *motion, o);
+  if (!rep.ok()) return Fail(rep.error().message);
+
+  std::error_code ec;
+  std::filesystem::create_directories(a.out, ec);
+  if (ec) return Fail(a.out + ": cannot create: " + ec.message());
+  const std::filesystem::path dir(a.out);
+  std::string transform;
+  char buf[128];
+  for (int r = 0; r < 4; ++r) {
+    std::snprintf(buf, sizeof buf, "%.9g %.9g %.9g %.9g\n", rep->transform(r, 0), rep->transform(r, 1), rep->transform(r, 2),
+                  rep->transform(r, 3));
+    transform += buf;
+  }
+  if (Status s = WriteText(dir / "transform.txt", transform); !s.ok()) return Fail(s.error().message);
+  nlohmann::json j;
+  j["method"] = a.method;
+  j["rms"] = rep->rms;
+  j["overlap"] = rep->overlap;
+  j["global"] = {{"cost", rep->global_cost}, {"overlap", rep->global_overlap}, {"iterations", rep->global_iterations},
+                 {"evaluations", rep->evaluations}};
+  j["icp"] = {{"iterations", rep->icp_iterations}, {"converged", rep->icp_converged}};
+  j["points"] = {{"model", rep->model_points}, {"scene", rep->scene_points}, {"sifted_model", rep->sifted_model},
+                 {"sifted_scene", rep->sifted_scene}, {"quantised_model", rep->quantised_model},
+                 {"quantised_scene", rep->quantised_scene}};
+  j["extent"] = rep->extent;
+  j["cell_size"] = rep->cell_size;
+  j["seconds"] = {{"sift", rep->seconds.sift}, {"quantise", rep->seconds.quantise}, {"global", rep->seconds.global},
+                  {"icp", rep->seconds.icp}, {"total", rep->seconds.total}};
+  j["transform"] = std::vector<std::vector<double>>(4, std::vector<double>(4));
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) j["transform"][r][c] = rep->transform(r, c);
+  if (Status s = WriteText(dir / "report.json", j.dump(2) + "\n"); !s.ok()) return Fail(s.error().message);
+  if (Status s = pointcloud::WritePly(dir / "merged.ply", register3d::Merge(*model, *scene, rep->transform),
+                                      pointcloud::PlyFormat::kBinaryLittleEndian);
+      !s.ok())
+    return Fail(s.error().message);
+  if (!a.quiet) {
+    std::printf("register3d (%s): rms %.4g over %zu pairs, %d global iterations, %d icp iterations, %.2f s; wrote %s\n",
+                a.method.c_str(), rep->rms, rep->overlap, rep->global_iterations, rep->icp_iterations, rep->seconds.total,
+                a.out.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+void AddRegister3dCommand(CLI::App& app, Subcommands& out) {
+  Register<Register3dArgs>(app, out, "register3d",
+                           "Register two point clouds with small overlap (bee colony + ICP); writes transform.txt, "
+                           "report.json, merged.ply",
+                           Bind, Run);
+}
+
+}  // namespace combwatch::cli
