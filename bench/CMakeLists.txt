@@ -22,3 +22,6 @@ add_library(combwatch_bench_graph STATIC mapping/synthetic_graph.cc)
 target_link_libraries(combwatch_bench_graph PUBLIC combwatch_core)
 add_executable(graph_bench mapping/graph_bench.cc)
 target_link_libraries(graph_bench PRIVATE combwatch_bench_graph)
+
+# 3D scant-overlap registration against PCL (optional peer; docs/register3d.md).
+add_subdirectory(register3d)

@@ -3,7 +3,7 @@
 file(GLOB_RECURSE CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_library(combwatch_core STATIC ${CORE_SOURCES})
 target_link_libraries(combwatch_core PUBLIC ${OpenCV_LIBS} Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json
-                      Threads::Threads PkgConfig::VIPS)
+                      Threads::Threads PkgConfig::VIPS nanoflann::nanoflann)
 target_include_directories(combwatch_core PUBLIC ${OpenCV_INCLUDE_DIRS})
 # Reductions in the KLT's accumulation loop vectorise under `omp simd` without
 # pulling in the OpenMP runtime; sqrt in the image loops vectorises only when

@@ -80,5 +80,6 @@ void AddHistoryCommand(CLI::App& app, Subcommands& out);
 void AddMapCommand(CLI::App& app, Subcommands& out);
 void AddMosaicCommands(CLI::App& app, Subcommands& out);
 void AddServeCommand(CLI::App& app, Subcommands& out);
+void AddRegister3dCommand(CLI::App& app, Subcommands& out);
 
 }  // namespace combwatch::cli

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   AddMapCommand(app, commands);
   AddMosaicCommands(app, commands);
   AddServeCommand(app, commands);
+  AddRegister3dCommand(app, commands);
 
   try {
     app.parse(argc, argv);
