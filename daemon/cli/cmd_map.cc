@@ -4,6 +4,8 @@
 #include <memory>
 
 #include "core/mapping/map_job.h"
+#include "core/mosaic/mosaic.h"
+#include "core/registration/abc.h"
 #include "daemon/cli/cli_common.h"
 
 namespace fs = std::filesystem;
@@ -52,14 +54,29 @@ int Run(const MapArgs& a) {
   o.graph.threads = a.solver_threads;
   if (!ParseWeightScheme(a.weights, &o.mapping.weights.scheme)) return Fail("--weights must be none, binary or distance");
   // Recovery of lost inter-row pairs: the bee colony (core/registration/abc.h)
-  // is set as o.mapping.recover unless --no-recovery; this build has no
-  // colony linked in, so no pair is recovered and report.json says so
-  // (options.recovery is empty).
+  // over a window of three cells, seeding the inter-row KLT; only a result
+  // that passes the KLT's criterion, and is not ambiguous between two cells,
+  // becomes an edge.
+  auto scan = LoadScan(a.scan);
+  if (!scan.ok()) return Fail(scan.error().message);
+  if (!a.no_recovery) {
+    AbcOptions abc;
+    constexpr double kCellMm = 5.4;  // worker cell width across flats (Apis mellifera)
+    abc.cell_px = kCellMm * 1000.0 / scan->meta.pixel_size_um;
+    std::string abc_why;
+    if (!abc.IsValid(&abc_why)) return Fail("bee colony: " + abc_why);
+    const KltOptions inter = o.mapping.inter_klt;
+    o.mapping.recover = [abc, inter](const PreparedFrame& fi, const PreparedFrame& fj,
+                                     const Affine2& start) -> std::optional<KltResult> {
+      auto r = AbcRecover(fi, fj, start, abc, inter);
+      if (!r.ok() || r->ambiguous || !r->klt.success) return std::nullopt;
+      return r->klt;
+    };
+    o.mapping.recover_name = "abc";
+  }
   std::string why;
   if (!o.IsValid(&why)) return Fail(why);
 
-  auto scan = LoadScan(a.scan);
-  if (!scan.ok()) return Fail(scan.error().message);
   std::error_code ec;
   fs::create_directories(a.out, ec);
   if (ec) return Fail(a.out + ": " + ec.message());
@@ -72,9 +89,25 @@ int Run(const MapArgs& a) {
   });
   if (!result.ok()) return Fail(result.error().message);
   const MapResult& r = *result;
-  // The mosaic (core/mosaic) goes here unless --no-mosaic: WriteMosaic(scan,
-  // {{"mosaic", "optimised", r.solution.poses}, {"odometry", "odometry only",
-  // r.graph.odometry}}, ...), poses per node (r.graph.node_frame).
+  // The mosaic: optimised and odometry-only layers, later frames on top.
+  std::optional<MosaicReport> mosaic;
+  if (!a.no_mosaic) {
+    MosaicLayer optimised{"mosaic", "optimised", std::vector<std::optional<Affine2>>(scan->frames.size())};
+    MosaicLayer odometry{"odometry", "odometry only", std::vector<std::optional<Affine2>>(scan->frames.size())};
+    for (size_t n = 0; n < r.graph.node_frame.size(); ++n) {
+      optimised.poses[r.graph.node_frame[n]] = r.solution.poses[n];
+      odometry.poses[r.graph.node_frame[n]] = r.graph.odometry[n];
+    }
+    MosaicOptions mo;
+    auto viewer = FindViewerDir();
+    if (viewer.ok()) mo.viewer_dir = *viewer;
+    else mo.write_page = false;  // the tiles still get written; the page needs the viewer
+    ProgressBar mosaic_bar("mosaic", a.quiet);
+    auto m = WriteMosaic(*scan, {optimised, odometry}, mo, a.out, [&](size_t d, size_t t) { mosaic_bar(d, t); });
+    if (!m.ok()) return Fail("mosaic: " + m.error().message);
+    mosaic = *m;
+    if (!viewer.ok()) std::fprintf(stderr, "combwatch: no index.html: %s\n", viewer.error().message.c_str());
+  }
 
   const fs::path out(a.out);
   for (const auto& [name, text] : {std::pair<const char*, std::string>{"poses.csv", PosesCsv(*scan, r)},
@@ -84,6 +117,7 @@ int Run(const MapArgs& a) {
     if (!st.ok()) return Fail(st.error().message);
   }
   PrintIssues(r.issues);
+  if (mosaic) PrintIssues(mosaic->issues);
   if (!a.quiet) {
     std::printf("frames %zu, nodes %zu, rows %zu\n", scan->frames.size(), r.graph.node_frame.size(),
                 r.graph.rows.rows.size());
@@ -95,7 +129,7 @@ int Run(const MapArgs& a) {
     std::printf("solve %.3f s (%d rounds, %d iterations); register %.1f s; total %.1f s\n", r.solve_seconds,
                 r.solution.rounds, r.solution.iterations, r.register_seconds, r.total_seconds);
   }
-  return r.issues.empty() ? 0 : kExitInputDefects;
+  return r.issues.empty() && (!mosaic || mosaic->issues.empty()) ? 0 : kExitInputDefects;
 }
 
 }  // namespace
