@@ -592,8 +592,19 @@ void Daemon::Finisher() {
     Stopped s;
     {
       std::unique_lock<std::mutex> lock(finish_mutex_);
-      finish_cv_.wait(lock, [&] { return !finish_queue_.empty() || (stop_ && finishing_ == 0); });
-      if (finish_queue_.empty()) return;
+      // Wakes every second to retry history rows the database did not take
+      // (never on the main loop: a locked database must not starve the watchdog).
+      if (!finish_cv_.wait_for(lock, std::chrono::seconds(1),
+                               [&] { return !finish_queue_.empty() || (stop_ && finishing_ == 0); })) {
+        lock.unlock();
+        FlushHistory();
+        continue;
+      }
+      if (finish_queue_.empty()) {
+        lock.unlock();
+        FlushHistory();
+        return;
+      }
       s = std::move(finish_queue_.front());
       finish_queue_.pop_front();
     }
@@ -819,7 +830,6 @@ void Daemon::UpdateDriverMetrics() {
 
 void Daemon::Tick() {
   UpdateDriverMetrics();
-  FlushHistory();
   HealthInputs in;
   in.now_ns = NowNs();
   {

@@ -102,6 +102,7 @@ void MappingWorker::Loop() {
       continue;
     }
     std::string error;
+    found_previous_ = false;
     const bool ok = RunJob(*job, &error);
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -114,7 +115,7 @@ void MappingWorker::Loop() {
       if (Status st = history_.FinishJob(job->id, ok, error, NowNs()); !st)
         log_.Error("mapping", "cannot record the job's outcome: " + st.error().message, job->scan_id);
     }
-    if (ok) log_.Info("mapping", "map written to " + job->output_dir, job->scan_id);
+    if (ok && !found_previous_) log_.Info("mapping", "map written to " + job->output_dir, job->scan_id);
     else log_.Error("mapping", "mapping job failed: " + error, job->scan_id);
     if (on_finished_) on_finished_(ok);
   }
@@ -142,6 +143,7 @@ bool MappingWorker::RunJob(const MappingJob& job, std::string* error) {
   // before recording the outcome left a finished map; do not run it again.
   if (fs::is_directory(out, ec)) {
     log_.Info("mapping", "map of a previous run found complete in " + out.string(), job.scan_id);
+    found_previous_ = true;
     return true;
   }
   fs::remove_all(partial, ec);
@@ -202,7 +204,7 @@ bool MappingWorker::RunJob(const MappingJob& job, std::string* error) {
         kill(pid, SIGKILL);
       }
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   child_ = 0;
   if (!(WIFEXITED(status) && (WEXITSTATUS(status) == 0 || WEXITSTATUS(status) == 3))) {

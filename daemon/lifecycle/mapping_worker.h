@@ -65,6 +65,7 @@ class MappingWorker {
   bool last_failed_ = false;
   std::string last_error_;
   std::atomic<int> child_{0};
+  bool found_previous_ = false;  // the job's map was committed by an earlier run
 };
 
 }  // namespace combwatch::daemon

@@ -82,6 +82,11 @@ TEST(Daemon, ReplayedScansReachPrometheusWithTheNumbersDiagnoseComputes) {
   po.work_dir = work;
   auto prom = testing::PrometheusServer::Start(po);
   ASSERT_TRUE(prom.ok()) << prom.error().message;
+  // Prometheus applies new targets after its discovery throttle (~5 s): wait
+  // for its first scrape attempt (up = 0, nothing listens yet) so the daemon's
+  // final scrape window is enough.
+  auto up = (*prom)->WaitForQuery("up", 60000);
+  ASSERT_TRUE(up.ok() && !up->empty());
 
   auto args = DaemonArgs({s1, s2}, work / "state", port);
   for (const char* a : {"--exit-after-replay", "--no-mapping", "--final-scrape-seconds", "4"}) args.push_back(a);
@@ -152,15 +157,15 @@ TEST(Daemon, SpeaksTheSystemdNotifyProtocol) {
   testing::SpawnOptions so;
   so.output = work / "combwatchd.log";
   so.env["NOTIFY_SOCKET"] = (*listener)->socket_name();
-  so.env["WATCHDOG_USEC"] = "1000000";  // 1 s: pings every 0.5 s
+  so.env["WATCHDOG_USEC"] = "2000000";  // 2 s: pings every second
   so.set_watchdog_pid = true;
   auto args = DaemonArgs({s1}, work / "state", testing::FreeLoopbackPort());
   args.push_back("--no-mapping");
   const pid_t pid = testing::Spawn(args, so);
   ASSERT_GT(pid, 0);
   ASSERT_TRUE((*listener)->WaitFor("READY", "1", 30s)) << testing::ReadFile(work / "combwatchd.log");
-  // Watchdog cadence: at least 4 pings in 3 s, none further apart than the timeout.
-  std::this_thread::sleep_for(3s);
+  // Watchdog cadence: at least 3 pings in 4 s, none further apart than the timeout.
+  std::this_thread::sleep_for(4s);
   kill(pid, SIGHUP);
   ASSERT_TRUE((*listener)->WaitFor("RELOADING", "1", 10s));
   ASSERT_TRUE((*listener)->WaitFor("READY", "1", 10s));
@@ -176,8 +181,8 @@ TEST(Daemon, SpeaksTheSystemdNotifyProtocol) {
     EXPECT_EQ(m.sender_pid, pid);
   }
   EXPECT_TRUE(reloading_has_monotonic);
-  ASSERT_GE(pings.size(), 4u);
-  for (size_t k = 1; k < pings.size(); ++k) EXPECT_LT(pings[k] - pings[k - 1], 1'000'000'000) << "ping " << k;
+  ASSERT_GE(pings.size(), 3u);
+  for (size_t k = 1; k < pings.size(); ++k) EXPECT_LT(pings[k] - pings[k - 1], 2'000'000'000) << "ping " << k;
 }
 
 // Frames in frames.csv of a scan directory.

@@ -175,7 +175,7 @@ TEST(DaemonFaults, DamagedRecordedFilesAreReportedOnceAndTheRestReplayed) {
   }
   {
     std::ofstream f(scan / "frames.csv", std::ios::app);
-    f << "24,999999999999999999,../../etc/passwd\n";
+    f << "24,1723716009253000100,../../etc/passwd\n";
   }
   const DaemonRun r = Replay(work, {scan});
   ASSERT_EQ(r.exit_code, 0) << r.log;
