@@ -25,7 +25,7 @@ constexpr const char* kVersion = "0.1.0";
 }
 
 int main(int argc, char** argv) {
-  KeepLargeAllocations();
+  KeepLargeAllocationsBounded();
   CLI::App app{"combwatchd: records gantry scans, measures the hardware after each scan, exports it for Prometheus"};
   app.set_version_flag("--version", std::string("combwatchd ") + kVersion);
   std::string config_path, log_level, state_dir, metrics_bind, replay_faults;

@@ -114,7 +114,7 @@ struct ScanSection {
 // DiagnoseOptions defaults (the same numbers `combwatch diagnose` uses).
 struct DiagnosticsSection {
   int threads = 0;               // registration workers; 0 = all cores
-  int queue_frames = 64;         // frames waiting for registration before pairs are skipped (counted)
+  int queue_frames = 16;         // frames queued for the recorder (each holds its image: 16 x 1920x1080 = 33 MB + heatmaps); live sources drop beyond it (counted)
   int neighbours = 2;
   bool require_consistency = true;
   double consistency_px = 1.0;

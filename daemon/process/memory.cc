@@ -11,4 +11,11 @@ void KeepLargeAllocations() {
   mallopt(M_TOP_PAD, 64 * 1024 * 1024);
 }
 
+void KeepLargeAllocationsBounded() {
+  mallopt(M_MMAP_THRESHOLD, 64 * 1024 * 1024);
+  mallopt(M_TRIM_THRESHOLD, 64 * 1024 * 1024);
+  mallopt(M_TOP_PAD, 16 * 1024 * 1024);
+  mallopt(M_ARENA_MAX, 4);
+}
+
 }  // namespace combwatch

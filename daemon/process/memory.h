@@ -15,4 +15,11 @@ namespace combwatch {
 
 void KeepLargeAllocations();
 
+// The daemon's variant: the same reuse of image-sized blocks, but with at
+// most four malloc arenas and the heap trimmed beyond 64 MB of free space.
+// combwatchd runs a dozen threads for months; with one arena per thread and
+// no trimming each arena kept its own peak (518 MB resident on a 1920x1080
+// replay, flat over the scan) against a 500 MB budget.
+void KeepLargeAllocationsBounded();
+
 }  // namespace combwatch
