@@ -1,5 +1,7 @@
 #include "core/registration/coarse_score.h"
 
+#include "core/registration/row_interval.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -19,28 +21,9 @@ inline float Bilinear(const cv::Mat& img, float x, float y) {
 }
 
 // Columns [u0, u1] of template row v that t maps inside [0, w-1) x [0, h-1)
-// (the bilinear sampler's domain): each bound is linear in u.
+// (the bilinear sampler's domain, kept a hair inside).
 bool RowSpan(const Affine2& t, int v, int template_w, int w, int h, int* u0, int* u1) {
-  double lo = 0, hi = template_w - 1;
-  auto clip = [&](double slope, double offset, double max_v) {
-    // 0 <= slope * u + offset < max_v, kept a hair inside.
-    const double lo_v = 0.0, hi_v = max_v - 1e-3;
-    if (std::abs(slope) < 1e-12) {
-      if (offset < lo_v || offset > hi_v) hi = -1;
-      return;
-    }
-    double a = (lo_v - offset) / slope, b = (hi_v - offset) / slope;
-    if (a > b) std::swap(a, b);
-    lo = std::max(lo, a);
-    hi = std::min(hi, b);
-  };
-  clip(t.a, t.b * v + t.tx, w - 1);
-  clip(t.c, t.d * v + t.ty, h - 1);
-  // Decide in double: a near-zero slope puts a bound far outside int range.
-  if (!(lo <= hi)) return false;
-  *u0 = int(std::ceil(lo));
-  *u1 = int(std::floor(hi));
-  return *u0 <= *u1;
+  return RowInterval(t, v, template_w, 0.0, w - 1 - 1e-3, 0.0, h - 1 - 1e-3, u0, u1);
 }
 
 cv::Mat Magnitude(const PyramidLevel& l, double sigma) {

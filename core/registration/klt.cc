@@ -1,5 +1,7 @@
 #include "core/registration/klt.h"
 
+#include "core/registration/row_interval.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -57,31 +59,6 @@ struct Samples {
   size_t size() const { return x.size(); }
 };
 
-// The template columns [u0, u1] of row v that `t` maps inside a w x h image
-// shrunk by `margin`: each bound is linear in u, so the set is an interval.
-bool RowInterval(const Affine2& t, int v, int template_w, int w, int h, double margin, int* u0, int* u1) {
-  double lo = 0, hi = template_w - 1;
-  auto clip = [&](double slope, double offset, double min_v, double max_v) {
-    // min_v <= slope * u + offset <= max_v
-    if (std::abs(slope) < 1e-12) {
-      if (offset < min_v || offset > max_v) hi = -1;
-      return;
-    }
-    double a = (min_v - offset) / slope, b = (max_v - offset) / slope;
-    if (a > b) std::swap(a, b);
-    lo = std::max(lo, a);
-    hi = std::min(hi, b);
-  };
-  clip(t.a, t.b * v + t.tx, margin, w - 1 - margin);
-  clip(t.c, t.d * v + t.ty, margin, h - 1 - margin);
-  // A near-zero slope puts a bound far outside int's range; nothing outside
-  // [0, template_w) matters, so clamp before converting (NaN: empty row).
-  if (!(lo <= hi)) return false;
-  *u0 = int(std::ceil(std::clamp(lo, -1.0, double(template_w))));
-  *u1 = int(std::floor(std::clamp(hi, -1.0, double(template_w))));
-  return *u0 <= *u1;
-}
-
 // Picks template pixels inside the predicted overlap: all with some gradient
 // when they fit the budget, else the strongest gradient in each g x g cell,
 // which keeps them spread over the overlap (bees are high-contrast and would
@@ -95,7 +72,8 @@ Samples SelectSamples(const PyramidLevel& tj, const PyramidLevel& li, const Affi
   std::vector<int> row_u0(h), row_u1(h);
   size_t inside = 0;
   for (int v = 0; v < h; ++v) {
-    if (!RowInterval(t_level, v, w, li.image.cols, li.image.rows, margin, &row_u0[v], &row_u1[v])) {
+    if (!RowInterval(t_level, v, w, margin, li.image.cols - 1 - margin, margin, li.image.rows - 1 - margin, &row_u0[v],
+                     &row_u1[v])) {
       row_u0[v] = 1;
       row_u1[v] = 0;
     }
