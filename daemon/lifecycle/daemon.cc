@@ -496,6 +496,14 @@ void Daemon::StartScan(const drivers::ScanControlEvent& control) {
   // A replay as fast as possible is not real time: registration may take the
   // time it needs. Anything live (or paced) must never hold up recording.
   stream.block_when_full = drivers_.replay && config_.replay.speed == 0;
+  // Each queued task holds a decoded frame and each prepared one four float
+  // planes (33 MB at 1920x1080): keep just enough work queued to feed the
+  // workers, not the library's default.
+  {
+    const int t = config_.diagnostics.threads > 0 ? config_.diagnostics.threads
+                                                  : int(std::max(1u, std::thread::hardware_concurrency()));
+    stream.max_tasks = size_t(2 * t + 2);
+  }
   stream.heatmap_source = "none";
   DiagnoseOptions d = config_.diagnostics.ToDiagnoseOptions();
   ScanSession::HeatmapFn heatmap;
