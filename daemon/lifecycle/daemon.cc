@@ -1,13 +1,9 @@
 #include "daemon/lifecycle/daemon.h"
 
 #include <signal.h>
-#include <sys/resource.h>
 #include <sys/signalfd.h>
 #include <sys/statvfs.h>
-#include <sys/syscall.h>
-#include <sys/wait.h>
 #include <poll.h>
-#include <sched.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -303,7 +299,6 @@ class Daemon {
   std::condition_variable finish_cv_;
   std::deque<Stopped> finish_queue_;
   std::atomic<int> finishing_{0};
-  std::atomic<int64_t> scans_concluded_{0};
 
   // Shared state for health (under state_mutex_).
   std::mutex state_mutex_;
@@ -618,7 +613,6 @@ void Daemon::Finisher() {
     }
     Conclude(std::move(s.session), s.interrupted, s.reason);
     --finishing_;
-    ++scans_concluded_;
     finish_cv_.notify_all();
   }
 }

@@ -183,7 +183,6 @@ bool MappingWorker::RunJob(const MappingJob& job, std::string* error) {
     execvp(argv[0], argv.data());
     _exit(127);
   }
-  child_ = pid;
   int status = 0;
   std::optional<std::chrono::steady_clock::time_point> term_sent;
   for (;;) {
@@ -206,7 +205,6 @@ bool MappingWorker::RunJob(const MappingJob& job, std::string* error) {
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  child_ = 0;
   if (!(WIFEXITED(status) && (WEXITSTATUS(status) == 0 || WEXITSTATUS(status) == 3))) {
     if (WIFEXITED(status) && WEXITSTATUS(status) == 127) *error = args[0] + ": cannot execute";
     else if (WIFEXITED(status)) *error = "combwatch map exited with status " + std::to_string(WEXITSTATUS(status)) + " (see " + log_path + ")";

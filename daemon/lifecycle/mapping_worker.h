@@ -64,7 +64,6 @@ class MappingWorker {
   std::atomic<size_t> depth_{0};
   bool last_failed_ = false;
   std::string last_error_;
-  std::atomic<int> child_{0};
   bool found_previous_ = false;  // the job's map was committed by an earlier run
 };
 

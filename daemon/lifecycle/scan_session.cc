@@ -80,7 +80,6 @@ Status ScanSession::EnsureWriter(int width, int height) {
 }
 
 Status ScanSession::AddPosition(const drivers::PositionReport& report) {
-  last_activity_ns_ = std::max(last_activity_ns_, report.timestamp_ns);
   if (!std::isfinite(report.x_mm) || !std::isfinite(report.y_mm) ||
       (!positions_.empty() && report.timestamp_ns <= positions_.back().timestamp_ns)) {
     ++counters_.positions_rejected;
@@ -119,7 +118,6 @@ Status ScanSession::AddFrame(const drivers::CameraFrame& frame) {
   if (Status st = writer_->AddFrame(next_index_, frame.timestamp_ns, image, heatmap); !st) return st;
   if (!last_frame_ns_) first_frame_ns_ = frame.timestamp_ns;
   last_frame_ns_ = frame.timestamp_ns;
-  last_activity_ns_ = std::max(last_activity_ns_, frame.timestamp_ns);
   char name[32];
   std::snprintf(name, sizeof name, "frame_%06d.png", next_index_);
   pending_.push_back({FrameEntry{next_index_, frame.timestamp_ns, name}, image, heatmap});

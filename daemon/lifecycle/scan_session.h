@@ -82,9 +82,6 @@ class ScanSession {
   const ScanMeta& meta() const { return meta_; }
   const std::filesystem::path& dir() const;
   const SessionCounters& counters() const { return counters_; }
-  const DiagnosisStream* stream() const { return stream_.get(); }
-  int64_t last_activity_ns() const { return last_activity_ns_; }
-  size_t pending_frames() const { return pending_.size(); }
 
  private:
   ScanSession() = default;
@@ -108,7 +105,6 @@ class ScanSession {
   int next_index_ = 0;
   std::optional<int64_t> last_frame_ns_;
   int64_t first_frame_ns_ = 0;
-  int64_t last_activity_ns_ = 0;
   SessionCounters counters_;
 };
 
