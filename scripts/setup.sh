@@ -5,7 +5,8 @@
 set -eu
 
 # Build and test dependencies, by area (clang-14 and its runtime: the libFuzzer
-# targets, scripts/fuzz.sh).
+# targets, scripts/fuzz.sh; slurm and munge: the Slurm mapping backend and the
+# single-node cluster its tests bring up on localhost).
 PACKAGES="
   ca-certificates build-essential cmake pkg-config
   libopencv-dev libeigen3-dev libceres-dev libvips-dev
@@ -18,6 +19,7 @@ PACKAGES="
   prometheus
   chromium
   clang-14 libclang-rt-14-dev
+  slurm-client slurmctld slurmd munge
 "
 # Benchmark peers only (PCL for the 3D registration benchmark): `setup.sh --bench`.
 if [ "${1:-}" = "--bench" ]; then
