@@ -158,6 +158,7 @@ nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptio
                   {"recovery", options.mapping.recover ? options.mapping.recover_name : std::string()},
                   {"lambda_aff", options.graph.lambda_aff},
                   {"odometry_sigma_px", options.graph.odometry_sigma_px},
+                  {"odometry_step_sigma_px", options.graph.odometry_step_sigma_px},
                   {"cache_frames", options.mapping.cache_frames}};
   nlohmann::json issues = nlohmann::json::array();
   for (const auto& issue : r.issues) issues.push_back(issue.ToString());

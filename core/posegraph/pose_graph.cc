@@ -112,13 +112,63 @@ struct AffineRegulariser {
   }
 };
 
+// Frame 0's pose with its translation and rotation held: of [a, b, tx, c,
+// d, ty] it moves a, d and the symmetric part of b and c (b and c by the same
+// amount), so tx, ty and c - b, the rotation's angle to first order, stay
+// exactly as they start. A linear manifold: x + B delta.
+class GaugeManifold final : public ceres::Manifold {
+ public:
+  int AmbientSize() const override { return 6; }
+  int TangentSize() const override { return 3; }
+  bool Plus(const double* x, const double* delta, double* x_plus_delta) const override {
+    std::copy(x, x + 6, x_plus_delta);
+    x_plus_delta[0] += delta[0];
+    x_plus_delta[1] += delta[2];
+    x_plus_delta[3] += delta[2];
+    x_plus_delta[4] += delta[1];
+    return true;
+  }
+  bool PlusJacobian(const double*, double* jacobian) const override {
+    std::fill(jacobian, jacobian + 18, 0.0);  // row-major 6 x 3
+    jacobian[0 * 3 + 0] = 1;
+    jacobian[1 * 3 + 2] = 1;
+    jacobian[3 * 3 + 2] = 1;
+    jacobian[4 * 3 + 1] = 1;
+    return true;
+  }
+  bool Minus(const double* y, const double* x, double* y_minus_x) const override {
+    y_minus_x[0] = y[0] - x[0];
+    y_minus_x[1] = y[4] - x[4];
+    y_minus_x[2] = 0.5 * ((y[1] - x[1]) + (y[3] - x[3]));
+    return true;
+  }
+  bool MinusJacobian(const double*, double* jacobian) const override {
+    std::fill(jacobian, jacobian + 18, 0.0);  // row-major 3 x 6
+    jacobian[0 * 6 + 0] = 1;
+    jacobian[1 * 6 + 4] = 1;
+    jacobian[2 * 6 + 1] = 0.5;
+    jacobian[2 * 6 + 3] = 0.5;
+    return true;
+  }
+};
+
 std::array<std::array<double, 2>, 9> EdgeGrid(const GraphEdge& g, int width, int height) {
   if (!(g.region[2] > g.region[0] && g.region[3] > g.region[1])) return Grid(width, height);
+  // A thin strip (the short side under a third of the long one) measures
+  // little but its translation: on the sim drift preset the 60 px inter-row
+  // strips had rotation errors up to 0.016 rad and y-scale errors of
+  // 0.01-0.05, 1-4 px at the strip's ends, and the graph bent whole rows (a
+  // 3-4 px drift by each row's end) to honour them. Such an edge constrains
+  // the translation at the strip's centre only (its 9 points coincide);
+  // the rotation between rows comes from the several strips along each row,
+  // the scale and shear from the affine regulariser's common strain.
+  const double gw = g.region[2] - g.region[0], gh = g.region[3] - g.region[1];
+  const bool thin = gw < gh / 3 || gh < gw / 3;
+  const double sx = thin ? 0.0 : 0.5 * gw, sy = thin ? 0.0 : 0.5 * gh;
+  const double cx = 0.5 * (g.region[0] + g.region[2]), cy = 0.5 * (g.region[1] + g.region[3]);
   std::array<std::array<double, 2>, 9> out;
   for (int gy = 0; gy < 3; ++gy)
-    for (int gx = 0; gx < 3; ++gx)
-      out[size_t(gy * 3 + gx)] = {g.region[0] + 0.5 * gx * (g.region[2] - g.region[0]),
-                                  g.region[1] + 0.5 * gy * (g.region[3] - g.region[1])};
+    for (int gx = 0; gx < 3; ++gx) out[size_t(gy * 3 + gx)] = {cx + (gx - 1) * sx, cy + (gy - 1) * sy};
   return out;
 }
 
@@ -138,7 +188,12 @@ bool GraphOptions::IsValid(std::string* error) const {
   if (!(min_huber_px > 0) || !std::isfinite(min_huber_px)) { *error = "min_huber_px must be > 0"; return false; }
   if (!(lambda_aff >= 0) || !std::isfinite(lambda_aff)) { *error = "lambda_aff must be >= 0"; return false; }
   if (!(odometry_sigma_px > 0) || !std::isfinite(odometry_sigma_px)) { *error = "odometry_sigma_px must be > 0"; return false; }
+  if (!(odometry_step_sigma_px >= 0) || !std::isfinite(odometry_step_sigma_px)) {
+    *error = "odometry_step_sigma_px must be >= 0";
+    return false;
+  }
   if (!(function_tolerance > 0 && function_tolerance < 1)) { *error = "function_tolerance must be in (0, 1)"; return false; }
+  if (!(reject_factor >= 0) || !std::isfinite(reject_factor)) { *error = "reject_factor must be >= 0"; return false; }
   if (threads < 1 || threads > 256) { *error = "threads must be in 1..256"; return false; }
   return true;
 }
@@ -225,13 +280,34 @@ Result<GraphSolution> SolvePoseGraph(const std::vector<Affine2>& odometry, const
   for (int k = 1; k < n; ++k) {
     problem.AddResidualBlock(new OdometryPriorCost(odometry[size_t(k)], cu, cv, options.odometry_sigma_px), nullptr,
                              params[size_t(k)].data());
-    if (options.lambda_aff > 0) {
+  }
+  if (options.lambda_aff > 0) {
+    for (int k = 0; k < n; ++k) {
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AffineRegulariser, 3, 6>(
                                    new AffineRegulariser{options.lambda_aff * half_diagonal}),
                                nullptr, params[size_t(k)].data());
     }
   }
-  problem.SetParameterBlockConstant(params[0].data());
+  const double step_sqrt_weight = options.odometry_step_sigma_px > 0 ? 1.0 / options.odometry_step_sigma_px : 0;
+  if (step_sqrt_weight > 0) {
+    const auto grid = Grid(width, height);
+    for (int k = 1; k < n; ++k) {
+      const Affine2 step = odometry[size_t(k - 1)].Inverse() * odometry[size_t(k)];
+      problem.AddResidualBlock(new EdgeCost(grid, step, &step_sqrt_weight), nullptr, params[size_t(k - 1)].data(),
+                               params[size_t(k)].data());
+    }
+  }
+  // The gauge: frame 0's translation and rotation. Its scale and shear are
+  // regularised like every frame's: they are the camera's, which jitters
+  // from frame to frame (the sim's 3e-4), and holding frame 0's exactly at
+  // the identity carried its own jitter into every pose of the map (1.9 px
+  // over a 4640 px row of the sim drift preset at 4e-4). Without
+  // regularisation (lambda_aff 0) the whole linear part is held.
+  if (options.lambda_aff > 0) {
+    problem.SetManifold(params[0].data(), new GaugeManifold);
+  } else {
+    problem.SetParameterBlockConstant(params[0].data());
+  }
 
   ceres::Solver::Options solver;
   solver.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
@@ -261,40 +337,61 @@ Result<GraphSolution> SolvePoseGraph(const std::vector<Affine2>& odometry, const
     return r;
   };
 
-  double last_threshold = -1;
-  for (int round = 0; round < options.outer_rounds; ++round) {
-    std::vector<double> r = residuals_now();
-    const double med = Median(r);
-    std::vector<double> dev(r.size());
-    for (size_t e = 0; e < r.size(); ++e) dev[e] = std::abs(r[e] - med);
-    const double mad = Median(dev);
-    const double threshold = std::max(options.min_huber_px, med + options.huber_mad_factor * 1.4826 * mad);
-    // Converged: the threshold, hence the problem, no longer changes.
-    if (last_threshold > 0 && std::abs(threshold - last_threshold) <= 0.01 * last_threshold) break;
-    last_threshold = threshold;
-    // Huber's IRLS weight: 1 inside the threshold, threshold / e outside.
-    for (size_t e = 0; e < edges.size(); ++e) {
-      const double w = r[e] <= threshold ? 1.0 : threshold / r[e];
-      sqrt_weight[e] = std::sqrt(w * edges[e].weight);
+  // IRLS over the edges not rejected: the threshold from their residuals,
+  // Huber's weight (1 inside the threshold, threshold / e outside) for one
+  // LM solve per round, until the threshold moves by under 1 %.
+  std::vector<bool> rejected(edges.size(), false);
+  auto irls = [&]() -> Status {
+    double last_threshold = -1;
+    for (int round = 0; round < options.outer_rounds; ++round) {
+      const std::vector<double> r = residuals_now();
+      std::vector<double> active;
+      for (size_t e = 0; e < r.size(); ++e)
+        if (!rejected[e]) active.push_back(r[e]);
+      const double med = Median(active);
+      for (double& v : active) v = std::abs(v - med);
+      const double mad = Median(active);
+      const double threshold = std::max(options.min_huber_px, med + options.huber_mad_factor * 1.4826 * mad);
+      if (last_threshold > 0 && std::abs(threshold - last_threshold) <= 0.01 * last_threshold) break;
+      last_threshold = threshold;
+      for (size_t e = 0; e < edges.size(); ++e) {
+        const double w = rejected[e] ? 0.0 : r[e] <= threshold ? 1.0 : threshold / r[e];
+        sqrt_weight[e] = std::sqrt(w * edges[e].weight);
+      }
+      out.huber_px.push_back(threshold);
+      ceres::Solver::Summary summary;
+      ceres::Solve(solver, &problem, &summary);
+      if (summary.termination_type == ceres::FAILURE) return Error{"pose graph: Ceres failed: " + summary.message};
+      if (out.rounds == 0) out.initial_cost = summary.initial_cost;
+      out.final_cost = summary.final_cost;
+      out.iterations += int(summary.iterations.size()) - 1;
+      ++out.rounds;
     }
-    out.huber_px.push_back(threshold);
-    ceres::Solver::Summary summary;
-    ceres::Solve(solver, &problem, &summary);
-    if (summary.termination_type == ceres::FAILURE) {
-      return Error{"pose graph: Ceres failed: " + summary.message};
-    }
-    if (round == 0) out.initial_cost = summary.initial_cost;
-    out.final_cost = summary.final_cost;
-    out.iterations += int(summary.iterations.size()) - 1;
-    ++out.rounds;
+    return {};
+  };
+  if (Status st = irls(); !st.ok()) return st.error();
+  // Gross outliers: Huber still pulls on them with a constant force, and a
+  // wrong pair hundreds of px off (a recovery that snapped to the wrong
+  // cells) bent the scan's weakly held global scale and shear by 1e-3 on the
+  // sim drift preset. Edges beyond reject_factor thresholds leave the graph
+  // and the IRLS runs again without them.
+  if (options.reject_factor > 0 && !out.huber_px.empty()) {
+    const double limit = options.reject_factor * out.huber_px.back();
+    const std::vector<double> r = residuals_now();
+    size_t newly = 0;
+    for (size_t e = 0; e < edges.size(); ++e)
+      if (r[e] > limit) rejected[e] = true, ++newly;
+    if (newly > 0)
+      if (Status st = irls(); !st.ok()) return st.error();
   }
+  out.rejected = rejected;
+  out.rejected_count = size_t(std::count(rejected.begin(), rejected.end(), true));
 
   out.poses.resize(size_t(n));
   for (int k = 0; k < n; ++k) out.poses[size_t(k)] = Affine2::FromArray(params[size_t(k)]);
   out.edge_residual_px = residuals_now();
   const double last = out.huber_px.empty() ? options.min_huber_px : out.huber_px.back();
-  out.inliers = size_t(std::count_if(out.edge_residual_px.begin(), out.edge_residual_px.end(),
-                                     [&](double r) { return r <= last; }));
+  for (size_t e = 0; e < edges.size(); ++e) out.inliers += !rejected[e] && out.edge_residual_px[e] <= last;
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return out;
 }

@@ -21,7 +21,16 @@
 // shear only, never rotation or translation. Odometry prior: per node,
 // (T_i c - O_i c) / odometry_sigma_px at the image centre c, weak next to
 // the edges' 1 px, so a node that lost all visual edges stays where odometry
-// puts it and the problem is never singular.
+// puts it and the problem is never singular. Odometry step prior: per
+// consecutive pair of nodes (k-1, k), the edge residual of the odometry's
+// relative pose O_{k-1}^-1 O_k over the whole frame, divided by
+// odometry_step_sigma_px. The gantry's step between two frames is accurate
+// where its absolute position has drifted, so a frame that lost every
+// visual edge (a bee carpet) is placed by its neighbours' optimised poses
+// and the odometry steps to them, instead of at its drifted absolute
+// odometry (20 px off on the sim drift preset); next to the visual edges'
+// 1 px the step prior is negligible (a 1.3 px step error biases an edge by
+// 1.3 / sigma^2 = 0.0005 px at 50 px).
 //
 // Deterministic for given inputs and threads.
 #pragma once
@@ -40,13 +49,17 @@ struct GraphOptions {
   int max_iterations = 10;           // LM iterations per round
   double huber_mad_factor = 3.0;     // threshold = median + factor * 1.4826 * MAD of edge residual norms
   double min_huber_px = 0.1;         // the threshold never drops below this (px, edge RMS residual)
-  double lambda_aff = 0.1;           // scale/shear regularisation weight (1: a corner px costs like an edge px)
+  // After the IRLS, edges whose residual exceeds reject_factor x the last
+  // threshold are rejected and the IRLS runs again without them; 0 = never.
+  double reject_factor = 10;
+  double lambda_aff = 1.0;           // scale/shear regularisation weight (1: a corner px costs like an edge px)
   // The odometry prior's standard deviation against the edges' 1 px. It must
   // be far above the drift the edges correct: the map departs from odometry
   // by tens of px over a row, and a prior of 200 px pulled a 10 x 200-frame
   // synthetic graph 3 px off the truth where 1e4 px leaves 0.002 px
   // (bench/mapping/graph_bench, zero-noise edges).
   double odometry_sigma_px = 1e4;
+  double odometry_step_sigma_px = 50;  // 0: no step prior
   double function_tolerance = 1e-7;  // LM stop, relative cost change
   int threads = 1;                   // Ceres threads (Jacobian evaluation and factorisation)
 
@@ -65,7 +78,9 @@ struct GraphSolution {
   std::vector<Affine2> poses;          // per node
   std::vector<double> edge_residual_px;  // per edge: RMS over the 9 grid points under `poses`
   std::vector<double> huber_px;        // threshold used in each round
-  size_t inliers = 0;                  // edges whose final residual is within the last threshold
+  size_t inliers = 0;                  // edges not rejected whose final residual is within the last threshold
+  std::vector<bool> rejected;          // per edge: left out as a gross outlier (reject_factor)
+  size_t rejected_count = 0;
   int rounds = 0, iterations = 0;      // outer rounds run, LM iterations over all rounds
   double initial_cost = 0, final_cost = 0;  // Ceres cost of the first and last round
   double seconds = 0;                  // wall time of the whole solve

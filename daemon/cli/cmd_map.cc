@@ -18,7 +18,8 @@ struct MapArgs {
   int threads = 0, intra_neighbours = MappingOptions{}.intra_neighbours,
       inter_neighbours = MappingOptions{}.inter_neighbours, cache_frames = MappingOptions{}.cache_frames;
   int solver_threads = GraphOptions{}.threads;
-  double lambda_aff = GraphOptions{}.lambda_aff, odometry_sigma_px = GraphOptions{}.odometry_sigma_px;
+  double lambda_aff = GraphOptions{}.lambda_aff, odometry_sigma_px = GraphOptions{}.odometry_sigma_px,
+         odometry_step_sigma_px = GraphOptions{}.odometry_step_sigma_px;
   std::string weights = "none";
   bool no_recovery = false, no_mosaic = false, quiet = false;
 };
@@ -36,6 +37,9 @@ void Bind(CLI::App& c, MapArgs& a) {
   c.add_option("--lambda-aff", a.lambda_aff, "Pose graph: scale/shear regularisation weight")->capture_default_str();
   c.add_option("--odometry-sigma", a.odometry_sigma_px, "Pose graph: odometry prior standard deviation (px)")
       ->capture_default_str();
+  c.add_option("--odometry-step-sigma", a.odometry_step_sigma_px,
+               "Pose graph: standard deviation (px) of the odometry step between consecutive frames, 0 = none")
+      ->capture_default_str();
   c.add_option("--solver-threads", a.solver_threads, "Pose graph: Ceres threads")->capture_default_str();
   c.add_option("--cache-frames", a.cache_frames, "Prepared frames kept in memory (LRU)")->capture_default_str();
   c.add_flag("--no-recovery", a.no_recovery, "Do not try to recover inter-row pairs the KLT lost");
@@ -51,6 +55,7 @@ int Run(const MapArgs& a) {
   o.mapping.cache_frames = a.cache_frames;
   o.graph.lambda_aff = a.lambda_aff;
   o.graph.odometry_sigma_px = a.odometry_sigma_px;
+  o.graph.odometry_step_sigma_px = a.odometry_step_sigma_px;
   o.graph.threads = a.solver_threads;
   if (!ParseWeightScheme(a.weights, &o.mapping.weights.scheme)) return Fail("--weights must be none, binary or distance");
   // Recovery of lost inter-row pairs: the bee colony (core/registration/abc.h)

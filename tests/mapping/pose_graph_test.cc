@@ -1,5 +1,7 @@
 #include "core/posegraph/pose_graph.h"
 
+#include <cmath>
+
 #include <gtest/gtest.h>
 
 #include "bench/mapping/synthetic_graph.h"
@@ -24,8 +26,6 @@ bench::SyntheticGraphOptions SmallGraph() {
   return o;
 }
 
-// Noise only: with 2-5 % cell-sized outliers on this 60-frame graph the IRLS
-// started from odometry still ends 34 px off (a known gap, see docs/mapping.md).
 TEST(PoseGraph, RecoversTruthFromNoisyEdges) {
   const auto g = bench::MakeSyntheticGraph(SmallGraph());
   size_t outliers = 0;
@@ -36,9 +36,12 @@ TEST(PoseGraph, RecoversTruthFromNoisyEdges) {
   const double after = bench::PoseRmsPx(s->poses, g.truth, 640, 360);
   EXPECT_GT(before, 5.0);
   EXPECT_LT(after, 0.5);
-  // Node 0 is the gauge: exactly its odometry pose.
+  // Node 0 is the gauge: its odometry translation and rotation exactly,
+  // its scale and shear regularised like every node's.
   EXPECT_EQ(s->poses[0].tx, g.odometry[0].tx);
-  EXPECT_EQ(s->poses[0].a, 1.0);
+  EXPECT_EQ(s->poses[0].ty, g.odometry[0].ty);
+  EXPECT_EQ(s->poses[0].c - s->poses[0].b, g.odometry[0].c - g.odometry[0].b);
+  EXPECT_LT(std::abs(Decompose(s->poses[0]).ScaleDeviation()), 0.002);
   // The outliers keep their cell-sized residual; the rest fit.
   for (size_t e = 0; e < g.edges.size(); ++e) {
     if (g.outlier[e]) EXPECT_GT(s->edge_residual_px[e], 10.0) << e;
@@ -48,21 +51,94 @@ TEST(PoseGraph, RecoversTruthFromNoisyEdges) {
   EXPECT_GE(s->rounds, 2);
 }
 
-TEST(PoseGraph, NodeWithoutEdgesStaysAtOdometry) {
+// Cell-sized wrong edges (a pair registered one comb cell off): the robust
+// loss and the rejection of gross outliers keep them out of the map.
+TEST(PoseGraph, RejectsCellSizedOutliers) {
+  auto o = SmallGraph();
+  o.outlier_share = 0.04;
+  const auto g = bench::MakeSyntheticGraph(o);
+  size_t outliers = 0;
+  for (bool b : g.outlier) outliers += b;
+  ASSERT_GE(outliers, 3u);
+  auto s = SolvePoseGraph(g.odometry, g.edges, 640, 360, GraphOptions{});
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  EXPECT_LT(bench::PoseRmsPx(s->poses, g.truth, 640, 360), 0.5);
+  for (size_t e = 0; e < g.edges.size(); ++e) {
+    EXPECT_EQ(s->rejected[e], bool(g.outlier[e])) << e;
+  }
+  EXPECT_EQ(s->rejected_count, outliers);
+  // Without the rejection the constant Huber pull of the outliers remains.
+  GraphOptions keep;
+  keep.reject_factor = 0;
+  auto k = SolvePoseGraph(g.odometry, g.edges, 640, 360, keep);
+  ASSERT_TRUE(k.ok());
+  EXPECT_EQ(k->rejected_count, 0u);
+}
+
+// A frame that lost every visual edge sits where the odometry step from its
+// neighbour puts it, not at its own drifted absolute odometry.
+TEST(PoseGraph, NodeWithoutEdgesFollowsItsOdometryStep) {
   std::vector<Affine2> odometry = {Affine2::Translation(0, 0), Affine2::Translation(100, 0),
                                    Affine2::Translation(500, 40)};
   std::vector<GraphEdge> edges = {{0, 1, Affine2::Translation(103, 1)}};
   auto s = SolvePoseGraph(odometry, edges, 640, 360, GraphOptions{});
   ASSERT_TRUE(s.ok()) << s.error().message;
-  EXPECT_NEAR(s->poses[1].tx, 103, 1e-3);
-  EXPECT_NEAR(s->poses[1].ty, 1, 1e-3);
-  EXPECT_NEAR(s->poses[2].tx, 500, 1e-6);
-  EXPECT_NEAR(s->poses[2].ty, 40, 1e-6);
+  // The step prior pulls the edge by (103 - 100) / 50^2.
+  EXPECT_NEAR(s->poses[1].tx, 103, 1e-2);
+  EXPECT_NEAR(s->poses[1].ty, 1, 1e-2);
+  EXPECT_NEAR(s->poses[2].tx, 503, 1e-2);
+  EXPECT_NEAR(s->poses[2].ty, 41, 1e-2);
+  // Without the step prior only the absolute odometry holds it.
+  GraphOptions absolute;
+  absolute.odometry_step_sigma_px = 0;
+  auto a = SolvePoseGraph(odometry, edges, 640, 360, absolute);
+  ASSERT_TRUE(a.ok());
+  EXPECT_NEAR(a->poses[2].tx, 500, 1e-6);
+  EXPECT_NEAR(a->poses[2].ty, 40, 1e-6);
+}
+
+// The camera's scale jitters from frame to frame; frame 0's own (here 5e-4
+// small) must not become the map's: held at the identity it put frame 29 of
+// this 30-frame row of exact edges 2.3 px off, relative to frame 0.
+TEST(PoseGraph, FrameZeroJitterDoesNotScaleTheMap) {
+  const int n = 30;
+  std::vector<Affine2> truth, odometry;
+  for (int k = 0; k < n; ++k) {
+    const double s = k == 0 ? 0.9995 : 1.0;
+    truth.push_back({s, 0, 160.0 * k, 0, s, 0});
+    odometry.push_back(Affine2::Translation(161.0 * k, 0));
+  }
+  std::vector<GraphEdge> edges;
+  for (int k = 0; k < n; ++k)
+    for (int d = 1; d <= 2 && k + d < n; ++d) edges.push_back({k, k + d, truth[size_t(k)].Inverse() * truth[size_t(k + d)]});
+  auto s = SolvePoseGraph(odometry, edges, 640, 360, GraphOptions{});
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  EXPECT_LT(RelativePoseErrorPx(s->poses[0], s->poses[n - 1], truth[0], truth[n - 1], 640, 360), 1.0);
+}
+
+// A thin strip's edge constrains the translation at the strip's centre only:
+// its rotation (0.01 rad, wrong) does not become frame 1's.
+TEST(PoseGraph, ThinStripEdgeConstrainsTranslationOnly) {
+  std::vector<Affine2> odometry = {Affine2::Identity(), Affine2::Translation(0, 300)};
+  const double th = 0.01;
+  Affine2 rotated{std::cos(th), -std::sin(th), 0, std::sin(th), std::cos(th), 300};
+  GraphEdge strip{0, 1, rotated};
+  strip.region = {0, 0, 640, 60};
+  auto s = SolvePoseGraph(odometry, {strip}, 640, 360, GraphOptions{});
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  EXPECT_LT(std::abs(Decompose(s->poses[1]).rotation_rad), 1e-3);
+  // The strip's centre (320, 30) of frame 1 lands where the edge says.
+  double x1, y1, x0, y0;
+  s->poses[1].Apply(320, 30, &x1, &y1);
+  rotated.Apply(320, 30, &x0, &y0);
+  EXPECT_NEAR(x1, x0, 1e-2);
+  EXPECT_NEAR(y1, y0, 1e-2);
 }
 
 TEST(PoseGraph, RegularisationPenalisesScaleNotRotation) {
   // One edge says frame 1 is rotated, another pair says it is scaled; with
-  // a strong lambda_aff the rotation survives and the scale shrinks.
+  // a strong lambda_aff the rotation survives and the scale of both frames
+  // stays near 1.
   const double th = 0.01;
   Affine2 rot{std::cos(th), -std::sin(th), 50, std::sin(th), std::cos(th), 0};
   Affine2 scaled{1.01, 0, 50, 0, 1.01, 0};
@@ -71,7 +147,8 @@ TEST(PoseGraph, RegularisationPenalisesScaleNotRotation) {
   auto r = SolvePoseGraph({Affine2::Identity(), Affine2::Translation(50, 0)}, {{0, 1, rot}}, 640, 360, o);
   auto s = SolvePoseGraph({Affine2::Identity(), Affine2::Translation(50, 0)}, {{0, 1, scaled}}, 640, 360, o);
   ASSERT_TRUE(r.ok() && s.ok());
-  EXPECT_NEAR(Decompose(r->poses[1]).rotation_rad, th, 1e-6);
+  EXPECT_NEAR(Decompose(r->poses[1]).rotation_rad, th, 1e-4);
+  EXPECT_LT(std::abs(Decompose(s->poses[0]).ScaleDeviation()), 0.005);
   EXPECT_LT(std::abs(Decompose(s->poses[1]).ScaleDeviation()), 0.005);
 }
 
