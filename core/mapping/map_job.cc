@@ -135,7 +135,8 @@ nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptio
   j["nodes"] = r.graph.node_frame.size();
   j["rows"] = r.graph.rows.rows.size();
   j["edges"] = {{"intra", CountsJson(r.intra)}, {"inter", CountsJson(r.inter)}, {"in_graph", r.solution.edge_residual_px.size()},
-                {"inliers", r.solution.inliers}};
+                {"inliers", r.solution.inliers},
+                {"rejected", r.solution.rejected_count}};
   j["consistency"] = {{"e_odometry", Optional(r.e_odometry)},
                       {"e_optimised", Optional(r.e_optimised)},
                       {"inter_row_pairs", r.e_pairs},
