@@ -1,6 +1,7 @@
 #include "core/scan/scan.h"
 
 #include <fcntl.h>
+#include <stdio_ext.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -624,8 +625,12 @@ Result<cv::Mat> LoadCheckedImage(const Scan& scan, size_t k, const char* subdir,
 // ---------------------------------------------------------------------------
 // Writing
 
+// "write: No space left on device (ENOSPC)": the symbolic name as well, so
+// that a log line or a test can tell a full disk from an I/O error.
 Error WriteError(const fs::path& path, const std::string& what, int err) {
-  return Error::At(path.string(), 0, what + ": " + std::strerror(err));
+  std::string message = what + ": " + std::strerror(err);
+  if (const char* name = ::strerrorname_np(err)) message += std::string(" (") + name + ")";
+  return Error::At(path.string(), 0, message);
 }
 
 Status SyncDirectory(const fs::path& dir) {
@@ -692,10 +697,21 @@ Result<FilePtr> CreateTextFile(const fs::path& path, std::string_view header) {
   return f;
 }
 
+// Appends one line and flushes it. A failed write (a full disk mid-line)
+// takes the file back to where it was and drops what stdio still buffers, so
+// the file never ends in a partial row, not even when it is closed later.
+// Every line is flushed, so the stdio buffer is empty between calls and
+// ftello is the file's length.
 Status AppendLine(std::FILE* f, const fs::path& path, std::string_view line) {
+  const off_t before = ::ftello(f);
   if (std::fwrite(line.data(), 1, line.size(), f) != line.size() || std::fputc('\n', f) == EOF ||
-      std::fflush(f) != 0)
-    return WriteError(path, "write", errno);
+      std::fflush(f) != 0) {
+    const int e = errno;
+    ::__fpurge(f);
+    if (before >= 0 && ::ftruncate(::fileno(f), before) == 0) (void)::fseeko(f, before, SEEK_SET);
+    std::clearerr(f);
+    return WriteError(path, "write", e);
+  }
   return Status::Ok();
 }
 
