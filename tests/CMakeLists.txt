@@ -89,7 +89,7 @@ endif()
 file(GLOB COMBWATCHD_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/combwatchd/*_test.cc)
 if(COMBWATCHD_TESTS)
   find_package(SQLite3 REQUIRED)
-  combwatch_add_test(combwatch_combwatchd_tests SOURCES ${COMBWATCHD_TESTS} tests_common.cc
+  combwatch_add_test(combwatch_combwatchd_tests SOURCES ${COMBWATCHD_TESTS} combwatchd/daemon_support.cc tests_common.cc
                      LIBS combwatch_history combwatch_test_support SQLite::SQLite3 LABELS e2e)
   add_dependencies(combwatch_combwatchd_tests combwatchd combwatch)
 endif()

@@ -49,6 +49,9 @@ int main(int argc, char** argv) {
   app.add_flag("--wait-for-mapping", wait_mapping, "With --exit-after-replay: also wait until the mapping queue is empty");
   app.add_option("--replay-faults", replay_faults,
                  "Fault injection for reliability tests: a JSON file of replay faults (docs/daemon.md)");
+  int replay_gap_ms = 0;
+  app.add_option("--replay-gap-ms", replay_gap_ms, "With --replay: idle milliseconds between scans (default 0)")
+      ->check(CLI::Range(0, 3600000));
   app.add_flag("--no-mapping", no_mapping, "Do not queue mapping jobs (mapping.backend = \"none\")");
   try {
     app.parse(argc, argv);
@@ -113,6 +116,7 @@ int main(int argc, char** argv) {
   options.exit_after_replay = exit_after_replay;
   options.final_scrape_seconds = final_scrape;
   options.wait_for_mapping = wait_mapping;
+  options.replay_gap_ms = replay_gap_ms;
   options.version = kVersion;
   if (!replay_faults.empty()) {
     auto faults = LoadReplayFaults(replay_faults);

@@ -388,6 +388,8 @@ const std::vector<Field>& Fields() {
         CW_FIELD(health, affine_deviation_error),
         CW_FIELD(health, seconds_without_scan_warn),
         CW_FIELD(health, seconds_without_scan_error),
+        CW_FIELD(health, storage_free_gb_warn),
+        CW_FIELD(health, storage_free_gb_error),
         CW_FIELD(retention, keep_scans),
         CW_FIELD(retention, max_gb),
         CW_FIELD(mapping, backend),
@@ -699,6 +701,13 @@ std::vector<ConfigProblem> DaemonConfig::Problems() const {
       {"health.seconds_without_scan_warn", h.seconds_without_scan_warn, "health.seconds_without_scan_error",
        h.seconds_without_scan_error},
   };
+  nonneg("health.storage_free_gb_warn", h.storage_free_gb_warn);
+  nonneg("health.storage_free_gb_error", h.storage_free_gb_error);
+  if (h.storage_free_gb_error > h.storage_free_gb_warn) {
+    add("health.storage_free_gb_error", "must be <= health.storage_free_gb_warn (" +
+                                            ShowDouble(h.storage_free_gb_warn) + "): free space is worse when lower" +
+                                            Got(h.storage_free_gb_error));
+  }
   for (const auto& a : above) {
     nonneg(a.warn_key, a.warn);
     nonneg(a.error_key, a.error);

@@ -28,7 +28,7 @@
 #include <vector>
 
 #include "core/result.h"
-#include "daemon/log/logger.h"
+#include "daemon/log/log_level.h"
 #include "diagnostics/diagnose.h"
 
 namespace combwatch::daemon {
@@ -149,6 +149,8 @@ struct HealthThresholds {
   double affine_deviation_error = 0.03;
   double seconds_without_scan_warn = 6 * 3600.0;
   double seconds_without_scan_error = 24 * 3600.0;
+  double storage_free_gb_warn = 20;         // free space of the state directory (bad when below)
+  double storage_free_gb_error = 5;
 };
 
 struct RetentionSection {

@@ -3,6 +3,7 @@
 #include <signal.h>
 #include <sys/signalfd.h>
 #include <sys/statvfs.h>
+#include <fcntl.h>
 #include <poll.h>
 #include <unistd.h>
 
@@ -59,6 +60,8 @@ combwatch::HealthThresholds ToThresholds(const HealthThresholds& h) {
   t.affine_deviation_warn = h.affine_deviation_warn;
   t.affine_deviation_error = h.affine_deviation_error;
   t.max_seconds_without_scan = h.seconds_without_scan_warn;
+  t.storage_free_bytes_warn = h.storage_free_gb_warn * 1e9;
+  t.storage_free_bytes_error = h.storage_free_gb_error * 1e9;
   return t;
 }
 
@@ -93,7 +96,7 @@ struct Drivers {
   std::unique_ptr<drivers::GpioLines> gpio;
 };
 
-Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& faults) {
+Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& faults, int replay_gap_ms) {
   Drivers d;
   const bool replay = c.camera.driver == CameraDriver::kReplay || c.positions.driver == PositionDriver::kReplay;
   if (replay) {
@@ -104,6 +107,7 @@ Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& 
     o.speed = c.replay.speed;
     o.skip_unloadable_scans = true;  // the daemon never dies on data
     o.faults = faults;
+    o.inter_scan_gap_ms = replay_gap_ms;
     auto r = drivers::Replay::Create(o);
     if (!r.ok()) return r.error();
     d.replay = *r;
@@ -244,6 +248,8 @@ class Daemon {
   void StopScan(bool interrupted, const std::string& reason);
   void HandOver(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason);
   void StorageFailed(const std::string& what);
+  void MarkStorageFailed(const std::string& what);
+  bool StorageAcceptsWrites(std::string* why);
 
   // Finisher helpers.
   void Conclude(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason);
@@ -287,7 +293,9 @@ class Daemon {
   // Recorder state (recorder thread only).
   std::unique_ptr<ScanSession> session_;
   Clock::time_point last_frame_wall_ = Clock::now();
-  bool storage_blocked_ = false;  // recording stopped on a write error until space returns
+  // Recording stopped on a write error (recorder or finisher) until the disk
+  // accepts writes again; checked at the next scan start.
+  std::atomic<bool> storage_blocked_{false};
 
   // Finisher queue.
   struct Stopped {
@@ -457,15 +465,56 @@ void Daemon::Acquisition() {
 // ---------------------------------------------------------------------------
 // Recorder: the current scan.
 
-void Daemon::StorageFailed(const std::string& what) {
-  log_.Error("storage", what + "; recording stops until the disk accepts writes again");
+// A spool or diagnostics write the disk refused: the storage component goes
+// to ERROR with the reason and recording waits for the disk (any thread).
+void Daemon::MarkStorageFailed(const std::string& what) {
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
     storage_write_failed_ = true;
     storage_error_ = what;
   }
   storage_blocked_ = true;
+}
+
+void Daemon::StorageFailed(const std::string& what) {
+  const std::string scan_id = session_ ? session_->meta().scan_id : std::string();
+  log_.Error("storage", what + "; recording stops until the disk accepts writes again", scan_id);
+  MarkStorageFailed(what);
   StopScan(/*interrupted=*/true, "write failed: " + what);
+}
+
+// Whether the spool takes writes again after a failure: a probe file of
+// kProbeBytes written, synced and removed. Free space figures say little on
+// their own (reserved blocks, quotas, a tmpfs); a write that succeeds does.
+// A disk that fills again during the next scan stops that one cleanly too.
+bool Daemon::StorageAcceptsWrites(std::string* why) {
+  constexpr size_t kProbeBytes = 1 << 20;
+  const fs::path probe = scans_dir_ / ".write-probe";
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+  if (fd < 0) {
+    *why = std::string("cannot create ") + probe.string() + ": " + std::strerror(errno);
+    return false;
+  }
+  const std::vector<char> zeros(kProbeBytes, 0);
+  size_t done = 0;
+  int err = 0;
+  while (done < zeros.size()) {
+    const ssize_t w = ::write(fd, zeros.data() + done, zeros.size() - done);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) {
+      err = w < 0 ? errno : EIO;
+      break;
+    }
+    done += size_t(w);
+  }
+  if (!err && ::fsync(fd) != 0) err = errno;
+  ::close(fd);
+  ::unlink(probe.c_str());
+  if (err) {
+    *why = std::string("a ") + std::to_string(kProbeBytes >> 20) + " MiB test write failed: " + std::strerror(err);
+    if (const char* name = ::strerrorname_np(err)) *why += std::string(" (") + name + ")";
+  }
+  return err == 0;
 }
 
 void Daemon::StartScan(const drivers::ScanControlEvent& control) {
@@ -474,18 +523,21 @@ void Daemon::StartScan(const drivers::ScanControlEvent& control) {
   if (meta.robot.empty()) meta.robot = config_.labels.robot;
   if (meta.side.empty()) meta.side = config_.labels.side;
   if (storage_blocked_) {
-    // Try again: the disk may have space now.
-    std::error_code ec;
-    const auto space = fs::space(state_dir_, ec);
-    if (ec || space.available < 64ull << 20) {
-      log_.Error("storage", "scan " + meta.scan_id + " not recorded: the state directory is still full", meta.scan_id);
+    // Try again: the disk may take writes now.
+    std::string why;
+    if (!StorageAcceptsWrites(&why)) {
+      log_.Error("storage", "scan " + meta.scan_id + " not recorded: the state directory still refuses writes (" +
+                                why + ")", meta.scan_id);
       if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
       return;
     }
     storage_blocked_ = false;
-    std::lock_guard<std::mutex> lock(state_mutex_);
-    storage_write_failed_ = false;
-    storage_error_.clear();
+    {
+      std::lock_guard<std::mutex> lock(state_mutex_);
+      storage_write_failed_ = false;
+      storage_error_.clear();
+    }
+    log_.Info("storage", "the state directory accepts writes again; recording resumes", meta.scan_id);
   }
   StreamOptions stream;
   // A replay as fast as possible is not real time: registration may take the
@@ -623,16 +675,14 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
   Result<SessionOutcome> outcome = interrupted ? session->Interrupt(reason) : session->Finish();
   session.reset();
   if (!outcome.ok()) {
-    log_.Error("recorder", "scan could not be closed: " + outcome.error().message, scan_id);
-    {
-      std::lock_guard<std::mutex> lock(state_mutex_);
-      storage_write_failed_ = true;
-      storage_error_ = outcome.error().message;
-    }
+    log_.Error("storage", "scan could not be closed: " + outcome.error().message +
+                              "; recording stops until the disk accepts writes again", scan_id);
+    MarkStorageFailed(outcome.error().message);
     if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
     return;
   }
   const SessionOutcome& o = *outcome;
+  if (!o.marker_error.empty()) log_.Warn("storage", o.marker_error + " (the scan stays .partial)", scan_id);
   if (o.counters.frames_recorded == 0) {
     log_.Warn("recorder", "scan ended without a frame; nothing kept", scan_id);
     if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
@@ -659,13 +709,18 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
     const fs::path out = diagnostics_dir_ / scan_id;
     std::error_code ec;
     fs::create_directories(out, ec);
+    errno = 0;
     std::ofstream f(out / "diagnostics.json.tmp", std::ios::trunc);
     f << ToJson(d).dump(1) << "\n";
-    if (f.flush()) {
-      f.close();
-      fs::rename(out / "diagnostics.json.tmp", out / "diagnostics.json", ec);
-    } else {
-      log_.Error("storage", "cannot write " + (out / "diagnostics.json").string(), scan_id);
+    f.close();
+    if (f.good()) fs::rename(out / "diagnostics.json.tmp", out / "diagnostics.json", ec);
+    if (!f.good() || ec) {
+      const int e = ec ? ec.value() : (errno ? errno : EIO);
+      std::string what = "cannot write " + (out / "diagnostics.json").string() + ": " + std::strerror(e);
+      if (const char* name = ::strerrorname_np(e)) what += std::string(" (") + name + ")";
+      fs::remove(out / "diagnostics.json.tmp", ec);
+      log_.Error("storage", what + "; the scan itself is recorded", scan_id);
+      MarkStorageFailed(what);
     }
     for (const auto& issue : d.issues) log_.Warn("scan", issue.ToString(), scan_id);
     if (metrics_) metrics_->PublishScan(d, duration_s, completed_ns, ScanOutcome::kComplete);
@@ -963,7 +1018,7 @@ int Daemon::Run() {
     onnx_ = std::move(onnx).value();
   }
 
-  auto drivers = MakeDrivers(config_, options_.replay_faults);
+  auto drivers = MakeDrivers(config_, options_.replay_faults, options_.replay_gap_ms);
   if (!drivers.ok()) {
     log_.Error("drivers", drivers.error().message);
     close(sfd);

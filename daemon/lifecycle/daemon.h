@@ -36,6 +36,7 @@ struct DaemonOptions {
   bool wait_for_mapping = false;         // ...and once the mapping queue is empty
   std::string version = "0.1.0";
   drivers::ReplayFaults replay_faults;   // fault injection for the reliability tests (--replay-faults)
+  int replay_gap_ms = 0;                 // replay: idle time between scans (--replay-gap-ms; the soak samples there)
 };
 
 // Runs until SIGTERM/SIGINT (or the end of a replay with exit_after_replay).

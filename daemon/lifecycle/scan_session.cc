@@ -187,9 +187,12 @@ Result<SessionOutcome> ScanSession::Interrupt(const std::string& reason) {
   writer_.reset();  // closes the files; the directory stays .partial
   std::error_code ec;
   if (!fs::exists(partial_dir_, ec)) return out;
+  // The marker only says why; the `.partial` name alone already keeps the
+  // scan from looking complete. A marker the disk refuses (full) is no reason
+  // to lose the scan's history row: it is reported, not an error.
   std::ofstream marker(partial_dir_ / "interrupted", std::ios::trunc);
   marker << reason << "\n";
-  if (!marker.flush()) return Error::At((partial_dir_ / "interrupted").string(), 0, "cannot write");
+  if (!marker.flush()) out.marker_error = "cannot write " + (partial_dir_ / "interrupted").string();
   return out;
 }
 

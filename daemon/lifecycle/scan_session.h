@@ -50,6 +50,7 @@ struct SessionOutcome {
   SessionCounters counters;
   size_t skipped_pairs = 0;
   int64_t first_frame_ns = 0, last_frame_ns = 0;
+  std::string marker_error;  // Interrupt: the `interrupted` marker could not be written (disk full)
 };
 
 class ScanSession {

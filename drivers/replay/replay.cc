@@ -315,7 +315,7 @@ Status ReplayImpl::Read(PositionBatch* batch) {
     const int64_t now = SteadyNowNs();
     PlayScan& p = play_[pos_scan_];
     if (!started_) {
-      if (options_.speed > 0 && now < next_start_ns_) {
+      if (now < next_start_ns_) {
         ArmTimer(next_start_ns_);
         break;
       }

@@ -14,8 +14,8 @@
 //    can.log lines are delivered as candump_lines with the reports;
 //  - speed 0 releases everything as fast as the consumers take it; speed s >
 //    0 paces each scan at recorded time / s (s = 1 is real time, 2 twice as
-//    fast) from the moment its kStart is delivered; scans follow each other
-//    after `inter_scan_gap_ms`.
+//    fast) from the moment its kStart is delivered; at any speed, scans
+//    follow each other after `inter_scan_gap_ms`.
 // A frame whose image cannot be read is counted (CameraStats::unreadable)
 // and skipped; the replay never stops on data. The PositionSource's Fd() is
 // an eventfd, readable when Read has something to deliver.
@@ -61,7 +61,7 @@ struct ReplayFaults {
 struct ReplayOptions {
   std::vector<std::filesystem::path> scan_dirs;
   double speed = 0;               // 0 = as fast as possible; else recorded time / speed
-  int inter_scan_gap_ms = 0;      // paced mode: pause between a kStop and the next kStart
+  int inter_scan_gap_ms = 0;      // pause between a kStop and the next kStart (any speed)
   bool heatmaps = true;           // deliver recorded heatmaps when present
   bool skip_unloadable_scans = false;  // false: Create fails naming the directory
   int max_items_per_read = 65536;      // reports (and candump lines) per Read; the fd stays readable for the rest
