@@ -120,7 +120,7 @@ TEST(DaemonConfig, EveryFieldReadsBackWhatItPrints) {
   c.diagnostics.max_iterations = 80;
   c.diagnostics.min_unchanged_share = 0.2;
   c.metrics.bind = "[::1]:9500";
-  c.health = {0.9, 0.6, 0.4, 1.2, 1.5, 4, 0.02, 0.05, 3600, 7200};
+  c.health = {0.9, 0.6, 0.4, 1.2, 1.5, 4, 0.02, 0.05, 3600, 7200, 2.5, 0.5};
   c.retention = {5, 1.5};
   c.mapping.backend = MappingBackend::kNone;
   c.mapping.command = "/opt/combwatch/bin/combwatch";
@@ -245,6 +245,11 @@ TEST(DaemonConfig, CrossFieldProblemsPointAtAKeyThatWasWritten) {
             "when lower (got 0.75)");
   EXPECT_EQ(OnlyError("[health]\ndrift_px_per_step_error = 0.1\n"),
             "test.toml:2:27: health.drift_px_per_step_error: must be >= health.drift_px_per_step_warn (0.5) (got 0.1)");
+  EXPECT_EQ(OnlyError("[health]\nstorage_free_gb_error = 30.0\n"),
+            "test.toml:2:25: health.storage_free_gb_error: must be <= health.storage_free_gb_warn (20.0): free space "
+            "is worse when lower (got 30.0)");
+  EXPECT_EQ(OnlyError("[health]\nstorage_free_gb_error = -2.0\n"),
+            "test.toml:2:25: health.storage_free_gb_error: must be >= 0 (got -2.0)");
   EXPECT_EQ(OnlyError("[gpio]\nfault_line = 4\n"), "test.toml:2:14: gpio.fault_line: needs gpio.chip");
   // The key involved was not written: the file alone is named.
   EXPECT_EQ(OnlyError("[camera]\ndriver = \"replay\"\n[replay]\nscans = [\"/s\"]\n"),
