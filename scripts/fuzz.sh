@@ -2,7 +2,7 @@
 # Builds the libFuzzer targets (tests/fuzz) with clang into a separate build
 # directory and runs each for SECONDS (default 30), one after the other.
 #
-#   sh scripts/fuzz.sh [SECONDS] [TARGET...]      TARGET: candump dbc scan image_header ...
+#   sh scripts/fuzz.sh [SECONDS] [TARGET...]      TARGET: candump dbc scan image_header config
 #
 # Each target starts from its committed seed corpus (tests/fuzz/corpus/<target>,
 # read only) and keeps what it finds in $BUILD_DIR/corpus/<target>; crash,

@@ -28,14 +28,11 @@
 #include <utility>
 #include <vector>
 
+#include "daemon/log/log_level.h"
+
 namespace combwatch::daemon {
 
-// Values are the syslog priorities journald stores in PRIORITY.
-enum class LogLevel { kError = 3, kWarn = 4, kInfo = 6, kDebug = 7 };
-
-// "error", "warn" (also "warning"), "info", "debug"; false on anything else.
-bool ParseLogLevel(std::string_view name, LogLevel* level);
-const char* LogLevelName(LogLevel level);
+// LogLevel, ParseLogLevel and LogLevelName: daemon/log/log_level.h.
 
 enum class LogSink { kStderr, kJournal };
 

@@ -1,19 +1,13 @@
 # libFuzzer targets (COMBWATCH_FUZZ=ON, clang only; scripts/fuzz.sh drives them).
 # Each fuzz_<name>.cc is one target `fuzz_<name>` with its seed corpus in
 # corpus/<name>/. The targets link core (the parsers of untrusted recorded
-# files live there); fuzz_config links the daemon config library as well.
+# files live there); fuzz_config links the daemon config library as well
+# (which needs only daemon/log/log_level.h, not the logger and its
+# std::source_location, so it builds with Debian 12's clang 14 too).
 file(GLOB FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_*.cc)
 add_library(combwatch_fuzz_harness OBJECT harness.cc)
 foreach(source ${FUZZ_SOURCES})
   get_filename_component(target ${source} NAME_WE)
-  # The daemon's logger (daemon/log/logger.h, included by the config) uses
-  # std::source_location, which libstdc++ 12 provides only to compilers with
-  # __builtin_source_location: clang 15 or later, not Debian 12's clang 14.
-  # The config corpus is still replayed by ctest in the gcc build.
-  if(target STREQUAL "fuzz_config" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 15)
-    message(STATUS "fuzz_config left out: clang ${CMAKE_CXX_COMPILER_VERSION} lacks std::source_location support")
-    continue()
-  endif()
   add_executable(${target} ${source} $<TARGET_OBJECTS:combwatch_fuzz_harness>)
   target_compile_options(${target} PRIVATE -fsanitize=fuzzer)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer)
