@@ -764,7 +764,11 @@ void Daemon::FlushHistory() {
     std::lock_guard<std::mutex> lock(history_mutex_);
     while (!pending_records_.empty()) {
       PendingRecord& p = pending_records_.front();
-      Status st = history_->RecordScan(p.record, p.diagnosis ? &*p.diagnosis : nullptr);
+      // The scan's row and its mapping job commit together: a kill between
+      // two transactions would lose the job for good.
+      const HistoryDb::JobRequest job{MappingBackendName(config_.mapping.backend),
+                                      (maps_dir_ / p.record.scan_id).string(), NowNs()};
+      Status st = history_->RecordScan(p.record, p.diagnosis ? &*p.diagnosis : nullptr, p.queue_job ? &job : nullptr);
       if (!st) {
         if (!history_retrying_) log_.Error("history", st.error().message + "; will retry", p.record.scan_id);
         history_retrying_ = true;
@@ -772,12 +776,7 @@ void Daemon::FlushHistory() {
       }
       if (history_retrying_) log_.Info("history", "history write succeeded after retrying", p.record.scan_id);
       history_retrying_ = false;
-      if (p.queue_job) {
-        auto job = history_->EnqueueJob(p.record.scan_id, MappingBackendName(config_.mapping.backend),
-                                        (maps_dir_ / p.record.scan_id).string(), NowNs());
-        if (!job.ok()) log_.Error("mapping", "cannot queue the mapping job: " + job.error().message, p.record.scan_id);
-        queued = true;
-      }
+      queued = queued || p.queue_job;
       pending_records_.pop_front();
     }
   }

@@ -269,7 +269,7 @@ Status HistoryDb::Migrate() {
   return Status::Ok();
 }
 
-Status HistoryDb::RecordScan(const ScanRecord& in, const Diagnosis* diagnosis) {
+Status HistoryDb::RecordScan(const ScanRecord& in, const Diagnosis* diagnosis, const JobRequest* job) {
   if (in.scan_id.empty()) return Error{path_.string() + ": a scan needs a scan_id"};
   ScanRecord r = in;
   if (diagnosis) {
@@ -346,6 +346,10 @@ ON CONFLICT (scan_id) DO UPDATE SET robot = excluded.robot, side = excluded.side
       row.Step();
       if (row.failed()) return Fail("recording row " + std::to_string(rs.row) + " of " + r.scan_id);
     }
+  }
+  if (job) {
+    if (auto queued = InsertJob(r.scan_id, job->backend, job->output_dir, job->now_ns); !queued.ok())
+      return queued.error();
   }
   if (tx.Commit() != SQLITE_OK) return Fail("committing scan " + r.scan_id);
   return Status::Ok();
@@ -453,6 +457,14 @@ Result<int64_t> HistoryDb::EnqueueJob(const std::string& scan_id, const std::str
                                       const std::string& output_dir, int64_t now_ns) {
   Transaction tx(db_);
   if (tx.Begin(true) != SQLITE_OK) return Fail("begin");
+  auto id = InsertJob(scan_id, backend, output_dir, now_ns);
+  if (!id.ok()) return id;
+  if (tx.Commit() != SQLITE_OK) return Fail("committing the job of " + scan_id);
+  return id;
+}
+
+Result<int64_t> HistoryDb::InsertJob(const std::string& scan_id, const std::string& backend,
+                                     const std::string& output_dir, int64_t now_ns) {
   {
     Stmt exists(db_, "SELECT count(*) FROM scans WHERE scan_id = ?1");
     exists.Bind(1, scan_id);
@@ -471,9 +483,7 @@ Result<int64_t> HistoryDb::EnqueueJob(const std::string& scan_id, const std::str
   ins.Bind(1, scan_id).Bind(2, now_ns).Bind(3, backend).Bind(4, output_dir);
   ins.Step();
   if (ins.failed()) return Fail("queueing the job of " + scan_id);
-  const int64_t id = sqlite3_last_insert_rowid(db_);
-  if (tx.Commit() != SQLITE_OK) return Fail("committing the job of " + scan_id);
-  return id;
+  return int64_t(sqlite3_last_insert_rowid(db_));
 }
 
 Result<std::optional<MappingJob>> HistoryDb::ClaimNextJob(int64_t now_ns) {

@@ -112,8 +112,15 @@ class HistoryDb {
 
   // Inserts or replaces the scan's row, its per-row figures (from
   // diagnosis->summary.rows_detail) and the summary JSON, in one transaction.
-  // With a diagnosis, record.summary / has_summary are taken from it.
-  Status RecordScan(const ScanRecord& record, const Diagnosis* diagnosis = nullptr);
+  // With a diagnosis, record.summary / has_summary are taken from it. With
+  // `job`, the scan's mapping job is queued in that same transaction (as by
+  // EnqueueJob), so that a crash can never leave a recorded scan whose job
+  // was lost.
+  struct JobRequest {
+    std::string backend, output_dir;
+    int64_t now_ns = 0;
+  };
+  Status RecordScan(const ScanRecord& record, const Diagnosis* diagnosis = nullptr, const JobRequest* job = nullptr);
   Result<std::optional<ScanRecord>> FindScan(const std::string& scan_id);
   // Newest last, i.e. chronological (the trend table's order).
   Result<std::vector<ScanRecord>> Scans(const HistoryQuery& query = {});
@@ -146,6 +153,9 @@ class HistoryDb {
   Status Exec(const std::string& sql);
   Error Fail(const std::string& what) const;
   Status Migrate();
+  // EnqueueJob's work inside the caller's transaction.
+  Result<int64_t> InsertJob(const std::string& scan_id, const std::string& backend, const std::string& output_dir,
+                            int64_t now_ns);
 
   sqlite3* db_ = nullptr;
   std::filesystem::path path_;

@@ -138,6 +138,31 @@ TEST(History, RecordingAgainReplacesTheScanAndKeepsItsJob) {
   EXPECT_TRUE(db->JobOf("s1")->has_value());
 }
 
+TEST(History, AScanAndItsJobCommitTogether) {
+  const fs::path path = testing::TempDir("history-scan-job") / "history.sqlite";
+  auto db = OpenDb(path);
+  ASSERT_TRUE(db);
+  const Diagnosis d = SampleDiagnosis("s1", 0.8);
+  const HistoryDb::JobRequest job{"local", "/out/s1", 7};
+  ASSERT_TRUE(db->RecordScan(Record("s1", 1000), &d, &job).ok());
+  auto queued = db->JobOf("s1");
+  ASSERT_TRUE(queued.ok());
+  ASSERT_TRUE(queued->has_value());
+  EXPECT_EQ((*queued)->state, JobState::kPending);
+  EXPECT_EQ((*queued)->output_dir, "/out/s1");
+  // Recording again (a retried write) keeps the one job.
+  ASSERT_TRUE(db->RecordScan(Record("s1", 1000), &d, &job).ok());
+  auto jobs = db->Jobs();
+  ASSERT_TRUE(jobs.ok());
+  EXPECT_EQ(jobs->size(), 1u);
+  // A scan that cannot be recorded queues no job.
+  ScanRecord nameless = Record("", 1001);
+  EXPECT_FALSE(db->RecordScan(nameless, nullptr, &job).ok());
+  jobs = db->Jobs();
+  ASSERT_TRUE(jobs.ok());
+  EXPECT_EQ(jobs->size(), 1u);
+}
+
 TEST(History, ScansFilterAndKeepTheNewestInOrder) {
   const fs::path path = testing::TempDir("history-list") / "history.sqlite";
   auto db = OpenDb(path);
