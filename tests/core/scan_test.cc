@@ -1,8 +1,11 @@
 #include "core/scan/scan.h"
 
+#include <sys/resource.h>
+
 #include <gtest/gtest.h>
 
 #include <array>
+#include <csignal>
 #include <cstdint>
 #include <fstream>
 #include <sstream>
@@ -304,6 +307,46 @@ TEST(ScanWriter, PartialRenameRefusesExistingTarget) {
   EXPECT_NE(finished.error().message.find("already exists"), std::string::npos) << finished.error().message;
   EXPECT_TRUE(fs::exists(root / "late.partial" / "frames" / "frame_000000.png"));
   EXPECT_TRUE(fs::is_empty(root / "late"));
+}
+
+// A disk that refuses an append half-way (here RLIMIT_FSIZE, which cuts the
+// write at the limit and then fails with EFBIG, as a full disk cuts it with
+// ENOSPC) must not leave a partial row behind, neither now nor when the file
+// is closed later.
+TEST(ScanWriter, ARefusedAppendLeavesNoPartialRow) {
+  const fs::path root = testing::TempDir("ScanWriterRefusedAppend");
+  auto writer = ScanWriter::Create(root / "s.partial", TestMeta());
+  ASSERT_TRUE(writer.ok()) << writer.error().message;
+  const int64_t t0 = 1723716000000000000LL;
+  ASSERT_TRUE(writer->AddPosition({t0, 0.0, 0.0}).ok());
+  ASSERT_TRUE(writer->AddFrame(0, t0 + 5, TestImage(1)).ok());
+  ASSERT_TRUE(writer->AddPosition({t0 + 10, 1.5, 0.0}).ok());
+  const fs::path positions = root / "s.partial" / "positions.csv";
+  const uintmax_t good_size = fs::file_size(positions);
+
+  rlimit saved{};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &saved), 0);
+  auto* const old_handler = std::signal(SIGXFSZ, SIG_IGN);
+  rlimit tight = saved;
+  tight.rlim_cur = good_size + 7;  // room for 7 bytes of the next row
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &tight), 0);
+  const Status refused = writer->AddPosition({t0 + 20, 3.0, 0.0});
+  ::setrlimit(RLIMIT_FSIZE, &saved);
+  std::signal(SIGXFSZ, old_handler);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.error().message.find("(EFBIG)"), std::string::npos) << refused.error().message;
+  EXPECT_EQ(fs::file_size(positions), good_size);
+
+  // The disk takes writes again: the scan goes on and closes without a defect.
+  ASSERT_TRUE(writer->AddPosition({t0 + 30, 4.5, 0.0}).ok());
+  auto done = writer->Finish();
+  ASSERT_TRUE(done.ok()) << done.error().message;
+  auto scan = LoadScan(*done);
+  ASSERT_TRUE(scan.ok()) << scan.error().message;
+  for (const auto& issue : scan->issues) ADD_FAILURE() << issue.ToString();
+  ASSERT_EQ(scan->positions.size(), 3u);
+  EXPECT_EQ(scan->positions.back().timestamp_ns, t0 + 30);
+  EXPECT_EQ(scan->frames.size(), 1u);
 }
 
 TEST(ScanWriter, RejectsInputTheReaderWouldReject) {
