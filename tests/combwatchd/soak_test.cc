@@ -5,9 +5,14 @@
 //
 // "Flat": after WARM-UP scans, the last WINDOW scans against the first
 // WINDOW ones: fds and threads exactly equal in every sample, peak RSS within
-// max(8 MiB, 5 %) (allocator noise: glibc arenas, OpenCV's buffer pools). The
-// final scan is left out of the windows: the replay has ended by then, and
-// the acquisition thread with it.
+// max(16 MiB, 10 %). RSS is a high-water mark of the heap: it rises in rare
+// steps of 3-7 MiB (e.g. when the finisher still holds one scan's buffers as
+// the recorder fills the next; glibc keeps the pages), then stays; in five
+// 50-scan runs on a loaded 2-core machine the windows differed by 1.5-11.5 MiB
+// (first window 148-159 MiB). The bound catches a leak above ~0.55 MiB per
+// scan (16 MiB over the 30 scans between the windows): two 640x360 16-bit
+// frames per scan, not one. The final scan is left out of the windows: the
+// replay has ended by then, and the acquisition thread with it.
 // A sample counts only if the daemon is idle around it, on scrapes before and
 // after: combwatch_scan_in_progress 0 and combwatch_scans_total equal to the
 // scans started so far (the log's "scan started" lines), i.e. the finisher
@@ -190,7 +195,7 @@ TEST(DaemonSoak, FiftyScansBackToBackKeepMemoryFdsAndThreadsFlat) {
   std::printf("soak: %zu scans, %zu sampled idle; scans %zu-%zu: peak RSS %lld KiB; scans %zu-%zu: peak RSS %lld KiB; fds %lld; threads %lld\n",
               total, sampled, kWarmUp + 1, kWarmUp + kWindow, (long long)rss_first, total - kWindow, total - 1,
               (long long)rss_last, (long long)*fds_last.begin(), (long long)*threads_last.begin());
-  const int64_t rss_allowance_kb = std::max<int64_t>(8 * 1024, rss_first / 20);
+  const int64_t rss_allowance_kb = std::max<int64_t>(16 * 1024, rss_first / 10);
   EXPECT_LE(rss_last, rss_first + rss_allowance_kb) << "resident memory grows";
   EXPECT_EQ(fds_first.size(), 1u) << "open fds vary after warm-up";
   EXPECT_EQ(fds_last, fds_first) << "open fds grow";
