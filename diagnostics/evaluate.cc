@@ -1,14 +1,62 @@
 #include "diagnostics/evaluate.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <map>
 #include <sstream>
+#include <tuple>
+
+#include <Eigen/Dense>
 
 #include "core/posegraph/pose_graph.h"
 
 namespace combwatch {
+namespace {
+
+// RMS and worst frame (RMS over the 3x3 grid) of estimate against truth after
+// the one affine G that best takes every estimated grid point onto its true
+// position (least squares over all frames and points).
+std::pair<double, double> AlignedErrorPx(const std::vector<Affine2>& estimate, const std::vector<Affine2>& truth,
+                                         int width, int height) {
+  std::vector<std::array<double, 2>> grid;
+  for (int gy = 0; gy < 3; ++gy)
+    for (int gx = 0; gx < 3; ++gx) grid.push_back({0.5 * gx * (width - 1), 0.5 * gy * (height - 1)});
+  Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d atx = Eigen::Vector3d::Zero(), aty = Eigen::Vector3d::Zero();
+  // Centred on the first frame's centre for conditioning.
+  double ox, oy;
+  estimate[0].Apply(0.5 * (width - 1), 0.5 * (height - 1), &ox, &oy);
+  for (size_t k = 0; k < estimate.size(); ++k)
+    for (const auto& p : grid) {
+      double ex, ey, tx, ty;
+      estimate[k].Apply(p[0], p[1], &ex, &ey);
+      truth[k].Apply(p[0], p[1], &tx, &ty);
+      const Eigen::Vector3d a(ex - ox, ey - oy, 1.0);
+      ata += a * a.transpose();
+      atx += a * tx;
+      aty += a * ty;
+    }
+  const Eigen::Vector3d gx = ata.ldlt().solve(atx), gy = ata.ldlt().solve(aty);
+  double ss = 0, worst = 0;
+  for (size_t k = 0; k < estimate.size(); ++k) {
+    double fs = 0;
+    for (const auto& p : grid) {
+      double ex, ey, tx, ty;
+      estimate[k].Apply(p[0], p[1], &ex, &ey);
+      truth[k].Apply(p[0], p[1], &tx, &ty);
+      const Eigen::Vector3d a(ex - ox, ey - oy, 1.0);
+      const double dx = gx.dot(a) - tx, dy = gy.dot(a) - ty;
+      fs += dx * dx + dy * dy;
+    }
+    ss += fs / double(grid.size());
+    worst = std::max(worst, std::sqrt(fs / double(grid.size())));
+  }
+  return {std::sqrt(ss / double(estimate.size())), worst};
+}
+
+}  // namespace
 
 Result<Evaluation> Evaluate(const Scan& scan, const Diagnosis& diagnosis, double wrong_px, double visible_occlusion) {
   if (!scan.has_truth) return Error{scan.dir.string() + ": no truth.csv to evaluate against"};
@@ -99,6 +147,14 @@ Result<PoseEvaluation> EvaluatePoses(const Scan& scan, const std::map<int, Affin
   ev.frames = frames.size();
   ev.odometry_rms_px = std::sqrt(ss_odo / double(frames.size()));
   ev.map_rms_px = std::sqrt(ss_map / double(frames.size()));
+  std::vector<Affine2> odometry, map, truth;
+  for (const Frame& f : frames) {
+    odometry.push_back(f.odometry);
+    map.push_back(f.map);
+    truth.push_back(f.truth);
+  }
+  std::tie(ev.odometry_aligned_rms_px, ev.odometry_aligned_max_px) = AlignedErrorPx(odometry, truth, w, h);
+  std::tie(ev.map_aligned_rms_px, ev.map_aligned_max_px) = AlignedErrorPx(map, truth, w, h);
   return ev;
 }
 
@@ -106,8 +162,11 @@ std::string PoseEvaluation::ToText() const {
   char buf[512];
   std::snprintf(buf, sizeof buf,
                 "pose error vs truth relative to frame %d (RMS of the 3x3 grid, px) over %zu frames:\n"
+                "  odometry: RMS %.3f, worst %.3f\n  map:      RMS %.3f, worst %.3f\n"
+                "after the best global affine fit to the truth (the map's own scale, rotation and shear removed):\n"
                 "  odometry: RMS %.3f, worst %.3f\n  map:      RMS %.3f, worst %.3f\n",
-                reference_index, frames, odometry_rms_px, odometry_max_px, map_rms_px, map_max_px);
+                reference_index, frames, odometry_rms_px, odometry_max_px, map_rms_px, map_max_px,
+                odometry_aligned_rms_px, odometry_aligned_max_px, map_aligned_rms_px, map_aligned_max_px);
   return buf;
 }
 

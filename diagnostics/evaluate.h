@@ -37,12 +37,18 @@ struct Evaluation {
 // Comparison of a map's poses (poses.csv of `combwatch map`) with truth.csv:
 // per frame, the RMS over the 3x3 grid of the pose relative to the reference
 // frame (the first mapped frame, the map's fixed node) against the true
-// relative pose (RelativePoseErrorPx), for the odometry poses and the map.
+// relative pose (RelativePoseErrorPx), for the odometry poses and the map;
+// and after the best global affine fit of each to the truth.
 struct PoseEvaluation {
   int reference_index = 0;  // frames.csv index of the reference frame
   size_t frames = 0;        // frames compared (mapped, positioned, with truth)
   double odometry_rms_px = 0, map_rms_px = 0;  // RMS over frames
   double odometry_max_px = 0, map_max_px = 0;  // worst frame
+  // The same after the one affine that best fits all poses to the truth: a
+  // map's global scale, rotation and shear are not observable from its
+  // images (frame 0's own camera jitter sets them), its shape is.
+  double odometry_aligned_rms_px = 0, map_aligned_rms_px = 0;
+  double odometry_aligned_max_px = 0, map_aligned_max_px = 0;
   std::string ToText() const;
 };
 

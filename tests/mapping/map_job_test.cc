@@ -52,6 +52,20 @@ TEST(MapJob, SmallPresetMapsBetterThanOdometry) {
   ASSERT_TRUE(ev.ok()) << ev.error().message;
   EXPECT_LT(ev->map_rms_px, 1.0);
   EXPECT_LT(ev->map_rms_px, ev->odometry_rms_px);
+  EXPECT_LE(ev->map_aligned_rms_px, ev->map_rms_px + 1e-9);
+
+  // Relative to frame 0 one frame's error spreads to all: the truth moved
+  // by a global affine with frame 0 alone scaled by 2e-3 is off everywhere
+  // relative to frame 0, and off in frame 0 only after the global fit.
+  std::map<int, Affine2> moved;
+  const Affine2 global{1.001, 0.002, 5, -0.002, 0.999, -3};
+  for (const auto& [index, pose] : poses) moved[index] = global * scan->truth[size_t(index)];
+  const int first = moved.begin()->first;
+  moved[first] = moved[first] * Affine2{1.002, 0, 0, 0, 1.002, 0};
+  auto aligned = EvaluatePoses(*scan, moved);
+  ASSERT_TRUE(aligned.ok());
+  EXPECT_GT(aligned->map_rms_px, 1.0);
+  EXPECT_LT(aligned->map_aligned_rms_px, 0.5 * aligned->map_rms_px);
 
   // poses.csv round-trips through the reader evaluate uses.
   const fs::path out = testing::TempDir("map_small_out");
