@@ -187,9 +187,18 @@ std::array<double, 4> OverlapBox(const Affine2& T_ij, int width, int height) {
 }
 
 Result<MapGraph> BuildMapGraph(const Scan& scan, const MappingOptions& options, const MappingProgress& progress) {
+  const auto started = std::chrono::steady_clock::now();
+  auto g = BuildCandidatePairs(scan, options);
+  if (!g.ok()) return g.error();
+  Status st = RegisterCandidatePairs(scan, options, &*g, 0, g->pairs.size(), progress);
+  if (!st.ok()) return st.error();
+  g->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return g;
+}
+
+Result<MapGraph> BuildCandidatePairs(const Scan& scan, const MappingOptions& options) {
   std::string why;
   if (!options.IsValid(&why)) return Error{"mapping options: " + why};
-  const auto started = std::chrono::steady_clock::now();
   MapGraph g;
   g.rows = AssignRows(scan, options.row_change_fraction);
   g.frame_node.assign(scan.frames.size(), -1);
@@ -255,11 +264,24 @@ Result<MapGraph> BuildMapGraph(const Scan& scan, const MappingOptions& options, 
     });
     for (auto& p : group) g.pairs.push_back(std::move(p));
   }
+  return g;
+}
 
-  const int threads = ThreadCount(options.threads, g.pairs.size());
+Status RegisterCandidatePairs(const Scan& scan, const MappingOptions& options, MapGraph* graph, size_t begin,
+                              size_t end, const MappingProgress& progress) {
+  std::string why;
+  if (!options.IsValid(&why)) return Error{"mapping options: " + why};
+  if (begin > end || end > graph->pairs.size()) {
+    return Error{"pairs " + std::to_string(begin) + ".." + std::to_string(end) + " outside the " +
+                 std::to_string(graph->pairs.size()) + " candidates"};
+  }
+  const auto started = std::chrono::steady_clock::now();
+  MapGraph& g = *graph;
+  const size_t count = end - begin;
+  const int threads = ThreadCount(options.threads, count);
   FrameLru lru(scan, options, size_t(options.cache_frames));
-  ParallelInOrder(g.pairs.size(), threads, progress, [&](size_t q) {
-    MapPair& p = g.pairs[q];
+  ParallelInOrder(count, threads, progress, [&](size_t offset) {
+    MapPair& p = g.pairs[begin + offset];
     const Prepared fi = lru.Get(g.node_frame[size_t(p.node_i)]);
     const Prepared fj = lru.Get(g.node_frame[size_t(p.node_j)]);
     if (!fi.frame || !fj.frame) return;
@@ -284,10 +306,10 @@ Result<MapGraph> BuildMapGraph(const Scan& scan, const MappingOptions& options, 
     }
   });
   for (auto& issue : lru.TakeIssues()) g.issues.push_back(std::move(issue));
-  g.frames_prepared = lru.prepared();
-  g.prepare_seconds = lru.prepare_seconds();
-  g.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  return g;
+  g.frames_prepared += lru.prepared();
+  g.prepare_seconds += lru.prepare_seconds();
+  g.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return Status::Ok();
 }
 
 ConsistencyResult MapConsistency(const Scan& scan, const MapGraph& graph, const std::vector<Affine2>& poses,

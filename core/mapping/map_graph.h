@@ -120,10 +120,27 @@ struct MapGraph {
 // sampled on a 16-px lattice; all zero when they do not overlap.
 std::array<double, 4> OverlapBox(const Affine2& T_ij, int width, int height);
 
-// Builds the graph and registers every candidate pair (see file comment).
+// Builds the graph and registers every candidate pair (see file comment):
+// BuildCandidatePairs, then RegisterCandidatePairs over all of them.
 // Fails only on invalid options or a scan without positioned frames.
 Result<MapGraph> BuildMapGraph(const Scan& scan, const MappingOptions& options,
                                const MappingProgress& progress = nullptr);
+
+// The graph with every candidate pair, none registered yet. The candidate
+// order depends only on the scan and the options (never on threads), so a
+// range [begin, end) of `pairs` names the same pairs in every process: the
+// chunks of the Slurm backend (map_chunks.h) are such ranges.
+Result<MapGraph> BuildCandidatePairs(const Scan& scan, const MappingOptions& options);
+
+// Registers graph->pairs[begin, end) in place on options.threads threads.
+// Every per-pair result depends on the pair alone (its two frames, its
+// odometry start, the options; the recovery hook must be deterministic too,
+// as the bee colony is with its fixed seed), never on the thread, the range
+// or which pairs ran before, so a pair registered in any chunk equals the
+// one BuildMapGraph registers. Appends frames that do not load to
+// graph->issues; adds to frames_prepared, prepare_seconds and seconds.
+Status RegisterCandidatePairs(const Scan& scan, const MappingOptions& options, MapGraph* graph, size_t begin,
+                              size_t end, const MappingProgress& progress = nullptr);
 
 // The thesis's map consistency metric E: mean E_grad (GradientError, core
 // KLT) over the inter-row candidate pairs whose frames load, under the

@@ -20,6 +20,20 @@ Result<MapResult> RunMapping(const Scan& scan, const MapJobOptions& options, con
   std::string why;
   if (!options.IsValid(&why)) return Error{"map options: " + why};
   const auto started = std::chrono::steady_clock::now();
+  MappingProgress register_progress;
+  if (progress) register_progress = [&progress](size_t done, size_t total) { progress("register", done, total); };
+  auto graph = BuildMapGraph(scan, options.mapping, register_progress);
+  if (!graph.ok()) return graph.error();
+  auto out = SolveMapping(scan, options, std::move(graph).value(), progress);
+  if (out.ok()) out->total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return out;
+}
+
+Result<MapResult> SolveMapping(const Scan& scan, const MapJobOptions& options, MapGraph graph,
+                               const MapStageProgress& progress) {
+  std::string why;
+  if (!options.IsValid(&why)) return Error{"map options: " + why};
+  const auto started = std::chrono::steady_clock::now();
   MapResult out;
   out.issues = scan.issues;
 
@@ -28,9 +42,7 @@ Result<MapResult> RunMapping(const Scan& scan, const MapJobOptions& options, con
     return [&progress, name](size_t done, size_t total) { progress(name, done, total); };
   };
 
-  auto graph = BuildMapGraph(scan, options.mapping, stage("register"));
-  if (!graph.ok()) return graph.error();
-  out.graph = std::move(graph).value();
+  out.graph = std::move(graph);
   out.register_seconds = out.graph.seconds;
   for (const auto& issue : out.graph.issues) out.issues.push_back(issue);
 
@@ -73,7 +85,9 @@ Result<MapResult> RunMapping(const Scan& scan, const MapJobOptions& options, con
     out.e_pairs = after.pairs;
     out.consistency_seconds = after.seconds;
   }
-  out.total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  // Here without the registration; RunMapping's total includes it.
+  out.total_seconds = out.register_seconds +
+                      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return out;
 }
 

@@ -60,8 +60,16 @@ struct MapResult {
   std::vector<ScanIssue> issues;           // the scan's and the frames'
 };
 
+// The whole job in this process: BuildMapGraph, then SolveMapping.
 Result<MapResult> RunMapping(const Scan& scan, const MapJobOptions& options,
                              const MapStageProgress& progress = nullptr);
+
+// Everything after the registration: the edges from the registered
+// candidates of `graph` (BuildMapGraph's, or MergeChunkFiles's from the
+// chunks of the Slurm backend), the pose graph, E before and after. The
+// same graph gives the same result whichever way it was registered.
+Result<MapResult> SolveMapping(const Scan& scan, const MapJobOptions& options, MapGraph graph,
+                               const MapStageProgress& progress = nullptr);
 
 std::string PosesCsv(const Scan& scan, const MapResult& result);
 std::string EdgesCsv(const MapResult& result);

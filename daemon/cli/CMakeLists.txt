@@ -2,7 +2,7 @@
 file(GLOB CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_executable(combwatch ${CLI_SOURCES} ../process/memory.cc)
 target_link_libraries(combwatch PRIVATE combwatch_diagnostics combwatch_history combwatch_sim combwatch_bench
-                      combwatch_http CLI11::CLI11)
+                      combwatch_http combwatch_slurm CLI11::CLI11)
 # The map page needs the viewer beside the binary (build tree: web/openseadragon).
 add_dependencies(combwatch combwatch_web)
 set_target_properties(combwatch PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

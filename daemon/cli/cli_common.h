@@ -20,6 +20,9 @@ namespace combwatch::cli {
 inline constexpr int kExitFailed = 1;
 inline constexpr int kExitUsage = 2;
 inline constexpr int kExitInputDefects = 3;
+// --backend slurm: sbatch or squeue failed (controller unreachable, ...): nothing
+// was lost, submitting again later is safe (the daemon retries on this status).
+inline constexpr int kExitSubmitFailed = 4;
 
 // Prints "combwatch: <message>" to stderr and returns kExitFailed.
 int Fail(const std::string& message);
@@ -77,7 +80,8 @@ void AddDiagnoseCommand(CLI::App& app, Subcommands& out);
 void AddEvaluateCommand(CLI::App& app, Subcommands& out);
 void AddBenchCommands(CLI::App& app, Subcommands& out);
 void AddHistoryCommand(CLI::App& app, Subcommands& out);
-void AddMapCommand(CLI::App& app, Subcommands& out);
+void AddMapCommand(CLI::App& app, Subcommands& out);   // also map-chunk, map-merge
+void AddJobsCommand(CLI::App& app, Subcommands& out);  // in cmd_map.cc
 void AddMosaicCommands(CLI::App& app, Subcommands& out);
 void AddServeCommand(CLI::App& app, Subcommands& out);
 void AddRegister3dCommand(CLI::App& app, Subcommands& out);

@@ -3,7 +3,8 @@
 // Each subcommand is one cmd_*.cc registered below.
 //
 // Exit status: 0 done; 1 failed (the one-line error says why); 2 bad usage;
-// 3 done, but the input had defects that were reported and left out.
+// 3 done, but the input had defects that were reported and left out;
+// 4 (map --backend slurm) Slurm refused or could not be reached: try again later.
 #include <cstdio>
 
 #include "daemon/cli/cli_common.h"
@@ -25,6 +26,7 @@ int main(int argc, char** argv) {
   AddBenchCommands(app, commands);
   AddHistoryCommand(app, commands);
   AddMapCommand(app, commands);
+  AddJobsCommand(app, commands);
   AddMosaicCommands(app, commands);
   AddServeCommand(app, commands);
   AddRegister3dCommand(app, commands);
