@@ -100,6 +100,15 @@ if(MAPPING_TESTS)
                      LIBS combwatch_diagnostics combwatch_sim combwatch_bench_graph)
 endif()
 
+# The Slurm backend of the mapping job on a real single-node cluster (munged,
+# slurmctld, slurmd started by each test in a temp folder; skipped when not installed).
+file(GLOB SLURM_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/slurm/*_test.cc)
+if(SLURM_TESTS)
+  combwatch_add_test(combwatch_slurm_tests SOURCES ${SLURM_TESTS} tests_common.cc
+                     LIBS combwatch_slurm combwatch_sim combwatch_test_support LABELS slurm)
+  add_dependencies(combwatch_slurm_tests combwatch)  # the tests run the binary
+endif()
+
 # The mosaic: renderer and files (core), and the page in headless Chromium
 # against the combwatch binary and the static server.
 file(GLOB MOSAIC_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/mosaic/*_test.cc)

@@ -385,15 +385,21 @@ Result<SubmitResult> SubmitMap(const MapSpool& wanted, const SubmitOptions& o) {
   SubmitResult result;
   if (!spool.submissions.empty()) {
     const Submission& last = spool.submissions.back();
+    // A chunk that left the queue without its file means the merge waits in vain
+    // (slurmctld cancels it a moment later): resubmit now rather than wait for that.
+    bool chunk_lost = false;
+    for (const auto& sub : spool.submissions)
+      for (size_t k : sub.chunks)
+        chunk_lost = chunk_lost || (!fs::exists(EdgesDir(work) / ChunkFile(k), ec) && !ChunkQueued(spool, *queued, k, nullptr));
     auto it = queued->find(last.merge_id);
     if (it != queued->end()) {
-      if (it->second.reason.find("DependencyNeverSatisfied") == std::string::npos) {
+      if (!chunk_lost && it->second.reason.find("DependencyNeverSatisfied") == std::string::npos) {
         result.submission = last;
         result.already_queued = true;
         return result;
       }
       // Waits for a chunk that failed: it never runs.
-      (void)RunProcess({"scancel", last.merge_id}, std::chrono::duration_cast<std::chrono::milliseconds>(o.command_timeout));
+      (void)RunProcess({o.scancel, last.merge_id}, std::chrono::duration_cast<std::chrono::milliseconds>(o.command_timeout));
     }
   }
 
@@ -408,13 +414,14 @@ Result<SubmitResult> SubmitMap(const MapSpool& wanted, const SubmitOptions& o) {
     if (ChunkQueued(spool, *queued, k, nullptr)) continue;
     todo.push_back(k);
   }
+  // The merge waits for the tasks of earlier arrays one by one ("A_k"): a
+  // whole earlier array never satisfies afterok once one of its tasks failed.
   for (const auto& sub : spool.submissions) {
     if (sub.array_id.empty()) continue;
-    for (size_t k : sub.chunks)
-      if (queued->count(sub.array_id + "_" + std::to_string(k))) {
-        still_queued_arrays.push_back(sub.array_id);
-        break;
-      }
+    for (size_t k : sub.chunks) {
+      const std::string task = sub.array_id + "_" + std::to_string(k);
+      if (queued->count(task)) still_queued_arrays.push_back(task);
+    }
   }
 
   const fs::path spool_dir = SpoolDir(work);

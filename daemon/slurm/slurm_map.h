@@ -19,8 +19,9 @@
 // Resubmission (SubmitMap on a spool that exists): the options that decide
 // the result (scan, map options, chunk size) must equal the stored ones, or
 // it is refused naming the first difference; partition and sbatch arguments
-// may change. While the last merge job is still queued nothing is submitted
-// (the running submission is returned). Otherwise only the chunks with no
+// may change. While the last merge job is still queued and no chunk has been
+// lost, nothing is submitted (the running submission is returned); a merge
+// job waiting for a lost chunk is cancelled. Otherwise only the chunks with no
 // edge file that are not queued are submitted, plus a new merge job.
 #pragma once
 
@@ -78,6 +79,7 @@ struct SubmitOptions {
   std::string sbatch = "sbatch";         // the programs (tests and odd installs)
   std::string squeue = "squeue";
   std::string scontrol = "scontrol";
+  std::string scancel = "scancel";
   std::chrono::seconds command_timeout{60};
 
   bool IsValid(std::string* error) const;
