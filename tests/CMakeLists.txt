@@ -105,8 +105,8 @@ endif()
 file(GLOB SLURM_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/slurm/*_test.cc)
 if(SLURM_TESTS)
   combwatch_add_test(combwatch_slurm_tests SOURCES ${SLURM_TESTS} tests_common.cc
-                     LIBS combwatch_slurm combwatch_sim combwatch_test_support LABELS slurm)
-  add_dependencies(combwatch_slurm_tests combwatch)  # the tests run the binary
+                     LIBS combwatch_slurm combwatch_sim combwatch_history combwatch_test_support LABELS slurm)
+  add_dependencies(combwatch_slurm_tests combwatch combwatchd)  # the tests run the binaries
 endif()
 
 # The mosaic: renderer and files (core), and the page in headless Chromium

@@ -28,7 +28,7 @@ std::pair<size_t, size_t> ChunkRange(size_t chunk, size_t chunk_pairs, size_t ca
 }
 
 std::string ChunkFileName(size_t chunk) {
-  char buf[32];
+  char buf[48];
   std::snprintf(buf, sizeof buf, "chunk-%06zu.edges", chunk);
   return buf;
 }

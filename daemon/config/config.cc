@@ -34,6 +34,7 @@ constexpr EnumName<TriggerMode> kTriggerModes[] = {
 constexpr EnumName<PositionDriver> kPositionDrivers[] = {{PositionDriver::kSocketCan, "socketcan"},
                                                          {PositionDriver::kReplay, "replay"}};
 constexpr EnumName<MappingBackend> kMappingBackends[] = {{MappingBackend::kLocal, "local"},
+                                                         {MappingBackend::kSlurm, "slurm"},
                                                          {MappingBackend::kNone, "none"}};
 constexpr EnumName<LogLevel> kLogLevels[] = {
     {LogLevel::kError, "error"}, {LogLevel::kWarn, "warn"}, {LogLevel::kInfo, "info"}, {LogLevel::kDebug, "debug"}};
@@ -394,6 +395,12 @@ const std::vector<Field>& Fields() {
         CW_FIELD(mapping, command),
         CW_FIELD(mapping, extra_args),
         CW_FIELD(mapping, nice),
+        CW_FIELD(mapping, partition),
+        CW_FIELD(mapping, chunk),
+        CW_FIELD(mapping, cpus_per_task),
+        CW_FIELD(mapping, sbatch_args),
+        CW_FIELD(mapping, poll_seconds),
+        CW_FIELD(mapping, submit_retry_seconds),
     };
     f.insert(f.end(), rest.begin(), rest.end());
     return f;
@@ -721,6 +728,22 @@ std::vector<ConfigProblem> DaemonConfig::Problems() const {
   for (const std::string& a : mapping.extra_args) {
     if (a.empty()) add("mapping.extra_args", "has an empty argument");
   }
+  if (mapping.partition.find_first_of(" \t\n'\"") != std::string::npos)
+    add("mapping.partition", "must not contain blanks or quotes" + Got(mapping.partition));
+  if (mapping.chunk < 1 || mapping.chunk > 1000000) add("mapping.chunk", "must be in 1..1000000" + Got(mapping.chunk));
+  if (mapping.cpus_per_task < 1 || mapping.cpus_per_task > 1024)
+    add("mapping.cpus_per_task", "must be in 1..1024" + Got(mapping.cpus_per_task));
+  for (const std::string& a : mapping.sbatch_args) {
+    if (a.empty()) add("mapping.sbatch_args", "has an empty argument");
+    else if (a.rfind("--array", 0) == 0 || a.rfind("--dependency", 0) == 0 || a.rfind("--output", 0) == 0 ||
+             a.rfind("--parsable", 0) == 0)
+      add("mapping.sbatch_args", "'" + a + "' is set by combwatch itself");
+  }
+  if (!(Finite(mapping.poll_seconds) && mapping.poll_seconds >= 0.1 && mapping.poll_seconds <= 3600))
+    add("mapping.poll_seconds", "must be in 0.1..3600" + Got(mapping.poll_seconds));
+  if (!(Finite(mapping.submit_retry_seconds) && mapping.submit_retry_seconds >= 0.1 &&
+        mapping.submit_retry_seconds <= 86400))
+    add("mapping.submit_retry_seconds", "must be in 0.1..86400" + Got(mapping.submit_retry_seconds));
   return p;
 }
 

@@ -40,7 +40,7 @@ enum class CameraDriver { kAravis, kV4l2, kReplay };
 enum class PixelFormat { kMono8, kMono16 };
 enum class TriggerMode { kFreeRun, kSoftware, kLine };
 enum class PositionDriver { kSocketCan, kReplay };
-enum class MappingBackend { kLocal, kNone };
+enum class MappingBackend { kLocal, kSlurm, kNone };
 
 // The names used in the file ("aravis", "Mono16", "free-run", ...).
 const char* CameraDriverName(CameraDriver v);
@@ -161,6 +161,13 @@ struct MappingSection {
   std::string command;               // empty: the `combwatch` installed next to combwatchd
   std::vector<std::string> extra_args;  // appended to `combwatch map SCAN ...`
   int nice = 19;                     // 0..19: the mapping worker's nice level
+  // backend = "slurm" (docs/slurm.md): `combwatch map SCAN --out DIR --backend slurm ...`
+  std::string partition;             // empty: the cluster's default partition
+  int chunk = 64;                    // candidate pairs per array task
+  int cpus_per_task = 1;             // registration threads per array task
+  std::vector<std::string> sbatch_args;  // extra sbatch arguments (--account=..., --mem=...)
+  double poll_seconds = 10;          // how often running jobs are looked at (squeue)
+  double submit_retry_seconds = 30;  // first wait after a failed submission; doubles up to 32x
 };
 
 struct ConfigProblem {

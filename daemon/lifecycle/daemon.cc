@@ -23,6 +23,7 @@
 #include <nlohmann/json.hpp>
 
 #include "daemon/lifecycle/mapping_worker.h"
+#include "daemon/lifecycle/slurm_mapping_worker.h"
 #include "daemon/lifecycle/scan_session.h"
 #include "daemon/systemd/notifier.h"
 #include "diagnostics/health/health.h"
@@ -275,7 +276,7 @@ class Daemon {
   };
   std::deque<PendingRecord> pending_records_;  // under history_mutex_
   bool history_retrying_ = false;
-  std::unique_ptr<MappingWorker> mapping_;
+  std::unique_ptr<MappingQueueWorker> mapping_;
   std::shared_ptr<const OnnxHeatmapProvider> onnx_;
   Notifier notifier_;
 
@@ -986,6 +987,20 @@ int Daemon::Run() {
     auto* hist = history_.get();
     auto* m = metrics_.get();
     mapping_ = std::make_unique<MappingWorker>(wo, *hist, history_mutex_, log_, [m](bool ok) {
+      m->CountMappingJob(ok ? MappingOutcome::kDone : MappingOutcome::kFailed);
+    });
+  } else if (history_ && config_.mapping.backend == MappingBackend::kSlurm) {
+    SlurmMappingWorkerOptions so;
+    so.command = config_.mapping.command;
+    so.extra_args = config_.mapping.extra_args;
+    so.partition = config_.mapping.partition;
+    so.chunk = config_.mapping.chunk;
+    so.cpus_per_task = config_.mapping.cpus_per_task;
+    so.sbatch_args = config_.mapping.sbatch_args;
+    so.poll_seconds = config_.mapping.poll_seconds;
+    so.submit_retry_seconds = config_.mapping.submit_retry_seconds;
+    auto* m = metrics_.get();
+    mapping_ = std::make_unique<SlurmMappingWorker>(so, *history_, history_mutex_, log_, [m](bool ok) {
       m->CountMappingJob(ok ? MappingOutcome::kDone : MappingOutcome::kFailed);
     });
   }

@@ -23,7 +23,9 @@ int64_t NowNs() {
       .count();
 }
 
-std::string DefaultCommand() {
+}  // namespace
+
+std::string DefaultMappingCommand() {
   std::error_code ec;
   const fs::path self = fs::read_symlink("/proc/self/exe", ec);
   if (!ec) {
@@ -33,13 +35,11 @@ std::string DefaultCommand() {
   return "combwatch";  // from PATH
 }
 
-}  // namespace
-
 MappingWorker::MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
                              std::function<void(bool)> on_finished)
     : options_(std::move(options)), history_(history), history_mutex_(history_mutex), log_(log),
       on_finished_(std::move(on_finished)) {
-  if (options_.command.empty()) options_.command = DefaultCommand();
+  if (options_.command.empty()) options_.command = DefaultMappingCommand();
 }
 
 MappingWorker::~MappingWorker() { Stop(); }

@@ -22,6 +22,21 @@
 
 namespace combwatch::daemon {
 
+// What the daemon needs of a mapping backend's worker: this file's local
+// worker, or SlurmMappingWorker (slurm_mapping_worker.h).
+class MappingQueueWorker {
+ public:
+  virtual ~MappingQueueWorker() = default;
+  virtual void Start() = 0;
+  virtual void Stop() = 0;
+  virtual void Wake() = 0;                  // a job was queued
+  virtual size_t QueueDepth() const = 0;    // pending + running, as of the last look
+  virtual bool LastFailed(std::string* error) const = 0;
+};
+
+// The `combwatch` next to this executable, else "combwatch" (PATH).
+std::string DefaultMappingCommand();
+
 struct MappingWorkerOptions {
   std::string command;                  // the combwatch binary; empty = next to this executable
   std::vector<std::string> extra_args;  // appended after the defaults
@@ -29,21 +44,21 @@ struct MappingWorkerOptions {
   double stop_grace_seconds = 5;
 };
 
-class MappingWorker {
+class MappingWorker : public MappingQueueWorker {
  public:
   // `history` and `history_mutex` outlive the worker; `on_finished(ok)` is
   // called after each job (metrics).
   MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
                 std::function<void(bool ok)> on_finished);
-  ~MappingWorker();
+  ~MappingWorker() override;
   MappingWorker(const MappingWorker&) = delete;
   MappingWorker& operator=(const MappingWorker&) = delete;
 
-  void Start();
-  void Stop();
-  void Wake();  // a job was queued
-  size_t QueueDepth() const;  // pending + running, as of the last look
-  bool LastFailed(std::string* error) const;
+  void Start() override;
+  void Stop() override;
+  void Wake() override;
+  size_t QueueDepth() const override;
+  bool LastFailed(std::string* error) const override;
 
   // The argument vector of one job (exposed for tests).
   std::vector<std::string> CommandLine(const std::string& scan_dir, const std::string& out_dir) const;

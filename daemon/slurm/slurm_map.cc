@@ -1,5 +1,7 @@
 #include "daemon/slurm/slurm_map.h"
 
+#include "core/mapping/map_chunks.h"
+
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -121,15 +123,7 @@ std::string FinishedState(const std::string& id, const SubmitOptions& o) {
   return reason.empty() || reason == "None" ? state : state + " (" + reason + ")";
 }
 
-bool Active(const std::map<std::string, QueuedJob>& q, const std::string& id) { return !id.empty() && q.count(id); }
-
 TaskState StateOf(const QueuedJob& j) { return j.state == "PENDING" ? TaskState::kPending : TaskState::kRunning; }
-
-std::string ChunkFile(size_t k) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "chunk-%06zu.edges", k);  // core/mapping/map_chunks.h ChunkFileName
-  return buf;
-}
 
 std::vector<std::string> AllIds(const MapSpool& s) {
   std::vector<std::string> ids;
@@ -390,7 +384,7 @@ Result<SubmitResult> SubmitMap(const MapSpool& wanted, const SubmitOptions& o) {
     bool chunk_lost = false;
     for (const auto& sub : spool.submissions)
       for (size_t k : sub.chunks)
-        chunk_lost = chunk_lost || (!fs::exists(EdgesDir(work) / ChunkFile(k), ec) && !ChunkQueued(spool, *queued, k, nullptr));
+        chunk_lost = chunk_lost || (!fs::exists(EdgesDir(work) / ChunkFileName(k), ec) && !ChunkQueued(spool, *queued, k, nullptr));
     auto it = queued->find(last.merge_id);
     if (it != queued->end()) {
       if (!chunk_lost && it->second.reason.find("DependencyNeverSatisfied") == std::string::npos) {
@@ -407,7 +401,7 @@ Result<SubmitResult> SubmitMap(const MapSpool& wanted, const SubmitOptions& o) {
   std::vector<size_t> todo;
   std::vector<std::string> still_queued_arrays;
   for (size_t k = 0; k < spool.chunks; ++k) {
-    if (fs::exists(EdgesDir(work) / ChunkFile(k), ec)) {
+    if (fs::exists(EdgesDir(work) / ChunkFileName(k), ec)) {
       ++result.chunks_done;
       continue;
     }
@@ -522,7 +516,7 @@ Result<MapState> QueryMapState(const fs::path& out, const SubmitOptions& o) {
   for (const auto& sub : spool->submissions) submitted.insert(sub.chunks.begin(), sub.chunks.end());
   for (size_t k = 0; k < s.chunks; ++k) {
     TaskState st;
-    if (fs::exists(EdgesDir(*work) / ChunkFile(k), ec)) ++s.chunks_done;
+    if (fs::exists(EdgesDir(*work) / ChunkFileName(k), ec)) ++s.chunks_done;
     else if (ChunkQueued(*spool, *queued, k, &st)) (st == TaskState::kRunning ? s.chunks_running : s.chunks_pending)++;
     else if (submitted.count(k)) s.chunks_failed.push_back(k);
   }
@@ -537,8 +531,21 @@ Result<MapState> QueryMapState(const fs::path& out, const SubmitOptions& o) {
     s.merge_reason = FinishedState(merge, o);
     if (s.merge_reason.empty()) s.merge_reason = "left the queue without committing the map";
   }
-  if (!s.chunks_failed.empty() || s.merge == TaskState::kFailed || s.merge == TaskState::kUnsubmitted)
+  if (!s.chunks_failed.empty() || s.merge == TaskState::kFailed || s.merge == TaskState::kUnsubmitted) {
+    // The merge may have committed (renamed the folder) and left the queue
+    // between the looks above: then the map is done, not failed.
+    const fs::path final_dir(spool->out);
+    if (fs::exists(final_dir / "report.json", ec) && fs::exists(SpoolDir(final_dir) / "job.json", ec)) {
+      s.overall = s.merge = TaskState::kDone;
+      s.chunks_done = s.chunks;
+      s.chunks_failed.clear();
+      s.chunks_running = s.chunks_pending = 0;
+      s.merge_reason.clear();
+      s.work_dir = final_dir.string();
+      return s;
+    }
     s.overall = TaskState::kFailed;
+  }
   else if (s.chunks_running || s.merge == TaskState::kRunning)
     s.overall = TaskState::kRunning;
   else

@@ -63,6 +63,26 @@ CREATE TABLE mapping_jobs (
 CREATE INDEX mapping_jobs_by_state ON mapping_jobs (state, id);
 )sql";
 
+// Version 2 (the Slurm backend): a submission that failed (controller
+// unreachable) puts its job back to pending until not_before_ns without
+// spending an attempt; every sbatch submission's job ids are kept; the
+// backend's last polled state is shown next to the job. Additive only, so a
+// version-1 file migrates in place and keeps every row.
+constexpr const char* kSchemaV2 = R"sql(
+ALTER TABLE mapping_jobs ADD COLUMN not_before_ns INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE mapping_jobs ADD COLUMN submit_failures INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE mapping_jobs ADD COLUMN external_state TEXT NOT NULL DEFAULT '';
+CREATE TABLE mapping_job_submissions (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  job_id INTEGER NOT NULL REFERENCES mapping_jobs (id) ON DELETE CASCADE,
+  submitted_ns INTEGER NOT NULL,
+  array_id TEXT NOT NULL,
+  merge_id TEXT NOT NULL,
+  chunks INTEGER NOT NULL
+);
+CREATE INDEX mapping_job_submissions_by_job ON mapping_job_submissions (job_id, id);
+)sql";
+
 // One prepared statement; finalised on scope exit.
 class Stmt {
  public:
@@ -139,8 +159,13 @@ JobState ParseJobState(const std::string& s) {
   return JobState::kPending;
 }
 
-constexpr const char* kJobColumns =
-    "id, scan_id, state, attempts, created_ns, started_ns, finished_ns, backend, external_id, output_dir, error";
+// A read-only handle on a version-1 file (an old daemon still runs) reads
+// the version-2 columns as their defaults.
+std::string JobColumns(int64_t schema_version) {
+  return std::string("id, scan_id, state, attempts, created_ns, started_ns, finished_ns, backend, external_id, "
+                     "output_dir, error, ") +
+         (schema_version >= 2 ? "not_before_ns, submit_failures, external_state" : "0, 0, ''");
+}
 
 MappingJob JobFrom(const Stmt& s) {
   MappingJob j;
@@ -155,6 +180,9 @@ MappingJob JobFrom(const Stmt& s) {
   j.external_id = s.Text(8);
   j.output_dir = s.Text(9);
   j.error = s.Text(10);
+  j.not_before_ns = s.Int(11);
+  j.submit_failures = int(s.Int(12));
+  j.external_state = s.Text(13);
   return j;
 }
 
@@ -247,7 +275,9 @@ Status HistoryDb::Migrate() {
     return Error{path_.string() + ": history schema version " + std::to_string(v) + " is newer than this build's " +
                  std::to_string(kHistorySchemaVersion) + "; refusing to touch it"};
   }
+  schema_version_ = v;
   if (v == kHistorySchemaVersion) return Status::Ok();
+  if (options_.read_only && v >= 1) return Status::Ok();  // read as it is (JobColumns); the daemon migrates it
   if (options_.read_only) {
     return Error{path_.string() + ": history schema version " + std::to_string(v) +
                  " (not a combwatch history, or one this read-only open cannot migrate)"};
@@ -265,6 +295,18 @@ Status HistoryDb::Migrate() {
     st = Exec("PRAGMA user_version = " + std::to_string(kHistorySchemaVersion));
     if (!st.ok()) return st;
     if (tx.Commit() != SQLITE_OK) return Fail("creating the schema");
+    schema_version_ = 1;
+  }
+  if (schema_version_ == 1) {
+    // One transaction: a crash mid-migration leaves the version-1 file as it was.
+    Transaction tx(db_);
+    if (tx.Begin(true) != SQLITE_OK) return Fail("begin");
+    Status st = Exec(kSchemaV2);
+    if (!st.ok()) return st;
+    st = Exec("PRAGMA user_version = 2");
+    if (!st.ok()) return st;
+    if (tx.Commit() != SQLITE_OK) return Fail("migrating the schema to version 2");
+    schema_version_ = 2;
   }
   return Status::Ok();
 }
@@ -483,7 +525,8 @@ Result<std::optional<MappingJob>> HistoryDb::ClaimNextJob(int64_t now_ns) {
   {
     Stmt claim(db_,
                "UPDATE mapping_jobs SET state = 'running', attempts = attempts + 1, started_ns = ?1, finished_ns = 0 "
-               "WHERE id = (SELECT id FROM mapping_jobs WHERE state = 'pending' ORDER BY id LIMIT 1) RETURNING id");
+               "WHERE id = (SELECT id FROM mapping_jobs WHERE state = 'pending' AND not_before_ns <= ?1 "
+               "ORDER BY id LIMIT 1) RETURNING id");
     if (!claim.ok()) return Fail("preparing the claim");
     claim.Bind(1, now_ns);
     if (!claim.Step()) {
@@ -495,7 +538,7 @@ Result<std::optional<MappingJob>> HistoryDb::ClaimNextJob(int64_t now_ns) {
     }
     if (claim.failed()) return Fail("claiming a job");
   }
-  Stmt q(db_, (std::string("SELECT ") + kJobColumns + " FROM mapping_jobs WHERE id = ?1").c_str());
+  Stmt q(db_, ("SELECT " + JobColumns(schema_version_) + " FROM mapping_jobs WHERE id = ?1").c_str());
   q.Bind(1, id);
   if (!q.Step()) return Fail("reading claimed job " + std::to_string(id));
   MappingJob job = JobFrom(q);
@@ -523,8 +566,60 @@ Status HistoryDb::FinishJob(int64_t job_id, bool ok, const std::string& error, i
   return Status::Ok();
 }
 
+Status HistoryDb::DeferJob(int64_t job_id, const std::string& error, int64_t not_before_ns) {
+  Stmt up(db_,
+          "UPDATE mapping_jobs SET state = 'pending', attempts = max(attempts - 1, 0), started_ns = 0, "
+          "submit_failures = submit_failures + 1, not_before_ns = ?2, error = ?3 WHERE id = ?1 AND state = 'running'");
+  up.Bind(1, job_id).Bind(2, not_before_ns).Bind(3, error).Step();
+  if (up.failed()) return Fail("deferring job " + std::to_string(job_id));
+  if (sqlite3_changes(db_) != 1) return Error{path_.string() + ": job " + std::to_string(job_id) + " is not running"};
+  return Status::Ok();
+}
+
+Status HistoryDb::RecordSubmission(int64_t job_id, const JobSubmission& submission) {
+  Transaction tx(db_);
+  if (tx.Begin(true) != SQLITE_OK) return Fail("begin");
+  {
+    Stmt ins(db_,
+             "INSERT INTO mapping_job_submissions (job_id, submitted_ns, array_id, merge_id, chunks) "
+             "VALUES (?1, ?2, ?3, ?4, ?5)");
+    ins.Bind(1, job_id).Bind(2, submission.submitted_ns).Bind(3, submission.array_id).Bind(4, submission.merge_id);
+    ins.Bind(5, submission.chunks).Step();
+    if (ins.failed()) return Fail("recording a submission of job " + std::to_string(job_id));
+  }
+  {
+    const std::string external = "array " + (submission.array_id.empty() ? "-" : submission.array_id) + ", merge " +
+                                 submission.merge_id;
+    Stmt up(db_, "UPDATE mapping_jobs SET external_id = ?2, submit_failures = 0, not_before_ns = 0 WHERE id = ?1");
+    up.Bind(1, job_id).Bind(2, external).Step();
+    if (up.failed()) return Fail("recording a submission of job " + std::to_string(job_id));
+    if (sqlite3_changes(db_) != 1) return Error{path_.string() + ": no job " + std::to_string(job_id)};
+  }
+  if (tx.Commit() != SQLITE_OK) return Fail("committing a submission of job " + std::to_string(job_id));
+  return Status::Ok();
+}
+
+Result<std::vector<JobSubmission>> HistoryDb::SubmissionsOf(int64_t job_id) {
+  std::vector<JobSubmission> out;
+  if (schema_version_ < 2) return out;
+  Stmt q(db_,
+         "SELECT submitted_ns, array_id, merge_id, chunks FROM mapping_job_submissions WHERE job_id = ?1 ORDER BY id");
+  q.Bind(1, job_id);
+  while (q.Step()) out.push_back({q.Int(0), q.Text(1), q.Text(2), q.Int(3)});
+  if (q.failed()) return Fail("listing the submissions of job " + std::to_string(job_id));
+  return out;
+}
+
+Status HistoryDb::SetExternalState(int64_t job_id, const std::string& state) {
+  Stmt up(db_, "UPDATE mapping_jobs SET external_state = ?2 WHERE id = ?1");
+  up.Bind(1, job_id).Bind(2, state).Step();
+  if (up.failed()) return Fail("setting the backend state of job " + std::to_string(job_id));
+  if (sqlite3_changes(db_) != 1) return Error{path_.string() + ": no job " + std::to_string(job_id)};
+  return Status::Ok();
+}
+
 Result<std::optional<MappingJob>> HistoryDb::JobOf(const std::string& scan_id) {
-  Stmt q(db_, (std::string("SELECT ") + kJobColumns + " FROM mapping_jobs WHERE scan_id = ?1").c_str());
+  Stmt q(db_, ("SELECT " + JobColumns(schema_version_) + " FROM mapping_jobs WHERE scan_id = ?1").c_str());
   q.Bind(1, scan_id);
   if (q.Step()) return std::optional<MappingJob>(JobFrom(q));
   if (q.failed()) return Fail("reading the job of " + scan_id);
@@ -532,7 +627,7 @@ Result<std::optional<MappingJob>> HistoryDb::JobOf(const std::string& scan_id) {
 }
 
 Result<std::vector<MappingJob>> HistoryDb::Jobs() {
-  Stmt q(db_, (std::string("SELECT ") + kJobColumns + " FROM mapping_jobs ORDER BY id").c_str());
+  Stmt q(db_, ("SELECT " + JobColumns(schema_version_) + " FROM mapping_jobs ORDER BY id").c_str());
   std::vector<MappingJob> out;
   while (q.Step()) out.push_back(JobFrom(q));
   if (q.failed()) return Fail("listing jobs");

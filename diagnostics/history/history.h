@@ -9,11 +9,14 @@
 //   mapping_jobs  the mapping job queue: at most one job per scan, state
 //                 pending -> running -> done | failed (or back to pending for
 //                 a retry), attempts, timestamps, backend, external job id,
-//                 output dir, last error.
+//                 output dir, last error; since version 2 the retry time of
+//                 a deferred submission and the backend's last state.
+//   mapping_job_submissions  (version 2) every batch submission's job ids.
 // Guarantees: WAL journal (the CLI reads while the daemon writes), a busy
 // timeout instead of SQLITE_BUSY errors, every multi-statement change in one
 // transaction, the schema versioned with PRAGMA user_version (a newer version
-// than this build knows is refused; older ones are migrated on open).
+// than this build knows is refused; older ones are migrated on open, or
+// read as they are by a read-only handle).
 // ClaimNextJob takes the oldest pending job and marks it running in one
 // BEGIN IMMEDIATE transaction, so two workers never get the same job. Open()
 // with recover_running_jobs puts jobs a crashed daemon left `running` back to
@@ -39,7 +42,7 @@ struct sqlite3;
 
 namespace combwatch {
 
-inline constexpr int kHistorySchemaVersion = 1;
+inline constexpr int kHistorySchemaVersion = 2;  // 1: PR #4; 2: the Slurm backend (submissions, retry backoff)
 
 struct HistoryOptions {
   int busy_timeout_ms = 5000;
@@ -82,6 +85,18 @@ struct MappingJob {
   std::string external_id;     // the backend's job id, if any
   std::string output_dir;
   std::string error;           // the last failure's message
+  // Version 2:
+  int64_t not_before_ns = 0;   // a deferred job is not claimed before this
+  int submit_failures = 0;     // consecutive submissions that failed (controller unreachable, ...)
+  std::string external_state;  // the backend's last polled state, one line
+};
+
+// One submission of a job to a batch system (the Slurm backend).
+struct JobSubmission {
+  int64_t submitted_ns = 0;
+  std::string array_id;        // "" when no chunk needed submitting
+  std::string merge_id;
+  int64_t chunks = 0;          // array tasks submitted
 };
 
 struct HistoryQuery {
@@ -130,6 +145,13 @@ class HistoryDb {
   // Finishes a running job. A failure goes back to pending while attempts <
   // max_job_attempts, else it stays failed. Error when the job is not running.
   Status FinishJob(int64_t job_id, bool ok, const std::string& error, int64_t now_ns);
+  // A running job whose submission failed goes back to pending, claimable
+  // again from not_before_ns, without spending an attempt (nothing ran).
+  Status DeferJob(int64_t job_id, const std::string& error, int64_t not_before_ns);
+  // Keeps a submission's job ids; external_id becomes "array A, merge M".
+  Status RecordSubmission(int64_t job_id, const JobSubmission& submission);
+  Result<std::vector<JobSubmission>> SubmissionsOf(int64_t job_id);  // oldest first
+  Status SetExternalState(int64_t job_id, const std::string& state);
   Result<std::optional<MappingJob>> JobOf(const std::string& scan_id);
   Result<std::vector<MappingJob>> Jobs();
   Result<int64_t> PendingJobCount();  // pending + running: combwatch_mapping_queue_depth
@@ -151,6 +173,7 @@ class HistoryDb {
   std::filesystem::path path_;
   HistoryOptions options_;
   int recovered_jobs_ = 0;
+  int64_t schema_version_ = kHistorySchemaVersion;  // of the file (older only when opened read-only)
 };
 
 // The size of a directory tree in bytes (retention); errors name the path.

@@ -122,7 +122,13 @@ TEST(DaemonConfig, EveryFieldReadsBackWhatItPrints) {
   c.metrics.bind = "[::1]:9500";
   c.health = {0.9, 0.6, 0.4, 1.2, 1.5, 4, 0.02, 0.05, 3600, 7200};
   c.retention = {5, 1.5};
-  c.mapping.backend = MappingBackend::kNone;
+  c.mapping.backend = MappingBackend::kSlurm;
+  c.mapping.partition = "mapping";
+  c.mapping.chunk = 200;
+  c.mapping.cpus_per_task = 4;
+  c.mapping.sbatch_args = {"--account=bees", "--mem=4G"};
+  c.mapping.poll_seconds = 2.5;
+  c.mapping.submit_retry_seconds = 5;
   c.mapping.command = "/opt/combwatch/bin/combwatch";
   c.mapping.extra_args = {"--threads", "1"};
   c.mapping.nice = 10;
