@@ -358,5 +358,135 @@ TEST(History, ReadOnlyReaderSeesWritesOfAnOpenWriter) {
   EXPECT_FALSE(reader->RecordScan(Record("s2", 1001)).ok());  // read-only
 }
 
+// A version-1 history as PR #4's daemon wrote it (its schema verbatim), with
+// a scan and a pending job: the Slurm backend's daemon migrates it in place,
+// and a read-only handle (the CLI) reads it as it is, before and after.
+constexpr const char* kVersion1Schema = R"sql(
+CREATE TABLE scans (
+  scan_id TEXT PRIMARY KEY NOT NULL,
+  robot TEXT NOT NULL,
+  side TEXT NOT NULL,
+  start_ns INTEGER NOT NULL,
+  end_ns INTEGER NOT NULL,
+  outcome TEXT NOT NULL CHECK (outcome IN ('complete', 'interrupted', 'failed')),
+  frames INTEGER NOT NULL,
+  spool_dir TEXT NOT NULL,
+  spool_bytes INTEGER NOT NULL,
+  has_summary INTEGER NOT NULL,
+  pairs INTEGER, successes INTEGER, success_ratio REAL,
+  visible_pairs INTEGER, success_ratio_visible REAL, criterion_ratio REAL,
+  correction_x_median_px REAL, correction_y_median_px REAL,
+  correction_norm_median_px REAL, correction_norm_p95_px REAL,
+  drift_forward_x_px REAL, drift_forward_y_px REAL, drift_reverse_x_px REAL, drift_reverse_y_px REAL,
+  affine_deviation_median REAL, rotation_median_rad REAL, scale_deviation_median REAL, shear_median REAL,
+  mean_occlusion REAL, pixel_size_um REAL,
+  summary_json TEXT,
+  health TEXT NOT NULL,
+  worst_health TEXT NOT NULL
+);
+CREATE INDEX scans_by_end ON scans (end_ns);
+CREATE TABLE scan_rows (
+  scan_id TEXT NOT NULL REFERENCES scans (scan_id) ON DELETE CASCADE,
+  row INTEGER NOT NULL,
+  direction INTEGER NOT NULL,
+  frames INTEGER NOT NULL,
+  pairs INTEGER NOT NULL,
+  success_ratio REAL NOT NULL,
+  mean_correction_x_px REAL NOT NULL,
+  mean_correction_y_px REAL NOT NULL,
+  PRIMARY KEY (scan_id, row)
+);
+CREATE TABLE mapping_jobs (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  scan_id TEXT NOT NULL UNIQUE REFERENCES scans (scan_id),
+  state TEXT NOT NULL CHECK (state IN ('pending', 'running', 'done', 'failed')),
+  attempts INTEGER NOT NULL DEFAULT 0,
+  created_ns INTEGER NOT NULL,
+  started_ns INTEGER NOT NULL DEFAULT 0,
+  finished_ns INTEGER NOT NULL DEFAULT 0,
+  backend TEXT NOT NULL,
+  external_id TEXT NOT NULL DEFAULT '',
+  output_dir TEXT NOT NULL,
+  error TEXT NOT NULL DEFAULT ''
+);
+CREATE INDEX mapping_jobs_by_state ON mapping_jobs (state, id);
+)sql";
+
+TEST(History, AVersion1FileKeepsItsJobsAndMigratesToVersion2) {
+  const fs::path path = testing::TempDir("history-v1") / "history.sqlite";
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(raw, kVersion1Schema, nullptr, nullptr, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(raw,
+                         "INSERT INTO scans (scan_id, robot, side, start_ns, end_ns, outcome, frames, spool_dir, "
+                         "spool_bytes, has_summary, health, worst_health) VALUES ('old', 'r1', 'A', 1, 2, 'complete', "
+                         "24, '/spool/old', 10, 0, '', '');"
+                         "INSERT INTO mapping_jobs (scan_id, state, attempts, created_ns, backend, external_id, "
+                         "output_dir) VALUES ('old', 'pending', 1, 5, 'local', '', '/maps/old');"
+                         "PRAGMA user_version = 1;",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(raw);
+
+  {
+    HistoryOptions ro;
+    ro.read_only = true;
+    auto db = OpenDb(path, ro);
+    ASSERT_TRUE(db);
+    auto job = db->JobOf("old");
+    ASSERT_TRUE(job.ok() && *job) << (job.ok() ? "no job" : job.error().message);
+    EXPECT_EQ((*job)->attempts, 1);
+    EXPECT_EQ((*job)->not_before_ns, 0);
+    auto subs = db->SubmissionsOf((*job)->id);
+    ASSERT_TRUE(subs.ok());
+    EXPECT_TRUE(subs->empty());
+  }
+  auto db = OpenDb(path);  // migrates
+  ASSERT_TRUE(db);
+  auto job = db->JobOf("old");
+  ASSERT_TRUE(job.ok() && *job);
+  EXPECT_EQ((*job)->state, JobState::kPending);
+  EXPECT_EQ((*job)->output_dir, "/maps/old");
+  EXPECT_EQ((*job)->submit_failures, 0);
+  EXPECT_EQ(*db->IntegrityCheck(), "ok");
+  ASSERT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  sqlite3_prepare_v2(raw, "PRAGMA user_version", -1, &st, nullptr);
+  sqlite3_step(st);
+  EXPECT_EQ(sqlite3_column_int(st, 0), 2);
+  sqlite3_finalize(st);
+  sqlite3_close(raw);
+
+  // The version-2 queue: a failed submission defers the job without an attempt.
+  auto claimed = db->ClaimNextJob(10 * kSecond);
+  ASSERT_TRUE(claimed.ok() && *claimed);
+  EXPECT_EQ((*claimed)->attempts, 2);
+  ASSERT_TRUE(db->DeferJob((*claimed)->id, "sbatch: unable to contact slurm controller", 20 * kSecond).ok());
+  EXPECT_FALSE(db->DeferJob((*claimed)->id, "again", 20 * kSecond).ok());  // no longer running
+  auto early = db->ClaimNextJob(15 * kSecond);
+  ASSERT_TRUE(early.ok());
+  EXPECT_FALSE(*early);  // not before its retry time
+  EXPECT_EQ(*db->PendingJobCount(), 1);  // still queued
+  auto later = db->ClaimNextJob(21 * kSecond);
+  ASSERT_TRUE(later.ok() && *later);
+  EXPECT_EQ((*later)->attempts, 2);  // the deferred try did not count
+  EXPECT_EQ((*later)->submit_failures, 1);
+  EXPECT_EQ((*later)->error, "sbatch: unable to contact slurm controller");
+
+  ASSERT_TRUE(db->RecordSubmission((*later)->id, {22 * kSecond, "41", "42", 4}).ok());
+  ASSERT_TRUE(db->RecordSubmission((*later)->id, {30 * kSecond, "", "57", 0}).ok());
+  ASSERT_TRUE(db->SetExternalState((*later)->id, "running: chunks 2/4 done").ok());
+  auto subs = db->SubmissionsOf((*later)->id);
+  ASSERT_TRUE(subs.ok());
+  ASSERT_EQ(subs->size(), 2u);
+  EXPECT_EQ((*subs)[0].array_id, "41");
+  EXPECT_EQ((*subs)[0].chunks, 4);
+  EXPECT_EQ((*subs)[1].merge_id, "57");
+  job = db->JobOf("old");
+  EXPECT_EQ((*job)->external_id, "array -, merge 57");
+  EXPECT_EQ((*job)->external_state, "running: chunks 2/4 done");
+  EXPECT_EQ((*job)->submit_failures, 0);
+}
+
 }  // namespace
 }  // namespace combwatch
