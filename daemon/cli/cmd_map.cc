@@ -4,6 +4,7 @@
 // `combwatch map-chunk`, and a merge job, `combwatch map-merge`, both hidden
 // subcommands defined here so that every backend builds its options in one
 // place, MapOptionsFrom).
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -297,7 +298,8 @@ int Run(const MapArgs& a) {
   auto o = MapOptionsFrom(a, *scan);
   if (!o.ok()) return Fail(o.error().message);
   if (a.backend == "slurm") return RunSlurm(a, *scan, *o);
-  if (a.wait) return Fail("--wait needs --backend slurm");
+  if (a.wait || !a.partition.empty() || !a.sbatch_args.empty())
+    return Fail("--wait, --partition and --sbatch-arg need --backend slurm");
 
   std::error_code ec;
   fs::create_directories(a.out, ec);
@@ -344,6 +346,14 @@ Result<LoadedSpool> LoadStage(const std::string& work, int threads) {
   return l;
 }
 
+// CPU seconds of this process so far (user + system): the job logs say what
+// each stage cost, as there is no accounting database to ask.
+double CpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 int CpusOfTask() {
   const char* cpus = std::getenv("SLURM_CPUS_PER_TASK");
   const int n = cpus ? std::atoi(cpus) : 0;
@@ -355,6 +365,9 @@ int RunChunk(const StageArgs& s) {
   if (task < 0) {
     const char* id = std::getenv("SLURM_ARRAY_TASK_ID");
     if (!id) return Fail("map-chunk: no chunk given and SLURM_ARRAY_TASK_ID is not set");
+    const std::string text = id;
+    if (text.empty() || text.size() > 9 || text.find_first_not_of("0123456789") != std::string::npos)
+      return Fail("map-chunk: SLURM_ARRAY_TASK_ID '" + text + "' is not a chunk number");
     task = std::atol(id);
   }
   auto l = LoadStage(s.work, CpusOfTask());
@@ -363,8 +376,8 @@ int RunChunk(const StageArgs& s) {
   const auto started = std::chrono::steady_clock::now();
   Status st = RunMapChunk(*l->scan, l->options.mapping, size_t(task), l->spool.chunk_pairs, file);
   if (!st.ok()) return Fail("chunk " + std::to_string(task) + ": " + st.error().message);
-  std::printf("chunk %ld written to %s in %.1f s\n", task, file.string().c_str(),
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
+  std::printf("chunk %ld written to %s in %.1f s (cpu %.1f s)\n", task, file.string().c_str(),
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(), CpuSeconds());
   return 0;
 }
 
@@ -399,7 +412,7 @@ int RunMerge(const StageArgs& s) {
     return Fail("map-merge: " + work.string() + " is not " + slurm::PartialDir(out).string());
   fs::rename(work, out, ec);
   if (ec) return Fail("cannot commit " + work.string() + " as " + out.string() + ": " + ec.message());
-  std::printf("map committed to %s\n", out.string().c_str());
+  std::printf("map committed to %s (merge cpu %.1f s)\n", out.string().c_str(), CpuSeconds());
   return status;
 }
 

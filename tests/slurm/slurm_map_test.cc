@@ -119,9 +119,9 @@ TEST_F(SlurmMap, MatchesTheLocalBackend) {
 }
 
 TEST_F(SlurmMap, KilledChunkIsResubmittedAndTheMapIsStillIdentical) {
-  // 55 pairs in chunks of 8: 7 tasks, two at a time on the 2-CPU node.
+  // 55 pairs in chunks of 14: 4 tasks, two at a time on the 2-CPU node.
   std::string out;
-  ASSERT_EQ(Combwatch(slurm_, MapArgs("slurm", 8), &out), 0) << out;
+  ASSERT_EQ(Combwatch(slurm_, MapArgs("slurm", 14), &out), 0) << out;
   const fs::path work = dir_ / "slurm.partial";
   const auto spool = nlohmann::json::parse(ReadFile(work / "slurm" / "job.json"));
   const std::string array = spool["submissions"][0]["array_id"];
@@ -141,7 +141,7 @@ TEST_F(SlurmMap, KilledChunkIsResubmittedAndTheMapIsStillIdentical) {
   for (int k = 0; k < 300; ++k) {
     ASSERT_NE(Combwatch(slurm_, {"jobs", (dir_ / "slurm").string(), "--json"}, &out), -1);
     state = nlohmann::json::parse(out);
-    if (state["chunks_done"] == 6 && state["merge"] == "failed") break;
+    if (state["chunks_done"] == 3 && state["merge"] == "failed") break;
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
   EXPECT_EQ(state["state"], "failed") << out;
@@ -154,21 +154,21 @@ TEST_F(SlurmMap, KilledChunkIsResubmittedAndTheMapIsStillIdentical) {
     EXPECT_NE(text.find("\nend,"), std::string::npos) << "half-written: " << e.path();
   }
   EXPECT_EQ(Combwatch(slurm_, {"jobs", (dir_ / "slurm").string()}, &out), 1) << out;
-  EXPECT_NE(out.find("failed: chunks 6/7 done, 1 failed (1)"), std::string::npos) << out;
+  EXPECT_NE(out.find("failed: chunks 3/4 done, 1 failed (1)"), std::string::npos) << out;
 
   // Other options than the stored ones are refused, naming the difference.
   EXPECT_EQ(Combwatch(slurm_, MapArgs("slurm", 4), &out), 1) << out;
-  EXPECT_NE(out.find("chunk (was 8, now 4)"), std::string::npos) << out;
-  std::vector<std::string> other = MapArgs("slurm", 8);
+  EXPECT_NE(out.find("chunk (was 14, now 4)"), std::string::npos) << out;
+  std::vector<std::string> other = MapArgs("slurm", 14);
   other.push_back("--inter-neighbours=3");
   EXPECT_EQ(Combwatch(slurm_, other, &out), 1) << out;
   EXPECT_NE(out.find("inter_neighbours (was 2, now 3)"), std::string::npos) << out;
 
   // The same command again submits chunk 1 alone and commits the map.
-  std::vector<std::string> again = MapArgs("slurm", 8);
+  std::vector<std::string> again = MapArgs("slurm", 14);
   again.push_back("--wait");
   ASSERT_EQ(Combwatch(slurm_, again, &out), 0) << out;
-  EXPECT_NE(out.find("(1 of 7 chunks; 6 already done)"), std::string::npos) << out;
+  EXPECT_NE(out.find("(1 of 4 chunks; 3 already done)"), std::string::npos) << out;
   const auto final_spool = nlohmann::json::parse(ReadFile(dir_ / "slurm" / "slurm" / "job.json"));
   ASSERT_EQ(final_spool["submissions"].size(), 2u);
   EXPECT_EQ(final_spool["submissions"][1]["chunks"], nlohmann::json::array({1}));
