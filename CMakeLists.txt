@@ -68,7 +68,10 @@ function(combwatch_add_test name)
   target_compile_definitions(${name} PRIVATE
     COMBWATCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
     COMBWATCH_BINARY_DIR="${CMAKE_BINARY_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${T_LABELS}")
+  # Test names start with the area ("mapping.MapJob.SmallPresetMapsBetterThanOdometry"),
+  # so `ctest -R 'mapping|history'` selects areas as the labels do.
+  string(REGEX REPLACE "^combwatch_(.*)_tests$" "\\1" area ${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${area}." PROPERTIES LABELS "${T_LABELS}")
 endfunction()
 
 add_subdirectory(core)

@@ -263,14 +263,14 @@ TEST(DaemonConfig, CrossFieldProblemsPointAtAKeyThatWasWritten) {
 TEST(DaemonConfig, EveryProblemIsReportedAndNothingIsApplied) {
   std::vector<std::string> all;
   Result<DaemonConfig> r = ParseDaemonConfig(
-      "[camera]\ngain_db = 99\nbogus = 1\n[retention]\nkeep_scans = -1\n[mapping]\nbackend = \"slurm\"\n", "x.toml", &all);
+      "[camera]\ngain_db = 99\nbogus = 1\n[retention]\nkeep_scans = -1\n[mapping]\nbackend = \"pbs\"\n", "x.toml", &all);
   ASSERT_FALSE(r.ok());
   ASSERT_EQ(all.size(), 4u) << ::testing::PrintToString(all);
   // In file order, whatever kind of problem.
   EXPECT_EQ(all[0], "x.toml:2:11: camera.gain_db: must be in [0, 60] (got 99.0)");
   EXPECT_EQ(all[1], "x.toml:3:1: camera.bogus: unknown key");
   EXPECT_EQ(all[2], "x.toml:5:14: retention.keep_scans: must be >= 0 (0 = no count limit) (got -1)");
-  EXPECT_EQ(all[3], "x.toml:7:11: mapping.backend: must be one of local | none (got \"slurm\")");
+  EXPECT_EQ(all[3], "x.toml:7:11: mapping.backend: must be one of local | slurm | none (got \"pbs\")");
   EXPECT_EQ(r.error().message, all[0]);
 }
 
