@@ -81,12 +81,14 @@ void Bind(CLI::App& c, MapArgs& a) {
   c.add_option("--poll", a.poll_seconds, "slurm --wait: seconds between looks at the queue")->capture_default_str();
 }
 
-// Every option that decides the map (not threads, cache, backend or queue).
+// Every option that decides the map, plus the frame cache the tasks should
+// use (not threads, backend or queue).
 nlohmann::json MapOptionsJson(const MapArgs& a) {
   return {{"intra_neighbours", a.intra_neighbours}, {"inter_neighbours", a.inter_neighbours},
           {"weights", a.weights},                   {"lambda_aff", a.lambda_aff},
           {"odometry_sigma_px", a.odometry_sigma_px}, {"solver_threads", a.solver_threads},
-          {"recovery", !a.no_recovery},             {"mosaic", !a.no_mosaic}};
+          {"recovery", !a.no_recovery},             {"mosaic", !a.no_mosaic},
+          {"cache_frames", a.cache_frames}};
 }
 
 Status MapOptionsFromJson(const nlohmann::json& j, MapArgs* a) {
@@ -99,6 +101,7 @@ Status MapOptionsFromJson(const nlohmann::json& j, MapArgs* a) {
     a->solver_threads = j.at("solver_threads").get<int>();
     a->no_recovery = !j.at("recovery").get<bool>();
     a->no_mosaic = !j.at("mosaic").get<bool>();
+    a->cache_frames = j.at("cache_frames").get<int>();
   } catch (const nlohmann::json::exception& e) {
     return Error{std::string("map options: ") + e.what()};
   }
