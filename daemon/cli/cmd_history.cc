@@ -64,7 +64,11 @@ int Run(const HistoryArgs& a) {
   auto jobs = (*db)->Jobs();
   if (!jobs.ok()) return Fail(jobs.error().message);
   std::map<std::string, std::string> mapping;
-  for (const MappingJob& j : *jobs) mapping[j.scan_id] = JobStateName(j.state);
+  std::map<std::string, const MappingJob*> job_of;
+  for (const MappingJob& j : *jobs) {
+    mapping[j.scan_id] = JobStateName(j.state);
+    job_of[j.scan_id] = &j;
+  }
   auto mapping_of = [&](const std::string& id) {
     auto it = mapping.find(id);
     return it == mapping.end() ? std::string("-") : it->second;
@@ -72,7 +76,18 @@ int Run(const HistoryArgs& a) {
 
   if (a.json) {
     nlohmann::json out = nlohmann::json::array();
-    for (const ScanRecord& r : *scans) out.push_back(RowJson(r, mapping_of(r.scan_id)));
+    for (const ScanRecord& r : *scans) {
+      nlohmann::json row = RowJson(r, mapping_of(r.scan_id));
+      // The job's backend details: the Slurm job ids and the last polled state.
+      if (auto it = job_of.find(r.scan_id); it != job_of.end()) {
+        const MappingJob& j = *it->second;
+        row["mapping_job"] = {{"backend", j.backend},           {"attempts", j.attempts},
+                              {"external_id", j.external_id},   {"external_state", j.external_state},
+                              {"submit_failures", j.submit_failures}, {"error", j.error},
+                              {"output_dir", j.output_dir}};
+      }
+      out.push_back(row);
+    }
     std::printf("%s\n", out.dump(2).c_str());
     return 0;
   }

@@ -12,6 +12,7 @@
 #include <thread>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "diagnostics/history/history.h"
 #include "tests/support/http_client.h"
@@ -121,6 +122,18 @@ TEST(SlurmDaemon, RetriesWhileTheControllerIsAwayThenMapsAndRecordsTheJobIds) {
   ASSERT_EQ(subs->size(), 1u);
   EXPECT_EQ((*subs)[0].chunks, 4);  // 55 pairs in chunks of 16
   EXPECT_EQ("array " + (*subs)[0].array_id + ", merge " + (*subs)[0].merge_id, job->external_id);
+
+  // `combwatch history --json` shows them too.
+  const fs::path history_out = work / "history.json";
+  const pid_t pid = testing::Spawn({BinaryPath("combwatch").string(), "history", "--db", (state / "history.db").string(),
+                                    "--json"},
+                                   {{}, history_out, false});
+  ASSERT_EQ(testing::WaitExit(pid, 30s), std::optional<int>(0));
+  const auto rows = nlohmann::json::parse(ReadFile(history_out));
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_EQ(rows[0]["mapping"], "done");
+  EXPECT_EQ(rows[0]["mapping_job"]["external_id"], job->external_id);
+  EXPECT_EQ(rows[0]["mapping_job"]["backend"], "slurm");
 }
 
 }  // namespace
