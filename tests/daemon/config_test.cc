@@ -122,7 +122,13 @@ TEST(DaemonConfig, EveryFieldReadsBackWhatItPrints) {
   c.metrics.bind = "[::1]:9500";
   c.health = {0.9, 0.6, 0.4, 1.2, 1.5, 4, 0.02, 0.05, 3600, 7200, 2.5, 0.5};
   c.retention = {5, 1.5};
-  c.mapping.backend = MappingBackend::kNone;
+  c.mapping.backend = MappingBackend::kSlurm;
+  c.mapping.partition = "mapping";
+  c.mapping.chunk = 200;
+  c.mapping.cpus_per_task = 4;
+  c.mapping.sbatch_args = {"--account=bees", "--mem=4G"};
+  c.mapping.poll_seconds = 2.5;
+  c.mapping.submit_retry_seconds = 5;
   c.mapping.command = "/opt/combwatch/bin/combwatch";
   c.mapping.extra_args = {"--threads", "1"};
   c.mapping.nice = 10;
@@ -262,14 +268,14 @@ TEST(DaemonConfig, CrossFieldProblemsPointAtAKeyThatWasWritten) {
 TEST(DaemonConfig, EveryProblemIsReportedAndNothingIsApplied) {
   std::vector<std::string> all;
   Result<DaemonConfig> r = ParseDaemonConfig(
-      "[camera]\ngain_db = 99\nbogus = 1\n[retention]\nkeep_scans = -1\n[mapping]\nbackend = \"slurm\"\n", "x.toml", &all);
+      "[camera]\ngain_db = 99\nbogus = 1\n[retention]\nkeep_scans = -1\n[mapping]\nbackend = \"pbs\"\n", "x.toml", &all);
   ASSERT_FALSE(r.ok());
   ASSERT_EQ(all.size(), 4u) << ::testing::PrintToString(all);
   // In file order, whatever kind of problem.
   EXPECT_EQ(all[0], "x.toml:2:11: camera.gain_db: must be in [0, 60] (got 99.0)");
   EXPECT_EQ(all[1], "x.toml:3:1: camera.bogus: unknown key");
   EXPECT_EQ(all[2], "x.toml:5:14: retention.keep_scans: must be >= 0 (0 = no count limit) (got -1)");
-  EXPECT_EQ(all[3], "x.toml:7:11: mapping.backend: must be one of local | none (got \"slurm\")");
+  EXPECT_EQ(all[3], "x.toml:7:11: mapping.backend: must be one of local | slurm | none (got \"pbs\")");
   EXPECT_EQ(r.error().message, all[0]);
 }
 
