@@ -99,7 +99,7 @@ def map_scan(binary, scan, out, *args):
 
 
 def table_ni(binary, scans, out):
-    print("Table 5.1: N_i against the map consistency E (inter-row pairs of N_i = 9; lower is better)\n")
+    print("Table 5.1: N_i against the map consistency E (inter-row pairs of N_i = 2; lower is better)\n")
     print("| N_i | " + " | ".join(os.path.basename(s) for s in scans) + " | mean change vs odometry |")
     print("| --- | " + " | ".join("---" for _ in scans) + " | --- |")
     odometry = {}
@@ -107,7 +107,7 @@ def table_ni(binary, scans, out):
         cells, changes = [], []
         for s in scans:
             report, _ = map_scan(binary, s, os.path.join(out, "ni", os.path.basename(s), str(ni)),
-                                 "--inter-neighbours", str(ni), "--consistency-neighbours", "9")
+                                 "--inter-neighbours", str(ni), "--consistency-neighbours", "2")
             c = report["consistency"]
             odometry[s] = c["e_odometry"]
             cells.append("%.4f" % c["e_optimised"])

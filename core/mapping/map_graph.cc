@@ -20,6 +20,10 @@ bool MappingOptions::IsValid(std::string* error) const {
   std::string why;
   if (intra_neighbours < 1 || intra_neighbours > 8) { *error = "intra_neighbours must be in 1..8"; return false; }
   if (inter_neighbours < 0 || inter_neighbours > 16) { *error = "inter_neighbours must be in 0..16"; return false; }
+  if (consistency_neighbours < -1 || consistency_neighbours > 16) {
+    *error = "consistency_neighbours must be in -1..16";
+    return false;
+  }
   if (!(row_change_fraction > 0 && row_change_fraction < 1)) { *error = "row_change_fraction must be in (0, 1)"; return false; }
   if (threads < 0 || threads > 256) { *error = "threads must be in 0..256"; return false; }
   if (cache_frames < 2 || cache_frames > 4096) { *error = "cache_frames must be in 2..4096"; return false; }
@@ -316,9 +320,21 @@ ConsistencyResult MapConsistency(const Scan& scan, const MapGraph& graph, const 
                                  const MappingOptions& options, const MappingProgress& progress) {
   const auto started = std::chrono::steady_clock::now();
   ConsistencyResult out;
+  // The pairs: the graph's registered inter-row pairs, or every inter-row
+  // candidate of N_i = consistency_neighbours (the same nodes either way).
+  const MapGraph* source = &graph;
+  Result<MapGraph> other = Error{""};
+  const bool own = options.consistency_neighbours < 0 || options.consistency_neighbours == options.inter_neighbours;
+  if (!own) {
+    MappingOptions o = options;
+    o.inter_neighbours = options.consistency_neighbours;
+    other = BuildCandidatePairs(scan, o);
+    if (!other.ok() || other->node_frame != graph.node_frame) return out;
+    source = &*other;
+  }
   std::vector<size_t> inter;
-  for (size_t q = 0; q < graph.pairs.size(); ++q)
-    if (graph.pairs[q].kind == PairKind::kInter && graph.pairs[q].registered) inter.push_back(q);
+  for (size_t q = 0; q < source->pairs.size(); ++q)
+    if (source->pairs[q].kind == PairKind::kInter && (!own || source->pairs[q].registered)) inter.push_back(q);
   if (inter.empty() || poses.size() != graph.node_frame.size()) return out;
   // E needs level 0 only.
   MappingOptions level0 = options;
@@ -327,7 +343,7 @@ ConsistencyResult MapConsistency(const Scan& scan, const MapGraph& graph, const 
   FrameLru lru(scan, level0, size_t(options.cache_frames));
   std::vector<double> e(inter.size(), -1);
   ParallelInOrder(inter.size(), ThreadCount(options.threads, inter.size()), progress, [&](size_t q) {
-    const MapPair& p = graph.pairs[inter[q]];
+    const MapPair& p = source->pairs[inter[q]];
     const Prepared fi = lru.Get(graph.node_frame[size_t(p.node_i)]);
     const Prepared fj = lru.Get(graph.node_frame[size_t(p.node_j)]);
     if (!fi.frame || !fj.frame) return;

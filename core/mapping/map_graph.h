@@ -55,6 +55,10 @@ using MappingProgress = std::function<void(size_t done, size_t total)>;
 struct MappingOptions {
   int intra_neighbours = 1;   // N_r
   int inter_neighbours = 2;   // N_i, 0 = no inter-row pairs
+  // The inter-row pairs E is taken over (MapConsistency): those of N_i =
+  // consistency_neighbours; -1 = the graph's own. A fixed set compares maps
+  // made with different N_i (bench/thesis_tables.py).
+  int consistency_neighbours = -1;
   double row_change_fraction = 0.3;  // as in the diagnostics
   KltOptions intra_klt = [] { KltOptions k; k.levels = 1; return k; }();
   // Across rows the overlap is a thin strip (20 % of the height on the sim

@@ -78,6 +78,11 @@ Result<MapResult> SolveMapping(const Scan& scan, const MapJobOptions& options, M
   out.solve_seconds = out.solution.seconds;
   if (progress) progress("solve", 1, 1);
 
+  if (options.consistency && options.mapping.consistency_neighbours >= 0 &&
+      options.mapping.consistency_neighbours != options.mapping.inter_neighbours) {
+    // E over another pair set: odometry's E over the same set.
+    out.e_odometry = MapConsistency(scan, out.graph, out.graph.odometry, options.mapping).e;
+  }
   if (options.consistency) {
     const ConsistencyResult after =
         MapConsistency(scan, out.graph, out.solution.poses, options.mapping, stage("consistency"));
@@ -174,6 +179,7 @@ nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptio
                   {"lambda_aff", options.graph.lambda_aff},
                   {"odometry_sigma_px", options.graph.odometry_sigma_px},
                   {"odometry_step_sigma_px", options.graph.odometry_step_sigma_px},
+                  {"consistency_neighbours", options.mapping.consistency_neighbours},
                   {"cache_frames", options.mapping.cache_frames}};
   nlohmann::json issues = nlohmann::json::array();
   for (const auto& issue : r.issues) issues.push_back(issue.ToString());

@@ -30,7 +30,8 @@ namespace {
 struct MapArgs {
   std::string scan, out;
   int threads = 0, intra_neighbours = MappingOptions{}.intra_neighbours,
-      inter_neighbours = MappingOptions{}.inter_neighbours, cache_frames = MappingOptions{}.cache_frames;
+      inter_neighbours = MappingOptions{}.inter_neighbours, cache_frames = MappingOptions{}.cache_frames,
+      consistency_neighbours = MappingOptions{}.consistency_neighbours;
   int solver_threads = GraphOptions{}.threads;
   double lambda_aff = GraphOptions{}.lambda_aff, odometry_sigma_px = GraphOptions{}.odometry_sigma_px,
          odometry_step_sigma_px = GraphOptions{}.odometry_step_sigma_px;
@@ -50,6 +51,9 @@ void BindMapOptions(CLI::App& c, MapArgs& a) {
   c.add_option("--intra-neighbours", a.intra_neighbours, "N_r: pairs with the next N frames of the row")
       ->capture_default_str();
   c.add_option("--inter-neighbours", a.inter_neighbours, "N_i: pairs with the N nearest frames (by x) of each adjacent row")
+      ->capture_default_str();
+  c.add_option("--consistency-neighbours", a.consistency_neighbours,
+               "E over the inter-row pairs of this N_i (-1: the graph's own), to compare maps of different N_i")
       ->capture_default_str();
   c.add_option("--weights", a.weights, "Bee weighting from the scan's heatmaps: none | binary | distance")
       ->capture_default_str();
@@ -90,7 +94,8 @@ void Bind(CLI::App& c, MapArgs& a) {
 nlohmann::json MapOptionsJson(const MapArgs& a) {
   return {{"intra_neighbours", a.intra_neighbours}, {"inter_neighbours", a.inter_neighbours},
           {"weights", a.weights},                   {"lambda_aff", a.lambda_aff},
-          {"odometry_sigma_px", a.odometry_sigma_px}, {"solver_threads", a.solver_threads},
+          {"odometry_sigma_px", a.odometry_sigma_px}, {"odometry_step_sigma_px", a.odometry_step_sigma_px},
+          {"consistency_neighbours", a.consistency_neighbours}, {"solver_threads", a.solver_threads},
           {"recovery", !a.no_recovery},             {"mosaic", !a.no_mosaic},
           {"cache_frames", a.cache_frames}};
 }
@@ -102,6 +107,8 @@ Status MapOptionsFromJson(const nlohmann::json& j, MapArgs* a) {
     a->weights = j.at("weights").get<std::string>();
     a->lambda_aff = j.at("lambda_aff").get<double>();
     a->odometry_sigma_px = j.at("odometry_sigma_px").get<double>();
+    a->odometry_step_sigma_px = j.at("odometry_step_sigma_px").get<double>();
+    a->consistency_neighbours = j.at("consistency_neighbours").get<int>();
     a->solver_threads = j.at("solver_threads").get<int>();
     a->no_recovery = !j.at("recovery").get<bool>();
     a->no_mosaic = !j.at("mosaic").get<bool>();
@@ -124,6 +131,7 @@ Result<MapJobOptions> MapOptionsFrom(const MapArgs& a, const Scan& scan) {
   o.graph.lambda_aff = a.lambda_aff;
   o.graph.odometry_sigma_px = a.odometry_sigma_px;
   o.graph.odometry_step_sigma_px = a.odometry_step_sigma_px;
+  o.mapping.consistency_neighbours = a.consistency_neighbours;
   o.graph.threads = a.solver_threads;
   if (!ParseWeightScheme(a.weights, &o.mapping.weights.scheme)) return Error{"--weights must be none, binary or distance"};
   // Recovery of lost inter-row pairs: the bee colony (core/registration/abc.h)
