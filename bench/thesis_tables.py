@@ -5,7 +5,8 @@
   Table 5.1  N_i (inter-row neighbours, 0..9) against the map consistency E,
              the mean inter-row E_grad under the optimised poses. E is taken
              over one fixed set of pairs for every N_i (the inter-row
-             candidates of N_i = 9, `--consistency-neighbours 9`), so the rows
+             candidates of N_i = 2, `--consistency-neighbours 2`: each frame
+             with its two nearest frames above and below), so the rows
              compare; N_i = 0 optimises with intra-row edges only.
   Table 5.2  bee weighting scheme (none, binary mask, distance transform)
              against inter-row success, and how many successes are wrong
