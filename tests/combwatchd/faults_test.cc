@@ -15,6 +15,7 @@
 #include "core/scan/scan.h"
 #include "diagnostics/diagnose.h"
 #include "diagnostics/history/history.h"
+#include "tests/combwatchd/daemon_support.h"
 #include "tests/support/http_client.h"
 #include "tests/support/process.h"
 #include "tests/tests_common.h"
@@ -26,29 +27,16 @@ namespace {
 
 using namespace std::chrono_literals;
 
-std::string Bin(const std::string& name) { return testing::BinaryPath(name).string(); }
+using testing::Bin;
 
 fs::path SmallScan(const fs::path& dir, const std::string& id, uint64_t seed) {
-  const pid_t pid = testing::Spawn({Bin("combwatch"), "sim", "--preset", "small", "--seed", std::to_string(seed),
-                                    "--scan-id", id, "--out", dir.string(), "-q", "--threads", "2"});
-  EXPECT_EQ(testing::WaitExit(pid, 120s), std::optional<int>(0));
+  testing::SmallScan(dir, id, seed);
   return dir;
 }
 
-// Sum of a metric's samples (all label sets) in an exposition text.
+// Sum of a metric's samples (all label sets), 0 when it is absent.
 double MetricSum(const std::string& exposition, const std::string& name, const std::string& label_filter = "") {
-  double sum = 0;
-  std::istringstream in(exposition);
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    if (line.compare(0, name.size(), name) != 0) continue;
-    const char next = line.size() > name.size() ? line[name.size()] : ' ';
-    if (next != '{' && next != ' ') continue;
-    if (!label_filter.empty() && line.find(label_filter) == std::string::npos) continue;
-    sum += std::stod(line.substr(line.rfind(' ') + 1));
-  }
-  return sum;
+  return testing::MetricSum(exposition, name, label_filter).value_or(0);
 }
 
 struct DaemonRun {

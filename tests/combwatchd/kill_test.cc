@@ -15,6 +15,7 @@
 
 #include "core/scan/scan.h"
 #include "diagnostics/history/history.h"
+#include "tests/combwatchd/daemon_support.h"
 #include "tests/support/process.h"
 #include "tests/tests_common.h"
 
@@ -25,17 +26,8 @@ namespace {
 
 using namespace std::chrono_literals;
 
-std::string Bin(const std::string& name) { return testing::BinaryPath(name).string(); }
-
-std::vector<std::string> FrameRows(const fs::path& scan) {
-  std::ifstream in(scan / "frames.csv");
-  std::vector<std::string> rows;
-  std::string line;
-  std::getline(in, line);  // header
-  while (std::getline(in, line))
-    if (!line.empty()) rows.push_back(line);
-  return rows;
-}
+using testing::Bin;
+using testing::FrameRows;
 
 bool EndsWith(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
