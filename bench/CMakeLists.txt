@@ -20,7 +20,8 @@ add_subdirectory(abc_recovery)
 # The pose-graph scaling benchmark (bench/mapping): synthetic graphs with truth.
 add_library(combwatch_bench_graph STATIC mapping/synthetic_graph.cc)
 target_link_libraries(combwatch_bench_graph PUBLIC combwatch_core)
-add_executable(graph_bench mapping/graph_bench.cc)
+# The allocator policy of the combwatch binary, whose map command runs this solve.
+add_executable(graph_bench mapping/graph_bench.cc ${PROJECT_SOURCE_DIR}/daemon/process/memory.cc)
 target_link_libraries(graph_bench PRIVATE combwatch_bench_graph)
 
 # 3D scant-overlap registration against PCL (optional peer; docs/register3d.md).

@@ -14,10 +14,12 @@
 #include <string>
 
 #include "bench/mapping/synthetic_graph.h"
+#include "daemon/process/memory.h"
 
 using namespace combwatch;
 
 int main(int argc, char** argv) {
+  KeepLargeAllocations();  // as the combwatch binary does
   bench::SyntheticGraphOptions o;
   GraphOptions g;
   for (int a = 1; a + 1 < argc; a += 2) {
