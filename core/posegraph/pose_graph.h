@@ -1,13 +1,16 @@
 // Pose-graph optimisation of a scan's frame poses (Ceres).
 //
 // Unknowns: one 2D affine per node (image px -> world px, the pose of
-// SCAN_FORMAT.md). Node 0 is held fixed at its odometry pose (the gauge).
-// Each edge (i, j, T_ij) measured by registration contributes the 18
+// SCAN_FORMAT.md). The gauge: node 0's translation and rotation are held at
+// its odometry pose; its scale and shear are regularised like every node's
+// (with lambda_aff 0 its whole pose is held). Each edge (i, j, T_ij) measured by registration contributes the 18
 // residuals of a 3x3 grid p_k over its region of frame j (corners, edge
 // midpoints, centre; the whole frame unless the edge names the part of j it
 // overlaps i in: a thin inter-row strip determines T_ij well only there,
 // and extrapolated to the far corners its affine part was off by 1-2.5 px on
-// the sim small scan, where it is within 0.1 px across the strip):
+// the sim small scan, where it is within 0.1 px across the strip; a region
+// whose short side is under a third of its long side puts all 9 points at
+// its centre, so the edge constrains the translation there only):
 //     r_k = T_j p_k - T_i T_ij p_k        (world px)
 // zero when the poses agree with the measurement; an edge's residual e is
 // the RMS of |r_k| over the 9 points (px). Robust loss: Huber on e, the
@@ -16,7 +19,9 @@
 // min_huber_px), and each edge weighted by Huber's IRLS weight (1 within
 // the threshold, threshold / e beyond) for one Levenberg-Marquardt solve with
 // SPARSE_NORMAL_CHOLESKY (SuiteSparse): IRLS over Ceres's LM, stopping early
-// once the threshold moves by under 1 %. Affine regularisation: per node, lambda_aff * half-diagonal *
+// once the threshold moves by under 1 %; then edges beyond reject_factor
+// thresholds are rejected and the IRLS runs again without them. Affine
+// regularisation: per node, lambda_aff * half-diagonal *
 // (A^T A - I) (3 residuals), zero for any rotation, so it penalises scale and
 // shear only, never rotation or translation. Odometry prior: per node,
 // (T_i c - O_i c) / odometry_sigma_px at the image centre c, weak next to
