@@ -35,8 +35,15 @@ std::optional<std::string> LocalSlurm::Missing() {
   std::string missing;
   for (const char* p : {"munged", "slurmctld", "slurmd", "sbatch", "squeue", "scontrol", "scancel", "sinfo"})
     if (FindProgram(p).empty()) missing += std::string(missing.empty() ? "" : ", ") + p;
-  if (missing.empty()) return std::nullopt;
-  return "not installed: " + missing + " (Debian: munge slurmctld slurmd slurm-client)";
+  if (!missing.empty()) return "not installed: " + missing + " (Debian: munge slurmctld slurmd slurm-client)";
+  // slurmd 22.05 initialises its cgroup plugin whatever the proctrack and
+  // task plugins, and exits without a cgroup filesystem (a bare chroot or
+  // container): "No filesystem mounted on /sys/fs/cgroup".
+  std::error_code ec;
+  const bool v2 = fs::exists("/sys/fs/cgroup/cgroup.controllers", ec);
+  const bool v1 = fs::exists("/sys/fs/cgroup/cpuset", ec) || fs::exists("/sys/fs/cgroup/systemd", ec);
+  if (!v1 && !v2) return "no cgroup filesystem mounted on /sys/fs/cgroup: slurmd cannot start";
+  return std::nullopt;
 }
 
 LocalSlurm::~LocalSlurm() { Stop(); }

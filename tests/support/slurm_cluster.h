@@ -21,7 +21,8 @@ namespace combwatch::testing {
 
 class LocalSlurm {
  public:
-  // nullopt when munged, slurmctld, slurmd and the clients are installed; else what is missing.
+  // nullopt when munged, slurmctld, slurmd and the clients are installed and
+  // a cgroup filesystem is mounted (slurmd needs one); else what is missing.
   static std::optional<std::string> Missing();
 
   LocalSlurm() = default;
