@@ -19,3 +19,7 @@ if(PCL_FOUND)
 else()
   message(STATUS "register3d_bench: PCL not found, PCL ICP column left out (scripts/setup.sh --bench)")
 endif()
+
+# Stage diagnostics on one view pair (the measurements behind docs/register3d.md).
+add_executable(register3d_probe register3d_probe.cc)
+target_link_libraries(register3d_probe PRIVATE combwatch_register3d_cases CLI11::CLI11)

@@ -80,7 +80,10 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "Seed of the view pair and the starts")->capture_default_str();
   app.add_option("--theta-error-deg", theta_error, "Prediction error in theta, uniform +-")->capture_default_str();
   app.add_option("--translation-error", translation_error, "Prediction error in tx and tz, uniform +- this * extent")->capture_default_str();
-  app.add_option("--overlap", overlap, "Shared share of the points, |A and B| / |A or B|")->capture_default_str();
+  app.add_option("--overlap", overlap, "Shared share of the surface (or points), |A and B| / |A or B|")->capture_default_str();
+  std::string overlap_measure = "surface";
+  app.add_option("--overlap-measure", overlap_measure, "What --overlap counts: surface (occupied voxels) or points")
+      ->check(CLI::IsMember({"surface", "points"}))->capture_default_str();
   app.add_option("--ga-generations", ga_generations, "GA generations")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
@@ -99,6 +102,7 @@ int main(int argc, char** argv) {
     bench3d::ViewPairOptions vo;
     vo.seed = seed;
     vo.overlap_fraction = overlap;
+    vo.overlap_measure = overlap_measure == "points" ? bench3d::OverlapMeasure::kPoints : bench3d::OverlapMeasure::kSurface;
     auto pair = bench3d::MakeViewPair(*cloud, vo);
     if (!pair.ok()) { std::fprintf(stderr, "register3d_bench: %s: %s\n", file.c_str(), pair.error().message.c_str()); return 1; }
     case_names.push_back(name);

@@ -21,8 +21,16 @@ Result<ViewPair> MakeViewPair(const pointcloud::PointCloud& full_cloud, const Vi
   for (const auto& p : pts) { lo = lo.cwiseMin(p); hi = hi.cwiseMax(p); }
   ViewPair pair;
   pair.extent = (hi - lo).norm();
+  // The cut positions are quantiles of x over the surface, not over the points:
+  // one sample per occupied voxel, so a densely scanned patch (bun0.pcd holds
+  // 20% of its points in a 0.15-unit bunny inside a 30-unit scene) does not
+  // turn "20% overlap" into a sliver a cell thick.
   std::vector<float> xs;
-  for (const auto& p : pts) xs.push_back(p.x());
+  if (o.overlap_measure == OverlapMeasure::kSurface) {
+    for (const auto& p : register3d::VoxelDownsample(pts, pair.extent * o.surface_cell_fraction)) xs.push_back(p.x());
+  } else {
+    for (const auto& p : pts) xs.push_back(p.x());
+  }
   std::sort(xs.begin(), xs.end());
   const float cut_a = xs[static_cast<size_t>((0.5 + o.overlap_fraction / 2) * (xs.size() - 1))];
   const float cut_b = xs[static_cast<size_t>((0.5 - o.overlap_fraction / 2) * (xs.size() - 1))];

@@ -2,7 +2,8 @@
 // the benchmark.
 //
 // MakeViewPair splits a cloud along x at two quantiles so that the two views
-// share `overlap_fraction` of the points (|A and B| / |A or B|), moves the
+// share `overlap_fraction` of the surface (|A and B| / |A or B| counted in
+// occupied voxels; or of the points, OverlapMeasure::kPoints), moves the
 // second view by the inverse of a random planar truth (rotation about y of
 // min..max degrees either way, translation of translation_fraction * extent in
 // a random direction in x-z), and adds Gaussian sensor noise to both. The
@@ -21,8 +22,14 @@
 
 namespace combwatch::bench3d {
 
+// What overlap_fraction is a share of: the surface (occupied voxels of side
+// surface_cell_fraction * extent) or the raw points (sensitive to scan density).
+enum class OverlapMeasure { kSurface, kPoints };
+
 struct ViewPairOptions {
   double overlap_fraction = 0.2;
+  OverlapMeasure overlap_measure = OverlapMeasure::kSurface;
+  double surface_cell_fraction = 1.0 / 128;
   double min_rotation_deg = 30, max_rotation_deg = 90;
   double translation_fraction = 0.3;
   double noise_fraction = 0.002;  // sigma, of the extent
