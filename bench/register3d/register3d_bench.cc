@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <map>
 #include <string>
 #include <vector>
@@ -32,8 +33,15 @@ namespace {
 
 struct Row {
   int runs = 0, successes = 0;
-  std::vector<double> ms, rot_err, trans_err_pct;
+  std::vector<double> ms, cpu_ms, rot_err, trans_err_pct;
 };
+
+// This thread's CPU time: the machine is shared, so wall time overstates.
+double ThreadCpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
 
 double Median(std::vector<double> v) {
   if (v.empty()) return 0;
@@ -85,12 +93,18 @@ int main(int argc, char** argv) {
   app.add_option("--overlap-measure", overlap_measure, "What --overlap counts: surface (occupied voxels) or points")
       ->check(CLI::IsMember({"surface", "points"}))->capture_default_str();
   app.add_option("--ga-generations", ga_generations, "GA generations")->capture_default_str();
+  std::vector<std::string> only;
+  app.add_option("--methods", only, "Run only these (abc, ga, icp, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
 
   std::vector<std::string> methods = {"abc", "ga", "icp"};
 #ifdef COMBWATCH_HAVE_PCL
   methods.push_back("pcl-icp");
 #endif
+  if (!only.empty())
+    methods.erase(std::remove_if(methods.begin(), methods.end(),
+                                 [&](const std::string& m) { return std::find(only.begin(), only.end(), m) == only.end(); }),
+                  methods.end());
   std::map<std::string, std::map<std::string, Row>> table;
   std::vector<std::string> case_names;
   for (const auto& spec : cases) {
@@ -121,6 +135,7 @@ int main(int argc, char** argv) {
         o.abc.seed = o.ga.seed = seed + s;
         o.ga.generations = ga_generations;
         const auto t0 = std::chrono::steady_clock::now();
+        const double cpu0 = ThreadCpuMs();
         Eigen::Matrix4d estimate;
         bool ran = true;
         if (m == "pcl-icp") {
@@ -134,10 +149,12 @@ int main(int argc, char** argv) {
           ran = r.ok();
           if (ran) estimate = r->transform;
         }
+        const double cpu_ms = ThreadCpuMs() - cpu0;
         const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
         Row& row = table[name][m];
         ++row.runs;
         row.ms.push_back(ms);
+        row.cpu_ms.push_back(cpu_ms);
         if (!ran) continue;
         double rot, trans;
         row.successes += bench3d::Succeeded(estimate, *pair, &rot, &trans);
@@ -148,16 +165,17 @@ int main(int argc, char** argv) {
     }
     std::fprintf(stderr, "\n");
   }
-  std::printf("| case | method | success | rate | median ms | mean ms | median rot err (deg) | median trans err (%% extent) |\n");
-  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  std::printf("| case | method | success | rate | median CPU ms | mean CPU ms | median wall ms | median rot err (deg) | median trans err (%% extent) |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
   for (const auto& c : case_names) {
     for (const auto& m : methods) {
       const Row& r = table[c][m];
       double mean = 0;
-      for (double v : r.ms) mean += v;
-      mean /= std::max<size_t>(1, r.ms.size());
-      std::printf("| %s | %s | %d/%d | %.0f%% | %.1f | %.1f | %.2f | %.2f |\n", c.c_str(), m.c_str(), r.successes, r.runs,
-                  100.0 * r.successes / std::max(1, r.runs), Median(r.ms), mean, Median(r.rot_err), Median(r.trans_err_pct));
+      for (double v : r.cpu_ms) mean += v;
+      mean /= std::max<size_t>(1, r.cpu_ms.size());
+      std::printf("| %s | %s | %d/%d | %.0f%% | %.1f | %.1f | %.1f | %.2f | %.2f |\n", c.c_str(), m.c_str(), r.successes, r.runs,
+                  100.0 * r.successes / std::max(1, r.runs), Median(r.cpu_ms), mean, Median(r.ms), Median(r.rot_err),
+                  Median(r.trans_err_pct));
     }
   }
   return 0;

@@ -52,6 +52,8 @@ int main(int argc, char** argv) {
   app.add_option("--starts", starts);
   app.add_option("--seed", seed);
   app.add_option("--overlap", overlap);
+  bool only_pipeline = false;
+  app.add_flag("--pipeline", only_pipeline, "Only the Register3d runs");
   std::string overlap_measure = "surface";
   app.add_option("--overlap-measure", overlap_measure);
   CLI11_PARSE(app, argc, argv);
@@ -81,6 +83,27 @@ int main(int argc, char** argv) {
       if (scene_index.Nearest(p, &i, &d2) && d2 < 9 * noise * noise) shared.push_back(p);
     }
     Describe("shared (model pts near scene@truth)", shared);
+    // Planar point-to-plane information of the shared surface: J = [(c x n)_y / rms radius, n_x, n_z]
+    // with c the point about the shared centroid; a small eigenvalue is a direction the overlap does not fix.
+    ModelIndex model_index(pair->model.points);
+    const auto normals = EstimateNormals(model_index, shared, 60);
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const auto& p : shared) mean += p.cast<double>();
+    mean /= shared.size();
+    double r2 = 0;
+    for (const auto& p : shared) { const Eigen::Vector3d c = p.cast<double>() - mean; r2 += c.x() * c.x() + c.z() * c.z(); }
+    const double radius = std::sqrt(r2 / shared.size());
+    Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+    for (size_t i = 0; i < shared.size(); ++i) {
+      const Eigen::Vector3d c = shared[i].cast<double>() - mean, n = normals[i].cast<double>();
+      const Eigen::Vector3d J(c.cross(n).y() / radius, n.x(), n.z());
+      info += J * J.transpose();
+    }
+    info /= shared.size();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(info);
+    std::printf("shared planar information (theta*r, tx, tz), r %.3g: eigenvalues %.4f %.4f %.4f; weakest (%.2f %.2f %.2f)\n", radius,
+                eig.eigenvalues()(0), eig.eigenvalues()(1), eig.eigenvalues()(2), eig.eigenvectors()(0, 0), eig.eigenvectors()(1, 0),
+                eig.eigenvectors()(2, 0));
   }
 
   std::mt19937_64 rng(seed * 7919 + 17);
@@ -91,6 +114,18 @@ int main(int argc, char** argv) {
     o.abc.seed = seed + s;
     std::printf("start %d: dtheta %.1f deg dt (%.2f%% %.2f%%)\n", s, (start.theta_rad - pair->truth_motion.theta_rad) * 180 / kPi,
                 100 * (start.tx - pair->truth_motion.tx) / pair->extent, 100 * (start.tz - pair->truth_motion.tz) / pair->extent);
+    for (Method m : {Method::kAbc, Method::kGa, Method::kIcp}) {
+      Register3dOptions ro = o;
+      ro.method = m;
+      auto rr = Register3d(pair->model, pair->scene, start, ro);
+      if (!rr.ok()) continue;
+      const char* name = m == Method::kAbc ? "abc" : m == Method::kGa ? "ga" : "icp";
+      std::printf("  [%s] global cost %.4f a_o %zu, inlier %.4g roughness %.4g, icp xi %.2f iters %d\n", name, rr->global_cost,
+                  rr->global_overlap, rr->inlier_distance, rr->roughness, rr->icp_overlap, rr->icp_iterations);
+      Err(rr->global_transform, *pair, "  global");
+      Err(rr->transform, *pair, "  final");
+    }
+    if (only_pipeline) continue;
     auto sp = SiftOverlap(pair->model, pair->scene, start, o);
     if (!sp.ok()) { std::printf("  sift failed\n"); continue; }
     // Truth in rectified frames.
@@ -158,8 +193,52 @@ int main(int argc, char** argv) {
     cost.Evaluate(&truth_best_box);
     std::printf("  colony best cost %.4f overlap %zu; truth with its box: cost %.4f overlap %zu\n", found.best.cost, found.best.overlap,
                 truth_best_box.cost, truth_best_box.overlap);
-    const Eigen::Matrix4d colony_r = PlanarPose(found.best.x[6], found.best.x[7], found.best.x[8]).matrix();
     auto back = [&](const Eigen::Matrix4d& Tr) { return Eigen::Matrix4d(Rh.inverse() * Tr * Rh); };
+    // The same with point-to-plane residuals (normals from the sifted model).
+    {
+      ModelIndex sifted_index(sp->model);
+      const auto normals = EstimateNormals(sifted_index, qm);
+      GcpGrid pgrid;
+      pgrid.Build(qm, go, &why, &normals);
+      std::vector<float> rough;
+      EstimateNormals(sifted_index, qm, 12, &rough);
+      std::sort(rough.begin(), rough.end());
+      const double sigma_est = rough[rough.size() / 2];
+      std::printf("  roughness median %.4g (noise %.4g, cell %.4g)\n", sigma_est, noise, cell);
+      for (double inl : {3 * sigma_est / cell, 0.5}) {
+        for (double trunc : {3.0}) {
+         for (double trim : {-1.0}) {
+          CostOptions pco = co;
+          pco.consensus = trim < 0;
+          pco.trim_count = static_cast<size_t>(std::max(0.0, trim) * qs.size());
+          pco.inlier_distance = inl * cell;
+          GcpOptions pgo = go;
+          pgo.max_distance = trunc * cell;
+          GcpGrid g2;
+          g2.Build(qm, pgo, &why, &normals);
+          OverlapCost pcost(g2, qs, pco);
+          FoodSource t = at_truth;
+          pcost.Evaluate(&t);
+          const SearchResult pf = AbcSearch(pcost, b, sd, o.abc);
+          FoodSource tb = t;
+          for (int k = 0; k < 6; ++k) tb.x[k] = pf.best.x[k];
+          pcost.Evaluate(&tb);
+          double r, tt;
+          TransformError(back(PlanarPose(pf.best.x[6], pf.best.x[7], pf.best.x[8]).matrix()), pair->truth, &r, &tt);
+          std::printf("  p2plane trim %.1f inl %.2f trunc %.0f: truth cost %.4f ov %zu (best box %.4f ov %zu); colony %.4f ov %zu -> rot %.2f trans %.2f%%\n",
+                      trim, inl, trunc, t.cost, t.overlap, tb.cost, tb.overlap, pf.best.cost, pf.best.overlap, r, 100 * tt / pair->extent);
+         }
+        }
+      }
+      std::vector<double> res;
+      const Eigen::Matrix3f Rt = truth_r.topLeftCorner<3, 3>().cast<float>();
+      const Eigen::Vector3f tt = truth_r.topRightCorner<3, 1>().cast<float>();
+      for (const auto& p : qs) res.push_back(pgrid.PlaneDistance(Rt * p + tt) / cell);
+      std::sort(res.begin(), res.end());
+      std::printf("  p2plane residual at truth (cells) q10 %.3f q25 %.3f q50 %.3f q75 %.3f\n", res[res.size() / 10], res[res.size() / 4],
+                  res[res.size() / 2], res[3 * res.size() / 4]);
+    }
+    const Eigen::Matrix4d colony_r = PlanarPose(found.best.x[6], found.best.x[7], found.best.x[8]).matrix();
     Err(back(colony_r), *pair, "colony");
     // ICP from the colony and from the truth.
     ModelIndex index(sp->model);
@@ -171,6 +250,33 @@ int main(int argc, char** argv) {
     const IcpResult from_truth = Icp(index, sp->scene, truth_r, io);
     Err(back(from_colony.transform), *pair, "icp from colony");
     std::printf("     pairs %zu rms %.4f iters %d\n", from_colony.pairs, from_colony.rms, from_colony.iterations);
+    for (int variant = 0; variant < 6; ++variant) {
+      IcpOptions v = io;
+      v.trimmed = variant % 2 == 1;
+      v.point_to_plane = variant >= 2;
+      v.planar = variant >= 4;
+      const IcpResult rc = Icp(index, sp->scene, colony_r, v);
+      const IcpResult rt = Icp(index, sp->scene, truth_r, v);
+      char label[64];
+      std::snprintf(label, sizeof label, "%s%s%s from colony", v.trimmed ? "trim " : "", v.point_to_plane ? "p2pl " : "p2pt ",
+                    v.planar ? "planar" : "");
+      Err(back(rc.transform), *pair, label);
+      double xc, xt;
+      const double pc = TrimmedObjective(index, sp->scene, rc.transform, 3 * cell, 0.05, 2, &xc);
+      const double pt = TrimmedObjective(index, sp->scene, rt.transform, 3 * cell, 0.05, 2, &xt);
+      if (variant == 5) {
+        for (double k : {2.0, 3.0, 0.5 * cell / noise, cell / noise, 3 * cell / noise}) {
+          size_t nc, nt; double rmc, rmt;
+          ClosestPointStats(index, sp->scene, rc.transform, k * noise, &nc, &rmc);
+          ClosestPointStats(index, sp->scene, rt.transform, k * noise, &nt, &rmt);
+          std::printf("     within %.0f sigma: colony %zu truth %zu\n", k, nc, nt);
+        }
+      }
+      std::printf("     xi %.2f iters %d; psi from colony %.4g (xi %.2f) from truth %.4g (xi %.2f)\n", rc.overlap, rc.iterations, pc, xc, pt, xt);
+      std::snprintf(label, sizeof label, "%s%s%s from truth", v.trimmed ? "trim " : "", v.point_to_plane ? "p2pl " : "p2pt ",
+                    v.planar ? "planar" : "");
+      Err(back(rt.transform), *pair, label);
+    }
     Err(back(from_truth.transform), *pair, "icp from truth");
     std::printf("     pairs %zu rms %.4f iters %d\n", from_truth.pairs, from_truth.rms, from_truth.iterations);
     size_t pt; double rt;

@@ -38,11 +38,18 @@ bool GcpOptions::IsValid(std::string* error) const {
   return true;
 }
 
-bool GcpGrid::Build(const std::vector<Eigen::Vector3f>& model, const GcpOptions& o, std::string* error) {
+bool GcpGrid::Build(const std::vector<Eigen::Vector3f>& model, const GcpOptions& o, std::string* error,
+                    const std::vector<Eigen::Vector3f>* normals) {
   if (!o.IsValid(error)) return false;
+  if (normals && normals->size() != model.size()) { *error = "gcp: normals and model differ in size"; return false; }
   model_.clear();
-  for (const auto& p : model)
-    if (p.allFinite()) model_.push_back(p);
+  normals_.clear();
+  for (size_t i = 0; i < model.size(); ++i) {
+    if (!model[i].allFinite()) continue;
+    model_.push_back(model[i]);
+    if (normals) normals_.push_back((*normals)[i].allFinite() ? (*normals)[i] : Eigen::Vector3f::Zero());
+  }
+  cell_size_f_ = static_cast<float>(o.cell_size);
   if (model_.empty()) { *error = "gcp: empty model"; return false; }
   Eigen::Vector3f lo = model_[0], hi = model_[0];
   for (const auto& p : model_) { lo = lo.cwiseMin(p); hi = hi.cwiseMax(p); }

@@ -1,7 +1,10 @@
 #include "core/register3d/icp.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <nanoflann.hpp>
 
@@ -61,6 +64,37 @@ bool ModelIndex::Nearest(const Eigen::Vector3f& p, size_t* index, float* distanc
   return true;
 }
 
+std::vector<uint32_t> ModelIndex::Neighbours(const Eigen::Vector3f& p, size_t k) const {
+  std::vector<uint32_t> idx(std::min(k, impl_->points.size()));
+  std::vector<float> d2(idx.size());
+  if (idx.empty()) return idx;
+  idx.resize(impl_->tree.knnSearch(p.data(), idx.size(), idx.data(), d2.data()));
+  return idx;
+}
+
+std::vector<Eigen::Vector3f> EstimateNormals(const ModelIndex& model, const std::vector<Eigen::Vector3f>& at, size_t k,
+                                             std::vector<float>* roughness) {
+  std::vector<Eigen::Vector3f> normals(at.size(), Eigen::Vector3f::Zero());
+  if (roughness) roughness->assign(at.size(), std::numeric_limits<float>::quiet_NaN());
+  const auto& mp = model.points();
+  for (size_t i = 0; i < at.size(); ++i) {
+    const std::vector<uint32_t> nb = model.Neighbours(at[i], k);
+    if (nb.size() < 3) continue;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (uint32_t j : nb) mean += mp[j].cast<double>();
+    mean /= nb.size();
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (uint32_t j : nb) {
+      const Eigen::Vector3d d = mp[j].cast<double>() - mean;
+      cov += d * d.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    normals[i] = eig.eigenvectors().col(0).cast<float>();
+    if (roughness) (*roughness)[i] = static_cast<float>(std::sqrt(std::max(0.0, eig.eigenvalues()(0)) / nb.size()));
+  }
+  return normals;
+}
+
 void ClosestPointStats(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& T,
                        double max_distance, size_t* pairs, double* rms) {
   const Eigen::Matrix3f R = T.topLeftCorner<3, 3>().cast<float>();
@@ -77,9 +111,115 @@ void ClosestPointStats(const ModelIndex& model, const std::vector<Eigen::Vector3
   *rms = n ? std::sqrt(sum / n) : 0;
 }
 
+namespace {
+
+// The xi of trimmed ICP over distances sorted ascending, of n scene points in all.
+size_t TrimmedCount(const std::vector<double>& sorted_d2, size_t n, double min_overlap, double lambda) {
+  const size_t first = std::max<size_t>(3, static_cast<size_t>(std::ceil(min_overlap * n)));
+  if (sorted_d2.size() <= first) return sorted_d2.size();
+  double sum = 0, best_psi = std::numeric_limits<double>::infinity();
+  size_t best = sorted_d2.size();
+  for (size_t k = 0; k < sorted_d2.size(); ++k) {
+    sum += sorted_d2[k];
+    const size_t count = k + 1;
+    if (count < first) continue;
+    const double xi = static_cast<double>(count) / n;
+    const double psi = (sum / count) / std::pow(xi, 1 + lambda);
+    if (psi < best_psi) { best_psi = psi; best = count; }
+  }
+  return best;
+}
+
+// One Gauss-Newton step of point-to-plane (planar or full 6-dof, small angles), as a left update.
+Eigen::Matrix4d PlaneStep(const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>>& pairs,
+                          const std::vector<Eigen::Vector3d>& normals, bool planar) {
+  Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    const auto& [q, m] = pairs[i];
+    const Eigen::Vector3d& n = normals[i];
+    Eigen::Matrix<double, 6, 1> J;
+    J << q.cross(n), n;  // d(n.(R q + t - m)) / d(omega, t) at identity
+    const double res = n.dot(q - m);
+    A += J * J.transpose();
+    b -= J * res;
+  }
+  Eigen::Matrix<double, 6, 1> x = Eigen::Matrix<double, 6, 1>::Zero();
+  if (planar) {
+    const int idx[3] = {1, 3, 5};  // omega_y, t_x, t_z
+    Eigen::Matrix3d Ap;
+    Eigen::Vector3d bp;
+    for (int r = 0; r < 3; ++r) {
+      bp(r) = b(idx[r]);
+      for (int c = 0; c < 3; ++c) Ap(r, c) = A(idx[r], idx[c]);
+    }
+    const Eigen::Vector3d xp = Ap.ldlt().solve(bp);
+    for (int r = 0; r < 3; ++r) x(idx[r]) = xp(r);
+  } else {
+    x = A.ldlt().solve(b);
+  }
+  Eigen::Matrix4d step = Eigen::Matrix4d::Identity();
+  const Eigen::Vector3d omega = x.head<3>();
+  if (omega.norm() > 0) step.topLeftCorner<3, 3>() = Eigen::AngleAxisd(omega.norm(), omega.normalized()).toRotationMatrix();
+  step.topRightCorner<3, 1>() = x.tail<3>();
+  return step;
+}
+
+// Closed-form point-to-point step (Kabsch); planar: the rotation about y only.
+Eigen::Matrix4d PointStep(const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>>& pairs, bool planar) {
+  Eigen::Vector3d cs = Eigen::Vector3d::Zero(), cm = Eigen::Vector3d::Zero();
+  for (const auto& [q, m] : pairs) { cs += q; cm += m; }
+  cs /= pairs.size();
+  cm /= pairs.size();
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  for (const auto& [q, m] : pairs) H += (q - cs) * (m - cm).transpose();
+  Eigen::Matrix3d dR;
+  if (planar) {
+    // Maximise sum (m - cm) . R_y(a) (q - cs): tan a = (H_zx - H_xz) / (H_xx + H_zz).
+    const double a = std::atan2(H(2, 0) - H(0, 2), H(0, 0) + H(2, 2));
+    dR = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  } else {
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+    if ((svd.matrixV() * svd.matrixU().transpose()).determinant() < 0) D(2, 2) = -1;
+    dR = svd.matrixV() * D * svd.matrixU().transpose();
+  }
+  Eigen::Vector3d dt = cm - dR * cs;
+  if (planar) dt.y() = 0;
+  Eigen::Matrix4d step = Eigen::Matrix4d::Identity();
+  step.topLeftCorner<3, 3>() = dR;
+  step.topRightCorner<3, 1>() = dt;
+  return step;
+}
+
+}  // namespace
+
+double TrimmedObjective(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& T,
+                        double max_distance, double min_overlap, double lambda, double* xi) {
+  const Eigen::Matrix3f R = T.topLeftCorner<3, 3>().cast<float>();
+  const Eigen::Vector3f t = T.topRightCorner<3, 1>().cast<float>();
+  std::vector<double> d2s;
+  d2s.reserve(scene.size());
+  for (const auto& p : scene) {
+    size_t idx;
+    float d2;
+    if (model.Nearest(R * p + t, &idx, &d2) && d2 <= max_distance * max_distance) d2s.push_back(d2);
+  }
+  std::sort(d2s.begin(), d2s.end());
+  const size_t keep = TrimmedCount(d2s, scene.size(), min_overlap, lambda);
+  if (keep == 0) { if (xi) *xi = 0; return std::numeric_limits<double>::infinity(); }
+  double sum = 0;
+  for (size_t k = 0; k < keep; ++k) sum += d2s[k];
+  const double share = static_cast<double>(keep) / scene.size();
+  if (xi) *xi = share;
+  return (sum / keep) / std::pow(share, 1 + lambda);
+}
+
 IcpResult Icp(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& initial,
               const IcpOptions& o) {
   IcpResult r;
+  std::vector<Eigen::Vector3f> model_normals;
+  if (o.point_to_plane) model_normals = EstimateNormals(model, model.points());
   r.transform = initial;
   const double min_d = o.min_correspondence_distance > 0 ? o.min_correspondence_distance : o.max_correspondence_distance;
   const double eps_t = o.convergence_translation > 0 ? o.convergence_translation : 1e-4 * min_d;
@@ -90,31 +230,36 @@ IcpResult Icp(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene
     const Eigen::Matrix3d R = r.transform.topLeftCorner<3, 3>();
     const Eigen::Vector3d t = r.transform.topRightCorner<3, 1>();
     const double max_d2 = dist * dist;
-    Eigen::Vector3d cs = Eigen::Vector3d::Zero(), cm = Eigen::Vector3d::Zero();
-    std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> pairs;
-    pairs.reserve(scene.size());
+    struct Pair { double d2; Eigen::Vector3d q; uint32_t m; };
+    std::vector<Pair> found;
+    found.reserve(scene.size());
     for (const auto& p : scene) {
       const Eigen::Vector3d q = R * p.cast<double>() + t;
       size_t idx;
       float d2;
       if (!model.Nearest(q.cast<float>(), &idx, &d2) || d2 > max_d2) continue;
-      pairs.emplace_back(q, mp[idx].cast<double>());
-      cs += q;
-      cm += pairs.back().second;
+      found.push_back({d2, q, static_cast<uint32_t>(idx)});
     }
-    if (pairs.size() < o.min_pairs) break;
-    cs /= pairs.size();
-    cm /= pairs.size();
-    Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
-    for (const auto& [q, m] : pairs) H += (q - cs) * (m - cm).transpose();
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-    if ((svd.matrixV() * svd.matrixU().transpose()).determinant() < 0) D(2, 2) = -1;
-    const Eigen::Matrix3d dR = svd.matrixV() * D * svd.matrixU().transpose();
-    const Eigen::Vector3d dt = cm - dR * cs;
-    Eigen::Matrix4d step = Eigen::Matrix4d::Identity();
-    step.topLeftCorner<3, 3>() = dR;
-    step.topRightCorner<3, 1>() = dt;
+    size_t keep = found.size();
+    if (o.trimmed) {
+      std::sort(found.begin(), found.end(), [](const Pair& a, const Pair& b) { return a.d2 < b.d2; });
+      std::vector<double> d2s;
+      d2s.reserve(found.size());
+      for (const auto& f : found) d2s.push_back(f.d2);
+      keep = TrimmedCount(d2s, scene.size(), o.min_overlap, o.trim_lambda);
+      r.overlap = static_cast<double>(keep) / scene.size();
+    }
+    if (keep < o.min_pairs) break;
+    std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> pairs;
+    std::vector<Eigen::Vector3d> normals;
+    pairs.reserve(keep);
+    for (size_t k = 0; k < keep; ++k) {
+      pairs.emplace_back(found[k].q, mp[found[k].m].cast<double>());
+      if (o.point_to_plane) normals.push_back(model_normals[found[k].m].cast<double>());
+    }
+    const Eigen::Matrix4d step = o.point_to_plane ? PlaneStep(pairs, normals, o.planar) : PointStep(pairs, o.planar);
+    const Eigen::Matrix3d dR = step.topLeftCorner<3, 3>();
+    const Eigen::Vector3d dt = step.topRightCorner<3, 1>();
     r.transform = step * r.transform;
     const double angle = Eigen::AngleAxisd(dR).angle();
     const bool at_final_distance = dist <= min_d * (1 + 1e-9);

@@ -28,6 +28,17 @@ struct IcpOptions {
   double convergence_translation = 0;      // 0 = 1e-4 * min distance
   double convergence_rotation_rad = 1e-5;
   size_t min_pairs = 6;                    // fewer pairs than this: stop, not converged
+  // Point-to-plane (the model's normals, EstimateNormals) instead of point-to-point.
+  bool point_to_plane = false;
+  // Planar motion only: rotation about y and translation in x and z (the robot's).
+  bool planar = false;
+  // Trimmed ICP (Chetverikov et al. 2002): each iteration keeps the xi * N
+  // closest pairs of the N scene points, xi minimising e(xi) / xi^(1 + trim_lambda)
+  // over [min_overlap, 1] (e: their mean squared distance), so the part of the
+  // scene the model never saw does not pull the fit towards more overlap.
+  bool trimmed = false;
+  double min_overlap = 0.05;
+  double trim_lambda = 2;
   bool IsValid(std::string* error) const;
 };
 
@@ -37,6 +48,7 @@ struct IcpResult {
   bool converged = false;
   size_t pairs = 0;      // pairs within the final correspondence distance
   double rms = 0;        // RMS distance of those pairs
+  double overlap = 1;    // trimmed: the last xi
 };
 
 // Closest-point queries on a fixed model (exact, k-d tree). Copying is deleted.
@@ -48,12 +60,28 @@ class ModelIndex {
   ModelIndex& operator=(const ModelIndex&) = delete;
   // Index and squared distance of the model point closest to p; false for an empty model.
   bool Nearest(const Eigen::Vector3f& p, size_t* index, float* distance_sq) const;
+  // Indices of the (up to) k model points closest to p, nearest first.
+  std::vector<uint32_t> Neighbours(const Eigen::Vector3f& p, size_t k) const;
   const std::vector<Eigen::Vector3f>& points() const;
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// Trimmed-ICP objective of scene moved by T: psi = e(xi) / xi^(1 + lambda) at the
+// minimising xi (pairs within max_distance, sorted by distance). Lower is a
+// better fit of a consistent overlap; *xi gets the overlap share.
+double TrimmedObjective(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& T,
+                        double max_distance, double min_overlap, double lambda, double* xi);
+
+// Unit surface normal at each of `at`: the least principal axis of its k
+// nearest model points (sign arbitrary; zero where fewer than 3 neighbours).
+// With `roughness`, also the RMS distance of those neighbours from their plane
+// (sqrt of the least eigenvalue of their covariance): sensor noise plus the
+// surface's own relief at the neighbourhood's scale.
+std::vector<Eigen::Vector3f> EstimateNormals(const ModelIndex& model, const std::vector<Eigen::Vector3f>& at, size_t k = 12,
+                                             std::vector<float>* roughness = nullptr);
 
 IcpResult Icp(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& initial,
               const IcpOptions& options);

@@ -62,6 +62,9 @@ bool Register3dOptions::IsValid(std::string* error) const {
   if (!(cell_fraction > 0 && cell_fraction < 1)) return fail("cell_fraction must be in (0, 1)");
   if (!(truncation_cells >= 1)) return fail("truncation_cells must be >= 1");
   if (!(inlier_cells > 0 && inlier_cells <= truncation_cells)) return fail("inlier_cells must be in (0, truncation_cells]");
+  if (!(inlier_sigmas >= 0)) return fail("inlier_sigmas must be >= 0");
+  if (normal_neighbours < 3) return fail("normal_neighbours must be >= 3");
+  if (!(icp_final_cells > 0 && icp_final_cells <= truncation_cells)) return fail("icp_final_cells must be in (0, truncation_cells]");
   if (!(min_overlap_fraction > 0 && min_overlap_fraction <= 1)) return fail("min_overlap_fraction must be in (0, 1]");
   if (sensor_range < 0) return fail("sensor_range must be >= 0");
   if (icp_max_iterations < 1) return fail("icp_max_iterations must be >= 1");
@@ -176,7 +179,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   const Eigen::Matrix4d P = sp.predicted;
   const Eigen::Vector3f box_lo = sp.box_lower, box_hi = sp.box_upper;
   const double range_t = sp.translation_range;
-  std::vector<Eigen::Vector3f>& sifted_model = sp.model;
+  std::vector<Eigen::Vector3f>& sifted_model = sp.model;  // moved into the ICP's index below
   const std::vector<Eigen::Vector3f>& sifted_scene = sp.scene;
   auto t0 = std::chrono::steady_clock::now();
 
@@ -187,11 +190,18 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   const std::vector<Eigen::Vector3f> quant_scene = VoxelDownsample(sifted_scene, rep.cell_size);
   rep.quantised_model = quant_model.size();
   rep.quantised_scene = quant_scene.size();
+  // Normals and roughness come from the sifted model (denser than the quantised one).
+  ModelIndex index(std::move(sifted_model));
+  std::vector<float> roughness;
+  const std::vector<Eigen::Vector3f> quant_normals = EstimateNormals(index, quant_model, o.normal_neighbours, &roughness);
+  roughness.erase(std::remove_if(roughness.begin(), roughness.end(), [](float r) { return !std::isfinite(r); }), roughness.end());
+  rep.roughness = roughness.empty() ? 0 : Quantile(roughness, 0.5);
+  rep.inlier_distance = std::max(o.inlier_sigmas * rep.roughness, o.inlier_cells * rep.cell_size);
   GcpGrid grid;
   GcpOptions gcp;
   gcp.cell_size = rep.cell_size;
   gcp.max_distance = o.truncation_cells * rep.cell_size;
-  if (o.method != Method::kIcp && !grid.Build(quant_model, gcp, &why)) return Error{"register3d: " + why};
+  if (o.method != Method::kIcp && !grid.Build(quant_model, gcp, &why, &quant_normals)) return Error{"register3d: " + why};
   rep.seconds.quantise = Seconds(t0);
 
   // 4. Global search.
@@ -199,7 +209,8 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   Eigen::Matrix4d start = P;
   if (o.method != Method::kIcp) {
     CostOptions co;
-    co.inlier_distance = o.inlier_cells * rep.cell_size;
+    co.inlier_distance = rep.inlier_distance;
+    co.consensus = true;
     co.min_overlap = std::max<size_t>(1, static_cast<size_t>(o.min_overlap_fraction * quant_scene.size()));
     co.sensor_range = o.sensor_range > 0 ? o.sensor_range : rep.extent;
     OverlapCost cost(grid, quant_scene, co);
@@ -236,22 +247,26 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
 
   // 5. ICP on the sifted sets.
   t0 = std::chrono::steady_clock::now();
-  ModelIndex index(std::move(sifted_model));
   IcpOptions io;
   io.max_iterations = o.icp_max_iterations;
   io.max_correspondence_distance = o.method == Method::kIcp ? range_t : o.truncation_cells * rep.cell_size;
-  io.min_correspondence_distance = o.inlier_cells * rep.cell_size;
+  io.min_correspondence_distance = o.icp_final_cells * rep.cell_size;
+  io.trimmed = o.icp_trimmed;
+  io.point_to_plane = o.icp_point_to_plane;
+  io.planar = o.icp_planar;
   const IcpResult icp = Icp(index, sifted_scene, start, io);
   rep.icp_iterations = icp.iterations;
   rep.icp_converged = icp.converged;
   rep.rms = icp.rms;
   rep.overlap = icp.pairs;
+  rep.icp_overlap = icp.overlap;
   rep.seconds.icp = Seconds(t0);
 
   // Back to the input frames: T = R^-1 T' R.
   Eigen::Matrix4d Rinv = Eigen::Matrix4d::Identity();
   Rinv.topLeftCorner<3, 3>() = R.transpose();
   rep.transform = Rinv * icp.transform * Rh;
+  rep.global_transform = Rinv * start * Rh;
   rep.seconds.total = Seconds(t_start);
   return rep;
 }

@@ -15,8 +15,8 @@
 // levels it is applied to both clouds (the same mount took both). A cloud
 // with no principal axis that close to y is left as it is.
 //
-// Method kIcp skips the global search: ICP starts from the prediction, with a
-// correspondence distance as wide as the prediction's translation range.
+// Method kIcp skips the global search: the same ICP starts from the prediction,
+// with a correspondence distance as wide as the prediction's translation range.
 #pragma once
 
 #include <string>
@@ -58,16 +58,32 @@ struct Register3dOptions {
   double box_range_fraction = 0.1;
   size_t max_sifted_points = 8000;   // random subsample above this (ICP input)
 
-  // GCP: cell size as a fraction of extent; truncation and inlier distance in cells.
+  // GCP: cell size as a fraction of extent; truncation (the reach of the grid)
+  // in cells. The cost is the consensus one (search.h) on point-to-plane
+  // residuals; a residual supports the pose below the inlier distance
+  // max(inlier_sigmas * roughness, inlier_cells * cell), where roughness is the
+  // median RMS of the sifted model's points about their local planes (the
+  // sensor's noise as the data show it) and the cell term is the grid's own
+  // resolution along the normal.
   double cell_fraction = 1.0 / 64;
   double truncation_cells = 3;
-  double inlier_cells = 1;
+  double inlier_cells = 0.5;
+  double inlier_sigmas = 3;
+  size_t normal_neighbours = 12;
   double min_overlap_fraction = 0.1;   // a_th as a share of the sifted, quantised scene
   double sensor_range = 0;             // d1; 0 = the model's extent
 
   AbcOptions abc;
   GaOptions ga;
+  // ICP: trimmed (the overlap share found per iteration, Chetverikov's psi),
+  // point-to-plane, planar (rotation about y, translation in x-z); the
+  // correspondence distance shrinks from truncation_cells (after the search) or
+  // the translation range (kIcp) to icp_final_cells.
   int icp_max_iterations = 50;
+  bool icp_trimmed = true;
+  bool icp_point_to_plane = true;
+  bool icp_planar = true;
+  double icp_final_cells = 1;
   uint64_t seed = 1;  // subsampling; abc/ga keep their own seeds
 
   bool IsValid(std::string* error) const;
@@ -82,6 +98,7 @@ struct Register3dReport {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();
   double rms = 0;           // RMS closest-point distance of the sifted scene's pairs (final ICP distance)
   size_t overlap = 0;       // those pairs
+  Eigen::Matrix4d global_transform = Eigen::Matrix4d::Identity();  // the search's best pose (input frames), ICP's start
   size_t global_overlap = 0;  // a_o of the best source
   double global_cost = 0;
   int global_iterations = 0;  // ABC cycles or GA generations (0 for kIcp)
@@ -92,6 +109,8 @@ struct Register3dReport {
   size_t sifted_model = 0, sifted_scene = 0;          // after the box cut (and subsample)
   size_t quantised_model = 0, quantised_scene = 0;    // after the GCP quantisation
   double extent = 0, cell_size = 0;
+  double roughness = 0, inlier_distance = 0;  // the cost's, in units
+  double icp_overlap = 1;                     // trimmed ICP's final overlap share
   Eigen::Matrix3d rectification = Eigen::Matrix3d::Identity();
   StageSeconds seconds;
 };

@@ -26,14 +26,36 @@ void OverlapCost::Evaluate(FoodSource* s) const {
   const Eigen::Matrix3f R = Eigen::AngleAxisf(static_cast<float>(x[6]), Eigen::Vector3f::UnitY()).toRotationMatrix();
   const Eigen::Vector3f t(static_cast<float>(x[7]), 0.f, static_cast<float>(x[8]));
   const Eigen::Vector3f upper(x[0], x[1], x[2]), lower(x[3], x[4], x[5]);
+  if (options_.consensus) {
+    size_t supported = 0, contradicted = 0;
+    const double reach = grid_.max_distance();
+    for (const auto& p : scene_) {
+      const Eigen::Vector3f q = R * p + t;
+      const double d = grid_.PlaneDistance(q);
+      if (d >= reach) continue;
+      if (d >= options_.inlier_distance) { ++contradicted; continue; }
+      if ((q.array() < lower.array()).any() || (q.array() > upper.array()).any()) continue;
+      ++supported;
+    }
+    s->overlap = supported;
+    const double d1 = options_.sensor_range;
+    if (supported == 0) { s->cost = 2 * d1; return; }
+    const double e = 1 + (static_cast<double>(contradicted) - static_cast<double>(supported)) / scene_.size();
+    const double a_th = static_cast<double>(options_.min_overlap);
+    s->cost = supported >= options_.min_overlap ? e : e + d1 * (a_th - supported) / a_th;
+    return;
+  }
   double sum = 0;
   size_t inside = 0, overlap = 0;
+  const bool trimmed = options_.trim_count > 0 && options_.trim_count < scene_.size();
+  residuals_.clear();
   for (const auto& p : scene_) {
     const Eigen::Vector3f q = R * p + t;
     if ((q.array() < lower.array()).any() || (q.array() > upper.array()).any()) continue;
     ++inside;
-    const double d = grid_.Closest(q);
+    const double d = grid_.PlaneDistance(q);
     sum += d;
+    if (trimmed) residuals_.push_back(static_cast<float>(d));
     if (d < options_.inlier_distance) ++overlap;
   }
   s->overlap = overlap;
@@ -44,7 +66,19 @@ void OverlapCost::Evaluate(FoodSource* s) const {
   }
   // Scene points the box leaves out count at the truncation distance: a box cut
   // down to a small patch that happens to fit must not look better than the overlap.
-  const double e = (sum + static_cast<double>(scene_.size() - inside) * grid_.max_distance()) / scene_.size();
+  double e = (sum + static_cast<double>(scene_.size() - inside) * grid_.max_distance()) / scene_.size();
+  if (trimmed) {
+    const size_t k = options_.trim_count;
+    double best = 0;
+    if (residuals_.size() > k) {
+      std::nth_element(residuals_.begin(), residuals_.begin() + k, residuals_.end());
+      for (size_t i = 0; i < k; ++i) best += residuals_[i];
+    } else {
+      for (float r : residuals_) best += r;
+      best += static_cast<double>(k - residuals_.size()) * grid_.max_distance();
+    }
+    e = best / k;
+  }
   const double a_th = static_cast<double>(options_.min_overlap);
   s->cost = overlap >= options_.min_overlap ? e : e + d1 * (a_th - overlap) / a_th;
 }

@@ -49,6 +49,15 @@ struct CostOptions {
   double inlier_distance = 0;  // a scene point closer than this counts towards a_o; > 0
   size_t min_overlap = 1;      // a_th
   double sensor_range = 0;     // d1: the sensor's maximum range, in the clouds' units; > 0
+  // e is the mean of the trim_count smallest residuals (0 = of all scene points).
+  size_t trim_count = 0;
+  // Consensus instead of the mean distance: e = 1 + (contradicted - supported) / N
+  // where a point is supported when its residual is below inlier_distance (and
+  // it is inside the box), contradicted when it lies within the grid's reach
+  // but farther than inlier_distance (anywhere: the box cannot hide misfit),
+  // and carries no evidence when no model surface is within reach (the model
+  // never saw there).
+  bool consensus = false;
   bool IsValid(std::string* error) const;
 };
 
@@ -66,6 +75,7 @@ class OverlapCost {
   const std::vector<Eigen::Vector3f>& scene_;
   CostOptions options_;
   mutable size_t evaluations_ = 0;
+  mutable std::vector<float> residuals_;  // scratch: one evaluation at a time
 };
 
 struct SearchBounds {
