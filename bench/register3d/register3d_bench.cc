@@ -82,7 +82,7 @@ int main(int argc, char** argv) {
   int starts = 50;
   uint64_t seed = 1;
   double theta_error = 15, translation_error = 0.08, overlap = 0.2;
-  int ga_generations = 100;
+  int ga_generations = 100, abc_cycles = 25;
   app.add_option("--case", cases, "NAME=FILE (.pcd or .ply), repeatable")->required();
   app.add_option("--starts", starts, "Random predicted motions per case")->capture_default_str();
   app.add_option("--seed", seed, "Seed of the view pair and the starts")->capture_default_str();
@@ -93,6 +93,7 @@ int main(int argc, char** argv) {
   app.add_option("--overlap-measure", overlap_measure, "What --overlap counts: surface (occupied voxels) or points")
       ->check(CLI::IsMember({"surface", "points"}))->capture_default_str();
   app.add_option("--ga-generations", ga_generations, "GA generations")->capture_default_str();
+  app.add_option("--abc-cycles", abc_cycles, "ABC cycles")->capture_default_str();
   std::vector<std::string> only;
   app.add_option("--methods", only, "Run only these (abc, ga, icp, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
@@ -134,6 +135,7 @@ int main(int argc, char** argv) {
         o.method = m == "abc" ? register3d::Method::kAbc : m == "ga" ? register3d::Method::kGa : register3d::Method::kIcp;
         o.abc.seed = o.ga.seed = seed + s;
         o.ga.generations = ga_generations;
+        o.abc.cycles = abc_cycles;
         const auto t0 = std::chrono::steady_clock::now();
         const double cpu0 = ThreadCpuMs();
         Eigen::Matrix4d estimate;

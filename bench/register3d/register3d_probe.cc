@@ -52,7 +52,15 @@ int main(int argc, char** argv) {
   app.add_option("--starts", starts);
   app.add_option("--seed", seed);
   app.add_option("--overlap", overlap);
-  bool only_pipeline = false;
+  bool only_pipeline = false, basin = false;
+  app.add_flag("--basin", basin, "ICP from the truth moved");
+  Register3dOptions base;
+  app.add_option("--cell-fraction", base.cell_fraction);
+  app.add_option("--icp-iterations", base.icp_max_iterations);
+  app.add_option("--icp-final-cells", base.icp_final_cells);
+  app.add_option("--inlier-cells", base.inlier_cells);
+  app.add_option("--contradiction-weight", base.contradiction_weight);
+  app.add_option("--truncation-cells", base.truncation_cells);
   app.add_flag("--pipeline", only_pipeline, "Only the Register3d runs");
   std::string overlap_measure = "surface";
   app.add_option("--overlap-measure", overlap_measure);
@@ -110,8 +118,8 @@ int main(int argc, char** argv) {
   bench3d::StartOptions so;
   for (int s = 0; s < starts; ++s) {
     const PlanarMotion start = bench3d::PerturbedMotion(*pair, so, rng);
-    Register3dOptions o;
-    o.abc.seed = seed + s;
+    Register3dOptions o = base;
+    o.abc.seed = o.ga.seed = seed + s;
     std::printf("start %d: dtheta %.1f deg dt (%.2f%% %.2f%%)\n", s, (start.theta_rad - pair->truth_motion.theta_rad) * 180 / kPi,
                 100 * (start.tx - pair->truth_motion.tx) / pair->extent, 100 * (start.tz - pair->truth_motion.tz) / pair->extent);
     for (Method m : {Method::kAbc, Method::kGa, Method::kIcp}) {
@@ -127,6 +135,28 @@ int main(int argc, char** argv) {
     }
     if (only_pipeline) continue;
     auto sp = SiftOverlap(pair->model, pair->scene, start, o);
+    if (basin && sp.ok()) {
+      // ICP (as Register3d runs it after the search) from the truth moved by dtheta, dx, dz.
+      ModelIndex index(sp->model);
+      const double cell = o.cell_fraction * sp->extent;
+      IcpOptions io;
+      io.max_iterations = o.icp_max_iterations;
+      io.max_correspondence_distance = o.truncation_cells * cell;
+      io.min_correspondence_distance = o.icp_final_cells * cell;
+      io.trimmed = io.point_to_plane = io.planar = true;
+      for (double dth : {0.0, 3.0, -3.0})
+        for (double dx : {0.0, 0.02, -0.02, 0.04})
+          for (double dz : {0.0, 0.02, -0.02}) {
+            const Eigen::Matrix4d off = PlanarPose(dth * kPi / 180, dx * sp->extent, dz * sp->extent).matrix();
+            const Eigen::Matrix4d from = pair->truth * off;  // rectification is identity on these cases
+            const IcpResult r = Icp(index, sp->scene, from, io);
+            double re, te;
+            TransformError(r.transform, pair->truth, &re, &te);
+            std::printf("  basin dth %+.0f dx %+.2f dz %+.2f -> rot %.2f trans %.2f%% iters %d xi %.2f\n", dth, dx, dz, re,
+                        100 * te / pair->extent, r.iterations, r.overlap);
+          }
+      continue;
+    }
     if (!sp.ok()) { std::printf("  sift failed\n"); continue; }
     // Truth in rectified frames.
     Eigen::Matrix4d Rh = Eigen::Matrix4d::Identity();
@@ -205,11 +235,12 @@ int main(int argc, char** argv) {
       std::sort(rough.begin(), rough.end());
       const double sigma_est = rough[rough.size() / 2];
       std::printf("  roughness median %.4g (noise %.4g, cell %.4g)\n", sigma_est, noise, cell);
-      for (double inl : {3 * sigma_est / cell, 0.5}) {
-        for (double trunc : {3.0}) {
+      for (double inl : {std::max(3 * sigma_est / cell, o.inlier_cells)}) {
+        for (double trunc : {o.truncation_cells}) {
          for (double trim : {-1.0}) {
           CostOptions pco = co;
           pco.consensus = trim < 0;
+          pco.contradiction_weight = o.contradiction_weight;
           pco.trim_count = static_cast<size_t>(std::max(0.0, trim) * qs.size());
           pco.inlier_distance = inl * cell;
           GcpOptions pgo = go;

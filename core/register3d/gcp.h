@@ -66,6 +66,26 @@ class GcpGrid {
     const double r = std::sqrt(along * along + tangential * tangential);
     return r < max_distance_ ? r : max_distance_;
   }
+  // p against its cell's stored point m and normal n (d = p - m): |n.d| in
+  // *along and |d - n (n.d)| in *tangential; false when no model point is
+  // within max_distance (nothing to compare with). Without normals *along is
+  // |d| and *tangential 0.
+  bool Residual(const Eigen::Vector3f& p, float* along, float* tangential) const {
+    const int32_t idx = Lookup(p);
+    if (idx < 0) return false;
+    const Eigen::Vector3f d = p - model_[idx];
+    const float dist = d.norm();
+    if (!(dist < max_distance_)) return false;
+    if (normals_.empty() || normals_[idx].squaredNorm() == 0) {
+      *along = dist;
+      *tangential = 0;
+      return true;
+    }
+    const float a = normals_[idx].dot(d);
+    *along = std::abs(a);
+    *tangential = (d - a * normals_[idx]).norm();
+    return true;
+  }
   bool has_normals() const { return !normals_.empty(); }
   double max_distance() const { return max_distance_; }
   double cell_size() const { return 1.0 / inv_cell_; }

@@ -63,6 +63,7 @@ bool Register3dOptions::IsValid(std::string* error) const {
   if (!(truncation_cells >= 1)) return fail("truncation_cells must be >= 1");
   if (!(inlier_cells > 0 && inlier_cells <= truncation_cells)) return fail("inlier_cells must be in (0, truncation_cells]");
   if (!(inlier_sigmas >= 0)) return fail("inlier_sigmas must be >= 0");
+  if (!(contradiction_weight >= 0)) return fail("contradiction_weight must be >= 0");
   if (normal_neighbours < 3) return fail("normal_neighbours must be >= 3");
   if (!(icp_final_cells > 0 && icp_final_cells <= truncation_cells)) return fail("icp_final_cells must be in (0, truncation_cells]");
   if (!(min_overlap_fraction > 0 && min_overlap_fraction <= 1)) return fail("min_overlap_fraction must be in (0, 1]");
@@ -211,6 +212,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
     CostOptions co;
     co.inlier_distance = rep.inlier_distance;
     co.consensus = true;
+    co.contradiction_weight = o.contradiction_weight;
     co.min_overlap = std::max<size_t>(1, static_cast<size_t>(o.min_overlap_fraction * quant_scene.size()));
     co.sensor_range = o.sensor_range > 0 ? o.sensor_range : rep.extent;
     OverlapCost cost(grid, quant_scene, co);

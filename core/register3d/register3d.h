@@ -69,6 +69,7 @@ struct Register3dOptions {
   double truncation_cells = 3;
   double inlier_cells = 0.5;
   double inlier_sigmas = 3;
+  double contradiction_weight = 1;
   size_t normal_neighbours = 12;
   double min_overlap_fraction = 0.1;   // a_th as a share of the sifted, quantised scene
   double sensor_range = 0;             // d1; 0 = the model's extent
@@ -79,7 +80,7 @@ struct Register3dOptions {
   // point-to-plane, planar (rotation about y, translation in x-z); the
   // correspondence distance shrinks from truncation_cells (after the search) or
   // the translation range (kIcp) to icp_final_cells.
-  int icp_max_iterations = 50;
+  int icp_max_iterations = 100;
   bool icp_trimmed = true;
   bool icp_point_to_plane = true;
   bool icp_planar = true;

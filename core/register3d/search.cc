@@ -28,19 +28,20 @@ void OverlapCost::Evaluate(FoodSource* s) const {
   const Eigen::Vector3f upper(x[0], x[1], x[2]), lower(x[3], x[4], x[5]);
   if (options_.consensus) {
     size_t supported = 0, contradicted = 0;
-    const double reach = grid_.max_distance();
+    const float inlier = static_cast<float>(options_.inlier_distance), cell = static_cast<float>(grid_.cell_size());
     for (const auto& p : scene_) {
       const Eigen::Vector3f q = R * p + t;
-      const double d = grid_.PlaneDistance(q);
-      if (d >= reach) continue;
-      if (d >= options_.inlier_distance) { ++contradicted; continue; }
+      float along, tangential;
+      if (!grid_.Residual(q, &along, &tangential)) continue;
+      if (along >= inlier) { ++contradicted; continue; }
+      if (tangential >= cell) continue;
       if ((q.array() < lower.array()).any() || (q.array() > upper.array()).any()) continue;
       ++supported;
     }
     s->overlap = supported;
     const double d1 = options_.sensor_range;
     if (supported == 0) { s->cost = 2 * d1; return; }
-    const double e = 1 + (static_cast<double>(contradicted) - static_cast<double>(supported)) / scene_.size();
+    const double e = 1 + (options_.contradiction_weight * contradicted - static_cast<double>(supported)) / scene_.size();
     const double a_th = static_cast<double>(options_.min_overlap);
     s->cost = supported >= options_.min_overlap ? e : e + d1 * (a_th - supported) / a_th;
     return;

@@ -51,13 +51,15 @@ struct CostOptions {
   double sensor_range = 0;     // d1: the sensor's maximum range, in the clouds' units; > 0
   // e is the mean of the trim_count smallest residuals (0 = of all scene points).
   size_t trim_count = 0;
-  // Consensus instead of the mean distance: e = 1 + (contradicted - supported) / N
-  // where a point is supported when its residual is below inlier_distance (and
-  // it is inside the box), contradicted when it lies within the grid's reach
-  // but farther than inlier_distance (anywhere: the box cannot hide misfit),
-  // and carries no evidence when no model surface is within reach (the model
-  // never saw there).
+  // Consensus instead of the mean distance: e = 1 + (w contradicted - supported) / N.
+  // With a and t a point's distance along and across the model's normal
+  // (GcpGrid::Residual): supported when a < inlier_distance and t < one cell
+  // (and inside the box); contradicted when a >= inlier_distance within the
+  // grid's reach (anywhere: the box cannot hide misfit); no evidence when no
+  // model point is within reach, or when it lies on the model's plane past its
+  // edge (a small, t over a cell): the model never saw there.
   bool consensus = false;
+  double contradiction_weight = 1;  // a contradicted point outweighs this many supported ones
   bool IsValid(std::string* error) const;
 };
 
