@@ -95,10 +95,12 @@ int main(int argc, char** argv) {
   app.add_option("--ga-generations", ga_generations, "GA generations")->capture_default_str();
   app.add_option("--abc-cycles", abc_cycles, "ABC cycles")->capture_default_str();
   std::vector<std::string> only;
-  app.add_option("--methods", only, "Run only these (abc, ga, icp, pcl-icp)")->delimiter(',');
+  app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
 
-  std::vector<std::string> methods = {"abc", "ga", "icp"};
+  // icp: plain point-to-point ICP (the paper's baseline); icp-fine: our fine stage
+  // (trimmed, planar, point-to-plane) alone, both from the prediction.
+  std::vector<std::string> methods = {"abc", "ga", "icp", "icp-fine"};
 #ifdef COMBWATCH_HAVE_PCL
   methods.push_back("pcl-icp");
 #endif
@@ -133,6 +135,7 @@ int main(int argc, char** argv) {
       for (const auto& m : methods) {
         register3d::Register3dOptions o;
         o.method = m == "abc" ? register3d::Method::kAbc : m == "ga" ? register3d::Method::kGa : register3d::Method::kIcp;
+        if (m == "icp" || m == "pcl-icp") o.icp_trimmed = o.icp_point_to_plane = o.icp_planar = false;
         o.abc.seed = o.ga.seed = seed + s;
         o.ga.generations = ga_generations;
         o.abc.cycles = abc_cycles;

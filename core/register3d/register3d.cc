@@ -69,6 +69,7 @@ bool Register3dOptions::IsValid(std::string* error) const {
   if (!(min_overlap_fraction > 0 && min_overlap_fraction <= 1)) return fail("min_overlap_fraction must be in (0, 1]");
   if (sensor_range < 0) return fail("sensor_range must be >= 0");
   if (icp_max_iterations < 1) return fail("icp_max_iterations must be >= 1");
+  if (!(icp_trim_lambda >= 0)) return fail("icp_trim_lambda must be >= 0");
   std::string why;
   if (method == Method::kAbc && !abc.IsValid(&why)) return fail(why);
   if (method == Method::kGa && !ga.IsValid(&why)) return fail(why);
@@ -254,6 +255,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   io.max_correspondence_distance = o.method == Method::kIcp ? range_t : o.truncation_cells * rep.cell_size;
   io.min_correspondence_distance = o.icp_final_cells * rep.cell_size;
   io.trimmed = o.icp_trimmed;
+  io.trim_lambda = o.icp_trim_lambda;
   io.point_to_plane = o.icp_point_to_plane;
   io.planar = o.icp_planar;
   const IcpResult icp = Icp(index, sifted_scene, start, io);

@@ -82,6 +82,7 @@ struct Register3dOptions {
   // the translation range (kIcp) to icp_final_cells.
   int icp_max_iterations = 100;
   bool icp_trimmed = true;
+  double icp_trim_lambda = 2;  // psi = e(xi) / xi^(1 + lambda); smaller seeks less overlap
   bool icp_point_to_plane = true;
   bool icp_planar = true;
   double icp_final_cells = 1;
