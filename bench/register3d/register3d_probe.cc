@@ -61,6 +61,8 @@ int main(int argc, char** argv) {
   app.add_option("--inlier-cells", base.inlier_cells);
   app.add_option("--contradiction-weight", base.contradiction_weight);
   app.add_option("--icp-lambda", base.icp_trim_lambda);
+  app.add_option("--cycles", base.abc.cycles);
+  app.add_option("--max-sifted", base.max_sifted_points);
   app.add_option("--truncation-cells", base.truncation_cells);
   app.add_flag("--pipeline", only_pipeline, "Only the Register3d runs");
   std::string overlap_measure = "surface";
