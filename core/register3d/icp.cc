@@ -125,7 +125,7 @@ size_t TrimmedCount(const std::vector<double>& sorted_d2, size_t n, double min_o
     if (count < first) continue;
     const double xi = static_cast<double>(count) / n;
     const double psi = (sum / count) / std::pow(xi, 1 + lambda);
-    if (psi < best_psi) { best_psi = psi; best = count; }
+    if (psi <= best_psi) { best_psi = psi; best = count; }  // ties (exact duplicates, psi 0): the larger overlap
   }
   return best;
 }

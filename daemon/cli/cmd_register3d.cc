@@ -100,12 +100,14 @@ int Run(const Register3dArgs& a) {
   j["overlap"] = rep->overlap;
   j["global"] = {{"cost", rep->global_cost}, {"overlap", rep->global_overlap}, {"iterations", rep->global_iterations},
                  {"evaluations", rep->evaluations}};
-  j["icp"] = {{"iterations", rep->icp_iterations}, {"converged", rep->icp_converged}};
+  j["icp"] = {{"iterations", rep->icp_iterations}, {"converged", rep->icp_converged}, {"overlap_share", rep->icp_overlap}};
   j["points"] = {{"model", rep->model_points}, {"scene", rep->scene_points}, {"sifted_model", rep->sifted_model},
                  {"sifted_scene", rep->sifted_scene}, {"quantised_model", rep->quantised_model},
                  {"quantised_scene", rep->quantised_scene}};
   j["extent"] = rep->extent;
   j["cell_size"] = rep->cell_size;
+  j["roughness"] = rep->roughness;
+  j["inlier_distance"] = rep->inlier_distance;
   j["seconds"] = {{"sift", rep->seconds.sift}, {"quantise", rep->seconds.quantise}, {"global", rep->seconds.global},
                   {"icp", rep->seconds.icp}, {"total", rep->seconds.total}};
   j["transform"] = std::vector<std::vector<double>>(4, std::vector<double>(4));

@@ -3,6 +3,8 @@
 #include "core/register3d/register3d.h"
 
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -117,6 +119,115 @@ TEST(Register3d, LevellingRotationUndoesASensorTilt) {
   // R levels the tilted vertical: R * (tilt * y) = y.
   EXPECT_LT((R * tilt.cast<double>() * Eigen::Vector3d::UnitY() - Eigen::Vector3d::UnitY()).norm(), 0.02);
   EXPECT_TRUE(LevellingRotation(tilted, 2).isIdentity());  // more tilt than allowed: left alone
+}
+
+TEST(Register3d, GcpResidualSplitsAlongAndAcrossTheNormal) {
+  // A flat patch y = 0 with normals +y: a point above it is off along the
+  // normal; a point on its plane past the edge is off only across it.
+  std::vector<Eigen::Vector3f> plane, normals;
+  for (int i = 0; i < 20; ++i)
+    for (int k = 0; k < 20; ++k) {
+      plane.emplace_back(0.05f * i, 0, 0.05f * k);
+      normals.emplace_back(0, 1, 0);
+    }
+  GcpGrid g;
+  GcpOptions go;
+  go.cell_size = 0.05;
+  go.max_distance = 0.15;
+  std::string why;
+  ASSERT_TRUE(g.Build(plane, go, &why, &normals)) << why;
+  float along, across;
+  ASSERT_TRUE(g.Residual(Eigen::Vector3f(0.52f, 0.03f, 0.48f), &along, &across));
+  EXPECT_NEAR(along, 0.03, 1e-4);
+  EXPECT_LT(across, 0.05);  // within a cell of the stored point
+  ASSERT_TRUE(g.Residual(Eigen::Vector3f(1.07f, 0.0f, 0.5f), &along, &across));  // 0.12 past the edge x = 0.95
+  EXPECT_NEAR(along, 0, 1e-4);
+  EXPECT_GT(across, 0.05);
+  EXPECT_FALSE(g.Residual(Eigen::Vector3f(0.5f, 0.3f, 0.5f), &along, &across));  // out of reach
+  EXPECT_DOUBLE_EQ(g.PlaneDistance(Eigen::Vector3f(0.5f, 0.3f, 0.5f)), go.max_distance);
+}
+
+TEST(Register3d, NormalsAndRoughnessOfANoisyPlane) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<float> u(0, 1);
+  std::normal_distribution<float> noise(0, 0.01f);
+  std::vector<Eigen::Vector3f> pts;
+  for (int i = 0; i < 4000; ++i) pts.emplace_back(u(rng), noise(rng), u(rng));
+  ModelIndex index(pts);
+  std::vector<float> roughness;
+  const std::vector<Eigen::Vector3f> at = {{0.5f, 0, 0.5f}, {0.2f, 0, 0.7f}};
+  const auto normals = EstimateNormals(index, at, 30, &roughness);
+  for (size_t i = 0; i < at.size(); ++i) {
+    EXPECT_GT(std::abs(normals[i].y()), 0.98f) << i;
+    EXPECT_GT(roughness[i], 0.005f);  // about the noise sigma 0.01
+    EXPECT_LT(roughness[i], 0.015f);
+  }
+}
+
+// The real cuts: python3-pcl's scans, fetched at configure time (skip without them).
+std::filesystem::path PclScan(const char* name) { return std::filesystem::path(COMBWATCH_BINARY_DIR "/testdata/pcl") / name; }
+
+Result<bench3d::ViewPair> RealCut(const char* name) {
+  auto cloud = pointcloud::ReadPointCloud(PclScan(name));
+  if (!cloud.ok()) return cloud.error();
+  return bench3d::MakeViewPair(*cloud, bench3d::ViewPairOptions());  // 20% of the surface shared, seed 1
+}
+
+// The fine stage's minimum is the truth on both cuts: from the truth, the
+// trimmed planar point-to-plane ICP stays within 0.5 deg / 0.5% of the extent
+// (measured 0.02-0.4%; plain point-to-point ICP drifts 2-19 deg from there).
+TEST(Register3d, FineIcpKeepsTheTruthOnTheRealCuts) {
+  for (const char* name : {"bun0.pcd", "table_scene_mug_stereo_textured.pcd"}) {
+    if (!std::filesystem::exists(PclScan(name))) GTEST_SKIP() << PclScan(name) << " not fetched (configure offline)";
+    auto pair = RealCut(name);
+    ASSERT_TRUE(pair.ok()) << pair.error().message;
+    Register3dOptions o;
+    auto sp = SiftOverlap(pair->model, pair->scene, pair->truth_motion, o);
+    ASSERT_TRUE(sp.ok()) << sp.error().message;
+    ASSERT_TRUE(sp->rectification.isIdentity()) << name;  // the truth below is in the input frames
+    ModelIndex index(sp->model);
+    const double cell = o.cell_fraction * sp->extent;
+    IcpOptions io;
+    io.max_iterations = o.icp_max_iterations;
+    io.max_correspondence_distance = o.truncation_cells * cell;
+    io.min_correspondence_distance = o.icp_final_cells * cell;
+    io.trimmed = io.point_to_plane = io.planar = true;
+    const IcpResult r = Icp(index, sp->scene, pair->truth, io);
+    double rot, trans;
+    TransformError(r.transform, pair->truth, &rot, &trans);
+    EXPECT_LT(rot, 0.5) << name;
+    EXPECT_LT(trans, 0.005 * pair->extent) << name;
+    EXPECT_GT(r.overlap, 0.3) << name;  // the trimmed share found: the cut shares about half the sifted scene
+    EXPECT_LT(r.overlap, 0.8) << name;
+  }
+}
+
+// The colony on the bun0 cut, from the benchmark's first five starts (50-start
+// rate 68%, docs/register3d.md): at least three recover the truth within the
+// issue's tolerances (2 deg, 2% of the extent); four do at this commit. The
+// table cut is left to the benchmark (32%).
+TEST(Register3d, ColonyRecoversTheBunnyCut) {
+  if (!std::filesystem::exists(PclScan("bun0.pcd"))) GTEST_SKIP() << PclScan("bun0.pcd") << " not fetched (configure offline)";
+  auto pair = RealCut("bun0.pcd");
+  ASSERT_TRUE(pair.ok()) << pair.error().message;
+  std::mt19937_64 rng(1 * 7919 + 17);  // register3d_bench's starts for --seed 1
+  int colony = 0;
+  for (int s = 0; s < 5; ++s) {
+    const PlanarMotion start = bench3d::PerturbedMotion(*pair, bench3d::StartOptions(), rng);
+    Register3dOptions o;
+    o.abc.seed = 1 + s;
+    auto r = Register3d(pair->model, pair->scene, start, o);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    double rot, trans;
+    const bool ok = bench3d::Succeeded(r->transform, *pair, &rot, &trans);
+    colony += ok;
+    if (ok) {
+      EXPECT_GT(r->global_overlap, 0u);
+      EXPECT_GT(r->inlier_distance, 0);
+    }
+    std::printf("start %d: rot %.2f deg, trans %.2f%% of extent\n", s, rot, 100 * trans / pair->extent);
+  }
+  EXPECT_GE(colony, 3);
 }
 
 }  // namespace
