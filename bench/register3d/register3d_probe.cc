@@ -244,7 +244,6 @@ int main(int argc, char** argv) {
           CostOptions pco = co;
           pco.consensus = trim < 0;
           pco.contradiction_weight = o.contradiction_weight;
-          pco.trim_count = static_cast<size_t>(std::max(0.0, trim) * qs.size());
           pco.inlier_distance = inl * cell;
           GcpOptions pgo = go;
           pgo.max_distance = trunc * cell;

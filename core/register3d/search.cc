@@ -48,15 +48,12 @@ void OverlapCost::Evaluate(FoodSource* s) const {
   }
   double sum = 0;
   size_t inside = 0, overlap = 0;
-  const bool trimmed = options_.trim_count > 0 && options_.trim_count < scene_.size();
-  residuals_.clear();
   for (const auto& p : scene_) {
     const Eigen::Vector3f q = R * p + t;
     if ((q.array() < lower.array()).any() || (q.array() > upper.array()).any()) continue;
     ++inside;
     const double d = grid_.PlaneDistance(q);
     sum += d;
-    if (trimmed) residuals_.push_back(static_cast<float>(d));
     if (d < options_.inlier_distance) ++overlap;
   }
   s->overlap = overlap;
@@ -67,19 +64,7 @@ void OverlapCost::Evaluate(FoodSource* s) const {
   }
   // Scene points the box leaves out count at the truncation distance: a box cut
   // down to a small patch that happens to fit must not look better than the overlap.
-  double e = (sum + static_cast<double>(scene_.size() - inside) * grid_.max_distance()) / scene_.size();
-  if (trimmed) {
-    const size_t k = options_.trim_count;
-    double best = 0;
-    if (residuals_.size() > k) {
-      std::nth_element(residuals_.begin(), residuals_.begin() + k, residuals_.end());
-      for (size_t i = 0; i < k; ++i) best += residuals_[i];
-    } else {
-      for (float r : residuals_) best += r;
-      best += static_cast<double>(k - residuals_.size()) * grid_.max_distance();
-    }
-    e = best / k;
-  }
+  const double e = (sum + static_cast<double>(scene_.size() - inside) * grid_.max_distance()) / scene_.size();
   const double a_th = static_cast<double>(options_.min_overlap);
   s->cost = overlap >= options_.min_overlap ? e : e + d1 * (a_th - overlap) / a_th;
 }

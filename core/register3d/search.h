@@ -5,16 +5,20 @@
 // together with its overlap count a_o.
 //
 // Cost of a source: the scene points (already sifted and quantised) are moved
-// by the pose; those inside the box are looked up in the model's GcpGrid. With
-// e the mean truncated closest-point distance over all scene points (those
-// outside the box count at the truncation distance, so shrinking the box onto
-// a patch that happens to fit gains nothing) and a_o the number of points in
-// the box closer than `inlier_distance`:
+// by the pose and looked up in the model's GcpGrid; a_o counts the supported
+// ones (below). e is one of
+//   consensus (CostOptions::consensus, what Register3d uses):
+//     e = 1 + (w * contradicted - supported) / N, see CostOptions;
+//   mean distance (the first version): the mean truncated point-to-plane
+//     residual over all N scene points, those outside the box at the
+//     truncation; a_o = points in the box below inlier_distance.
+// Either way, with a_th = `min_overlap` and d1 = `sensor_range` (the paper's
+// piecewise penalty):
 //   a_o >= a_th:      cost = e
 //   0 < a_o < a_th:   cost = e + d1 * (a_th - a_o) / a_th
 //   a_o = 0:          cost = 2 * d1
-// with a_th = `min_overlap` and d1 = `sensor_range`; any source with enough
-// overlap beats any without, and among those without, more overlap wins.
+// so any source with enough overlap beats any without, and among those
+// without, more overlap wins.
 //
 // Both searches stay inside `SearchBounds` (per component lower/upper limits),
 // start from a population that includes `seed` (the predicted source), keep
@@ -49,8 +53,6 @@ struct CostOptions {
   double inlier_distance = 0;  // a scene point closer than this counts towards a_o; > 0
   size_t min_overlap = 1;      // a_th
   double sensor_range = 0;     // d1: the sensor's maximum range, in the clouds' units; > 0
-  // e is the mean of the trim_count smallest residuals (0 = of all scene points).
-  size_t trim_count = 0;
   // Consensus instead of the mean distance: e = 1 + (w contradicted - supported) / N.
   // With a and t a point's distance along and across the model's normal
   // (GcpGrid::Residual): supported when a < inlier_distance and t < one cell
@@ -77,7 +79,6 @@ class OverlapCost {
   const std::vector<Eigen::Vector3f>& scene_;
   CostOptions options_;
   mutable size_t evaluations_ = 0;
-  mutable std::vector<float> residuals_;  // scratch: one evaluation at a time
 };
 
 struct SearchBounds {
