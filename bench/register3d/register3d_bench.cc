@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <map>
 #include <string>
 #include <vector>
@@ -32,8 +33,15 @@ namespace {
 
 struct Row {
   int runs = 0, successes = 0;
-  std::vector<double> ms, rot_err, trans_err_pct;
+  std::vector<double> ms, cpu_ms, rot_err, trans_err_pct;
 };
+
+// This thread's CPU time: the machine is shared, so wall time overstates.
+double ThreadCpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
 
 double Median(std::vector<double> v) {
   if (v.empty()) return 0;
@@ -74,20 +82,32 @@ int main(int argc, char** argv) {
   int starts = 50;
   uint64_t seed = 1;
   double theta_error = 15, translation_error = 0.08, overlap = 0.2;
-  int ga_generations = 100;
+  int ga_generations = 100, abc_cycles = 25;
   app.add_option("--case", cases, "NAME=FILE (.pcd or .ply), repeatable")->required();
   app.add_option("--starts", starts, "Random predicted motions per case")->capture_default_str();
   app.add_option("--seed", seed, "Seed of the view pair and the starts")->capture_default_str();
   app.add_option("--theta-error-deg", theta_error, "Prediction error in theta, uniform +-")->capture_default_str();
   app.add_option("--translation-error", translation_error, "Prediction error in tx and tz, uniform +- this * extent")->capture_default_str();
-  app.add_option("--overlap", overlap, "Shared share of the points, |A and B| / |A or B|")->capture_default_str();
+  app.add_option("--overlap", overlap, "Shared share of the surface (or points), |A and B| / |A or B|")->capture_default_str();
+  std::string overlap_measure = "surface";
+  app.add_option("--overlap-measure", overlap_measure, "What --overlap counts: surface (occupied voxels) or points")
+      ->check(CLI::IsMember({"surface", "points"}))->capture_default_str();
   app.add_option("--ga-generations", ga_generations, "GA generations")->capture_default_str();
+  app.add_option("--abc-cycles", abc_cycles, "ABC cycles")->capture_default_str();
+  std::vector<std::string> only;
+  app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
 
-  std::vector<std::string> methods = {"abc", "ga", "icp"};
+  // icp: plain point-to-point ICP (the paper's baseline); icp-fine: our fine stage
+  // (trimmed, planar, point-to-plane) alone, both from the prediction.
+  std::vector<std::string> methods = {"abc", "ga", "icp", "icp-fine"};
 #ifdef COMBWATCH_HAVE_PCL
   methods.push_back("pcl-icp");
 #endif
+  if (!only.empty())
+    methods.erase(std::remove_if(methods.begin(), methods.end(),
+                                 [&](const std::string& m) { return std::find(only.begin(), only.end(), m) == only.end(); }),
+                  methods.end());
   std::map<std::string, std::map<std::string, Row>> table;
   std::vector<std::string> case_names;
   for (const auto& spec : cases) {
@@ -99,6 +119,7 @@ int main(int argc, char** argv) {
     bench3d::ViewPairOptions vo;
     vo.seed = seed;
     vo.overlap_fraction = overlap;
+    vo.overlap_measure = overlap_measure == "points" ? bench3d::OverlapMeasure::kPoints : bench3d::OverlapMeasure::kSurface;
     auto pair = bench3d::MakeViewPair(*cloud, vo);
     if (!pair.ok()) { std::fprintf(stderr, "register3d_bench: %s: %s\n", file.c_str(), pair.error().message.c_str()); return 1; }
     case_names.push_back(name);
@@ -114,9 +135,12 @@ int main(int argc, char** argv) {
       for (const auto& m : methods) {
         register3d::Register3dOptions o;
         o.method = m == "abc" ? register3d::Method::kAbc : m == "ga" ? register3d::Method::kGa : register3d::Method::kIcp;
+        if (m == "icp" || m == "pcl-icp") o.icp_trimmed = o.icp_point_to_plane = o.icp_planar = false;
         o.abc.seed = o.ga.seed = seed + s;
         o.ga.generations = ga_generations;
+        o.abc.cycles = abc_cycles;
         const auto t0 = std::chrono::steady_clock::now();
+        const double cpu0 = ThreadCpuMs();
         Eigen::Matrix4d estimate;
         bool ran = true;
         if (m == "pcl-icp") {
@@ -130,10 +154,12 @@ int main(int argc, char** argv) {
           ran = r.ok();
           if (ran) estimate = r->transform;
         }
+        const double cpu_ms = ThreadCpuMs() - cpu0;
         const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
         Row& row = table[name][m];
         ++row.runs;
         row.ms.push_back(ms);
+        row.cpu_ms.push_back(cpu_ms);
         if (!ran) continue;
         double rot, trans;
         row.successes += bench3d::Succeeded(estimate, *pair, &rot, &trans);
@@ -144,16 +170,17 @@ int main(int argc, char** argv) {
     }
     std::fprintf(stderr, "\n");
   }
-  std::printf("| case | method | success | rate | median ms | mean ms | median rot err (deg) | median trans err (%% extent) |\n");
-  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  std::printf("| case | method | success | rate | median CPU ms | mean CPU ms | median wall ms | median rot err (deg) | median trans err (%% extent) |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
   for (const auto& c : case_names) {
     for (const auto& m : methods) {
       const Row& r = table[c][m];
       double mean = 0;
-      for (double v : r.ms) mean += v;
-      mean /= std::max<size_t>(1, r.ms.size());
-      std::printf("| %s | %s | %d/%d | %.0f%% | %.1f | %.1f | %.2f | %.2f |\n", c.c_str(), m.c_str(), r.successes, r.runs,
-                  100.0 * r.successes / std::max(1, r.runs), Median(r.ms), mean, Median(r.rot_err), Median(r.trans_err_pct));
+      for (double v : r.cpu_ms) mean += v;
+      mean /= std::max<size_t>(1, r.cpu_ms.size());
+      std::printf("| %s | %s | %d/%d | %.0f%% | %.1f | %.1f | %.1f | %.2f | %.2f |\n", c.c_str(), m.c_str(), r.successes, r.runs,
+                  100.0 * r.successes / std::max(1, r.runs), Median(r.cpu_ms), mean, Median(r.ms), Median(r.rot_err),
+                  Median(r.trans_err_pct));
     }
   }
   return 0;

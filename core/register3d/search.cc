@@ -26,13 +26,33 @@ void OverlapCost::Evaluate(FoodSource* s) const {
   const Eigen::Matrix3f R = Eigen::AngleAxisf(static_cast<float>(x[6]), Eigen::Vector3f::UnitY()).toRotationMatrix();
   const Eigen::Vector3f t(static_cast<float>(x[7]), 0.f, static_cast<float>(x[8]));
   const Eigen::Vector3f upper(x[0], x[1], x[2]), lower(x[3], x[4], x[5]);
+  if (options_.consensus) {
+    size_t supported = 0, contradicted = 0;
+    const float inlier = static_cast<float>(options_.inlier_distance), cell = static_cast<float>(grid_.cell_size());
+    for (const auto& p : scene_) {
+      const Eigen::Vector3f q = R * p + t;
+      float along, tangential;
+      if (!grid_.Residual(q, &along, &tangential)) continue;
+      if (along >= inlier) { ++contradicted; continue; }
+      if (tangential >= cell) continue;
+      if ((q.array() < lower.array()).any() || (q.array() > upper.array()).any()) continue;
+      ++supported;
+    }
+    s->overlap = supported;
+    const double d1 = options_.sensor_range;
+    if (supported == 0) { s->cost = 2 * d1; return; }
+    const double e = 1 + (options_.contradiction_weight * contradicted - static_cast<double>(supported)) / scene_.size();
+    const double a_th = static_cast<double>(options_.min_overlap);
+    s->cost = supported >= options_.min_overlap ? e : e + d1 * (a_th - supported) / a_th;
+    return;
+  }
   double sum = 0;
   size_t inside = 0, overlap = 0;
   for (const auto& p : scene_) {
     const Eigen::Vector3f q = R * p + t;
     if ((q.array() < lower.array()).any() || (q.array() > upper.array()).any()) continue;
     ++inside;
-    const double d = grid_.Closest(q);
+    const double d = grid_.PlaneDistance(q);
     sum += d;
     if (d < options_.inlier_distance) ++overlap;
   }
