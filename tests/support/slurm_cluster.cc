@@ -104,7 +104,9 @@ std::string LocalSlurm::Start(int cpus) {
   {
     std::ofstream c(conf());
     c << "ClusterName=cwtest\n"
-      << "SlurmctldHost=localhost\n"
+      // The address given: a bare system may lack /etc/hosts (a debootstrap
+      // chroot has none), and slurmd then cannot resolve "localhost".
+      << "SlurmctldHost=localhost(127.0.0.1)\n"
       << "SlurmctldPort=" << ctld_port << "\nSlurmdPort=" << d_port << "\n"
       << "AuthType=auth/munge\nCredType=cred/munge\nAuthInfo=socket=" << socket.string() << "\n"
       << "SlurmUser=root\nSlurmdUser=root\n"
