@@ -120,30 +120,44 @@ TEST_F(SlurmMap, MatchesTheLocalBackend) {
 
 TEST_F(SlurmMap, KilledChunkIsResubmittedAndTheMapIsStillIdentical) {
   // 55 pairs in chunks of 14: 4 tasks, two at a time on the 2-CPU node.
+  // Task 1 is cancelled once squeue shows it running (it registers for
+  // about a second). On a loaded machine the cancel can land after the task
+  // has written its chunk: then nothing was killed, and the map starts over
+  // (at most three times).
   std::string out;
-  ASSERT_EQ(Combwatch(slurm_, MapArgs("slurm", 14), &out), 0) << out;
   const fs::path work = dir_ / "slurm.partial";
-  const auto spool = nlohmann::json::parse(ReadFile(work / "slurm" / "job.json"));
-  const std::string array = spool["submissions"][0]["array_id"];
-  // Kill task 1 while it runs (it registers for about a second).
-  bool killed = false;
-  for (int k = 0; k < 300 && !killed; ++k) {
-    if (slurm_.Run("squeue -h -r -o '%i %T' -j " + array).find(array + "_1 RUNNING") != std::string::npos) {
-      slurm_.Run("scancel " + array + "_1");
-      killed = true;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  ASSERT_TRUE(killed) << "task 1 never ran: " << slurm_.Run("squeue -r");
-  // The other tasks finish, the merge is cancelled (its dependency can never
-  // be met) and chunk 1 has no edge file.
   nlohmann::json state;
-  for (int k = 0; k < 300; ++k) {
-    ASSERT_NE(Combwatch(slurm_, {"jobs", (dir_ / "slurm").string(), "--json"}, &out), -1);
-    state = nlohmann::json::parse(out);
-    if (state["chunks_done"] == 3 && state["merge"] == "failed") break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  bool killed_mid_run = false;
+  for (int attempt = 0; attempt < 3 && !killed_mid_run; ++attempt) {
+    if (attempt > 0) {
+      slurm_.Run("scancel --user=root");
+      fs::remove_all(work);
+      fs::remove_all(dir_ / "slurm");
+    }
+    ASSERT_EQ(Combwatch(slurm_, MapArgs("slurm", 14), &out), 0) << out;
+    const auto spool = nlohmann::json::parse(ReadFile(work / "slurm" / "job.json"));
+    const std::string array = spool["submissions"][0]["array_id"];
+    bool cancelled = false;
+    for (int k = 0; k < 300 && !cancelled; ++k) {
+      if (slurm_.Run("squeue -h -r -o '%i %T' -j " + array).find(array + "_1 RUNNING") != std::string::npos) {
+        slurm_.Run("scancel " + array + "_1");
+        cancelled = true;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ASSERT_TRUE(cancelled) << "task 1 never ran: " << slurm_.Run("squeue -r");
+    // The other tasks finish, the merge is cancelled (its dependency can
+    // never be met) and chunk 1 has no edge file; or all four finished.
+    for (int k = 0; k < 300; ++k) {
+      ASSERT_NE(Combwatch(slurm_, {"jobs", (dir_ / "slurm").string(), "--json"}, &out), -1);
+      state = nlohmann::json::parse(out);
+      if (state["chunks_done"] == 3 && state["merge"] == "failed") break;
+      if (state["chunks_done"] == 4 || state["state"] == "done") break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+    killed_mid_run = state["chunks_done"] == 3;
   }
+  ASSERT_TRUE(killed_mid_run) << "the cancel of task 1 came after it finished, three times: " << out;
   EXPECT_EQ(state["state"], "failed") << out;
   EXPECT_EQ(state["chunks_failed"], nlohmann::json::array({1})) << out;
   EXPECT_FALSE(fs::exists(work / "slurm" / "edges" / "chunk-000001.edges"));
