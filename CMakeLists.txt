@@ -16,6 +16,21 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 option(COMBWATCH_BUILD_TESTS "Build the test suite" ON)
 
+# Compiler cache: CI builds a clean clone every time (three builds: plain,
+# sanitizers, fuzz), and ccache turns the unchanged translation units into
+# cache hits. Paths are made relative to the source tree (CCACHE_BASEDIR) and
+# the build directory is left out of the hash, so a clone at another path hits
+# the same entries. Off with -DCOMBWATCH_CCACHE=OFF; absent ccache, no launcher.
+option(COMBWATCH_CCACHE "Compile through ccache when it is installed" ON)
+if(COMBWATCH_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  find_program(COMBWATCH_CCACHE_PROGRAM ccache)
+  if(COMBWATCH_CCACHE_PROGRAM)
+    set(CMAKE_CXX_COMPILER_LAUNCHER
+        ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${CMAKE_SOURCE_DIR} CCACHE_NOHASHDIR=1
+        CCACHE_MAXSIZE=8G ${COMBWATCH_CCACHE_PROGRAM})
+  endif()
+endif()
+
 # Sanitizer builds (scripts/sanitize.sh): COMBWATCH_SANITIZE=address,undefined
 # or thread adds -fsanitize=<list> to every target, compiled and linked alike.
 set(COMBWATCH_SANITIZE "" CACHE STRING "Sanitizers for every target: address,undefined | thread | empty")

@@ -4,11 +4,12 @@
 # and only when something is missing. Works as root or through sudo.
 set -eu
 
-# Build and test dependencies, by area (clang-14 and its runtime: the libFuzzer
+# Build and test dependencies, by area (ccache: repeated builds of a clean
+# clone, as CI makes; clang-14 and its runtime: the libFuzzer
 # targets, scripts/fuzz.sh; slurm and munge: the Slurm mapping backend and the
 # single-node cluster its tests bring up on localhost).
 PACKAGES="
-  ca-certificates build-essential cmake pkg-config
+  ca-certificates build-essential cmake pkg-config ccache
   libopencv-dev libeigen3-dev libceres-dev libvips-dev
   nlohmann-json3-dev libtomlplusplus-dev libcli11-dev
   libgtest-dev libgmock-dev
