@@ -35,20 +35,15 @@ std::string DefaultMappingCommand() {
   return "combwatch";  // from PATH
 }
 
-MappingWorker::MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
-                             std::function<void(bool)> on_finished)
-    : options_(std::move(options)), history_(history), history_mutex_(history_mutex), log_(log),
-      on_finished_(std::move(on_finished)) {
-  if (options_.command.empty()) options_.command = DefaultMappingCommand();
-}
+MappingQueueWorker::MappingQueueWorker(HistoryDb& history, std::mutex& history_mutex, Logger& log,
+                                       std::function<void(bool)> on_finished)
+    : history_(history), history_mutex_(history_mutex), log_(log), on_finished_(std::move(on_finished)) {}
 
-MappingWorker::~MappingWorker() { Stop(); }
-
-void MappingWorker::Start() {
+void MappingQueueWorker::Start() {
   thread_ = std::thread([this] { Loop(); });
 }
 
-void MappingWorker::Stop() {
+void MappingQueueWorker::Stop() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (stop_ && !thread_.joinable()) return;
@@ -58,19 +53,70 @@ void MappingWorker::Stop() {
   if (thread_.joinable()) thread_.join();
 }
 
-void MappingWorker::Wake() {
+void MappingQueueWorker::Wake() {
   std::lock_guard<std::mutex> lock(mutex_);
   woken_ = true;
   cv_.notify_all();
 }
 
-size_t MappingWorker::QueueDepth() const { return depth_; }
+size_t MappingQueueWorker::QueueDepth() const { return depth_; }
 
-bool MappingWorker::LastFailed(std::string* error) const {
+bool MappingQueueWorker::LastFailed(std::string* error) const {
   std::lock_guard<std::mutex> lock(mutex_);
   if (error) *error = last_error_;
   return last_failed_;
 }
+
+bool MappingQueueWorker::Stopping() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stop_;
+}
+
+std::optional<MappingJob> MappingQueueWorker::ClaimNext() {
+  std::lock_guard<std::mutex> lock(history_mutex_);
+  auto claimed = history_.ClaimNextJob(NowNs());
+  if (!claimed.ok()) {
+    log_.Error("mapping", "cannot claim a job: " + claimed.error().message);
+    return std::nullopt;
+  }
+  return *claimed;
+}
+
+void MappingQueueWorker::RefreshQueueDepth() {
+  std::lock_guard<std::mutex> lock(history_mutex_);
+  if (auto n = history_.PendingJobCount(); n.ok()) depth_ = size_t(*n);
+}
+
+bool MappingQueueWorker::WaitForWork(std::chrono::duration<double> timeout) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  cv_.wait_for(lock, timeout, [&] { return stop_ || woken_; });
+  woken_ = false;
+  return !stop_;
+}
+
+void MappingQueueWorker::RecordOutcome(const MappingJob& job, bool ok, const std::string& error, bool log_success) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    last_failed_ = !ok;
+    last_error_ = error;
+  }
+  {
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    if (Status st = history_.FinishJob(job.id, ok, error, NowNs()); !st)
+      log_.Error("mapping", "cannot record the job's outcome: " + st.error().message, job.scan_id);
+  }
+  if (!ok) log_.Error("mapping", "mapping job failed: " + error, job.scan_id);
+  else if (log_success) log_.Info("mapping", "map written to " + job.output_dir, job.scan_id);
+  if (on_finished_) on_finished_(ok);
+}
+
+MappingWorker::MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
+                             std::function<void(bool)> on_finished)
+    : MappingQueueWorker(history, history_mutex, log, std::move(on_finished)), options_(std::move(options)) {
+  if (options_.command.empty()) options_.command = DefaultMappingCommand();
+}
+
+MappingWorker::~MappingWorker() { Stop(); }
 
 std::vector<std::string> MappingWorker::CommandLine(const std::string& scan_dir, const std::string& out_dir) const {
   std::vector<std::string> argv = {options_.command, "map", scan_dir, "--out", out_dir, "--threads", "1"};
@@ -80,44 +126,18 @@ std::vector<std::string> MappingWorker::CommandLine(const std::string& scan_dir,
 
 void MappingWorker::Loop() {
   for (;;) {
-    {
-      std::lock_guard<std::mutex> lock(history_mutex_);
-      if (auto n = history_.PendingJobCount(); n.ok()) depth_ = size_t(*n);
-    }
-    std::optional<MappingJob> job;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (stop_) return;
-    }
-    {
-      std::lock_guard<std::mutex> lock(history_mutex_);
-      auto claimed = history_.ClaimNextJob(NowNs());
-      if (!claimed.ok()) log_.Error("mapping", "cannot claim a job: " + claimed.error().message);
-      else job = *claimed;
-    }
+    RefreshQueueDepth();
+    if (Stopping()) return;
+    const std::optional<MappingJob> job = ClaimNext();
     if (!job) {
-      std::unique_lock<std::mutex> lock(mutex_);
-      cv_.wait_for(lock, std::chrono::seconds(10), [&] { return stop_ || woken_; });
-      woken_ = false;
+      WaitForWork(std::chrono::seconds(10));
       continue;
     }
     std::string error;
     found_previous_ = false;
     const bool ok = RunJob(*job, &error);
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (stop_ && !ok) return;  // interrupted by Stop: left running, queued again at the next start
-      last_failed_ = !ok;
-      last_error_ = error;
-    }
-    {
-      std::lock_guard<std::mutex> lock(history_mutex_);
-      if (Status st = history_.FinishJob(job->id, ok, error, NowNs()); !st)
-        log_.Error("mapping", "cannot record the job's outcome: " + st.error().message, job->scan_id);
-    }
-    if (ok && !found_previous_) log_.Info("mapping", "map written to " + job->output_dir, job->scan_id);
-    else log_.Error("mapping", "mapping job failed: " + error, job->scan_id);
-    if (on_finished_) on_finished_(ok);
+    if (!ok && Stopping()) return;  // interrupted by Stop: left running, queued again at the next start
+    RecordOutcome(*job, ok, error, /*log_success=*/!found_previous_);
   }
 }
 
@@ -190,10 +210,7 @@ bool MappingWorker::RunJob(const MappingJob& job, std::string* error) {
     if (r == pid) break;
     if (r < 0 && errno != EINTR) break;
     bool stopping;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stopping = stop_;
-    }
+    stopping = Stopping();
     if (stopping) {
       const auto now = std::chrono::steady_clock::now();
       if (!term_sent) {

@@ -10,9 +10,11 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <functional>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -22,16 +24,53 @@
 
 namespace combwatch::daemon {
 
-// What the daemon needs of a mapping backend's worker: this file's local
-// worker, or SlurmMappingWorker (slurm_mapping_worker.h).
+// What the daemon needs of a mapping backend's worker, and the plumbing both
+// backends share: the worker thread, Stop/Wake, the queue depth and the last
+// outcome. A backend implements Loop(); its destructor must call Stop()
+// (Loop runs on the backend's members, which die before this base's).
 class MappingQueueWorker {
  public:
   virtual ~MappingQueueWorker() = default;
-  virtual void Start() = 0;
-  virtual void Stop() = 0;
-  virtual void Wake() = 0;                  // a job was queued
-  virtual size_t QueueDepth() const = 0;    // pending + running, as of the last look
-  virtual bool LastFailed(std::string* error) const = 0;
+  MappingQueueWorker(const MappingQueueWorker&) = delete;
+  MappingQueueWorker& operator=(const MappingQueueWorker&) = delete;
+
+  void Start();
+  void Stop();
+  void Wake();                  // a job was queued
+  size_t QueueDepth() const;    // pending + running, as of the last look
+  bool LastFailed(std::string* error) const;
+
+ protected:
+  // `history` and `history_mutex` outlive the worker; `on_finished(ok)` is
+  // called after each job (metrics).
+  MappingQueueWorker(HistoryDb& history, std::mutex& history_mutex, Logger& log,
+                     std::function<void(bool ok)> on_finished);
+
+  virtual void Loop() = 0;
+
+  bool Stopping() const;
+  // Claims the next job that may run now; a database error is logged.
+  std::optional<MappingJob> ClaimNext();
+  void RefreshQueueDepth();
+  // Sleeps until woken, stopped or `timeout`; false once stopping.
+  bool WaitForWork(std::chrono::duration<double> timeout);
+  // Records a finished job: last outcome, the history row, the log line
+  // (success only when `log_success`), the metrics callback.
+  void RecordOutcome(const MappingJob& job, bool ok, const std::string& error, bool log_success = true);
+
+  HistoryDb& history_;
+  std::mutex& history_mutex_;
+  Logger& log_;
+
+ private:
+  std::function<void(bool)> on_finished_;
+  std::thread thread_;
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  bool stop_ = false, woken_ = false;
+  std::atomic<size_t> depth_{0};
+  bool last_failed_ = false;
+  std::string last_error_;
 };
 
 // The `combwatch` next to this executable, else "combwatch" (PATH).
@@ -46,39 +85,18 @@ struct MappingWorkerOptions {
 
 class MappingWorker : public MappingQueueWorker {
  public:
-  // `history` and `history_mutex` outlive the worker; `on_finished(ok)` is
-  // called after each job (metrics).
   MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
                 std::function<void(bool ok)> on_finished);
   ~MappingWorker() override;
-  MappingWorker(const MappingWorker&) = delete;
-  MappingWorker& operator=(const MappingWorker&) = delete;
-
-  void Start() override;
-  void Stop() override;
-  void Wake() override;
-  size_t QueueDepth() const override;
-  bool LastFailed(std::string* error) const override;
 
   // The argument vector of one job (exposed for tests).
   std::vector<std::string> CommandLine(const std::string& scan_dir, const std::string& out_dir) const;
 
  private:
-  void Loop();
+  void Loop() override;
   bool RunJob(const MappingJob& job, std::string* error);
 
   MappingWorkerOptions options_;
-  HistoryDb& history_;
-  std::mutex& history_mutex_;
-  Logger& log_;
-  std::function<void(bool)> on_finished_;
-  std::thread thread_;
-  mutable std::mutex mutex_;
-  std::condition_variable cv_;
-  bool stop_ = false, woken_ = false;
-  std::atomic<size_t> depth_{0};
-  bool last_failed_ = false;
-  std::string last_error_;
   bool found_previous_ = false;  // the job's map was committed by an earlier run
 };
 

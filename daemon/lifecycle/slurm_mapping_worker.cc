@@ -31,40 +31,11 @@ std::string LastLine(const std::string& text) {
 
 SlurmMappingWorker::SlurmMappingWorker(SlurmMappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex,
                                        Logger& log, std::function<void(bool)> on_finished)
-    : options_(std::move(options)), history_(history), history_mutex_(history_mutex), log_(log),
-      on_finished_(std::move(on_finished)) {
+    : MappingQueueWorker(history, history_mutex, log, std::move(on_finished)), options_(std::move(options)) {
   if (options_.command.empty()) options_.command = DefaultMappingCommand();
 }
 
 SlurmMappingWorker::~SlurmMappingWorker() { Stop(); }
-
-void SlurmMappingWorker::Start() {
-  thread_ = std::thread([this] { Loop(); });
-}
-
-void SlurmMappingWorker::Stop() {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (stop_ && !thread_.joinable()) return;
-    stop_ = true;
-  }
-  cv_.notify_all();
-  if (thread_.joinable()) thread_.join();
-}
-
-void SlurmMappingWorker::Wake() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  woken_ = true;
-  cv_.notify_all();
-}
-
-size_t SlurmMappingWorker::QueueDepth() const { return depth_; }
-
-bool SlurmMappingWorker::LastFailed(std::string* error) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (error) *error = last_error_;
-  return last_failed_;
-}
 
 std::vector<std::string> SlurmMappingWorker::CommandLine(const std::string& scan_dir, const std::string& out_dir) const {
   std::vector<std::string> argv = {options_.command, "map", scan_dir, "--out", out_dir, "--backend", "slurm",
@@ -80,51 +51,21 @@ std::vector<std::string> SlurmMappingWorker::CommandLine(const std::string& scan
 }
 
 void SlurmMappingWorker::Loop() {
-  for (;;) {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (stop_) return;
-    }
+  while (!Stopping()) {
     // Submit every job that may be claimed now (deferred ones wait for their time).
-    for (;;) {
-      std::optional<MappingJob> job;
-      {
-        std::lock_guard<std::mutex> lock(history_mutex_);
-        auto claimed = history_.ClaimNextJob(NowNs());
-        if (!claimed.ok()) log_.Error("mapping", "cannot claim a job: " + claimed.error().message);
-        else job = *claimed;
-      }
-      if (!job) break;
+    while (const std::optional<MappingJob> job = ClaimNext()) {
       SubmitClaimed(*job);
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (stop_) return;
+      if (Stopping()) return;
     }
     PollRunning();
-    {
-      std::lock_guard<std::mutex> lock(history_mutex_);
-      if (auto n = history_.PendingJobCount(); n.ok()) depth_ = size_t(*n);
-    }
-    std::unique_lock<std::mutex> lock(mutex_);
-    cv_.wait_for(lock, std::chrono::duration<double>(options_.poll_seconds), [&] { return stop_ || woken_; });
-    woken_ = false;
+    RefreshQueueDepth();
+    if (!WaitForWork(std::chrono::duration<double>(options_.poll_seconds))) return;
   }
 }
 
 void SlurmMappingWorker::Finish(const MappingJob& job, bool ok, const std::string& error) {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    last_failed_ = !ok;
-    last_error_ = error;
-  }
-  {
-    std::lock_guard<std::mutex> lock(history_mutex_);
-    if (Status st = history_.FinishJob(job.id, ok, error, NowNs()); !st)
-      log_.Error("mapping", "cannot record the job's outcome: " + st.error().message, job.scan_id);
-  }
   last_state_.erase(job.id);
-  if (ok) log_.Info("mapping", "map written to " + job.output_dir, job.scan_id);
-  else log_.Error("mapping", "mapping job failed: " + error, job.scan_id);
-  if (on_finished_) on_finished_(ok);
+  RecordOutcome(job, ok, error);
 }
 
 void SlurmMappingWorker::SubmitClaimed(const MappingJob& job) {

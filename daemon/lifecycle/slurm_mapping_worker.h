@@ -17,13 +17,10 @@
 // resubmission finds their jobs still queued and adopts them.
 #pragma once
 
-#include <atomic>
-#include <condition_variable>
 #include <functional>
 #include <map>
 #include <mutex>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include "daemon/lifecycle/mapping_worker.h"
@@ -50,36 +47,17 @@ class SlurmMappingWorker : public MappingQueueWorker {
   SlurmMappingWorker(SlurmMappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
                      std::function<void(bool ok)> on_finished);
   ~SlurmMappingWorker() override;
-  SlurmMappingWorker(const SlurmMappingWorker&) = delete;
-  SlurmMappingWorker& operator=(const SlurmMappingWorker&) = delete;
-
-  void Start() override;
-  void Stop() override;
-  void Wake() override;
-  size_t QueueDepth() const override;
-  bool LastFailed(std::string* error) const override;
 
   // The submission's argument vector (exposed for tests).
   std::vector<std::string> CommandLine(const std::string& scan_dir, const std::string& out_dir) const;
 
  private:
-  void Loop();
+  void Loop() override;
   void SubmitClaimed(const MappingJob& job);
   void PollRunning();
   void Finish(const MappingJob& job, bool ok, const std::string& error);
 
   SlurmMappingWorkerOptions options_;
-  HistoryDb& history_;
-  std::mutex& history_mutex_;
-  Logger& log_;
-  std::function<void(bool)> on_finished_;
-  std::thread thread_;
-  mutable std::mutex mutex_;
-  std::condition_variable cv_;
-  bool stop_ = false, woken_ = false;
-  std::atomic<size_t> depth_{0};
-  bool last_failed_ = false;
-  std::string last_error_;
   std::map<int64_t, std::string> last_state_;  // job id -> last polled summary (log on change)
   bool poll_error_logged_ = false;
 };
