@@ -11,7 +11,15 @@ endif()
 # Inner loops are written to auto-vectorise at the distribution's baseline ISA;
 # -O3 matters for them, -march=native is deliberately not used (the binary runs
 # on whatever robot PC it is installed on).
-string(APPEND CMAKE_CXX_FLAGS_RELWITHDEBINFO " -O3")
+#
+# Sanitizer builds (COMBWATCH_SANITIZE below) use -O1 -g1 instead, as the
+# sanitizers' own documentation recommends: reports keep their lines and
+# stacks, and the build (which CI makes) compiles faster than at -O3.
+if(COMBWATCH_SANITIZE)
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O1 -g1 -DNDEBUG")
+else()
+  string(APPEND CMAKE_CXX_FLAGS_RELWITHDEBINFO " -O3")
+endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 option(COMBWATCH_BUILD_TESTS "Build the test suite" ON)
