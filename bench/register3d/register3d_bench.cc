@@ -82,7 +82,7 @@ int main(int argc, char** argv) {
   int starts = 50;
   uint64_t seed = 1;
   double theta_error = 15, translation_error = 0.08, overlap = 0.2;
-  int ga_generations = 100, abc_cycles = 25;
+  int ga_generations = 100, abc_cycles = 25, verify = register3d::Register3dOptions{}.verify_candidates;
   app.add_option("--case", cases, "NAME=FILE (.pcd or .ply), repeatable")->required();
   app.add_option("--starts", starts, "Random predicted motions per case")->capture_default_str();
   app.add_option("--seed", seed, "Seed of the view pair and the starts")->capture_default_str();
@@ -94,6 +94,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"surface", "points"}))->capture_default_str();
   app.add_option("--ga-generations", ga_generations, "GA generations")->capture_default_str();
   app.add_option("--abc-cycles", abc_cycles, "ABC cycles")->capture_default_str();
+  app.add_option("--verify", verify, "Candidates the fine ICP verifies (abc, ga)")->capture_default_str();
+  double verify_sigmas = register3d::Register3dOptions{}.verify_inlier_sigmas;
+  app.add_option("--verify-sigmas", verify_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
   std::vector<std::string> only;
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
@@ -139,6 +142,8 @@ int main(int argc, char** argv) {
         o.abc.seed = o.ga.seed = seed + s;
         o.ga.generations = ga_generations;
         o.abc.cycles = abc_cycles;
+        o.verify_candidates = verify;
+        o.verify_inlier_sigmas = verify_sigmas;
         const auto t0 = std::chrono::steady_clock::now();
         const double cpu0 = ThreadCpuMs();
         Eigen::Matrix4d estimate;

@@ -52,9 +52,11 @@ int main(int argc, char** argv) {
   app.add_option("--starts", starts);
   app.add_option("--seed", seed);
   app.add_option("--overlap", overlap);
-  bool only_pipeline = false, basin = false;
+  bool only_pipeline = false, basin = false, truth_report = false;
+  app.add_flag("--truth-consensus", truth_report, "Also the verification's score at the truth (and after the fine ICP from it)");
   app.add_flag("--basin", basin, "ICP from the truth moved");
   Register3dOptions base;
+  app.add_option("--verify", base.verify_candidates);
   app.add_option("--cell-fraction", base.cell_fraction);
   app.add_option("--icp-iterations", base.icp_max_iterations);
   app.add_option("--icp-final-cells", base.icp_final_cells);
@@ -67,7 +69,11 @@ int main(int argc, char** argv) {
   app.add_flag("--pipeline", only_pipeline, "Only the Register3d runs");
   std::string overlap_measure = "surface";
   app.add_option("--overlap-measure", overlap_measure);
+  std::vector<std::string> method_names = {"abc", "ga", "icp"};
+  app.add_option("--methods", method_names)->delimiter(',');
   CLI11_PARSE(app, argc, argv);
+  std::vector<Method> methods_run;
+  for (const auto& n : method_names) methods_run.push_back(n == "abc" ? Method::kAbc : n == "ga" ? Method::kGa : Method::kIcp);
   const std::string file = spec.substr(spec.find('=') + 1);
   auto cloud = pointcloud::ReadPointCloud(file);
   if (!cloud.ok()) return 1;
@@ -125,7 +131,7 @@ int main(int argc, char** argv) {
     o.abc.seed = o.ga.seed = seed + s;
     std::printf("start %d: dtheta %.1f deg dt (%.2f%% %.2f%%)\n", s, (start.theta_rad - pair->truth_motion.theta_rad) * 180 / kPi,
                 100 * (start.tx - pair->truth_motion.tx) / pair->extent, 100 * (start.tz - pair->truth_motion.tz) / pair->extent);
-    for (Method m : {Method::kAbc, Method::kGa, Method::kIcp}) {
+    for (Method m : methods_run) {
       Register3dOptions ro = o;
       ro.method = m;
       auto rr = Register3d(pair->model, pair->scene, start, ro);
@@ -135,6 +141,62 @@ int main(int argc, char** argv) {
                   rr->global_overlap, rr->inlier_distance, rr->roughness, rr->icp_overlap, rr->icp_iterations);
       Err(rr->global_transform, *pair, "  global");
       Err(rr->transform, *pair, "  final");
+      for (size_t k = 0; k < rr->candidates.size(); ++k) {
+        const auto& c = rr->candidates[k];
+        double r0, t0, r1, t1;
+        TransformError(c.start, pair->truth, &r0, &t0);
+        TransformError(c.transform, pair->truth, &r1, &t1);
+        std::printf("    cand %zu%s: search cost %.4f refined %.4f start %.2f deg %.2f%% -> %.2f deg %.2f%%, supported %zu contradicted %zu score %.4f\n", k,
+                    static_cast<int>(k) == rr->verified_rank ? "*" : " ", c.search_cost, c.refined_cost, r0, 100 * t0 / pair->extent, r1,
+                    100 * t1 / pair->extent, c.supported, c.contradicted, c.score);
+      }
+      if (m != Method::kIcp && truth_report) {
+        // The same verification from the truth (the fine ICP, then FullConsensus).
+        auto sp = SiftOverlap(pair->model, pair->scene, start, ro);
+        if (sp.ok()) {
+          const double cell = ro.cell_fraction * sp->extent;
+          ModelIndex index(sp->model);
+          const auto normals = EstimateNormals(index, index.points(), ro.normal_neighbours);
+          IcpOptions io;
+          io.max_iterations = ro.icp_max_iterations;
+          io.max_correspondence_distance = ro.truncation_cells * cell;
+          io.min_correspondence_distance = ro.icp_final_cells * cell;
+          io.trimmed = io.point_to_plane = io.planar = true;
+          Eigen::Matrix4d Rh = Eigen::Matrix4d::Identity();
+          Rh.topLeftCorner<3, 3>() = sp->rectification;
+          const Eigen::Matrix4d truth_r = Rh * pair->truth * Rh.transpose();
+          {
+            // Does the verification score rank truth+icp first among the candidates, per inlier distance?
+            const Eigen::Matrix4d at_truth = Icp(index, sp->scene, truth_r, io, &normals).transform;
+            for (double k : {1.5, 2.0, 3.0, 4.0, 6.0, -1.0}) {
+              const double inl = k > 0 ? k * rr->roughness : rr->inlier_distance;
+              for (double tang : {0.25, 0.5, 1.0}) {
+                const double tl = tang * cell;
+                const double st = FullConsensus(index, normals, sp->scene, at_truth, inl, tl, ro.truncation_cells * cell).score;
+                int better = 0, wrong = 0;
+                for (const auto& c : rr->candidates) {
+                  double r1, t1;
+                  TransformError(c.transform, pair->truth, &r1, &t1);
+                  if (r1 < 2 && t1 < 0.02 * pair->extent) continue;
+                  ++wrong;
+                  const Eigen::Matrix4d Tc = Rh * c.transform * Rh.transpose();
+                  if (FullConsensus(index, normals, sp->scene, Tc, inl, tl, ro.truncation_cells * cell).score < st) ++better;
+                }
+                std::printf("    rank inlier %s%.1f tang %.2f cell: %d of %d wrong candidates beat truth+icp\n", k > 0 ? "" : "cost ",
+                            inl / rr->roughness, tang, better, wrong);
+              }
+            }
+          }
+          for (int from_icp = 0; from_icp < 2; ++from_icp) {
+            const Eigen::Matrix4d T = from_icp ? Icp(index, sp->scene, truth_r, io, &normals).transform : truth_r;
+            const ConsensusCount c = FullConsensus(index, normals, sp->scene, T, rr->inlier_distance, cell, ro.truncation_cells * cell);
+            double r1, t1;
+            TransformError(Rh.transpose() * T * Rh, pair->truth, &r1, &t1);
+            std::printf("    %s: %.2f deg %.2f%%, supported %zu contradicted %zu score %.4f\n", from_icp ? "truth+icp" : "truth    ", r1,
+                        100 * t1 / pair->extent, c.supported, c.contradicted, c.score);
+          }
+        }
+      }
     }
     if (only_pipeline) continue;
     auto sp = SiftOverlap(pair->model, pair->scene, start, o);

@@ -216,10 +216,12 @@ double TrimmedObjective(const ModelIndex& model, const std::vector<Eigen::Vector
 }
 
 IcpResult Icp(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& initial,
-              const IcpOptions& o) {
+              const IcpOptions& o, const std::vector<Eigen::Vector3f>* given_normals) {
   IcpResult r;
-  std::vector<Eigen::Vector3f> model_normals;
-  if (o.point_to_plane) model_normals = EstimateNormals(model, model.points());
+  std::vector<Eigen::Vector3f> estimated;
+  if (o.point_to_plane && !(given_normals && given_normals->size() == model.points().size()))
+    estimated = EstimateNormals(model, model.points());
+  const std::vector<Eigen::Vector3f>& model_normals = estimated.empty() && given_normals ? *given_normals : estimated;
   r.transform = initial;
   const double min_d = o.min_correspondence_distance > 0 ? o.min_correspondence_distance : o.max_correspondence_distance;
   const double eps_t = o.convergence_translation > 0 ? o.convergence_translation : 1e-4 * min_d;
@@ -271,6 +273,35 @@ IcpResult Icp(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene
   }
   ClosestPointStats(model, scene, r.transform, min_d, &r.pairs, &r.rms);
   return r;
+}
+
+ConsensusCount FullConsensus(const ModelIndex& model, const std::vector<Eigen::Vector3f>& model_normals,
+                             const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& T, double inlier_distance,
+                             double tangential_limit, double reach) {
+  ConsensusCount c;
+  const Eigen::Matrix3f R = T.topLeftCorner<3, 3>().cast<float>();
+  const Eigen::Vector3f t = T.topRightCorner<3, 1>().cast<float>();
+  const float reach2 = static_cast<float>(reach * reach), inlier = static_cast<float>(inlier_distance),
+              tangential_limit_f = static_cast<float>(tangential_limit);
+  const auto& mp = model.points();
+  for (const auto& p : scene) {
+    const Eigen::Vector3f q = R * p + t;
+    size_t idx;
+    float d2;
+    if (!model.Nearest(q, &idx, &d2) || !(d2 < reach2)) continue;
+    const Eigen::Vector3f d = q - mp[idx];
+    const Eigen::Vector3f& n = model_normals[idx];
+    float along = std::sqrt(d2), tangential = 0;
+    if (n.squaredNorm() > 0) {
+      const float a = n.dot(d);
+      along = std::abs(a);
+      tangential = (d - a * n).norm();
+    }
+    if (along >= inlier) { ++c.contradicted; continue; }
+    if (tangential < tangential_limit_f) ++c.supported;
+  }
+  c.score = scene.empty() ? 0 : (static_cast<double>(c.contradicted) - static_cast<double>(c.supported)) / scene.size();
+  return c;
 }
 
 }  // namespace combwatch::register3d

@@ -83,8 +83,24 @@ double TrimmedObjective(const ModelIndex& model, const std::vector<Eigen::Vector
 std::vector<Eigen::Vector3f> EstimateNormals(const ModelIndex& model, const std::vector<Eigen::Vector3f>& at, size_t k = 12,
                                              std::vector<float>* roughness = nullptr);
 
+// With point_to_plane, `model_normals` (EstimateNormals of model.points(), one
+// per model point) saves estimating them again; null: estimated here.
 IcpResult Icp(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& initial,
-              const IcpOptions& options);
+              const IcpOptions& options, const std::vector<Eigen::Vector3f>* model_normals = nullptr);
+
+// The consensus of search.h at full resolution: each scene point moved by T
+// against its exact closest model point m (k-d tree) and m's normal n, with
+// d = q - m: no evidence when |d| >= reach; contradicted when |n.d| >=
+// inlier_distance; supported when also |d - n (n.d)| < tangential_limit;
+// otherwise (on the model's plane past its edge) no evidence.
+// score = (contradicted - supported) / scene.size(): lower is better.
+struct ConsensusCount {
+  size_t supported = 0, contradicted = 0;
+  double score = 0;
+};
+ConsensusCount FullConsensus(const ModelIndex& model, const std::vector<Eigen::Vector3f>& model_normals,
+                             const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& T, double inlier_distance,
+                             double tangential_limit, double reach);
 
 // Pairs within `max_distance` after moving scene by T, and their RMS distance.
 void ClosestPointStats(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& T,

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <random>
 
 #include <Eigen/Eigenvalues>
@@ -69,6 +70,8 @@ bool Register3dOptions::IsValid(std::string* error) const {
   if (!(min_overlap_fraction > 0 && min_overlap_fraction <= 1)) return fail("min_overlap_fraction must be in (0, 1]");
   if (sensor_range < 0) return fail("sensor_range must be >= 0");
   if (icp_max_iterations < 1) return fail("icp_max_iterations must be >= 1");
+  if (verify_candidates < 1) return fail("verify_candidates must be >= 1");
+  if (!(verify_inlier_sigmas >= 0 && verify_floor_cells > 0)) return fail("verify_inlier_sigmas must be >= 0 and verify_floor_cells > 0");
   if (!(icp_trim_lambda >= 0)) return fail("icp_trim_lambda must be >= 0");
   std::string why;
   if (method == Method::kAbc && !abc.IsValid(&why)) return fail(why);
@@ -199,6 +202,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   roughness.erase(std::remove_if(roughness.begin(), roughness.end(), [](float r) { return !std::isfinite(r); }), roughness.end());
   rep.roughness = roughness.empty() ? 0 : Quantile(roughness, 0.5);
   rep.inlier_distance = std::max(o.inlier_sigmas * rep.roughness, o.inlier_cells * rep.cell_size);
+  rep.verify_inlier_distance = std::max(o.verify_inlier_sigmas * std::sqrt(2.0) * rep.roughness, o.verify_floor_cells * rep.cell_size);
   GcpGrid grid;
   GcpOptions gcp;
   gcp.cell_size = rep.cell_size;
@@ -208,15 +212,17 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
 
   // 4. Global search.
   t0 = std::chrono::steady_clock::now();
-  Eigen::Matrix4d start = P;
+  std::vector<Eigen::Matrix4d> starts = {P};
+  std::vector<FoodSource> picked;  // the sources the starts came from (none for kIcp)
+  std::optional<OverlapCost> cost;
+  CostOptions co;
   if (o.method != Method::kIcp) {
-    CostOptions co;
     co.inlier_distance = rep.inlier_distance;
     co.consensus = true;
     co.contradiction_weight = o.contradiction_weight;
     co.min_overlap = std::max<size_t>(1, static_cast<size_t>(o.min_overlap_fraction * quant_scene.size()));
     co.sensor_range = o.sensor_range > 0 ? o.sensor_range : rep.extent;
-    OverlapCost cost(grid, quant_scene, co);
+    cost.emplace(grid, quant_scene, co);
     const double range_box = o.box_range_fraction * rep.extent;
     const double range_theta = o.theta_range_deg * kPi / 180;
     SearchBounds b;
@@ -239,16 +245,27 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
       b.upper[k] = seed[k] + range_t;
     }
     if (!b.IsValid(&why)) return Error{"register3d: " + why};
-    SearchResult found = o.method == Method::kAbc ? AbcSearch(cost, b, seed, o.abc) : GaSearch(cost, b, seed, o.ga);
+    SearchResult found = o.method == Method::kAbc ? AbcSearch(*cost, b, seed, o.abc) : GaSearch(*cost, b, seed, o.ga);
     rep.global_cost = found.best.cost;
     rep.global_overlap = found.best.overlap;
     rep.global_iterations = found.iterations;
     rep.evaluations = found.evaluations;
-    start = PlanarPose(found.best.x[6], found.best.x[7], found.best.x[8]).matrix();
+    // The verify_candidates best distinct poses, best first (found.best is first).
+    const double radius = 0.5 * (box_hi - box_lo).cast<double>().norm();
+    picked = {found.best};
+    for (const FoodSource& f : found.population) {
+      if (static_cast<int>(picked.size()) >= o.verify_candidates) break;
+      const bool distinct = std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
+        return std::abs(f.x[6] - g.x[6]) * radius > rep.cell_size || std::hypot(f.x[7] - g.x[7], f.x[8] - g.x[8]) > rep.cell_size;
+      });
+      if (distinct) picked.push_back(f);
+    }
+    starts.clear();
+    for (const FoodSource& f : picked) starts.push_back(PlanarPose(f.x[6], f.x[7], f.x[8]).matrix());
   }
   rep.seconds.global = Seconds(t0);
 
-  // 5. ICP on the sifted sets.
+  // 5. ICP on the sifted sets from each start; the best full-resolution consensus wins.
   t0 = std::chrono::steady_clock::now();
   IcpOptions io;
   io.max_iterations = o.icp_max_iterations;
@@ -258,7 +275,31 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   io.trim_lambda = o.icp_trim_lambda;
   io.point_to_plane = o.icp_point_to_plane;
   io.planar = o.icp_planar;
-  const IcpResult icp = Icp(index, sifted_scene, start, io);
+  Eigen::Matrix4d Rinv = Eigen::Matrix4d::Identity();
+  Rinv.topLeftCorner<3, 3>() = R.transpose();
+  std::vector<Eigen::Vector3f> model_normals;
+  if (io.point_to_plane || starts.size() > 1) model_normals = EstimateNormals(index, index.points(), o.normal_neighbours);
+  IcpResult icp;
+  Eigen::Matrix4d start = starts.front();
+  for (size_t k = 0; k < starts.size(); ++k) {
+    IcpResult r = Icp(index, sifted_scene, starts[k], io, &model_normals);
+    if (starts.size() == 1) { icp = r; break; }
+    const ConsensusCount c = FullConsensus(index, model_normals, sifted_scene, r.transform, rep.verify_inlier_distance, rep.cell_size,
+                                           o.truncation_cells * rep.cell_size);
+    FoodSource refined = picked[k];
+    refined.x[6] = std::atan2(r.transform(0, 2), r.transform(2, 2));
+    refined.x[7] = r.transform(0, 3);
+    refined.x[8] = r.transform(2, 3);
+    cost->Evaluate(&refined);
+    rep.candidates.push_back({Rinv * starts[k] * Rh, Rinv * r.transform * Rh, picked[k].cost, refined.cost, c.supported, c.contradicted, c.score});
+    if (k == 0 || c.score < rep.verified_score) {
+      rep.verified_score = c.score;
+      rep.verified_rank = static_cast<int>(k);
+      icp = r;
+      start = starts[k];
+    }
+  }
+  rep.verified = static_cast<int>(starts.size());
   rep.icp_iterations = icp.iterations;
   rep.icp_converged = icp.converged;
   rep.rms = icp.rms;
@@ -267,8 +308,6 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   rep.seconds.icp = Seconds(t0);
 
   // Back to the input frames: T = R^-1 T' R.
-  Eigen::Matrix4d Rinv = Eigen::Matrix4d::Identity();
-  Rinv.topLeftCorner<3, 3>() = R.transpose();
   rep.transform = Rinv * icp.transform * Rh;
   rep.global_transform = Rinv * start * Rh;
   rep.seconds.total = Seconds(t_start);

@@ -86,6 +86,22 @@ struct Register3dOptions {
   bool icp_point_to_plane = true;
   bool icp_planar = true;
   double icp_final_cells = 1;
+  // Verification: the fine ICP runs from each of the search's verify_candidates
+  // best distinct final sources (distinct: theta moves the sifted box's
+  // half-diagonal, or the translation differs, by more than a cell), and the
+  // result with the lowest full-resolution consensus (FullConsensus on all
+  // sifted scene points, the cost's inlier distance, reach and cell) wins. 1 =
+  // only the best source, as before.
+  int verify_candidates = 4;
+  // The verification's inlier distance: verify_inlier_sigmas residual sigmas,
+  // the residual of a true pair being the difference of two noisy samples
+  // (sigma = sqrt(2) * roughness); a count of residuals below c changes fastest
+  // with a small misfit at c = sigma, and at full resolution there is no cell
+  // quantisation to allow for (the search's max(3 roughness, cell/2) is about
+  // 5 roughness on both real cuts). Floored at verify_floor_cells * cell for
+  // noise-free data.
+  double verify_inlier_sigmas = 1;
+  double verify_floor_cells = 0.05;
   uint64_t seed = 1;  // subsampling; abc/ga keep their own seeds
 
   bool IsValid(std::string* error) const;
@@ -94,6 +110,15 @@ struct Register3dOptions {
 struct StageSeconds {
   double sift = 0;  // rectification and sifting
   double quantise = 0, global = 0, icp = 0, total = 0;
+};
+
+// One verified candidate (Register3dOptions::verify_candidates), input frames.
+struct VerifiedCandidate {
+  Eigen::Matrix4d start = Eigen::Matrix4d::Identity(), transform = Eigen::Matrix4d::Identity();
+  double search_cost = 0;  // the search's cost of the source it started from
+  double refined_cost = 0;  // the same cost (the source's box) at the pose after the fine ICP
+  size_t supported = 0, contradicted = 0;
+  double score = 0;  // FullConsensus score after the fine ICP
 };
 
 struct Register3dReport {
@@ -112,7 +137,12 @@ struct Register3dReport {
   size_t quantised_model = 0, quantised_scene = 0;    // after the GCP quantisation
   double extent = 0, cell_size = 0;
   double roughness = 0, inlier_distance = 0;  // the cost's, in units
+  double verify_inlier_distance = 0;          // the verification's, in units
   double icp_overlap = 1;                     // trimmed ICP's final overlap share
+  int verified = 0;            // candidates the fine ICP ran from
+  int verified_rank = 0;       // the winner's rank among them (0 = the search's best)
+  double verified_score = 0;   // its FullConsensus score ((contradicted - supported) / sifted scene)
+  std::vector<VerifiedCandidate> candidates;  // every verified candidate, in rank order
   Eigen::Matrix3d rectification = Eigen::Matrix3d::Identity();
   StageSeconds seconds;
 };

@@ -161,7 +161,10 @@ SearchResult AbcSearch(const OverlapCost& cost, const SearchBounds& bounds, cons
       if (Better(food[i], best)) best = food[i];
     }
   }
-  return {best, cycle, cost.evaluations() - evals_before};
+  std::vector<FoodSource> final_sources = food;
+  if (std::none_of(food.begin(), food.end(), [&](const FoodSource& f) { return f.x == best.x; })) final_sources.push_back(best);
+  std::stable_sort(final_sources.begin(), final_sources.end(), Better);
+  return {best, cycle, cost.evaluations() - evals_before, std::move(final_sources)};
 }
 
 bool GaOptions::IsValid(std::string* error) const {
@@ -218,7 +221,9 @@ SearchResult GaSearch(const OverlapCost& cost, const SearchBounds& bounds, const
     }
     pop = std::move(next);
   }
-  return {*std::min_element(pop.begin(), pop.end(), Better), gen, cost.evaluations() - evals_before};
+  std::stable_sort(pop.begin(), pop.end(), Better);
+  const FoodSource best = pop.front();
+  return {best, gen, cost.evaluations() - evals_before, std::move(pop)};
 }
 
 }  // namespace combwatch::register3d

@@ -92,6 +92,9 @@ struct SearchResult {
   FoodSource best;
   int iterations = 0;      // cycles (ABC) or generations (GA) run
   size_t evaluations = 0;  // cost evaluations
+  // The final food sources (ABC) or individuals (GA), lowest cost first: the
+  // candidates Register3d verifies (Register3dOptions::verify_candidates).
+  std::vector<FoodSource> population;
 };
 
 struct AbcOptions {

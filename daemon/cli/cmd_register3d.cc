@@ -15,7 +15,7 @@ namespace {
 
 struct Register3dArgs {
   std::string model, scene, out, method = "abc", motion = "0,0,0", rectify = "shared";
-  int population = 50, cycles = 25, generations = 100;
+  int population = 50, cycles = 25, generations = 100, verify = 4;
   double theta_range_deg = 25, translation_range = 0.15, cell_fraction = 1.0 / 64;
   uint64_t seed = 1;
   bool quiet = false;
@@ -34,6 +34,7 @@ void Bind(CLI::App& c, Register3dArgs& a) {
   c.add_option("--theta-range-deg", a.theta_range_deg, "Search range around the predicted theta")->capture_default_str();
   c.add_option("--translation-range", a.translation_range, "Search range around the predicted translation, share of the model's extent")->capture_default_str();
   c.add_option("--cell", a.cell_fraction, "GCP cell size, share of the model's extent")->capture_default_str();
+  c.add_option("--verify", a.verify, "Fine ICP from this many best distinct search results; the best full-resolution consensus wins")->capture_default_str();
   c.add_option("--seed", a.seed, "Random seed (same seed, same result)")->capture_default_str();
   c.add_flag("-q,--quiet", a.quiet, "No summary");
 }
@@ -72,6 +73,7 @@ int Run(const Register3dArgs& a) {
   o.theta_range_deg = a.theta_range_deg;
   o.translation_range_fraction = a.translation_range;
   o.cell_fraction = a.cell_fraction;
+  o.verify_candidates = a.verify;
   std::string why;
   if (!o.IsValid(&why)) return Fail(why);
 
@@ -101,6 +103,7 @@ int Run(const Register3dArgs& a) {
   j["global"] = {{"cost", rep->global_cost}, {"overlap", rep->global_overlap}, {"iterations", rep->global_iterations},
                  {"evaluations", rep->evaluations}};
   j["icp"] = {{"iterations", rep->icp_iterations}, {"converged", rep->icp_converged}, {"overlap_share", rep->icp_overlap}};
+  j["verification"] = {{"candidates", rep->verified}, {"winner_rank", rep->verified_rank}, {"consensus", rep->verified_score}};
   j["points"] = {{"model", rep->model_points}, {"scene", rep->scene_points}, {"sifted_model", rep->sifted_model},
                  {"sifted_scene", rep->sifted_scene}, {"quantised_model", rep->quantised_model},
                  {"quantised_scene", rep->quantised_scene}};
