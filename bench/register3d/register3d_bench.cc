@@ -96,6 +96,8 @@ int main(int argc, char** argv) {
   app.add_option("--abc-cycles", abc_cycles, "ABC cycles")->capture_default_str();
   app.add_option("--verify", verify, "Candidates the fine ICP verifies (abc, ga)")->capture_default_str();
   double verify_sigmas = register3d::Register3dOptions{}.verify_inlier_sigmas;
+  size_t verify_points = register3d::Register3dOptions{}.verify_points;
+  app.add_option("--verify-points", verify_points, "Scene points of each candidate's ICP")->capture_default_str();
   app.add_option("--verify-sigmas", verify_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
   std::vector<std::string> only;
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
@@ -144,6 +146,7 @@ int main(int argc, char** argv) {
         o.abc.cycles = abc_cycles;
         o.verify_candidates = verify;
         o.verify_inlier_sigmas = verify_sigmas;
+        o.verify_points = verify_points;
         const auto t0 = std::chrono::steady_clock::now();
         const double cpu0 = ThreadCpuMs();
         Eigen::Matrix4d estimate;

@@ -146,8 +146,8 @@ int main(int argc, char** argv) {
         double r0, t0, r1, t1;
         TransformError(c.start, pair->truth, &r0, &t0);
         TransformError(c.transform, pair->truth, &r1, &t1);
-        std::printf("    cand %zu%s: search cost %.4f refined %.4f start %.2f deg %.2f%% -> %.2f deg %.2f%%, supported %zu contradicted %zu score %.4f\n", k,
-                    static_cast<int>(k) == rr->verified_rank ? "*" : " ", c.search_cost, c.refined_cost, r0, 100 * t0 / pair->extent, r1,
+        std::printf("    cand %zu%s: search cost %.4f start %.2f deg %.2f%% -> %.2f deg %.2f%%, supported %zu contradicted %zu score %.4f\n", k,
+                    static_cast<int>(k) == rr->verified_rank ? "*" : " ", c.search_cost, r0, 100 * t0 / pair->extent, r1,
                     100 * t1 / pair->extent, c.supported, c.contradicted, c.score);
       }
       if (m != Method::kIcp && truth_report) {

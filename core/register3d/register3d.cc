@@ -71,6 +71,7 @@ bool Register3dOptions::IsValid(std::string* error) const {
   if (sensor_range < 0) return fail("sensor_range must be >= 0");
   if (icp_max_iterations < 1) return fail("icp_max_iterations must be >= 1");
   if (verify_candidates < 1) return fail("verify_candidates must be >= 1");
+  if (verify_points < 10) return fail("verify_points must be >= 10");
   if (!(verify_inlier_sigmas >= 0 && verify_floor_cells > 0)) return fail("verify_inlier_sigmas must be >= 0 and verify_floor_cells > 0");
   if (!(icp_trim_lambda >= 0)) return fail("icp_trim_lambda must be >= 0");
   std::string why;
@@ -281,23 +282,28 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   if (io.point_to_plane || starts.size() > 1) model_normals = EstimateNormals(index, index.points(), o.normal_neighbours);
   IcpResult icp;
   Eigen::Matrix4d start = starts.front();
-  for (size_t k = 0; k < starts.size(); ++k) {
-    IcpResult r = Icp(index, sifted_scene, starts[k], io, &model_normals);
-    if (starts.size() == 1) { icp = r; break; }
-    const ConsensusCount c = FullConsensus(index, model_normals, sifted_scene, r.transform, rep.verify_inlier_distance, rep.cell_size,
-                                           o.truncation_cells * rep.cell_size);
-    FoodSource refined = picked[k];
-    refined.x[6] = std::atan2(r.transform(0, 2), r.transform(2, 2));
-    refined.x[7] = r.transform(0, 3);
-    refined.x[8] = r.transform(2, 3);
-    cost->Evaluate(&refined);
-    rep.candidates.push_back({Rinv * starts[k] * Rh, Rinv * r.transform * Rh, picked[k].cost, refined.cost, c.supported, c.contradicted, c.score});
-    if (k == 0 || c.score < rep.verified_score) {
-      rep.verified_score = c.score;
-      rep.verified_rank = static_cast<int>(k);
-      icp = r;
-      start = starts[k];
+  if (starts.size() == 1) {
+    icp = Icp(index, sifted_scene, start, io, &model_normals);
+  } else {
+    // Each candidate's fine ICP on an even subsample of the sifted scene, its
+    // score on all of it; the winner's ICP then runs on all of it.
+    std::vector<Eigen::Vector3f> sub;
+    const size_t stride = (sifted_scene.size() + o.verify_points - 1) / o.verify_points;
+    for (size_t i = 0; i < sifted_scene.size(); i += stride) sub.push_back(sifted_scene[i]);
+    Eigen::Matrix4d best = start;
+    for (size_t k = 0; k < starts.size(); ++k) {
+      const IcpResult r = Icp(index, sub, starts[k], io, &model_normals);
+      const ConsensusCount c = FullConsensus(index, model_normals, sifted_scene, r.transform, rep.verify_inlier_distance,
+                                             rep.cell_size, o.truncation_cells * rep.cell_size);
+      rep.candidates.push_back({Rinv * starts[k] * Rh, Rinv * r.transform * Rh, picked[k].cost, c.supported, c.contradicted, c.score});
+      if (k == 0 || c.score < rep.verified_score) {
+        rep.verified_score = c.score;
+        rep.verified_rank = static_cast<int>(k);
+        best = r.transform;
+        start = starts[k];
+      }
     }
+    icp = Icp(index, sifted_scene, best, io, &model_normals);
   }
   rep.verified = static_cast<int>(starts.size());
   rep.icp_iterations = icp.iterations;

@@ -92,7 +92,7 @@ struct Register3dOptions {
   // result with the lowest full-resolution consensus (FullConsensus on all
   // sifted scene points, the cost's inlier distance, reach and cell) wins. 1 =
   // only the best source, as before.
-  int verify_candidates = 4;
+  int verify_candidates = 8;
   // The verification's inlier distance: verify_inlier_sigmas residual sigmas,
   // the residual of a true pair being the difference of two noisy samples
   // (sigma = sqrt(2) * roughness); a count of residuals below c changes fastest
@@ -101,6 +101,9 @@ struct Register3dOptions {
   // 5 roughness on both real cuts). Floored at verify_floor_cells * cell for
   // noise-free data.
   double verify_inlier_sigmas = 1;
+  // Each candidate's fine ICP runs on an even subsample of this many sifted
+  // scene points (its score on all of them); the winner's then on all of them.
+  size_t verify_points = 1000;
   double verify_floor_cells = 0.05;
   uint64_t seed = 1;  // subsampling; abc/ga keep their own seeds
 
@@ -116,9 +119,8 @@ struct StageSeconds {
 struct VerifiedCandidate {
   Eigen::Matrix4d start = Eigen::Matrix4d::Identity(), transform = Eigen::Matrix4d::Identity();
   double search_cost = 0;  // the search's cost of the source it started from
-  double refined_cost = 0;  // the same cost (the source's box) at the pose after the fine ICP
   size_t supported = 0, contradicted = 0;
-  double score = 0;  // FullConsensus score after the fine ICP
+  double score = 0;  // FullConsensus score (all sifted scene points) after the fine ICP on verify_points of them
 };
 
 struct Register3dReport {

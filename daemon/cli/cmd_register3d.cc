@@ -15,7 +15,7 @@ namespace {
 
 struct Register3dArgs {
   std::string model, scene, out, method = "abc", motion = "0,0,0", rectify = "shared";
-  int population = 50, cycles = 25, generations = 100, verify = 4;
+  int population = 50, cycles = 25, generations = 100, verify = 8;
   double theta_range_deg = 25, translation_range = 0.15, cell_fraction = 1.0 / 64;
   uint64_t seed = 1;
   bool quiet = false;
