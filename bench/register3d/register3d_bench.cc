@@ -98,6 +98,12 @@ int main(int argc, char** argv) {
   double verify_sigmas = register3d::Register3dOptions{}.verify_inlier_sigmas;
   size_t verify_points = register3d::Register3dOptions{}.verify_points;
   app.add_option("--verify-points", verify_points, "Scene points of each candidate's ICP")->capture_default_str();
+  const register3d::Register3dOptions defaults;
+  double inlier_cells = defaults.inlier_cells, inlier_sigmas = defaults.inlier_sigmas;
+  app.add_option("--inlier-cells", inlier_cells, "The search's inlier distance floor, cells")->capture_default_str();
+  app.add_option("--inlier-sigmas", inlier_sigmas, "The search's inlier distance, roughness multiples")->capture_default_str();
+  double grid_share = defaults.abc.theta_grid_share;
+  app.add_option("--theta-grid-share", grid_share, "Share of the initial colony / population on a theta grid")->capture_default_str();
   app.add_option("--verify-sigmas", verify_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
   std::vector<std::string> only;
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
@@ -147,6 +153,9 @@ int main(int argc, char** argv) {
         o.verify_candidates = verify;
         o.verify_inlier_sigmas = verify_sigmas;
         o.verify_points = verify_points;
+        o.inlier_cells = inlier_cells;
+        o.abc.theta_grid_share = o.ga.theta_grid_share = grid_share;
+        o.inlier_sigmas = inlier_sigmas;
         const auto t0 = std::chrono::steady_clock::now();
         const double cpu0 = ThreadCpuMs();
         Eigen::Matrix4d estimate;

@@ -52,7 +52,8 @@ int main(int argc, char** argv) {
   app.add_option("--starts", starts);
   app.add_option("--seed", seed);
   app.add_option("--overlap", overlap);
-  bool only_pipeline = false, basin = false, truth_report = false;
+  bool only_pipeline = false, basin = false, truth_report = false, scan = false;
+  app.add_flag("--scan", scan, "The verification score around the truth: rotation about the shared centroid x translation in x");
   app.add_flag("--truth-consensus", truth_report, "Also the verification's score at the truth (and after the fine ICP from it)");
   app.add_flag("--basin", basin, "ICP from the truth moved");
   Register3dOptions base;
@@ -92,6 +93,7 @@ int main(int argc, char** argv) {
               pair->truth_motion.tz, pair->extent);
   // True overlap of the model with the scene: model points within 2 noise sigma*3 of the scene at truth.
   const double noise = vo.noise_fraction * pair->extent;
+  Eigen::Vector3d shared_centre = Eigen::Vector3d::Zero();
   {
     ModelIndex scene_index(scene_in_model);
     std::vector<Eigen::Vector3f> shared;
@@ -100,6 +102,8 @@ int main(int argc, char** argv) {
       if (scene_index.Nearest(p, &i, &d2) && d2 < 9 * noise * noise) shared.push_back(p);
     }
     Describe("shared (model pts near scene@truth)", shared);
+    for (const auto& p : shared) shared_centre += p.cast<double>();
+    shared_centre /= std::max<size_t>(1, shared.size());
     // Planar point-to-plane information of the shared surface: J = [(c x n)_y / rms radius, n_x, n_z]
     // with c the point about the shared centroid; a small eigenvalue is a direction the overlap does not fix.
     ModelIndex model_index(pair->model.points);
@@ -141,6 +145,7 @@ int main(int argc, char** argv) {
                   rr->global_overlap, rr->inlier_distance, rr->roughness, rr->icp_overlap, rr->icp_iterations);
       Err(rr->global_transform, *pair, "  global");
       Err(rr->transform, *pair, "  final");
+      std::printf("    verified score %.4f (inlier %.4g)\n", rr->verified_score, rr->verify_inlier_distance);
       for (size_t k = 0; k < rr->candidates.size(); ++k) {
         const auto& c = rr->candidates[k];
         double r0, t0, r1, t1;
@@ -165,31 +170,29 @@ int main(int argc, char** argv) {
           Eigen::Matrix4d Rh = Eigen::Matrix4d::Identity();
           Rh.topLeftCorner<3, 3>() = sp->rectification;
           const Eigen::Matrix4d truth_r = Rh * pair->truth * Rh.transpose();
-          {
-            // Does the verification score rank truth+icp first among the candidates, per inlier distance?
-            const Eigen::Matrix4d at_truth = Icp(index, sp->scene, truth_r, io, &normals).transform;
-            for (double k : {1.5, 2.0, 3.0, 4.0, 6.0, -1.0}) {
-              const double inl = k > 0 ? k * rr->roughness : rr->inlier_distance;
-              for (double tang : {0.25, 0.5, 1.0}) {
-                const double tl = tang * cell;
-                const double st = FullConsensus(index, normals, sp->scene, at_truth, inl, tl, ro.truncation_cells * cell).score;
-                int better = 0, wrong = 0;
-                for (const auto& c : rr->candidates) {
-                  double r1, t1;
-                  TransformError(c.transform, pair->truth, &r1, &t1);
-                  if (r1 < 2 && t1 < 0.02 * pair->extent) continue;
-                  ++wrong;
-                  const Eigen::Matrix4d Tc = Rh * c.transform * Rh.transpose();
-                  if (FullConsensus(index, normals, sp->scene, Tc, inl, tl, ro.truncation_cells * cell).score < st) ++better;
-                }
-                std::printf("    rank inlier %s%.1f tang %.2f cell: %d of %d wrong candidates beat truth+icp\n", k > 0 ? "" : "cost ",
-                            inl / rr->roughness, tang, better, wrong);
+          if (scan) {
+            const double inl = rr->verify_inlier_distance;
+            const double reach = ro.truncation_cells * cell;
+            const double s0 = FullConsensus(index, normals, sp->scene, truth_r, inl, cell, reach).score;
+            std::printf("    scan: score - truth's (%.4f) x1000; rows dtheta about the shared centroid (deg), cols dx (%% extent)\n      ", s0);
+            for (int dx = -6; dx <= 6; dx += 1) std::printf("%6d", dx);
+            std::printf("\n");
+            for (int dth = -6; dth <= 6; dth += 1) {
+              std::printf("    %+3d", dth);
+              for (int dx = -6; dx <= 6; dx += 1) {
+                Eigen::Matrix4d about = Eigen::Matrix4d::Identity();
+                const Eigen::Matrix3d Ry = Eigen::AngleAxisd(dth * kPi / 180, Eigen::Vector3d::UnitY()).toRotationMatrix();
+                about.topLeftCorner<3, 3>() = Ry;
+                about.topRightCorner<3, 1>() = shared_centre - Ry * shared_centre + Eigen::Vector3d(dx * 0.01 * pair->extent, 0, 0);
+                const double sc = FullConsensus(index, normals, sp->scene, about * truth_r, inl, cell, reach).score;
+                std::printf("%6.0f", 1000 * (sc - s0));
               }
+              std::printf("\n");
             }
           }
           for (int from_icp = 0; from_icp < 2; ++from_icp) {
             const Eigen::Matrix4d T = from_icp ? Icp(index, sp->scene, truth_r, io, &normals).transform : truth_r;
-            const ConsensusCount c = FullConsensus(index, normals, sp->scene, T, rr->inlier_distance, cell, ro.truncation_cells * cell);
+            const ConsensusCount c = FullConsensus(index, normals, sp->scene, T, rr->verify_inlier_distance, cell, ro.truncation_cells * cell);
             double r1, t1;
             TransformError(Rh.transpose() * T * Rh, pair->truth, &r1, &t1);
             std::printf("    %s: %.2f deg %.2f%%, supported %zu contradicted %zu score %.4f\n", from_icp ? "truth+icp" : "truth    ", r1,

@@ -98,12 +98,27 @@ SourceVector RandomSource(const SearchBounds& b, std::mt19937_64& rng) {
 
 bool Better(const FoodSource& a, const FoodSource& b) { return a.cost < b.cost; }
 
+// Member i of an initial population of n: 0 the seed, then `grid` members at
+// the seed with theta evenly over its bounds, then random ones.
+SourceVector InitialMember(int i, int grid, const SourceVector& seed, const SearchBounds& b, std::mt19937_64& rng) {
+  if (i == 0) return seed;
+  if (i <= grid) {
+    SourceVector x = seed;
+    x[6] = b.lower[6] + (i - 0.5) / grid * (b.upper[6] - b.lower[6]);
+    return x;
+  }
+  return RandomSource(b, rng);
+}
+
+int GridMembers(double share, int n) { return std::clamp(static_cast<int>(std::lround(share * n)), 0, n - 1); }
+
 }  // namespace
 
 bool AbcOptions::IsValid(std::string* error) const {
   if (population < 4 || population % 2) { *error = "abc population must be even and >= 4"; return false; }
   if (cycles < 1) { *error = "abc cycles must be >= 1"; return false; }
   if (trial_limit < 0) { *error = "abc trial_limit must be >= 0"; return false; }
+  if (!(theta_grid_share >= 0 && theta_grid_share <= 1)) { *error = "abc theta_grid_share must be in [0, 1]"; return false; }
   return true;
 }
 
@@ -116,7 +131,7 @@ SearchResult AbcSearch(const OverlapCost& cost, const SearchBounds& bounds, cons
   std::vector<FoodSource> food(sources);
   std::vector<int> trials(sources, 0);
   for (int i = 0; i < sources; ++i) {
-    food[i].x = i == 0 ? seed : RandomSource(bounds, rng);
+    food[i].x = InitialMember(i, GridMembers(o.theta_grid_share, sources), seed, bounds, rng);
     bounds.Clamp(&food[i].x);
     cost.Evaluate(&food[i]);
   }
@@ -174,6 +189,7 @@ bool GaOptions::IsValid(std::string* error) const {
   if (blend_alpha < 0 || mutation_sigma <= 0) { *error = "ga blend_alpha must be >= 0 and mutation_sigma > 0"; return false; }
   if (tournament < 1 || tournament > population) { *error = "ga tournament must be in [1, population]"; return false; }
   if (elite < 0 || elite >= population) { *error = "ga elite must be in [0, population)"; return false; }
+  if (!(theta_grid_share >= 0 && theta_grid_share <= 1)) { *error = "ga theta_grid_share must be in [0, 1]"; return false; }
   return true;
 }
 
@@ -185,7 +201,7 @@ SearchResult GaSearch(const OverlapCost& cost, const SearchBounds& bounds, const
   const size_t evals_before = cost.evaluations();
   std::vector<FoodSource> pop(o.population);
   for (int i = 0; i < o.population; ++i) {
-    pop[i].x = i == 0 ? seed : RandomSource(bounds, rng);
+    pop[i].x = InitialMember(i, GridMembers(o.theta_grid_share, o.population), seed, bounds, rng);
     bounds.Clamp(&pop[i].x);
     cost.Evaluate(&pop[i]);
   }

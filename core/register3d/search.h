@@ -101,6 +101,9 @@ struct AbcOptions {
   int population = 50;  // colony size: population/2 food sources, as many employed bees and onlookers
   int cycles = 25;
   int trial_limit = 0;  // a source not improved for this many trials is abandoned; 0 = population/2 * dims / 2
+  // This share of the initial sources sits at the seed with theta evenly over
+  // its bounds (the rest but the seed itself random).
+  double theta_grid_share = 0;
   uint64_t seed = 1;
   bool IsValid(std::string* error) const;
 };
@@ -121,6 +124,7 @@ struct GaOptions {
   double mutation_sigma = 0.1;
   int tournament = 3;
   int elite = 2;
+  double theta_grid_share = 0;  // as AbcOptions::theta_grid_share
   uint64_t seed = 1;
   bool IsValid(std::string* error) const;
 };
