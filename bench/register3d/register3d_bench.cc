@@ -104,6 +104,8 @@ int main(int argc, char** argv) {
   app.add_option("--inlier-sigmas", inlier_sigmas, "The search's inlier distance, roughness multiples")->capture_default_str();
   double grid_share = defaults.abc.theta_grid_share;
   app.add_option("--theta-grid-share", grid_share, "Share of the initial colony / population on a theta grid")->capture_default_str();
+  double inlier_start = 1;
+  app.add_option("--inlier-start-scale", inlier_start, "Graduated inlier distance of the search: first-quarter scale")->capture_default_str();
   app.add_option("--verify-sigmas", verify_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
   std::vector<std::string> only;
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
@@ -154,6 +156,7 @@ int main(int argc, char** argv) {
         o.verify_inlier_sigmas = verify_sigmas;
         o.verify_points = verify_points;
         o.inlier_cells = inlier_cells;
+        o.abc.inlier_start_scale = o.ga.inlier_start_scale = inlier_start;
         o.abc.theta_grid_share = o.ga.theta_grid_share = grid_share;
         o.inlier_sigmas = inlier_sigmas;
         const auto t0 = std::chrono::steady_clock::now();

@@ -28,7 +28,7 @@ void OverlapCost::Evaluate(FoodSource* s) const {
   const Eigen::Vector3f upper(x[0], x[1], x[2]), lower(x[3], x[4], x[5]);
   if (options_.consensus) {
     size_t supported = 0, contradicted = 0;
-    const float inlier = static_cast<float>(options_.inlier_distance), cell = static_cast<float>(grid_.cell_size());
+    const float inlier = static_cast<float>(std::min(options_.inlier_distance * inlier_scale_, grid_.max_distance())), cell = static_cast<float>(grid_.cell_size());
     for (const auto& p : scene_) {
       const Eigen::Vector3f q = R * p + t;
       float along, tangential;
@@ -110,6 +110,14 @@ SourceVector InitialMember(int i, int grid, const SourceVector& seed, const Sear
   return RandomSource(b, rng);
 }
 
+// The graduated schedule's scale at iteration it of n.
+double InlierScale(double start, int it, int n) {
+  if (start <= 1) return 1;
+  if (4 * it < n) return start;
+  if (2 * it < n) return std::sqrt(start);
+  return 1;
+}
+
 int GridMembers(double share, int n) { return std::clamp(static_cast<int>(std::lround(share * n)), 0, n - 1); }
 
 }  // namespace
@@ -132,6 +140,7 @@ SearchResult AbcSearch(const OverlapCost& cost, const SearchBounds& bounds, cons
   std::vector<int> trials(sources, 0);
   for (int i = 0; i < sources; ++i) {
     food[i].x = InitialMember(i, GridMembers(o.theta_grid_share, sources), seed, bounds, rng);
+    if (i == 0) cost.SetInlierScale(InlierScale(o.inlier_start_scale, 0, o.cycles));
     bounds.Clamp(&food[i].x);
     cost.Evaluate(&food[i]);
   }
@@ -156,7 +165,14 @@ SearchResult AbcSearch(const OverlapCost& cost, const SearchBounds& bounds, cons
   };
 
   int cycle = 0;
+  double scale = InlierScale(o.inlier_start_scale, 0, o.cycles);
   for (; cycle < o.cycles; ++cycle) {
+    if (const double sc = InlierScale(o.inlier_start_scale, cycle, o.cycles); sc != scale) {  // re-evaluate at the new distance
+      scale = sc;
+      cost.SetInlierScale(sc);
+      for (auto& f : food) cost.Evaluate(&f);
+      best = *std::min_element(food.begin(), food.end(), Better);
+    }
     for (int i = 0; i < sources; ++i) try_neighbour(i);  // employed bees
     std::vector<double> fit(sources);
     double total = 0;
@@ -176,6 +192,7 @@ SearchResult AbcSearch(const OverlapCost& cost, const SearchBounds& bounds, cons
       if (Better(food[i], best)) best = food[i];
     }
   }
+  cost.SetInlierScale(1);
   std::vector<FoodSource> final_sources = food;
   if (std::none_of(food.begin(), food.end(), [&](const FoodSource& f) { return f.x == best.x; })) final_sources.push_back(best);
   std::stable_sort(final_sources.begin(), final_sources.end(), Better);
@@ -202,6 +219,7 @@ SearchResult GaSearch(const OverlapCost& cost, const SearchBounds& bounds, const
   std::vector<FoodSource> pop(o.population);
   for (int i = 0; i < o.population; ++i) {
     pop[i].x = InitialMember(i, GridMembers(o.theta_grid_share, o.population), seed, bounds, rng);
+    if (i == 0) cost.SetInlierScale(InlierScale(o.inlier_start_scale, 0, o.generations));
     bounds.Clamp(&pop[i].x);
     cost.Evaluate(&pop[i]);
   }
@@ -214,7 +232,13 @@ SearchResult GaSearch(const OverlapCost& cost, const SearchBounds& bounds, const
     return pop[winner];
   };
   int gen = 0;
+  double scale = InlierScale(o.inlier_start_scale, 0, o.generations);
   for (; gen < o.generations; ++gen) {
+    if (const double sc = InlierScale(o.inlier_start_scale, gen, o.generations); sc != scale) {  // re-evaluate at the new distance
+      scale = sc;
+      cost.SetInlierScale(sc);
+      for (auto& f : pop) cost.Evaluate(&f);
+    }
     std::sort(pop.begin(), pop.end(), Better);
     std::vector<FoodSource> next(pop.begin(), pop.begin() + o.elite);
     while (static_cast<int>(next.size()) < o.population) {
@@ -237,6 +261,7 @@ SearchResult GaSearch(const OverlapCost& cost, const SearchBounds& bounds, const
     }
     pop = std::move(next);
   }
+  cost.SetInlierScale(1);
   std::stable_sort(pop.begin(), pop.end(), Better);
   const FoodSource best = pop.front();
   return {best, gen, cost.evaluations() - evals_before, std::move(pop)};

@@ -73,12 +73,16 @@ class OverlapCost {
   // Fills source->cost and source->overlap.
   void Evaluate(FoodSource* source) const;
   size_t evaluations() const { return evaluations_; }
+  // Multiplies the inlier distance (graduated schedules, AbcOptions::inlier_start_scale);
+  // never below 1 x, never so wide that the reach cannot contradict.
+  void SetInlierScale(double scale) const { inlier_scale_ = scale; }
 
  private:
   const GcpGrid& grid_;
   const std::vector<Eigen::Vector3f>& scene_;
   CostOptions options_;
   mutable size_t evaluations_ = 0;
+  mutable double inlier_scale_ = 1;
 };
 
 struct SearchBounds {
@@ -104,6 +108,11 @@ struct AbcOptions {
   // This share of the initial sources sits at the seed with theta evenly over
   // its bounds (the rest but the seed itself random).
   double theta_grid_share = 0;
+  // Graduated inlier distance: the first quarter of the cycles use the cost's
+  // inlier distance times this, the second quarter times its square root, the
+  // rest the distance itself (the population is re-evaluated at each change).
+  // 1 = off.
+  double inlier_start_scale = 1;
   uint64_t seed = 1;
   bool IsValid(std::string* error) const;
 };
@@ -125,6 +134,7 @@ struct GaOptions {
   int tournament = 3;
   int elite = 2;
   double theta_grid_share = 0;  // as AbcOptions::theta_grid_share
+  double inlier_start_scale = 1;  // as AbcOptions::inlier_start_scale, over generations
   uint64_t seed = 1;
   bool IsValid(std::string* error) const;
 };
