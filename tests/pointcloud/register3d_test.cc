@@ -176,6 +176,65 @@ Result<bench3d::ViewPair> RealCut(const char* name) {
 // The fine stage's minimum is the truth on both cuts: from the truth, the
 // trimmed planar point-to-plane ICP stays within 0.5 deg / 0.5% of the extent
 // (measured 0.02-0.4%; plain point-to-point ICP drifts 2-19 deg from there).
+TEST(Register3d, FullConsensusSupportsTheFitAndContradictsAnOffset) {
+  // A flat model patch (y = 0) and a scene sampling it: at the identity every
+  // scene point is supported; lifted along the normal past the inlier distance
+  // (within reach) every one is contradicted; moved past the model's edge
+  // along its plane, none carries evidence.
+  std::vector<Eigen::Vector3f> model, scene;
+  for (int i = 0; i < 40; ++i)
+    for (int j = 0; j < 40; ++j) model.emplace_back(i * 0.025f, 0.f, j * 0.025f);
+  for (int i = 0; i < 20; ++i)
+    for (int j = 0; j < 20; ++j) scene.emplace_back(0.2f + i * 0.025f + 0.0125f, 0.f, 0.2f + j * 0.025f + 0.0125f);
+  ModelIndex index(model);
+  const auto normals = EstimateNormals(index, index.points());
+  const double inlier = 0.01, cell = 0.05, reach = 0.15;
+  const ConsensusCount fit = FullConsensus(index, normals, scene, Eigen::Matrix4d::Identity(), inlier, cell, reach);
+  EXPECT_EQ(fit.supported, scene.size());
+  EXPECT_EQ(fit.contradicted, 0u);
+  EXPECT_DOUBLE_EQ(fit.score, -1.0);
+  Eigen::Matrix4d lift = Eigen::Matrix4d::Identity();
+  lift(1, 3) = 0.05;
+  const ConsensusCount off = FullConsensus(index, normals, scene, lift, inlier, cell, reach);
+  EXPECT_EQ(off.contradicted, scene.size());
+  EXPECT_EQ(off.supported, 0u);
+  Eigen::Matrix4d slide = Eigen::Matrix4d::Identity();
+  slide(0, 3) = 2.0;
+  const ConsensusCount past = FullConsensus(index, normals, scene, slide, inlier, cell, reach);
+  EXPECT_EQ(past.supported + past.contradicted, 0u);
+}
+
+TEST(Register3d, VerificationReportsItsCandidates) {
+  // With verification on, the report lists the distinct candidates, the
+  // winner's score is the lowest; 1 candidate turns it off; 0 is invalid.
+  bench3d::ViewPairOptions vo;
+  vo.overlap_fraction = 0.3;
+  vo.min_rotation_deg = vo.max_rotation_deg = 45;
+  auto pair = bench3d::MakeViewPair(RoomCorner(1), vo);
+  ASSERT_TRUE(pair.ok()) << pair.error().message;
+  PlanarMotion start = pair->truth_motion;
+  start.theta_rad += 4 * kPi / 180;
+  start.tx += 0.03 * pair->extent;
+  Register3dOptions o;
+  o.rectify = RectifyMode::kNone;
+  auto r = Register3d(pair->model, pair->scene, start, o);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r->verified, static_cast<int>(r->candidates.size()));
+  ASSERT_GE(r->candidates.size(), 2u);
+  for (const auto& c : r->candidates) EXPECT_GE(c.score, r->verified_score);
+  EXPECT_DOUBLE_EQ(r->candidates[r->verified_rank].score, r->verified_score);
+  EXPECT_GT(r->verify_inlier_distance, 0);
+  double rot, trans;
+  EXPECT_TRUE(bench3d::Succeeded(r->transform, *pair, &rot, &trans)) << rot << " deg, " << trans << " of extent " << pair->extent;
+  o.verify_candidates = 1;
+  auto one = Register3d(pair->model, pair->scene, start, o);
+  ASSERT_TRUE(one.ok());
+  EXPECT_EQ(one->verified, 1);
+  EXPECT_TRUE(one->candidates.empty());
+  o.verify_candidates = 0;
+  EXPECT_FALSE(Register3d(pair->model, pair->scene, start, o).ok());
+}
+
 TEST(Register3d, FineIcpKeepsTheTruthOnTheRealCuts) {
   for (const char* name : {"bun0.pcd", "table_scene_mug_stereo_textured.pcd"}) {
     if (!std::filesystem::exists(PclScan(name))) GTEST_SKIP() << PclScan(name) << " not fetched (configure offline)";
