@@ -52,9 +52,12 @@ int main(int argc, char** argv) {
   app.add_option("--starts", starts);
   app.add_option("--seed", seed);
   app.add_option("--overlap", overlap);
-  bool only_pipeline = false, basin = false;
+  bool only_pipeline = false, basin = false, truth_report = false, scan = false;
+  app.add_flag("--scan", scan, "The verification score around the truth: rotation about the shared centroid x translation in x");
+  app.add_flag("--truth-consensus", truth_report, "Also the verification's score at the truth (and after the fine ICP from it)");
   app.add_flag("--basin", basin, "ICP from the truth moved");
   Register3dOptions base;
+  app.add_option("--verify", base.verify_candidates);
   app.add_option("--cell-fraction", base.cell_fraction);
   app.add_option("--icp-iterations", base.icp_max_iterations);
   app.add_option("--icp-final-cells", base.icp_final_cells);
@@ -67,7 +70,11 @@ int main(int argc, char** argv) {
   app.add_flag("--pipeline", only_pipeline, "Only the Register3d runs");
   std::string overlap_measure = "surface";
   app.add_option("--overlap-measure", overlap_measure);
+  std::vector<std::string> method_names = {"abc", "ga", "icp"};
+  app.add_option("--methods", method_names)->delimiter(',');
   CLI11_PARSE(app, argc, argv);
+  std::vector<Method> methods_run;
+  for (const auto& n : method_names) methods_run.push_back(n == "abc" ? Method::kAbc : n == "ga" ? Method::kGa : Method::kIcp);
   const std::string file = spec.substr(spec.find('=') + 1);
   auto cloud = pointcloud::ReadPointCloud(file);
   if (!cloud.ok()) return 1;
@@ -86,6 +93,7 @@ int main(int argc, char** argv) {
               pair->truth_motion.tz, pair->extent);
   // True overlap of the model with the scene: model points within 2 noise sigma*3 of the scene at truth.
   const double noise = vo.noise_fraction * pair->extent;
+  Eigen::Vector3d shared_centre = Eigen::Vector3d::Zero();
   {
     ModelIndex scene_index(scene_in_model);
     std::vector<Eigen::Vector3f> shared;
@@ -94,6 +102,8 @@ int main(int argc, char** argv) {
       if (scene_index.Nearest(p, &i, &d2) && d2 < 9 * noise * noise) shared.push_back(p);
     }
     Describe("shared (model pts near scene@truth)", shared);
+    for (const auto& p : shared) shared_centre += p.cast<double>();
+    shared_centre /= std::max<size_t>(1, shared.size());
     // Planar point-to-plane information of the shared surface: J = [(c x n)_y / rms radius, n_x, n_z]
     // with c the point about the shared centroid; a small eigenvalue is a direction the overlap does not fix.
     ModelIndex model_index(pair->model.points);
@@ -125,7 +135,7 @@ int main(int argc, char** argv) {
     o.abc.seed = o.ga.seed = seed + s;
     std::printf("start %d: dtheta %.1f deg dt (%.2f%% %.2f%%)\n", s, (start.theta_rad - pair->truth_motion.theta_rad) * 180 / kPi,
                 100 * (start.tx - pair->truth_motion.tx) / pair->extent, 100 * (start.tz - pair->truth_motion.tz) / pair->extent);
-    for (Method m : {Method::kAbc, Method::kGa, Method::kIcp}) {
+    for (Method m : methods_run) {
       Register3dOptions ro = o;
       ro.method = m;
       auto rr = Register3d(pair->model, pair->scene, start, ro);
@@ -135,6 +145,61 @@ int main(int argc, char** argv) {
                   rr->global_overlap, rr->inlier_distance, rr->roughness, rr->icp_overlap, rr->icp_iterations);
       Err(rr->global_transform, *pair, "  global");
       Err(rr->transform, *pair, "  final");
+      std::printf("    verified score %.4f (inlier %.4g)\n", rr->verified_score, rr->verify_inlier_distance);
+      for (size_t k = 0; k < rr->candidates.size(); ++k) {
+        const auto& c = rr->candidates[k];
+        double r0, t0, r1, t1;
+        TransformError(c.start, pair->truth, &r0, &t0);
+        TransformError(c.transform, pair->truth, &r1, &t1);
+        std::printf("    cand %zu%s: search cost %.4f start %.2f deg %.2f%% -> %.2f deg %.2f%%, supported %zu contradicted %zu score %.4f\n", k,
+                    static_cast<int>(k) == rr->verified_rank ? "*" : " ", c.search_cost, r0, 100 * t0 / pair->extent, r1,
+                    100 * t1 / pair->extent, c.supported, c.contradicted, c.score);
+      }
+      if (m != Method::kIcp && truth_report) {
+        // The same verification from the truth (the fine ICP, then FullConsensus).
+        auto sp = SiftOverlap(pair->model, pair->scene, start, ro);
+        if (sp.ok()) {
+          const double cell = ro.cell_fraction * sp->extent;
+          ModelIndex index(sp->model);
+          const auto normals = EstimateNormals(index, index.points(), ro.normal_neighbours);
+          IcpOptions io;
+          io.max_iterations = ro.icp_max_iterations;
+          io.max_correspondence_distance = ro.truncation_cells * cell;
+          io.min_correspondence_distance = ro.icp_final_cells * cell;
+          io.trimmed = io.point_to_plane = io.planar = true;
+          Eigen::Matrix4d Rh = Eigen::Matrix4d::Identity();
+          Rh.topLeftCorner<3, 3>() = sp->rectification;
+          const Eigen::Matrix4d truth_r = Rh * pair->truth * Rh.transpose();
+          if (scan) {
+            const double inl = rr->verify_inlier_distance;
+            const double reach = ro.truncation_cells * cell;
+            const double s0 = FullConsensus(index, normals, sp->scene, truth_r, inl, cell, reach).score;
+            std::printf("    scan: score - truth's (%.4f) x1000; rows dtheta about the shared centroid (deg), cols dx (%% extent)\n      ", s0);
+            for (int dx = -6; dx <= 6; dx += 1) std::printf("%6d", dx);
+            std::printf("\n");
+            for (int dth = -6; dth <= 6; dth += 1) {
+              std::printf("    %+3d", dth);
+              for (int dx = -6; dx <= 6; dx += 1) {
+                Eigen::Matrix4d about = Eigen::Matrix4d::Identity();
+                const Eigen::Matrix3d Ry = Eigen::AngleAxisd(dth * kPi / 180, Eigen::Vector3d::UnitY()).toRotationMatrix();
+                about.topLeftCorner<3, 3>() = Ry;
+                about.topRightCorner<3, 1>() = shared_centre - Ry * shared_centre + Eigen::Vector3d(dx * 0.01 * pair->extent, 0, 0);
+                const double sc = FullConsensus(index, normals, sp->scene, about * truth_r, inl, cell, reach).score;
+                std::printf("%6.0f", 1000 * (sc - s0));
+              }
+              std::printf("\n");
+            }
+          }
+          for (int from_icp = 0; from_icp < 2; ++from_icp) {
+            const Eigen::Matrix4d T = from_icp ? Icp(index, sp->scene, truth_r, io, &normals).transform : truth_r;
+            const ConsensusCount c = FullConsensus(index, normals, sp->scene, T, rr->verify_inlier_distance, cell, ro.truncation_cells * cell);
+            double r1, t1;
+            TransformError(Rh.transpose() * T * Rh, pair->truth, &r1, &t1);
+            std::printf("    %s: %.2f deg %.2f%%, supported %zu contradicted %zu score %.4f\n", from_icp ? "truth+icp" : "truth    ", r1,
+                        100 * t1 / pair->extent, c.supported, c.contradicted, c.score);
+          }
+        }
+      }
     }
     if (only_pipeline) continue;
     auto sp = SiftOverlap(pair->model, pair->scene, start, o);

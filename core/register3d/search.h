@@ -73,12 +73,16 @@ class OverlapCost {
   // Fills source->cost and source->overlap.
   void Evaluate(FoodSource* source) const;
   size_t evaluations() const { return evaluations_; }
+  // Multiplies the inlier distance (graduated schedules, AbcOptions::inlier_start_scale);
+  // never below 1 x, never so wide that the reach cannot contradict.
+  void SetInlierScale(double scale) const { inlier_scale_ = scale; }
 
  private:
   const GcpGrid& grid_;
   const std::vector<Eigen::Vector3f>& scene_;
   CostOptions options_;
   mutable size_t evaluations_ = 0;
+  mutable double inlier_scale_ = 1;
 };
 
 struct SearchBounds {
@@ -92,12 +96,23 @@ struct SearchResult {
   FoodSource best;
   int iterations = 0;      // cycles (ABC) or generations (GA) run
   size_t evaluations = 0;  // cost evaluations
+  // The final food sources (ABC) or individuals (GA), lowest cost first: the
+  // candidates Register3d verifies (Register3dOptions::verify_candidates).
+  std::vector<FoodSource> population;
 };
 
 struct AbcOptions {
   int population = 50;  // colony size: population/2 food sources, as many employed bees and onlookers
   int cycles = 25;
   int trial_limit = 0;  // a source not improved for this many trials is abandoned; 0 = population/2 * dims / 2
+  // This share of the initial sources sits at the seed with theta evenly over
+  // its bounds (the rest but the seed itself random).
+  double theta_grid_share = 0;
+  // Graduated inlier distance: the first quarter of the cycles use the cost's
+  // inlier distance times this, the second quarter times its square root, the
+  // rest the distance itself (the population is re-evaluated at each change).
+  // 1 = off.
+  double inlier_start_scale = 1;
   uint64_t seed = 1;
   bool IsValid(std::string* error) const;
 };
@@ -118,6 +133,8 @@ struct GaOptions {
   double mutation_sigma = 0.1;
   int tournament = 3;
   int elite = 2;
+  double theta_grid_share = 0;  // as AbcOptions::theta_grid_share
+  double inlier_start_scale = 1;  // as AbcOptions::inlier_start_scale, over generations
   uint64_t seed = 1;
   bool IsValid(std::string* error) const;
 };
