@@ -48,6 +48,14 @@ if(COMBWATCH_SANITIZE)
   endif()
   add_compile_options(-fsanitize=${COMBWATCH_SANITIZE} -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${COMBWATCH_SANITIZE})
+  # Library threads get at least 1 MiB of stack (scripts/sanitizers/thread_stack.cc
+  # says why): linked into every executable, exported so that shared libraries
+  # bind to it.
+  add_library(combwatch_sanitizer_stack STATIC scripts/sanitizers/thread_stack.cc)
+  target_link_libraries(combwatch_sanitizer_stack PUBLIC ${CMAKE_DL_LIBS})
+  link_libraries(combwatch_sanitizer_stack)
+  add_link_options(LINKER:--undefined=pthread_attr_setstacksize
+                   LINKER:--export-dynamic-symbol=pthread_attr_setstacksize)
 endif()
 
 # libFuzzer targets in tests/fuzz (scripts/fuzz.sh). They need clang: the

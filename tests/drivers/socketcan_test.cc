@@ -33,7 +33,7 @@ class CanPair : public ::testing::Test {
     can_frame f{};
     f.can_id = can_id;
     f.len = static_cast<uint8_t>(data.size());
-    std::memcpy(f.data, data.data(), data.size());
+    if (!data.empty()) std::memcpy(f.data, data.data(), data.size());  // data() may be null when empty
     ASSERT_EQ(::send(fds_[1], &f, sizeof f, 0), static_cast<ssize_t>(sizeof f));
   }
   static std::vector<uint8_t> Position(int32_t x_um, int32_t y_um) {
