@@ -106,6 +106,13 @@ int main(int argc, char** argv) {
   app.add_option("--theta-grid-share", grid_share, "Share of the initial colony / population on a theta grid")->capture_default_str();
   double inlier_start = 1;
   app.add_option("--inlier-start-scale", inlier_start, "Graduated inlier distance of the search: first-quarter scale")->capture_default_str();
+  int weak_restarts = register3d::Register3dOptions{}.weak_restarts, weak_rounds = register3d::Register3dOptions{}.weak_rounds;
+  double weak_step = register3d::Register3dOptions{}.weak_step_cells;
+  app.add_option("--weak-restarts", weak_restarts, "Weak-direction restarts per side (0 = off)")->capture_default_str();
+  int weak_axes = register3d::Register3dOptions{}.weak_axes;
+  app.add_option("--weak-axes", weak_axes, "Eigenvectors the restarts follow, weakest first")->capture_default_str();
+  app.add_option("--weak-rounds", weak_rounds, "Weak-direction restart rounds")->capture_default_str();
+  app.add_option("--weak-step-cells", weak_step, "Weak-direction restart step, cells (0 = truncation)")->capture_default_str();
   app.add_option("--verify-sigmas", verify_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
   std::vector<std::string> only;
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
@@ -155,6 +162,10 @@ int main(int argc, char** argv) {
         o.verify_candidates = verify;
         o.verify_inlier_sigmas = verify_sigmas;
         o.verify_points = verify_points;
+        o.weak_restarts = weak_restarts;
+        o.weak_rounds = weak_rounds;
+        o.weak_axes = weak_axes;
+        o.weak_step_cells = weak_step;
         o.inlier_cells = inlier_cells;
         o.abc.inlier_start_scale = o.ga.inlier_start_scale = inlier_start;
         o.abc.theta_grid_share = o.ga.theta_grid_share = grid_share;

@@ -65,6 +65,10 @@ int main(int argc, char** argv) {
   app.add_option("--contradiction-weight", base.contradiction_weight);
   app.add_option("--icp-lambda", base.icp_trim_lambda);
   app.add_option("--cycles", base.abc.cycles);
+  app.add_option("--weak-restarts", base.weak_restarts);
+  app.add_option("--weak-step-cells", base.weak_step_cells);
+  app.add_option("--weak-rounds", base.weak_rounds);
+  app.add_option("--weak-axes", base.weak_axes);
   app.add_option("--max-sifted", base.max_sifted_points);
   app.add_option("--truncation-cells", base.truncation_cells);
   app.add_flag("--pipeline", only_pipeline, "Only the Register3d runs");

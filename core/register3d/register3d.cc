@@ -72,6 +72,8 @@ bool Register3dOptions::IsValid(std::string* error) const {
   if (icp_max_iterations < 1) return fail("icp_max_iterations must be >= 1");
   if (verify_candidates < 1) return fail("verify_candidates must be >= 1");
   if (verify_points < 10) return fail("verify_points must be >= 10");
+  if (weak_axes < 1 || weak_axes > 3) return fail("weak_axes must be in [1, 3]");
+  if (weak_restarts < 0 || weak_rounds < 0 || !(weak_step_cells >= 0)) return fail("weak_restarts, weak_rounds, weak_step_cells must be >= 0");
   if (!(verify_inlier_sigmas >= 0 && verify_floor_cells > 0)) return fail("verify_inlier_sigmas must be >= 0 and verify_floor_cells > 0");
   if (!(icp_trim_lambda >= 0)) return fail("icp_trim_lambda must be >= 0");
   std::string why;
@@ -302,6 +304,63 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
         best = r.transform;
         start = starts[k];
       }
+    }
+    // Restarts along the weakest direction of the winner's planar
+    // point-to-plane information (see Register3dOptions::weak_restarts).
+    for (int round = 0; o.weak_restarts > 0 && round < o.weak_rounds; ++round) {
+      const Eigen::Matrix3f Rb = best.topLeftCorner<3, 3>().cast<float>();
+      const Eigen::Vector3f tb = best.topRightCorner<3, 1>().cast<float>();
+      const double reach2 = io.min_correspondence_distance * io.min_correspondence_distance;
+      std::vector<Eigen::Vector3d> paired, normals;
+      for (const auto& p : sub) {
+        const Eigen::Vector3f q = Rb * p + tb;
+        size_t i;
+        float d2;
+        if (index.Nearest(q, &i, &d2) && d2 <= reach2 && model_normals[i].allFinite()) {
+          paired.push_back(q.cast<double>());
+          normals.push_back(model_normals[i].cast<double>());
+        }
+      }
+      if (paired.size() < 10) break;
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (const auto& q : paired) mean += q;
+      mean /= paired.size();
+      double r2 = 0;
+      for (const auto& q : paired) r2 += (q - mean).x() * (q - mean).x() + (q - mean).z() * (q - mean).z();
+      const double radius = std::sqrt(r2 / paired.size());
+      if (!(radius > 0)) break;
+      Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+      for (size_t i = 0; i < paired.size(); ++i) {
+        const Eigen::Vector3d c = paired[i] - mean, n = normals[i];
+        const Eigen::Vector3d J(c.cross(n).y() / radius, n.x(), n.z());
+        info += J * J.transpose();
+      }
+      const Eigen::Matrix3d axes = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(info).eigenvectors();
+      const double step = (o.weak_step_cells > 0 ? o.weak_step_cells : o.truncation_cells) * rep.cell_size;
+      bool improved = false;
+      Eigen::Matrix4d round_best = best;
+      for (int a = 0; a < o.weak_axes; ++a)
+      for (int k = -o.weak_restarts; k <= o.weak_restarts; ++k) {
+        if (k == 0) continue;
+        const Eigen::Vector3d v = axes.col(a);
+        const double s = k * step;
+        const Eigen::Matrix3d Ry = Eigen::AngleAxisd(s * v(0) / radius, Eigen::Vector3d::UnitY()).toRotationMatrix();
+        Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
+        off.topLeftCorner<3, 3>() = Ry;
+        off.topRightCorner<3, 1>() = mean - Ry * mean + Eigen::Vector3d(s * v(1), 0, s * v(2));
+        const IcpResult r = Icp(index, sub, off * best, io, &model_normals);
+        const ConsensusCount c = FullConsensus(index, model_normals, sifted_scene, r.transform, rep.verify_inlier_distance,
+                                               rep.cell_size, o.truncation_cells * rep.cell_size);
+        ++rep.weak_tried;
+        if (c.score < rep.verified_score) {
+          rep.verified_score = c.score;
+          round_best = r.transform;
+          improved = true;
+        }
+      }
+      if (!improved) break;
+      best = round_best;
+      ++rep.weak_won;
     }
     icp = Icp(index, sifted_scene, best, io, &model_normals);
   }

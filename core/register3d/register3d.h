@@ -105,6 +105,20 @@ struct Register3dOptions {
   // scene points (its score on all of them); the winner's then on all of them.
   size_t verify_points = 1000;
   double verify_floor_cells = 0.05;
+  // Restarts along the eigenvectors of the planar information: from the
+  // verification's winner, the fine ICP (on the verify_points subsample)
+  // restarts at +-1..weak_restarts steps along each of the weak_axes weakest
+  // eigenvectors of the winner's planar point-to-plane information
+  // (J = [(c x n)_y / r, n_x, n_z] over its pairs within icp_final_cells, c
+  // about their centroid, r their RMS radius in x-z); a step moves the points
+  // by weak_step_cells cells RMS (0 = truncation_cells). The lowest
+  // FullConsensus score among the results and the winner becomes the winner,
+  // and the round repeats from it, up to weak_rounds rounds (no change ends
+  // them). weak_restarts 0 = off.
+  int weak_restarts = 2;
+  double weak_step_cells = 1;
+  int weak_rounds = 3;
+  int weak_axes = 3;  // 1 = the weakest eigenvector only, 3 = all
   uint64_t seed = 1;  // subsampling; abc/ga keep their own seeds
 
   bool IsValid(std::string* error) const;
@@ -145,6 +159,7 @@ struct Register3dReport {
   int verified_rank = 0;       // the winner's rank among them (0 = the search's best)
   double verified_score = 0;   // its FullConsensus score ((contradicted - supported) / sifted scene)
   std::vector<VerifiedCandidate> candidates;  // every verified candidate, in rank order
+  int weak_tried = 0, weak_won = 0;  // weak-direction restarts run, rounds that replaced the winner
   Eigen::Matrix3d rectification = Eigen::Matrix3d::Identity();
   StageSeconds seconds;
 };
