@@ -307,6 +307,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
     }
     // Restarts along the weakest direction of the winner's planar
     // point-to-plane information (see Register3dOptions::weak_restarts).
+    rep.restart_score = rep.verified_score;
     for (int round = 0; o.weak_restarts > 0 && round < o.weak_rounds; ++round) {
       const Eigen::Matrix3f Rb = best.topLeftCorner<3, 3>().cast<float>();
       const Eigen::Vector3f tb = best.topRightCorner<3, 1>().cast<float>();
@@ -352,8 +353,8 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
         const ConsensusCount c = FullConsensus(index, model_normals, sifted_scene, r.transform, rep.verify_inlier_distance,
                                                rep.cell_size, o.truncation_cells * rep.cell_size);
         ++rep.weak_tried;
-        if (c.score < rep.verified_score) {
-          rep.verified_score = c.score;
+        if (c.score < rep.restart_score) {
+          rep.restart_score = c.score;
           round_best = r.transform;
           improved = true;
         }

@@ -117,8 +117,8 @@ struct Register3dOptions {
   // them). weak_restarts 0 = off.
   int weak_restarts = 2;
   double weak_step_cells = 1;
-  int weak_rounds = 3;
-  int weak_axes = 3;  // 1 = the weakest eigenvector only, 3 = all
+  int weak_rounds = 6;
+  int weak_axes = 2;  // the weakest weak_axes eigenvectors: 1 = the weakest only, 3 = all
   uint64_t seed = 1;  // subsampling; abc/ga keep their own seeds
 
   bool IsValid(std::string* error) const;
@@ -159,7 +159,10 @@ struct Register3dReport {
   int verified_rank = 0;       // the winner's rank among them (0 = the search's best)
   double verified_score = 0;   // its FullConsensus score ((contradicted - supported) / sifted scene)
   std::vector<VerifiedCandidate> candidates;  // every verified candidate, in rank order
-  int weak_tried = 0, weak_won = 0;  // weak-direction restarts run, rounds that replaced the winner
+  // Restarts along the information's eigenvectors (Register3dOptions::weak_restarts):
+  // ICPs run, rounds that replaced the winner, the final winner's score (<= verified_score).
+  int weak_tried = 0, weak_won = 0;
+  double restart_score = 0;
   Eigen::Matrix3d rectification = Eigen::Matrix3d::Identity();
   StageSeconds seconds;
 };

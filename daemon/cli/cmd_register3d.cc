@@ -103,7 +103,8 @@ int Run(const Register3dArgs& a) {
   j["global"] = {{"cost", rep->global_cost}, {"overlap", rep->global_overlap}, {"iterations", rep->global_iterations},
                  {"evaluations", rep->evaluations}};
   j["icp"] = {{"iterations", rep->icp_iterations}, {"converged", rep->icp_converged}, {"overlap_share", rep->icp_overlap}};
-  j["verification"] = {{"candidates", rep->verified}, {"winner_rank", rep->verified_rank}, {"consensus", rep->verified_score}};
+  j["verification"] = {{"candidates", rep->verified}, {"winner_rank", rep->verified_rank}, {"consensus", rep->verified_score},
+                       {"restarts", rep->weak_tried}, {"restart_rounds_won", rep->weak_won}, {"restart_consensus", rep->restart_score}};
   j["points"] = {{"model", rep->model_points}, {"scene", rep->scene_points}, {"sifted_model", rep->sifted_model},
                  {"sifted_scene", rep->sifted_scene}, {"quantised_model", rep->quantised_model},
                  {"quantised_scene", rep->quantised_scene}};

@@ -223,6 +223,8 @@ TEST(Register3d, VerificationReportsItsCandidates) {
   ASSERT_GE(r->candidates.size(), 2u);
   for (const auto& c : r->candidates) EXPECT_GE(c.score, r->verified_score);
   EXPECT_DOUBLE_EQ(r->candidates[r->verified_rank].score, r->verified_score);
+  EXPECT_GT(r->weak_tried, 0);
+  EXPECT_LE(r->restart_score, r->verified_score);
   EXPECT_GT(r->verify_inlier_distance, 0);
   double rot, trans;
   EXPECT_TRUE(bench3d::Succeeded(r->transform, *pair, &rot, &trans)) << rot << " deg, " << trans << " of extent " << pair->extent;
