@@ -1,7 +1,8 @@
 // Soak (issue 5): sim scans replayed back to back through combwatchd as fast
 // as it goes, with the process sampled in the idle gap after each scan
-// (--replay-gap-ms): resident memory, open file descriptors and threads must
-// stay flat, and every scan must have its metrics and its history row.
+// (--replay-gap-ms; longer in sanitizer builds): resident memory, open file
+// descriptors and threads must stay flat, and every scan must have its
+// metrics and its history row.
 //
 // "Flat": after WARM-UP scans, the last WINDOW scans against the first
 // WINDOW ones: fds and threads exactly equal in every sample, peak RSS within
@@ -48,6 +49,15 @@ using testing::Bin;
 using testing::MetricSum;
 
 constexpr size_t kWarmUp = 10, kWindow = 10, kMinSamples = 6;
+
+// The idle gap between replayed scans. A sanitizer build runs the finisher
+// several times slower: in the first ASan run of this test, with 500 ms, no
+// scan but the last had an idle moment.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr int kReplayGapMs = 3000;
+#else
+constexpr int kReplayGapMs = 500;
+#endif
 
 struct ProcessSample {
   int64_t rss_kb = 0;
@@ -122,8 +132,8 @@ TEST(DaemonSoak, FiftyScansBackToBackKeepMemoryFdsAndThreadsFlat) {
   const int port = testing::FreeLoopbackPort();
   std::vector<std::string> args = {Bin("combwatchd"), "--config", config.string(), "--state-dir", state.string(),
                                    "--metrics-bind", "127.0.0.1:" + std::to_string(port), "--no-mapping",
-                                   "--exit-after-replay", "--final-scrape-seconds", "1", "--replay-gap-ms", "500",
-                                   "--replay"};
+                                   "--exit-after-replay", "--final-scrape-seconds", "1",
+                                   "--replay-gap-ms", std::to_string(kReplayGapMs), "--replay"};
   for (size_t k = 0; k < total; ++k) args.push_back(distinct[k % distinct.size()].string());
   testing::SpawnOptions so;
   so.output = work / "combwatchd.log";
