@@ -1,8 +1,7 @@
 // Soak (issue 5): sim scans replayed back to back through combwatchd as fast
 // as it goes, with the process sampled in the idle gap after each scan
-// (--replay-gap-ms; longer in sanitizer builds): resident memory, open file
-// descriptors and threads must stay flat, and every scan must have its
-// metrics and its history row.
+// (--replay-gap-ms): resident memory, open file descriptors and threads must
+// stay flat, and every scan must have its metrics and its history row.
 //
 // "Flat": after WARM-UP scans, the last WINDOW scans against the first
 // WINDOW ones: fds and threads exactly equal in every sample, peak RSS within
@@ -50,13 +49,16 @@ using testing::MetricSum;
 
 constexpr size_t kWarmUp = 10, kWindow = 10, kMinSamples = 6;
 
-// The idle gap between replayed scans. A sanitizer build runs the finisher
-// several times slower: in the first ASan run of this test, with 500 ms, no
-// scan but the last had an idle moment.
+// Sanitizer builds run the same 50 scans (for the sanitizers' reports) and
+// check every scan's metrics and history row, but not the flatness: RSS there
+// is ASan's quarantine and shadow memory, and the instrumented finisher runs
+// longer than the replay gap (in the first ASan runs, with 500 ms and then
+// 3 s gaps, at most 2 of 50 scans had an idle moment to sample). The normal
+// build, CI's first step, measures the flatness.
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-constexpr int kReplayGapMs = 3000;
+constexpr bool kCheckFlatness = false;
 #else
-constexpr int kReplayGapMs = 500;
+constexpr bool kCheckFlatness = true;
 #endif
 
 struct ProcessSample {
@@ -133,7 +135,7 @@ TEST(DaemonSoak, FiftyScansBackToBackKeepMemoryFdsAndThreadsFlat) {
   std::vector<std::string> args = {Bin("combwatchd"), "--config", config.string(), "--state-dir", state.string(),
                                    "--metrics-bind", "127.0.0.1:" + std::to_string(port), "--no-mapping",
                                    "--exit-after-replay", "--final-scrape-seconds", "1",
-                                   "--replay-gap-ms", std::to_string(kReplayGapMs), "--replay"};
+                                   "--replay-gap-ms", "500", "--replay"};
   for (size_t k = 0; k < total; ++k) args.push_back(distinct[k % distinct.size()].string());
   testing::SpawnOptions so;
   so.output = work / "combwatchd.log";
@@ -200,21 +202,24 @@ TEST(DaemonSoak, FiftyScansBackToBackKeepMemoryFdsAndThreadsFlat) {
     if (count == 0) fds.insert(-1), threads.insert(-1);
     return std::tuple{peak.rss_kb, fds, threads};
   };
-  const auto [rss_first, fds_first, threads_first] = window(kWarmUp + 1);
-  const auto [rss_last, fds_last, threads_last] = window(total - kWindow);
-  std::printf("soak: %zu scans, %zu sampled idle; scans %zu-%zu: peak RSS %lld KiB; scans %zu-%zu: peak RSS %lld KiB; fds %lld; threads %lld\n",
-              total, sampled, kWarmUp + 1, kWarmUp + kWindow, (long long)rss_first, total - kWindow, total - 1,
-              (long long)rss_last, (long long)*fds_last.begin(), (long long)*threads_last.begin());
-  const int64_t rss_allowance_kb = std::max<int64_t>(16 * 1024, rss_first / 10);
-  EXPECT_LE(rss_last, rss_first + rss_allowance_kb) << "resident memory grows";
-  EXPECT_EQ(fds_first.size(), 1u) << "open fds vary after warm-up";
-  EXPECT_EQ(fds_last, fds_first) << "open fds grow";
-  EXPECT_EQ(threads_first.size(), 1u) << "threads vary after warm-up";
-  EXPECT_EQ(threads_last, threads_first) << "threads grow";
-  for (size_t n = kWarmUp + 1; n < total; ++n) {
-    if (!samples[n]) continue;
-    EXPECT_EQ(samples[n]->fds, *fds_first.begin()) << "after scan " << n;
-    EXPECT_EQ(samples[n]->threads, *threads_first.begin()) << "after scan " << n;
+  if (kCheckFlatness) {
+    const auto [rss_first, fds_first, threads_first] = window(kWarmUp + 1);
+    const auto [rss_last, fds_last, threads_last] = window(total - kWindow);
+    std::printf("soak: %zu scans, %zu sampled idle; scans %zu-%zu: peak RSS %lld KiB; "
+                "scans %zu-%zu: peak RSS %lld KiB; fds %lld; threads %lld\n",
+                total, sampled, kWarmUp + 1, kWarmUp + kWindow, (long long)rss_first, total - kWindow, total - 1,
+                (long long)rss_last, (long long)*fds_last.begin(), (long long)*threads_last.begin());
+    const int64_t rss_allowance_kb = std::max<int64_t>(16 * 1024, rss_first / 10);
+    EXPECT_LE(rss_last, rss_first + rss_allowance_kb) << "resident memory grows";
+    EXPECT_EQ(fds_first.size(), 1u) << "open fds vary after warm-up";
+    EXPECT_EQ(fds_last, fds_first) << "open fds grow";
+    EXPECT_EQ(threads_first.size(), 1u) << "threads vary after warm-up";
+    EXPECT_EQ(threads_last, threads_first) << "threads grow";
+    for (size_t n = kWarmUp + 1; n < total; ++n) {
+      if (!samples[n]) continue;
+      EXPECT_EQ(samples[n]->fds, *fds_first.begin()) << "after scan " << n;
+      EXPECT_EQ(samples[n]->threads, *threads_first.begin()) << "after scan " << n;
+    }
   }
 
   // Every scan's metrics and history row.

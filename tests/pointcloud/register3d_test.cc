@@ -38,15 +38,31 @@ pointcloud::PointCloud RoomCorner(uint64_t seed) {
   return c;
 }
 
-TEST(Register3d, IcpRefinesANearPrediction) {
+// The room corner cut into two views sharing 30%, 45 degrees apart, and a
+// predicted motion off the truth by `theta_off_deg` and `tx_off` x extent.
+struct CornerCase {
+  bench3d::ViewPair pair;
+  PlanarMotion start;
+};
+
+Result<CornerCase> RoomCornerCase(double theta_off_deg, double tx_off) {
   bench3d::ViewPairOptions vo;
   vo.overlap_fraction = 0.3;
   vo.min_rotation_deg = vo.max_rotation_deg = 45;
   auto pair = bench3d::MakeViewPair(RoomCorner(1), vo);
-  ASSERT_TRUE(pair.ok()) << pair.error().message;
-  PlanarMotion start = pair->truth_motion;
-  start.theta_rad += 2 * kPi / 180;
-  start.tx += 0.01 * pair->extent;
+  if (!pair.ok()) return pair.error();
+  CornerCase c{std::move(*pair), {}};
+  c.start = c.pair.truth_motion;
+  c.start.theta_rad += theta_off_deg * kPi / 180;
+  c.start.tx += tx_off * c.pair.extent;
+  return c;
+}
+
+TEST(Register3d, IcpRefinesANearPrediction) {
+  auto corner = RoomCornerCase(2, 0.01);
+  ASSERT_TRUE(corner.ok()) << corner.error().message;
+  const bench3d::ViewPair* pair = &corner->pair;
+  const PlanarMotion start = corner->start;
   Register3dOptions o;
   o.method = Method::kIcp;
   o.rectify = RectifyMode::kNone;
@@ -207,14 +223,10 @@ TEST(Register3d, FullConsensusSupportsTheFitAndContradictsAnOffset) {
 TEST(Register3d, VerificationReportsItsCandidates) {
   // With verification on, the report lists the distinct candidates, the
   // winner's score is the lowest; 1 candidate turns it off; 0 is invalid.
-  bench3d::ViewPairOptions vo;
-  vo.overlap_fraction = 0.3;
-  vo.min_rotation_deg = vo.max_rotation_deg = 45;
-  auto pair = bench3d::MakeViewPair(RoomCorner(1), vo);
-  ASSERT_TRUE(pair.ok()) << pair.error().message;
-  PlanarMotion start = pair->truth_motion;
-  start.theta_rad += 4 * kPi / 180;
-  start.tx += 0.03 * pair->extent;
+  auto corner = RoomCornerCase(4, 0.03);
+  ASSERT_TRUE(corner.ok()) << corner.error().message;
+  const bench3d::ViewPair* pair = &corner->pair;
+  const PlanarMotion start = corner->start;
   Register3dOptions o;
   o.rectify = RectifyMode::kNone;
   auto r = Register3d(pair->model, pair->scene, start, o);
