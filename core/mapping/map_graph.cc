@@ -254,10 +254,21 @@ Result<MapGraph> BuildCandidatePairs(const Scan& scan, const MappingOptions& opt
         sorted.resize(n);
         return sorted;
       };
+      // Frames whose odometry footprints do not intersect share nothing to
+      // register (and the recovery's window of a few cells cannot bridge a
+      // missing overlap): not candidates. Rows that are adjacent in capture
+      // order but not on the comb (a scan resumed further down) then have no
+      // inter-row pairs instead of a row's worth of certain failures.
+      auto add = [&](size_t a, size_t b) {
+        const auto& oa = g.odometry[size_t(g.frame_node[a])];
+        const auto& ob = g.odometry[size_t(g.frame_node[b])];
+        if (std::abs(ob.tx - oa.tx) >= scan.meta.width || std::abs(ob.ty - oa.ty) >= scan.meta.height) return;
+        seen.insert({std::min(a, b), std::max(a, b)});
+      };
       for (size_t k : row)
-        for (size_t m : nearest(k, above)) seen.insert({std::min(k, m), std::max(k, m)});
+        for (size_t m : nearest(k, above)) add(k, m);
       for (size_t k : above)
-        for (size_t m : nearest(k, row)) seen.insert({std::min(k, m), std::max(k, m)});
+        for (size_t m : nearest(k, row)) add(k, m);
       for (const auto& [a, b] : seen) group.push_back(make_pair(a, b, PairKind::kInter));
     }
     const bool ascending = r % 2 == 0;

@@ -10,7 +10,7 @@
 //   inter: for two adjacent rows, each frame with the inter_neighbours
 //          frames of the other row nearest to it in odometry x (the union
 //          over both rows, so a frame pairs with N_i frames above and N_i
-//          below).
+//          below), when their odometry footprints intersect.
 // Each pair is registered with the core KLT from the odometry prediction
 // (intra_klt: 1 level; inter_klt: 3 levels, the wider basin across rows).
 // An inter-row pair the KLT lost goes to the injected `recover` hook (the

@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -154,6 +155,38 @@ TEST(MapJob, PosesCsvErrorsNameFileAndLine) {
   auto singular = write("index,a,b,tx,c,d,ty\n0,0,0,0,0,0,0\n");
   EXPECT_FALSE(singular.ok());
   EXPECT_FALSE(ReadPosesCsv(d / "absent.csv").ok());
+}
+
+// Rows 1 and 2 are adjacent in capture order but 300 px apart on an 80 px
+// high frame (a scan resumed further down): no inter-row candidates between
+// them, while the overlapping rows 0-1 and 2-3 keep theirs.
+TEST(MapJob, RowsWithoutOverlapHaveNoInterRowCandidates) {
+  Scan scan;
+  scan.meta.width = 100;
+  scan.meta.height = 80;
+  scan.meta.mm_to_px = {1, 0, 0, 1};
+  const double row_y[] = {0, 60, 360, 420};
+  int index = 0;
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) {
+      const double x = r % 2 == 0 ? 50.0 * c : 50.0 * (3 - c);
+      scan.frames.push_back({index, int64_t(index) * 1000, "f.png"});
+      scan.frame_position_mm.push_back(std::array<double, 2>{x, row_y[r]});
+      ++index;
+    }
+  }
+  auto g = BuildCandidatePairs(scan, MappingOptions{});
+  ASSERT_TRUE(g.ok()) << g.error().message;
+  ASSERT_EQ(g->rows.rows.size(), 4u);
+  std::set<std::pair<int, int>> row_pairs;
+  size_t inter = 0;
+  for (const auto& p : g->pairs) {
+    if (p.kind != PairKind::kInter) continue;
+    ++inter;
+    row_pairs.insert({g->rows.row_of[size_t(p.i)], g->rows.row_of[size_t(p.j)]});
+  }
+  EXPECT_GT(inter, 0u);
+  EXPECT_EQ(row_pairs, (std::set<std::pair<int, int>>{{0, 1}, {2, 3}}));
 }
 
 TEST(MapJob, InvalidOptionsAreRejected) {
