@@ -166,11 +166,7 @@ int main(int argc, char** argv) {
           const double cell = ro.cell_fraction * sp->extent;
           ModelIndex index(sp->model);
           const auto normals = EstimateNormals(index, index.points(), ro.normal_neighbours);
-          IcpOptions io;
-          io.max_iterations = ro.icp_max_iterations;
-          io.max_correspondence_distance = ro.truncation_cells * cell;
-          io.min_correspondence_distance = ro.icp_final_cells * cell;
-          io.trimmed = io.point_to_plane = io.planar = true;
+          const IcpOptions io = FineIcpOptions(ro, cell);
           Eigen::Matrix4d Rh = Eigen::Matrix4d::Identity();
           Rh.topLeftCorner<3, 3>() = sp->rectification;
           const Eigen::Matrix4d truth_r = Rh * pair->truth * Rh.transpose();
@@ -211,11 +207,7 @@ int main(int argc, char** argv) {
       // ICP (as Register3d runs it after the search) from the truth moved by dtheta, dx, dz.
       ModelIndex index(sp->model);
       const double cell = o.cell_fraction * sp->extent;
-      IcpOptions io;
-      io.max_iterations = o.icp_max_iterations;
-      io.max_correspondence_distance = o.truncation_cells * cell;
-      io.min_correspondence_distance = o.icp_final_cells * cell;
-      io.trimmed = io.point_to_plane = io.planar = true;
+      const IcpOptions io = FineIcpOptions(o, cell);
       for (double dth : {0.0, 3.0, -3.0})
         for (double dx : {0.0, 0.02, -0.02, 0.04})
           for (double dz : {0.0, 0.02, -0.02}) {

@@ -12,6 +12,8 @@
 #include <thread>
 #include <unordered_map>
 
+#include "core/registration/abc.h"
+
 namespace combwatch {
 
 const char* PairKindName(PairKind kind) { return kind == PairKind::kIntra ? "intra" : "inter"; }
@@ -188,6 +190,23 @@ std::array<double, 4> OverlapBox(const Affine2& T_ij, int width, int height) {
   }
   if (u1 <= u0 || v1 <= v0) return {0, 0, 0, 0};
   return {u0, v0, u1, v1};
+}
+
+Status UseBeeColonyRecovery(const ScanMeta& meta, MappingOptions* options) {
+  AbcOptions abc;
+  constexpr double kCellMm = 5.4;  // worker cell width across flats (Apis mellifera)
+  abc.cell_px = kCellMm * 1000.0 / meta.pixel_size_um;
+  std::string why;
+  if (!abc.IsValid(&why)) return Error{"bee colony: " + why};
+  const KltOptions inter = options->inter_klt;
+  options->recover = [abc, inter](const PreparedFrame& fi, const PreparedFrame& fj,
+                                  const Affine2& start) -> std::optional<KltResult> {
+    auto r = AbcRecover(fi, fj, start, abc, inter);
+    if (!r.ok() || r->ambiguous || !r->klt.success) return std::nullopt;
+    return r->klt;
+  };
+  options->recover_name = "abc";
+  return Status::Ok();
 }
 
 Result<MapGraph> BuildMapGraph(const Scan& scan, const MappingOptions& options, const MappingProgress& progress) {

@@ -125,6 +125,14 @@ struct MapGraph {
 std::array<double, 4> OverlapBox(const Affine2& T_ij, int width, int height);
 
 // Builds the graph and registers every candidate pair (see file comment):
+// Sets options->recover to the bee colony (core/registration/abc.h) over a
+// window of three worker cells (5.4 mm across flats, at the scan's pixel
+// size), seeding options->inter_klt; only a result that passes the KLT's
+// criterion, and is not ambiguous between two cells, becomes an edge. Its
+// seed is AbcOptions' fixed one for every pair, so a pair's recovery never
+// depends on the thread or chunk it ran in.
+Status UseBeeColonyRecovery(const ScanMeta& meta, MappingOptions* options);
+
 // BuildCandidatePairs, then RegisterCandidatePairs over all of them.
 // Fails only on invalid options or a scan without positioned frames.
 Result<MapGraph> BuildMapGraph(const Scan& scan, const MappingOptions& options,

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <optional>
 #include <random>
+#include <utility>
 
 #include <Eigen/Eigenvalues>
 
@@ -50,7 +50,97 @@ std::vector<Eigen::Vector3f> Transformed(const std::vector<Eigen::Vector3f>& pts
   return out;
 }
 
+// The fine ICP from a start on some scene points, scored by FullConsensus on
+// all sifted scene points (the verification's inlier distance, cell, reach).
+struct Scorer {
+  const ModelIndex& index;
+  const std::vector<Eigen::Vector3f>& model_normals;
+  const std::vector<Eigen::Vector3f>& scene;  // all sifted scene points
+  const IcpOptions& icp;
+  double inlier_distance, cell, reach;
+
+  std::pair<Eigen::Matrix4d, ConsensusCount> Fit(const std::vector<Eigen::Vector3f>& points,
+                                                 const Eigen::Matrix4d& start) const {
+    const IcpResult r = Icp(index, points, start, icp, &model_normals);
+    return {r.transform, FullConsensus(index, model_normals, scene, r.transform, inlier_distance, cell, reach)};
+  }
+};
+
+// Restarts along the weakest directions of the winner's planar point-to-plane
+// information (Register3dOptions::weak_restarts): returns the final winner;
+// counts and its score go to the report (restart_score starts at the winner's).
+Eigen::Matrix4d WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector3f>& sub, Eigen::Matrix4d best,
+                             const Register3dOptions& o, Register3dReport* rep) {
+  const double reach2 = scorer.icp.min_correspondence_distance * scorer.icp.min_correspondence_distance;
+  for (int round = 0; o.weak_restarts > 0 && round < o.weak_rounds; ++round) {
+    const Eigen::Matrix3f Rb = best.topLeftCorner<3, 3>().cast<float>();
+    const Eigen::Vector3f tb = best.topRightCorner<3, 1>().cast<float>();
+    std::vector<Eigen::Vector3d> paired, normals;
+    for (const auto& p : sub) {
+      const Eigen::Vector3f q = Rb * p + tb;
+      size_t i;
+      float d2;
+      if (scorer.index.Nearest(q, &i, &d2) && d2 <= reach2 && scorer.model_normals[i].allFinite()) {
+        paired.push_back(q.cast<double>());
+        normals.push_back(scorer.model_normals[i].cast<double>());
+      }
+    }
+    if (paired.size() < 10) break;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const auto& q : paired) mean += q;
+    mean /= paired.size();
+    double r2 = 0;
+    for (const auto& q : paired) r2 += (q - mean).x() * (q - mean).x() + (q - mean).z() * (q - mean).z();
+    const double radius = std::sqrt(r2 / paired.size());
+    if (!(radius > 0)) break;
+    Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+    for (size_t i = 0; i < paired.size(); ++i) {
+      const Eigen::Vector3d c = paired[i] - mean, n = normals[i];
+      const Eigen::Vector3d J(c.cross(n).y() / radius, n.x(), n.z());
+      info += J * J.transpose();
+    }
+    const Eigen::Matrix3d axes = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(info).eigenvectors();
+    const double step = (o.weak_step_cells > 0 ? o.weak_step_cells : o.truncation_cells) * scorer.cell;
+    bool improved = false;
+    Eigen::Matrix4d round_best = best;
+    for (int a = 0; a < o.weak_axes; ++a) {
+      for (int k = -o.weak_restarts; k <= o.weak_restarts; ++k) {
+        if (k == 0) continue;
+        const Eigen::Vector3d v = axes.col(a);
+        const double s = k * step;
+        const Eigen::Matrix3d Ry = Eigen::AngleAxisd(s * v(0) / radius, Eigen::Vector3d::UnitY()).toRotationMatrix();
+        Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
+        off.topLeftCorner<3, 3>() = Ry;
+        off.topRightCorner<3, 1>() = mean - Ry * mean + Eigen::Vector3d(s * v(1), 0, s * v(2));
+        const auto [fitted, c] = scorer.Fit(sub, off * best);
+        ++rep->weak_tried;
+        if (c.score < rep->restart_score) {
+          rep->restart_score = c.score;
+          round_best = fitted;
+          improved = true;
+        }
+      }
+    }
+    if (!improved) break;
+    best = round_best;
+    ++rep->weak_won;
+  }
+  return best;
+}
+
 }  // namespace
+
+IcpOptions FineIcpOptions(const Register3dOptions& o, double cell) {
+  IcpOptions io;
+  io.max_iterations = o.icp_max_iterations;
+  io.max_correspondence_distance = o.truncation_cells * cell;
+  io.min_correspondence_distance = o.icp_final_cells * cell;
+  io.trimmed = o.icp_trimmed;
+  io.trim_lambda = o.icp_trim_lambda;
+  io.point_to_plane = o.icp_point_to_plane;
+  io.planar = o.icp_planar;
+  return io;
+}
 
 bool Register3dOptions::IsValid(std::string* error) const {
   auto fail = [&](const std::string& m) { *error = "register3d: " + m; return false; };
@@ -217,15 +307,14 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   t0 = std::chrono::steady_clock::now();
   std::vector<Eigen::Matrix4d> starts = {P};
   std::vector<FoodSource> picked;  // the sources the starts came from (none for kIcp)
-  std::optional<OverlapCost> cost;
-  CostOptions co;
   if (o.method != Method::kIcp) {
+    CostOptions co;
     co.inlier_distance = rep.inlier_distance;
     co.consensus = true;
     co.contradiction_weight = o.contradiction_weight;
     co.min_overlap = std::max<size_t>(1, static_cast<size_t>(o.min_overlap_fraction * quant_scene.size()));
     co.sensor_range = o.sensor_range > 0 ? o.sensor_range : rep.extent;
-    cost.emplace(grid, quant_scene, co);
+    const OverlapCost cost(grid, quant_scene, co);
     const double range_box = o.box_range_fraction * rep.extent;
     const double range_theta = o.theta_range_deg * kPi / 180;
     SearchBounds b;
@@ -248,7 +337,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
       b.upper[k] = seed[k] + range_t;
     }
     if (!b.IsValid(&why)) return Error{"register3d: " + why};
-    SearchResult found = o.method == Method::kAbc ? AbcSearch(*cost, b, seed, o.abc) : GaSearch(*cost, b, seed, o.ga);
+    SearchResult found = o.method == Method::kAbc ? AbcSearch(cost, b, seed, o.abc) : GaSearch(cost, b, seed, o.ga);
     rep.global_cost = found.best.cost;
     rep.global_overlap = found.best.overlap;
     rep.global_iterations = found.iterations;
@@ -270,14 +359,8 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
 
   // 5. ICP on the sifted sets from each start; the best full-resolution consensus wins.
   t0 = std::chrono::steady_clock::now();
-  IcpOptions io;
-  io.max_iterations = o.icp_max_iterations;
-  io.max_correspondence_distance = o.method == Method::kIcp ? range_t : o.truncation_cells * rep.cell_size;
-  io.min_correspondence_distance = o.icp_final_cells * rep.cell_size;
-  io.trimmed = o.icp_trimmed;
-  io.trim_lambda = o.icp_trim_lambda;
-  io.point_to_plane = o.icp_point_to_plane;
-  io.planar = o.icp_planar;
+  IcpOptions io = FineIcpOptions(o, rep.cell_size);
+  if (o.method == Method::kIcp) io.max_correspondence_distance = range_t;
   Eigen::Matrix4d Rinv = Eigen::Matrix4d::Identity();
   Rinv.topLeftCorner<3, 3>() = R.transpose();
   std::vector<Eigen::Vector3f> model_normals;
@@ -289,80 +372,24 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   } else {
     // Each candidate's fine ICP on an even subsample of the sifted scene, its
     // score on all of it; the winner's ICP then runs on all of it.
+    const Scorer scorer{index, model_normals, sifted_scene, io, rep.verify_inlier_distance, rep.cell_size,
+                        o.truncation_cells * rep.cell_size};
     std::vector<Eigen::Vector3f> sub;
     const size_t stride = (sifted_scene.size() + o.verify_points - 1) / o.verify_points;
     for (size_t i = 0; i < sifted_scene.size(); i += stride) sub.push_back(sifted_scene[i]);
     Eigen::Matrix4d best = start;
     for (size_t k = 0; k < starts.size(); ++k) {
-      const IcpResult r = Icp(index, sub, starts[k], io, &model_normals);
-      const ConsensusCount c = FullConsensus(index, model_normals, sifted_scene, r.transform, rep.verify_inlier_distance,
-                                             rep.cell_size, o.truncation_cells * rep.cell_size);
-      rep.candidates.push_back({Rinv * starts[k] * Rh, Rinv * r.transform * Rh, picked[k].cost, c.supported, c.contradicted, c.score});
+      const auto [fitted, c] = scorer.Fit(sub, starts[k]);
+      rep.candidates.push_back({Rinv * starts[k] * Rh, Rinv * fitted * Rh, picked[k].cost, c.supported, c.contradicted, c.score});
       if (k == 0 || c.score < rep.verified_score) {
         rep.verified_score = c.score;
         rep.verified_rank = static_cast<int>(k);
-        best = r.transform;
+        best = fitted;
         start = starts[k];
       }
     }
-    // Restarts along the weakest direction of the winner's planar
-    // point-to-plane information (see Register3dOptions::weak_restarts).
     rep.restart_score = rep.verified_score;
-    for (int round = 0; o.weak_restarts > 0 && round < o.weak_rounds; ++round) {
-      const Eigen::Matrix3f Rb = best.topLeftCorner<3, 3>().cast<float>();
-      const Eigen::Vector3f tb = best.topRightCorner<3, 1>().cast<float>();
-      const double reach2 = io.min_correspondence_distance * io.min_correspondence_distance;
-      std::vector<Eigen::Vector3d> paired, normals;
-      for (const auto& p : sub) {
-        const Eigen::Vector3f q = Rb * p + tb;
-        size_t i;
-        float d2;
-        if (index.Nearest(q, &i, &d2) && d2 <= reach2 && model_normals[i].allFinite()) {
-          paired.push_back(q.cast<double>());
-          normals.push_back(model_normals[i].cast<double>());
-        }
-      }
-      if (paired.size() < 10) break;
-      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-      for (const auto& q : paired) mean += q;
-      mean /= paired.size();
-      double r2 = 0;
-      for (const auto& q : paired) r2 += (q - mean).x() * (q - mean).x() + (q - mean).z() * (q - mean).z();
-      const double radius = std::sqrt(r2 / paired.size());
-      if (!(radius > 0)) break;
-      Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
-      for (size_t i = 0; i < paired.size(); ++i) {
-        const Eigen::Vector3d c = paired[i] - mean, n = normals[i];
-        const Eigen::Vector3d J(c.cross(n).y() / radius, n.x(), n.z());
-        info += J * J.transpose();
-      }
-      const Eigen::Matrix3d axes = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(info).eigenvectors();
-      const double step = (o.weak_step_cells > 0 ? o.weak_step_cells : o.truncation_cells) * rep.cell_size;
-      bool improved = false;
-      Eigen::Matrix4d round_best = best;
-      for (int a = 0; a < o.weak_axes; ++a)
-      for (int k = -o.weak_restarts; k <= o.weak_restarts; ++k) {
-        if (k == 0) continue;
-        const Eigen::Vector3d v = axes.col(a);
-        const double s = k * step;
-        const Eigen::Matrix3d Ry = Eigen::AngleAxisd(s * v(0) / radius, Eigen::Vector3d::UnitY()).toRotationMatrix();
-        Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
-        off.topLeftCorner<3, 3>() = Ry;
-        off.topRightCorner<3, 1>() = mean - Ry * mean + Eigen::Vector3d(s * v(1), 0, s * v(2));
-        const IcpResult r = Icp(index, sub, off * best, io, &model_normals);
-        const ConsensusCount c = FullConsensus(index, model_normals, sifted_scene, r.transform, rep.verify_inlier_distance,
-                                               rep.cell_size, o.truncation_cells * rep.cell_size);
-        ++rep.weak_tried;
-        if (c.score < rep.restart_score) {
-          rep.restart_score = c.score;
-          round_best = r.transform;
-          improved = true;
-        }
-      }
-      if (!improved) break;
-      best = round_best;
-      ++rep.weak_won;
-    }
+    best = WeakRestarts(scorer, sub, best, o, &rep);
     icp = Icp(index, sifted_scene, best, io, &model_normals);
   }
   rep.verified = static_cast<int>(starts.size());

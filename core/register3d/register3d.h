@@ -188,6 +188,11 @@ Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model, const pointc
 // max_tilt_deg from y or the cloud has fewer than 3 points.
 Eigen::Matrix3d LevellingRotation(const std::vector<Eigen::Vector3f>& points, double max_tilt_deg);
 
+// The fine ICP as Register3d runs it after the search, for a quantisation
+// cell of `cell` units: correspondences from truncation_cells down to
+// icp_final_cells cells, the icp_* options.
+IcpOptions FineIcpOptions(const Register3dOptions& options, double cell);
+
 // Fails on invalid options, clouds with fewer than 10 finite points, or an
 // empty sifted overlap (the prediction puts the clouds apart).
 Result<Register3dReport> Register3d(const pointcloud::PointCloud& model, const pointcloud::PointCloud& scene,

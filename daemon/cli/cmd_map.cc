@@ -16,7 +16,6 @@
 #include "core/mapping/map_chunks.h"
 #include "core/mapping/map_job.h"
 #include "core/mosaic/mosaic.h"
-#include "core/registration/abc.h"
 #include "daemon/cli/cli_common.h"
 #include "daemon/slurm/slurm_map.h"
 
@@ -134,25 +133,9 @@ Result<MapJobOptions> MapOptionsFrom(const MapArgs& a, const Scan& scan) {
   o.mapping.consistency_neighbours = a.consistency_neighbours;
   o.graph.threads = a.solver_threads;
   if (!ParseWeightScheme(a.weights, &o.mapping.weights.scheme)) return Error{"--weights must be none, binary or distance"};
-  // Recovery of lost inter-row pairs: the bee colony (core/registration/abc.h)
-  // over a window of three cells, seeding the inter-row KLT; only a result
-  // that passes the KLT's criterion, and is not ambiguous between two cells,
-  // becomes an edge. Its seed is AbcOptions' fixed one for every pair, so a
-  // pair's recovery never depends on the thread or chunk it ran in.
   if (!a.no_recovery) {
-    AbcOptions abc;
-    constexpr double kCellMm = 5.4;  // worker cell width across flats (Apis mellifera)
-    abc.cell_px = kCellMm * 1000.0 / scan.meta.pixel_size_um;
-    std::string abc_why;
-    if (!abc.IsValid(&abc_why)) return Error{"bee colony: " + abc_why};
-    const KltOptions inter = o.mapping.inter_klt;
-    o.mapping.recover = [abc, inter](const PreparedFrame& fi, const PreparedFrame& fj,
-                                     const Affine2& start) -> std::optional<KltResult> {
-      auto r = AbcRecover(fi, fj, start, abc, inter);
-      if (!r.ok() || r->ambiguous || !r->klt.success) return std::nullopt;
-      return r->klt;
-    };
-    o.mapping.recover_name = "abc";
+    Status st = UseBeeColonyRecovery(scan.meta, &o.mapping);
+    if (!st.ok()) return st.error();
   }
   std::string why;
   if (!o.IsValid(&why)) return Error{why};

@@ -9,7 +9,6 @@
 #include <gtest/gtest.h>
 
 #include "core/mapping/map_job.h"
-#include "core/registration/abc.h"
 #include "sim/sim.h"
 #include "tests/tests_common.h"
 
@@ -35,15 +34,7 @@ fs::path Scan(const std::string& name) {
 MapJobOptions Options(const combwatch::Scan& scan, int threads) {
   MapJobOptions o;
   o.mapping.threads = threads;
-  AbcOptions abc;
-  abc.cell_px = 5.4 * 1000.0 / scan.meta.pixel_size_um;
-  const KltOptions inter = o.mapping.inter_klt;
-  o.mapping.recover = [abc, inter](const PreparedFrame& fi, const PreparedFrame& fj,
-                                   const Affine2& start) -> std::optional<KltResult> {
-    auto r = AbcRecover(fi, fj, start, abc, inter);
-    if (!r.ok() || r->ambiguous || !r->klt.success) return std::nullopt;
-    return r->klt;
-  };
+  EXPECT_TRUE(UseBeeColonyRecovery(scan.meta, &o.mapping).ok());
   return o;
 }
 

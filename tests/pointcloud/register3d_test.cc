@@ -115,7 +115,9 @@ TEST(Register3d, GcpGridIsTheClosestPointWithinACell) {
     const double truth = std::min<double>(std::sqrt(d2), go.max_distance);
     const double grid = g.Closest(p);
     EXPECT_GE(grid + 1e-6, truth);
-    if (truth + 2 * half_diagonal < go.max_distance) EXPECT_LE(grid, truth + 2 * half_diagonal) << i;
+    if (truth + 2 * half_diagonal < go.max_distance) {
+      EXPECT_LE(grid, truth + 2 * half_diagonal) << i;
+    }
   }
   go.max_cells = 10;
   EXPECT_FALSE(g.Build(q, go, &why));
@@ -260,11 +262,7 @@ TEST(Register3d, FineIcpKeepsTheTruthOnTheRealCuts) {
     ASSERT_TRUE(sp->rectification.isIdentity()) << name;  // the truth below is in the input frames
     ModelIndex index(sp->model);
     const double cell = o.cell_fraction * sp->extent;
-    IcpOptions io;
-    io.max_iterations = o.icp_max_iterations;
-    io.max_correspondence_distance = o.truncation_cells * cell;
-    io.min_correspondence_distance = o.icp_final_cells * cell;
-    io.trimmed = io.point_to_plane = io.planar = true;
+    const IcpOptions io = FineIcpOptions(o, cell);
     const IcpResult r = Icp(index, sp->scene, pair->truth, io);
     double rot, trans;
     TransformError(r.transform, pair->truth, &rot, &trans);
