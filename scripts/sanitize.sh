@@ -2,7 +2,7 @@
 # Sanitizer runs of the test suite; any sanitizer report fails the run.
 #
 #   sh scripts/sanitize.sh asan   # AddressSanitizer + UBSan (+ LeakSanitizer), the whole suite, in build-asan
-#   sh scripts/sanitize.sh tsan   # ThreadSanitizer: the daemon, diagnostics and end-to-end tests, in build-tsan
+#   sh scripts/sanitize.sh tsan   # ThreadSanitizer: the daemon, diagnostics, mapping and end-to-end tests, in build-tsan
 #
 # Suppressions live in scripts/sanitizers/ and are kept to what a library
 # outside this repository needs (each entry says why).
@@ -23,9 +23,10 @@ case $KIND in
     BUILD_DIR=${BUILD_DIR:-build-tsan}
     # The multi-threaded parts: the diagnosis stream and pair workers, the
     # daemon (config tests labelled daemon; its end-to-end tests, which run
-    # combwatchd, labelled e2e with the CLI's).
-    SELECT="-L daemon|diagnostics|e2e"
-    TARGETS="combwatch_diagnostics_tests combwatch_daemon_tests combwatch_combwatchd_tests combwatch_e2e_tests"
+    # combwatchd, labelled e2e with the CLI's), the mapping job's pair workers
+    # and their shared frame cache.
+    SELECT="-L daemon|diagnostics|e2e|mapping"
+    TARGETS="combwatch_diagnostics_tests combwatch_daemon_tests combwatch_combwatchd_tests combwatch_e2e_tests combwatch_mapping_tests"
     ;;
   *)
     echo "usage: sh scripts/sanitize.sh asan|tsan" >&2

@@ -97,7 +97,7 @@ endif()
 file(GLOB MAPPING_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/mapping/*_test.cc)
 if(MAPPING_TESTS)
   combwatch_add_test(combwatch_mapping_tests SOURCES ${MAPPING_TESTS} tests_common.cc
-                     LIBS combwatch_diagnostics combwatch_sim combwatch_bench_graph)
+                     LIBS combwatch_diagnostics combwatch_sim combwatch_bench_graph LABELS mapping)
 endif()
 
 # The Slurm backend of the mapping job on a real single-node cluster (munged,
