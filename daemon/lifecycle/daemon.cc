@@ -913,7 +913,11 @@ void Daemon::Tick() {
   const HealthReport report = EvaluateHealth(in, t);
   if (metrics_) metrics_->PublishHealth(report);
   if (drivers_.gpio) (void)drivers_.gpio->SetFault(report.AnyError());
-  std::string status = scan_in_progress_ ? "recording " + current_scan_id_ : "idle";
+  std::string status = "idle";
+  if (scan_in_progress_) {
+    std::lock_guard<std::mutex> lock(state_mutex_);  // the recorder thread writes it
+    status = "recording " + current_scan_id_;
+  }
   status += "; health " + std::string(ComponentStatusName(report.Worst()));
   (void)notifier_.SetStatus(status);
 }
