@@ -27,6 +27,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -55,10 +56,14 @@ constexpr size_t kWarmUp = 10, kWindow = 10, kMinSamples = 6;
 // longer than the replay gap (in the first ASan runs, with 500 ms and then
 // 3 s gaps, at most 2 of 50 scans had an idle moment to sample). The normal
 // build, CI's first step, measures the flatness.
+// The daemon's time budget for the 50 scans: under ThreadSanitizer on 2
+// shared cores they took over 600 s (about 10 s a scan).
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 constexpr bool kCheckFlatness = false;
+constexpr std::chrono::seconds kBudget{1500};
 #else
 constexpr bool kCheckFlatness = true;
+constexpr std::chrono::seconds kBudget{600};
 #endif
 
 struct ProcessSample {
@@ -149,7 +154,7 @@ TEST(DaemonSoak, FiftyScansBackToBackKeepMemoryFdsAndThreadsFlat) {
   const auto t0 = std::chrono::steady_clock::now();
   std::optional<int> exit_code;
   std::printf("%5s %9s %5s %8s %9s\n", "scan", "rss_kib", "fds", "threads", "elapsed_s");
-  while (!exit_code && std::chrono::steady_clock::now() - t0 < 600s) {
+  while (!exit_code && std::chrono::steady_clock::now() - t0 < kBudget) {
     exit_code = testing::WaitExit(pid, 20ms);
     if (exit_code) break;
     auto m = testing::Scrape(port, 500);
