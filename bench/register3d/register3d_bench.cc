@@ -114,6 +114,10 @@ int main(int argc, char** argv) {
   app.add_option("--weak-rounds", weak_rounds, "Weak-direction restart rounds")->capture_default_str();
   app.add_option("--weak-step-cells", weak_step, "Weak-direction restart step, cells (0 = truncation)")->capture_default_str();
   app.add_option("--verify-sigmas", verify_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
+  int restart_candidates = register3d::Register3dOptions{}.restart_candidates;
+  app.add_option("--restart-candidates", restart_candidates, "Verified candidates the restarts run from")->capture_default_str();
+  bool list_failures = false;
+  app.add_flag("--list-failures", list_failures, "Print each failed start (method, start, errors) to stderr");
   std::vector<std::string> only;
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
@@ -170,6 +174,7 @@ int main(int argc, char** argv) {
         o.abc.inlier_start_scale = o.ga.inlier_start_scale = inlier_start;
         o.abc.theta_grid_share = o.ga.theta_grid_share = grid_share;
         o.inlier_sigmas = inlier_sigmas;
+        o.restart_candidates = restart_candidates;
         const auto t0 = std::chrono::steady_clock::now();
         const double cpu0 = ThreadCpuMs();
         Eigen::Matrix4d estimate;
@@ -193,7 +198,13 @@ int main(int argc, char** argv) {
         row.cpu_ms.push_back(cpu_ms);
         if (!ran) continue;
         double rot, trans;
-        row.successes += bench3d::Succeeded(estimate, *pair, &rot, &trans);
+        const bool ok = bench3d::Succeeded(estimate, *pair, &rot, &trans);
+        row.successes += ok;
+        if (!ok && list_failures)
+          std::fprintf(stderr, "\n%s %s start %d failed: %.2f deg, %.2f%% extent (prediction off %.2f deg, x %.2f%% z %.2f%%)\n",
+                       name.c_str(), m.c_str(), s, rot, 100 * trans / pair->extent,
+                       (start.theta_rad - pair->truth_motion.theta_rad) * 180 / 3.14159265358979,
+                       100 * (start.tx - pair->truth_motion.tx) / pair->extent, 100 * (start.tz - pair->truth_motion.tz) / pair->extent);
         row.rot_err.push_back(rot);
         row.trans_err_pct.push_back(100 * trans / pair->extent);
       }

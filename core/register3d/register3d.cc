@@ -59,10 +59,13 @@ struct Scorer {
   const IcpOptions& icp;
   double inlier_distance, cell, reach;
 
+  ConsensusCount Score(const Eigen::Matrix4d& T) const {
+    return FullConsensus(index, model_normals, scene, T, inlier_distance, cell, reach);
+  }
   std::pair<Eigen::Matrix4d, ConsensusCount> Fit(const std::vector<Eigen::Vector3f>& points,
                                                  const Eigen::Matrix4d& start) const {
     const IcpResult r = Icp(index, points, start, icp, &model_normals);
-    return {r.transform, FullConsensus(index, model_normals, scene, r.transform, inlier_distance, cell, reach)};
+    return {r.transform, Score(r.transform)};
   }
 };
 
@@ -163,6 +166,7 @@ bool Register3dOptions::IsValid(std::string* error) const {
   if (verify_candidates < 1) return fail("verify_candidates must be >= 1");
   if (verify_points < 10) return fail("verify_points must be >= 10");
   if (weak_axes < 1 || weak_axes > 3) return fail("weak_axes must be in [1, 3]");
+  if (restart_candidates < 1) return fail("restart_candidates must be >= 1");
   if (weak_restarts < 0 || weak_rounds < 0 || !(weak_step_cells >= 0)) return fail("weak_restarts, weak_rounds, weak_step_cells must be >= 0");
   if (!(verify_inlier_sigmas >= 0 && verify_floor_cells > 0)) return fail("verify_inlier_sigmas must be >= 0 and verify_floor_cells > 0");
   if (!(icp_trim_lambda >= 0)) return fail("icp_trim_lambda must be >= 0");
@@ -378,9 +382,11 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
     const size_t stride = (sifted_scene.size() + o.verify_points - 1) / o.verify_points;
     for (size_t i = 0; i < sifted_scene.size(); i += stride) sub.push_back(sifted_scene[i]);
     Eigen::Matrix4d best = start;
+    std::vector<std::pair<double, Eigen::Matrix4d>> fits;
     for (size_t k = 0; k < starts.size(); ++k) {
       const auto [fitted, c] = scorer.Fit(sub, starts[k]);
       rep.candidates.push_back({Rinv * starts[k] * Rh, Rinv * fitted * Rh, picked[k].cost, c.supported, c.contradicted, c.score});
+      fits.push_back({c.score, fitted});
       if (k == 0 || c.score < rep.verified_score) {
         rep.verified_score = c.score;
         rep.verified_rank = static_cast<int>(k);
@@ -388,9 +394,28 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
         start = starts[k];
       }
     }
-    rep.restart_score = rep.verified_score;
-    best = WeakRestarts(scorer, sub, best, o, &rep);
+    std::stable_sort(fits.begin(), fits.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    double overall = 0;
+    for (size_t k = 0; k < fits.size() && static_cast<int>(k) < o.restart_candidates; ++k) {
+      Register3dReport trial;
+      trial.restart_score = fits[k].first;
+      const Eigen::Matrix4d end = WeakRestarts(scorer, sub, fits[k].second, o, &trial);
+      rep.weak_tried += trial.weak_tried;
+      if (k == 0 || trial.restart_score < overall) {
+        overall = trial.restart_score;
+        best = end;
+        rep.weak_won = trial.weak_won;
+        rep.restart_score = trial.restart_score;
+      }
+    }
+    // The winner's ICP on all sifted scene points, kept only if it scores
+    // better than where it started: on all points it can slide along the
+    // weakly constrained direction the restarts just searched.
     icp = Icp(index, sifted_scene, best, io, &model_normals);
+    if (scorer.Score(best).score < scorer.Score(icp.transform).score) {
+      icp.transform = best;
+      ClosestPointStats(index, sifted_scene, best, io.min_correspondence_distance, &icp.pairs, &icp.rms);
+    }
   }
   rep.verified = static_cast<int>(starts.size());
   rep.icp_iterations = icp.iterations;

@@ -118,6 +118,9 @@ struct Register3dOptions {
   int weak_restarts = 2;
   double weak_step_cells = 1;
   int weak_rounds = 6;
+  // The restarts run from each of the restart_candidates best-scoring verified
+  // candidates (not the winner alone); the best-scoring end wins.
+  int restart_candidates = 3;
   int weak_axes = 2;  // the weakest weak_axes eigenvectors: 1 = the weakest only, 3 = all
   uint64_t seed = 1;  // subsampling; abc/ga keep their own seeds
 
