@@ -69,11 +69,19 @@ struct Scorer {
   }
 };
 
-// Restarts along the weakest directions of the winner's planar point-to-plane
-// information (Register3dOptions::weak_restarts): returns the final winner;
-// counts and its score go to the report (restart_score starts at the winner's).
-Eigen::Matrix4d WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector3f>& sub, Eigen::Matrix4d best,
-                             const Register3dOptions& o, Register3dReport* rep) {
+// Restarts along the weakest directions of a fitted pose's planar
+// point-to-plane information (Register3dOptions::weak_restarts), from `start`
+// scoring start_score: the best-scoring pose reached.
+struct RestartResult {
+  Eigen::Matrix4d best;
+  double score;            // its FullConsensus score
+  int tried = 0, won = 0;  // ICPs run, rounds that replaced the best
+};
+
+RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector3f>& sub, const Eigen::Matrix4d& start,
+                           double start_score, const Register3dOptions& o) {
+  RestartResult out{start, start_score};
+  Eigen::Matrix4d& best = out.best;
   const double reach2 = scorer.icp.min_correspondence_distance * scorer.icp.min_correspondence_distance;
   for (int round = 0; o.weak_restarts > 0 && round < o.weak_rounds; ++round) {
     const Eigen::Matrix3f Rb = best.topLeftCorner<3, 3>().cast<float>();
@@ -116,9 +124,9 @@ Eigen::Matrix4d WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vect
         off.topLeftCorner<3, 3>() = Ry;
         off.topRightCorner<3, 1>() = mean - Ry * mean + Eigen::Vector3d(s * v(1), 0, s * v(2));
         const auto [fitted, c] = scorer.Fit(sub, off * best);
-        ++rep->weak_tried;
-        if (c.score < rep->restart_score) {
-          rep->restart_score = c.score;
+        ++out.tried;
+        if (c.score < out.score) {
+          out.score = c.score;
           round_best = fitted;
           improved = true;
         }
@@ -126,9 +134,9 @@ Eigen::Matrix4d WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vect
     }
     if (!improved) break;
     best = round_best;
-    ++rep->weak_won;
+    ++out.won;
   }
-  return best;
+  return out;
 }
 
 }  // namespace
@@ -395,17 +403,13 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
       }
     }
     std::stable_sort(fits.begin(), fits.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-    double overall = 0;
     for (size_t k = 0; k < fits.size() && static_cast<int>(k) < o.restart_candidates; ++k) {
-      Register3dReport trial;
-      trial.restart_score = fits[k].first;
-      const Eigen::Matrix4d end = WeakRestarts(scorer, sub, fits[k].second, o, &trial);
-      rep.weak_tried += trial.weak_tried;
-      if (k == 0 || trial.restart_score < overall) {
-        overall = trial.restart_score;
-        best = end;
-        rep.weak_won = trial.weak_won;
-        rep.restart_score = trial.restart_score;
+      const RestartResult r = WeakRestarts(scorer, sub, fits[k].second, fits[k].first, o);
+      rep.weak_tried += r.tried;
+      if (k == 0 || r.score < rep.restart_score) {
+        best = r.best;
+        rep.weak_won = r.won;
+        rep.restart_score = r.score;
       }
     }
     // The winner's ICP on all sifted scene points, kept only if it scores
