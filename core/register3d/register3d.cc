@@ -238,9 +238,25 @@ Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model_cloud, const 
   // 2. Overlap box and sifting.
   const double range_t = o.translation_range_fraction * out.extent;
   out.translation_range = range_t;
-  const std::vector<Eigen::Vector3f> scene_pred = Transformed(scene, P);
+  // The scene as the search may place it: the predicted pose and the
+  // rotations across the theta range (the translation range is the grow
+  // below). A rotation error moves the scene's points by about theta x their
+  // distance from the rotation axis, more than the translation range when
+  // the scene lies far from it: cut from the prediction alone, the box missed
+  // the overlap on starts 11-12 degrees off (table starts 14 and 17 of
+  // register3d_bench, where the result stayed at the prediction).
+  std::vector<std::vector<Eigen::Vector3f>> placed;
+  const double theta_range = o.theta_range_deg * kPi / 180;
+  for (double f : {0.0, -1.0, -0.5, 0.5, 1.0})
+    placed.push_back(Transformed(scene, PlanarPose(predicted.theta_rad + f * theta_range, t_pred.x(), t_pred.z()).matrix()));
   Eigen::Vector3f slo, shi;
-  Bounds(scene_pred, &slo, &shi);
+  Bounds(placed.front(), &slo, &shi);
+  for (const auto& pts : placed) {
+    Eigen::Vector3f lo, hi;
+    Bounds(pts, &lo, &hi);
+    slo = slo.cwiseMin(lo);
+    shi = shi.cwiseMax(hi);
+  }
   const Eigen::Vector3f grow = Eigen::Vector3f(range_t, 0, range_t);
   Eigen::Vector3f box_lo = mlo.cwiseMax(slo - grow), box_hi = mhi.cwiseMin(shi + grow);
   {
@@ -258,8 +274,12 @@ Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model_cloud, const 
     if (Inside(p, box_lo, box_hi)) out.model.push_back(p);
   // The scene is cut wider: its predicted position is off by up to the prediction's error.
   const Eigen::Vector3f scene_grow = 2 * grow + Eigen::Vector3f(0, range_t, 0) * 0.5f;
-  for (size_t i = 0; i < scene.size(); ++i)
-    if (Inside(scene_pred[i], box_lo - scene_grow, box_hi + scene_grow)) out.scene.push_back(scene[i]);
+  for (size_t i = 0; i < scene.size(); ++i) {
+    const bool in = std::any_of(placed.begin(), placed.end(), [&](const std::vector<Eigen::Vector3f>& pts) {
+      return Inside(pts[i], box_lo - scene_grow, box_hi + scene_grow);
+    });
+    if (in) out.scene.push_back(scene[i]);
+  }
   Subsample(&out.model, o.max_sifted_points, rng);
   Subsample(&out.scene, o.max_sifted_points, rng);
   if (out.model.size() < 10 || out.scene.size() < 10)
