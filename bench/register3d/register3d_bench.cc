@@ -34,6 +34,7 @@ namespace {
 struct Row {
   int runs = 0, successes = 0;
   std::vector<double> ms, cpu_ms, rot_err, trans_err_pct;
+  std::vector<double> search_ms;  // abc, ga: the global search stage alone (wall)
 };
 
 // This thread's CPU time: the machine is shared, so wall time overstates.
@@ -189,6 +190,7 @@ int main(int argc, char** argv) {
           auto r = register3d::Register3d(pair->model, pair->scene, start, o);
           ran = r.ok();
           if (ran) estimate = r->transform;
+          if (ran && o.method != register3d::Method::kIcp) table[name][m].search_ms.push_back(1e3 * r->seconds.global);
         }
         const double cpu_ms = ThreadCpuMs() - cpu0;
         const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -212,17 +214,19 @@ int main(int argc, char** argv) {
     }
     std::fprintf(stderr, "\n");
   }
-  std::printf("| case | method | success | rate | median CPU ms | mean CPU ms | median wall ms | median rot err (deg) | median trans err (%% extent) |\n");
-  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  std::printf("| case | method | success | rate | median CPU ms | mean CPU ms | median wall ms | median search ms | median rot err (deg) | median trans err (%% extent) |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
   for (const auto& c : case_names) {
     for (const auto& m : methods) {
       const Row& r = table[c][m];
       double mean = 0;
       for (double v : r.cpu_ms) mean += v;
       mean /= std::max<size_t>(1, r.cpu_ms.size());
-      std::printf("| %s | %s | %d/%d | %.0f%% | %.1f | %.1f | %.1f | %.2f | %.2f |\n", c.c_str(), m.c_str(), r.successes, r.runs,
-                  100.0 * r.successes / std::max(1, r.runs), Median(r.cpu_ms), mean, Median(r.ms), Median(r.rot_err),
-                  Median(r.trans_err_pct));
+      char search[32] = "-";
+      if (!r.search_ms.empty()) std::snprintf(search, sizeof search, "%.1f", Median(r.search_ms));
+      std::printf("| %s | %s | %d/%d | %.0f%% | %.1f | %.1f | %.1f | %s | %.2f | %.2f |\n", c.c_str(), m.c_str(), r.successes,
+                  r.runs, 100.0 * r.successes / std::max(1, r.runs), Median(r.cpu_ms), mean, Median(r.ms), search,
+                  Median(r.rot_err), Median(r.trans_err_pct));
     }
   }
   return 0;
