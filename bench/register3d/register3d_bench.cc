@@ -117,6 +117,9 @@ int main(int argc, char** argv) {
   app.add_option("--verify-sigmas", verify_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
   int restart_candidates = register3d::Register3dOptions{}.restart_candidates;
   app.add_option("--restart-candidates", restart_candidates, "Verified candidates the restarts run from")->capture_default_str();
+  int ga_restart_candidates = 0;
+  app.add_option("--ga-restart-candidates", ga_restart_candidates,
+                 "The GA's own --restart-candidates (0 = the same), to compare the methods at equal success");
   bool list_failures = false;
   app.add_flag("--list-failures", list_failures, "Print each failed start (method, start, errors) to stderr");
   std::vector<std::string> only;
@@ -175,7 +178,7 @@ int main(int argc, char** argv) {
         o.abc.inlier_start_scale = o.ga.inlier_start_scale = inlier_start;
         o.abc.theta_grid_share = o.ga.theta_grid_share = grid_share;
         o.inlier_sigmas = inlier_sigmas;
-        o.restart_candidates = restart_candidates;
+        o.restart_candidates = m == "ga" && ga_restart_candidates > 0 ? ga_restart_candidates : restart_candidates;
         const auto t0 = std::chrono::steady_clock::now();
         const double cpu0 = ThreadCpuMs();
         Eigen::Matrix4d estimate;
