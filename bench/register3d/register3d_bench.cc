@@ -37,6 +37,8 @@ struct Row {
   std::vector<double> search_ms;  // abc, ga: the global search stage alone (wall)
 };
 
+constexpr double kDegPerRad = 180 / 3.14159265358979323846;
+
 // This thread's CPU time: the machine is shared, so wall time overstates.
 double ThreadCpuMs() {
   timespec ts;
@@ -153,7 +155,7 @@ int main(int argc, char** argv) {
     case_names.push_back(name);
     std::fprintf(stderr, "%s: %zu finite points read, model %zu, scene %zu, truth theta %.1f deg, extent %.4g\n", name.c_str(),
                  pointcloud::RemoveNonFinite(*cloud).size(), pair->model.size(), pair->scene.size(),
-                 pair->truth_motion.theta_rad * 180 / 3.14159265358979, pair->extent);
+                 pair->truth_motion.theta_rad * kDegPerRad, pair->extent);
     std::mt19937_64 rng(seed * 7919 + 17);
     bench3d::StartOptions so;
     so.theta_error_deg = theta_error;
@@ -208,7 +210,7 @@ int main(int argc, char** argv) {
         if (!ok && list_failures)
           std::fprintf(stderr, "\n%s %s start %d failed: %.2f deg, %.2f%% extent (prediction off %.2f deg, x %.2f%% z %.2f%%)\n",
                        name.c_str(), m.c_str(), s, rot, 100 * trans / pair->extent,
-                       (start.theta_rad - pair->truth_motion.theta_rad) * 180 / 3.14159265358979,
+                       (start.theta_rad - pair->truth_motion.theta_rad) * kDegPerRad,
                        100 * (start.tx - pair->truth_motion.tx) / pair->extent, 100 * (start.tz - pair->truth_motion.tz) / pair->extent);
         row.rot_err.push_back(rot);
         row.trans_err_pct.push_back(100 * trans / pair->extent);

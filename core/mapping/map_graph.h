@@ -124,7 +124,6 @@ struct MapGraph {
 // sampled on a 16-px lattice; all zero when they do not overlap.
 std::array<double, 4> OverlapBox(const Affine2& T_ij, int width, int height);
 
-// Builds the graph and registers every candidate pair (see file comment):
 // Sets options->recover to the bee colony (core/registration/abc.h) over a
 // window of three worker cells (5.4 mm across flats, at the scan's pixel
 // size), seeding options->inter_klt; only a result that passes the KLT's
@@ -133,6 +132,7 @@ std::array<double, 4> OverlapBox(const Affine2& T_ij, int width, int height);
 // depends on the thread or chunk it ran in.
 Status UseBeeColonyRecovery(const ScanMeta& meta, MappingOptions* options);
 
+// Builds the graph and registers every candidate pair (see file comment):
 // BuildCandidatePairs, then RegisterCandidatePairs over all of them.
 // Fails only on invalid options or a scan without positioned frames.
 Result<MapGraph> BuildMapGraph(const Scan& scan, const MappingOptions& options,

@@ -251,9 +251,9 @@ Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model_cloud, const 
     placed.push_back(Transformed(scene, PlanarPose(predicted.theta_rad + f * theta_range, t_pred.x(), t_pred.z()).matrix()));
   Eigen::Vector3f slo, shi;
   Bounds(placed.front(), &slo, &shi);
-  for (const auto& pts : placed) {
+  for (auto pts = placed.begin() + 1; pts != placed.end(); ++pts) {
     Eigen::Vector3f lo, hi;
-    Bounds(pts, &lo, &hi);
+    Bounds(*pts, &lo, &hi);
     slo = slo.cwiseMin(lo);
     shi = shi.cwiseMax(hi);
   }
@@ -418,7 +418,6 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
       if (k == 0 || c.score < rep.verified_score) {
         rep.verified_score = c.score;
         rep.verified_rank = static_cast<int>(k);
-        best = fitted;
         start = starts[k];
       }
     }
@@ -433,10 +432,11 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
       }
     }
     // The winner's ICP on all sifted scene points, kept only if it scores
-    // better than where it started: on all points it can slide along the
-    // weakly constrained direction the restarts just searched.
+    // better than where it started (restart_score, on the same points): on
+    // all points it can slide along the weakly constrained direction the
+    // restarts just searched.
     icp = Icp(index, sifted_scene, best, io, &model_normals);
-    if (scorer.Score(best).score < scorer.Score(icp.transform).score) {
+    if (rep.restart_score < scorer.Score(icp.transform).score) {
       icp.transform = best;
       ClosestPointStats(index, sifted_scene, best, io.min_correspondence_distance, &icp.pairs, &icp.rms);
     }

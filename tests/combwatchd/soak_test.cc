@@ -56,6 +56,7 @@ constexpr size_t kWarmUp = 10, kWindow = 10, kMinSamples = 6;
 // longer than the replay gap (in the first ASan runs, with 500 ms and then
 // 3 s gaps, at most 2 of 50 scans had an idle moment to sample). The normal
 // build, CI's first step, measures the flatness.
+//
 // The daemon's time budget for the 50 scans: under ThreadSanitizer on 2
 // shared cores they took over 600 s (about 10 s a scan).
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
