@@ -182,6 +182,53 @@ Result<CanFrame> ParseCandumpLine(std::string_view line) {
   return frame;
 }
 
+std::optional<std::string> ShiftCandumpTimestamp(std::string_view line, int64_t delta_ns) {
+  const size_t open = line.find_first_not_of(" \t");
+  if (open == std::string_view::npos || line[open] != '(') return std::nullopt;
+  const size_t close = line.find(')', open);
+  if (close == std::string_view::npos) return std::nullopt;
+  const auto ts = ParseTimestampNs(line.substr(open + 1, close - open - 1));
+  if (!ts || delta_ns > std::numeric_limits<int64_t>::max() - *ts || *ts + delta_ns < 0) return std::nullopt;
+  const int64_t shifted = *ts + delta_ns;
+  char stamp[48];
+  std::snprintf(stamp, sizeof stamp, "(%010lld.%06lld)", static_cast<long long>(shifted / kNsPerSecond),
+                static_cast<long long>(shifted % kNsPerSecond / 1000));
+  std::string out(line.substr(0, open));
+  out += stamp;
+  out.append(line.substr(close + 1));
+  return out;
+}
+
+namespace {
+
+struct ErrorClass {
+  uint32_t bit;
+  const char* name;
+};
+// linux/can/error.h: CAN_ERR_TX_TIMEOUT .. CAN_ERR_CNT (the driver checks the
+// numbers against the kernel's header).
+constexpr ErrorClass kErrorClasses[] = {
+    {0x001, "tx_timeout"}, {0x002, "lost_arbitration"}, {0x004, "controller"}, {0x008, "protocol"},
+    {0x010, "transceiver"}, {0x020, "ack"},             {0x040, "bus_off"},    {0x080, "bus_error"},
+    {0x100, "restarted"},   {0x200, "counter"},
+};
+
+}  // namespace
+
+std::vector<std::string> CanErrorClasses(uint32_t error_class_bits) {
+  std::vector<std::string> out;
+  for (const auto& c : kErrorClasses)
+    if (error_class_bits & c.bit) out.emplace_back(c.name);
+  if (out.empty()) out.emplace_back("unspecified");
+  return out;
+}
+
+std::optional<uint32_t> CanErrorClassBit(std::string_view name) {
+  for (const auto& c : kErrorClasses)
+    if (name == c.name) return c.bit;
+  return std::nullopt;
+}
+
 std::string FormatCandumpLine(const CanFrame& frame, std::string_view interface) {
   int64_t sec = frame.timestamp_ns / kNsPerSecond;
   int64_t rem = frame.timestamp_ns % kNsPerSecond;

@@ -37,6 +37,17 @@ struct CanFrame {
 Result<CanFrame> ParseCandumpLine(std::string_view line);
 // The inverse, for the recorder.
 std::string FormatCandumpLine(const CanFrame& frame, std::string_view interface = "can0");
+// The line with its timestamp moved by delta_ns and the rest kept byte for
+// byte (microseconds, as candump -l writes them); nullopt when the line has
+// no valid "(seconds.fraction)" to move or the result would be negative.
+std::optional<std::string> ShiftCandumpTimestamp(std::string_view line, int64_t delta_ns);
+
+// The classes of a CAN error frame (CAN_ERR_FLAG set): one bit each in the
+// id, as linux/can/error.h numbers them. Names are the metric label values:
+// "tx_timeout", "lost_arbitration", "controller", "protocol", "transceiver",
+// "ack", "bus_off", "bus_error", "restarted", "counter".
+std::vector<std::string> CanErrorClasses(uint32_t error_class_bits);  // {"unspecified"} when no bit is known
+std::optional<uint32_t> CanErrorClassBit(std::string_view name);
 
 struct DbcSignal {
   std::string name;

@@ -18,26 +18,13 @@ int64_t RealtimeNowNs() {
   return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
 }
 
-struct ErrorClass {
-  uint32_t bit;
-  const char* name;
-};
-constexpr ErrorClass kErrorClasses[] = {
-    {CAN_ERR_TX_TIMEOUT, "tx_timeout"}, {CAN_ERR_LOSTARB, "lost_arbitration"}, {CAN_ERR_CRTL, "controller"},
-    {CAN_ERR_PROT, "protocol"},         {CAN_ERR_TRX, "transceiver"},          {CAN_ERR_ACK, "ack"},
-    {CAN_ERR_BUSOFF, "bus_off"},        {CAN_ERR_BUSERROR, "bus_error"},       {CAN_ERR_RESTARTED, "restarted"},
-    {0x00000200U /* CAN_ERR_CNT, newer headers */, "counter"},
-};
+// The class table lives in core (the scan format counts error frames too);
+// its numbers must be the kernel's.
+static_assert(CAN_ERR_TX_TIMEOUT == 0x001 && CAN_ERR_LOSTARB == 0x002 && CAN_ERR_CRTL == 0x004 &&
+              CAN_ERR_PROT == 0x008 && CAN_ERR_TRX == 0x010 && CAN_ERR_ACK == 0x020 && CAN_ERR_BUSOFF == 0x040 &&
+              CAN_ERR_BUSERROR == 0x080 && CAN_ERR_RESTARTED == 0x100);
 
 }  // namespace
-
-std::vector<std::string> CanErrorClasses(uint32_t error_class_bits) {
-  std::vector<std::string> out;
-  for (const auto& c : kErrorClasses)
-    if (error_class_bits & c.bit) out.emplace_back(c.name);
-  if (out.empty()) out.emplace_back("unspecified");
-  return out;
-}
 
 CanReader::CanReader(int fd, PositionDecoder positions, ScanControlDecoder control, std::string interface)
     : fd_(fd), positions_(std::move(positions)), control_(std::move(control)), interface_(std::move(interface)) {}

@@ -32,9 +32,6 @@
 
 namespace combwatch::drivers {
 
-// Names of the CAN_ERR_* class bits set in an error frame's id.
-std::vector<std::string> CanErrorClasses(uint32_t error_class_bits);
-
 class CanReader {
  public:
   // Does not own `fd`. `interface` names the bus in candump lines.

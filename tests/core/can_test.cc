@@ -478,3 +478,35 @@ TEST(CanPositionDecoder, FromDbcNeedsGantryPositionWithXAndY) {
 
 }  // namespace
 }  // namespace combwatch
+
+namespace combwatch {
+namespace {
+
+TEST(CanShift, MovesTheTimestampAndKeepsTheRest) {
+  EXPECT_EQ(ShiftCandumpTimestamp("(1723716000.123456) can0 310#E8030000D0070000", 30'000'000'000),
+            "(1723716030.123456) can0 310#E8030000D0070000");
+  EXPECT_EQ(ShiftCandumpTimestamp("(1723716000.123456) vcan1 20000040#0000000000000000 R", -123'457'000),
+            "(1723715999.999999) vcan1 20000040#0000000000000000 R");
+  EXPECT_EQ(ShiftCandumpTimestamp("(0000000001.5) can0 310#00", 0), "(0000000001.500000) can0 310#00");
+  EXPECT_FALSE(ShiftCandumpTimestamp("can0 310#00", 1));
+  EXPECT_FALSE(ShiftCandumpTimestamp("(12x.5) can0 310#00", 1));
+  EXPECT_FALSE(ShiftCandumpTimestamp("(1.000000) can0 310#00", -2'000'000'000));
+  // The shifted line still parses, to the shifted time (microsecond lines).
+  auto f = ParseCandumpLine(*ShiftCandumpTimestamp("(1723716000.123456) can0 310#E803", -7'000'000'000));
+  ASSERT_TRUE(f.ok());
+  EXPECT_EQ(f->timestamp_ns, 1723715993123456000LL);
+}
+
+TEST(CanErrorClassNames, RoundTrip) {
+  for (const char* name : {"tx_timeout", "lost_arbitration", "controller", "protocol", "transceiver", "ack", "bus_off",
+                           "bus_error", "restarted", "counter"}) {
+    auto bit = CanErrorClassBit(name);
+    ASSERT_TRUE(bit) << name;
+    EXPECT_EQ(CanErrorClasses(*bit), std::vector<std::string>{name});
+  }
+  EXPECT_FALSE(CanErrorClassBit("unspecified"));
+  EXPECT_FALSE(CanErrorClassBit("bus-off"));
+}
+
+}  // namespace
+}  // namespace combwatch
