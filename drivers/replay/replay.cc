@@ -20,7 +20,7 @@ namespace fs = std::filesystem;
 
 bool ReplayFaults::empty() const {
   return drop_frames.empty() && wrong_size_frames.empty() && disconnects.empty() && position_gaps.empty() &&
-         duplicate_timestamps.empty() && out_of_order.empty();
+         duplicate_timestamps.empty() && out_of_order.empty() && clock_jumps.empty() && can_errors.empty();
 }
 
 bool ReplayFaults::IsValid(std::string* error) const {
@@ -42,6 +42,17 @@ bool ReplayFaults::IsValid(std::string* error) const {
     if (k < 1) return fail("duplicate_timestamps: report number must be at least 1 (it copies k-1)");
   for (int64_t k : out_of_order)
     if (k < 0) return fail("out_of_order: negative report number " + std::to_string(k));
+  for (const auto& j : clock_jumps) {
+    if (j.at_frame < 0) return fail("clock_jumps: negative frame number " + std::to_string(j.at_frame));
+    if (j.step_ms == 0 || j.step_ms < -86'400'000LL * 365 || j.step_ms > 86'400'000LL * 365)
+      return fail("clock_jumps: step_ms must be non-zero and within a year");
+    if (!j.frames && !j.positions) return fail("clock_jumps: a jump must step the frames' or the positions' clock");
+  }
+  for (const auto& e : can_errors) {
+    if (e.before_report < 0) return fail("can_errors: negative report number " + std::to_string(e.before_report));
+    if (!CanErrorClassBit(e.error_class)) return fail("can_errors: unknown error class \"" + e.error_class + "\"");
+    if (e.count < 1 || e.count > 100000) return fail("can_errors: count must be in [1, 100000]");
+  }
   return true;
 }
 
@@ -75,6 +86,21 @@ struct PlayScan {
   int64_t t_end_ns = 0;                // last timestamp of anything in the scan
   int64_t first_frame_number = 0;      // replay-wide number of the scan's first frame
   bool has_can_log = false;
+  // Injected CAN error frames, by the delivered report they precede
+  // (reports.size(): after the last), with their (recorded) time: that of
+  // the report they were injected before; erased once delivered.
+  struct InjectedErrors {
+    const ReplayFaults::CanErrors* errors;
+    int64_t t_ns;
+  };
+  std::multimap<size_t, InjectedErrors> errors_before;
+};
+
+// A clock jump resolved to where it starts: the scan and recorded time of its frame.
+struct ResolvedJump {
+  size_t scan = 0;
+  int64_t from_ns = 0;
+  const ReplayFaults::ClockJump* jump = nullptr;
 };
 
 class ReplayImpl : public Replay, public std::enable_shared_from_this<ReplayImpl> {
@@ -135,6 +161,10 @@ class ReplayImpl : public Replay, public std::enable_shared_from_this<ReplayImpl
   void ArmTimer(int64_t when_ns);
   void DrainTimer();
   bool NextCanLine(std::string* line, int64_t* t_ns);
+  // What the faulted clocks add to an item of scan `scan` recorded at t_ns.
+  int64_t ClockShiftNs(size_t scan, int64_t t_ns, bool positions) const;
+  // Delivers the injected error frames due before delivered report `index`.
+  void DeliverCanErrors(PlayScan& p, size_t index, PositionBatch* batch);
 
   ReplayOptions options_;
   std::vector<Scan> scans_;
@@ -142,6 +172,7 @@ class ReplayImpl : public Replay, public std::enable_shared_from_this<ReplayImpl
   std::vector<std::string> issues_;
   std::set<int64_t> drop_frames_, wrong_size_frames_;
   std::map<int64_t, int> disconnects_;  // frame number -> Grab errors left
+  std::vector<ResolvedJump> jumps_;
   int timer_fd_ = -1;
 
   mutable std::mutex mu_;
@@ -222,14 +253,29 @@ Status ReplayImpl::Init() {
     }
     for (size_t i = 0; i + 1 < numbered.size(); ++i)
       if (swaps.count(numbered[i].first)) std::swap(numbered[i], numbered[i + 1]), ++i;
+    std::vector<int64_t> delivered_numbers;
     for (const auto& [k, r] : numbered) {
       if (in_gap(k)) {
         ++stats_.reports_dropped_by_fault;
         continue;
       }
       p.reports.push_back(r);
+      delivered_numbers.push_back(k);
     }
-    report_number += static_cast<int64_t>(scan.positions.size());
+    const int64_t scan_reports_end = report_number + static_cast<int64_t>(scan.positions.size());
+    for (const auto& e : f.can_errors) {
+      if (e.before_report < report_number || e.before_report >= scan_reports_end) continue;
+      // Before the first delivered report numbered k or later (a swap may deliver them out of order).
+      size_t index = p.reports.size();
+      for (size_t i = 0; i < delivered_numbers.size(); ++i)
+        if (delivered_numbers[i] >= e.before_report) {
+          index = i;
+          break;
+        }
+      const int64_t t = scan.positions[size_t(e.before_report - report_number)].timestamp_ns;
+      p.errors_before.emplace(index, PlayScan::InjectedErrors{&e, t});
+    }
+    report_number = scan_reports_end;
 
     // Reports a frame needs: up to the first delivered one at or after it.
     std::vector<int64_t> prefix_max(p.reports.size());
@@ -253,6 +299,18 @@ Status ReplayImpl::Init() {
     play_.push_back(std::move(p));
   }
   camera_done_.assign(play_.size(), false);
+  for (const auto& j : f.clock_jumps) {
+    if (j.at_frame >= frame_number)
+      return Error{"replay faults: clock_jumps: frame " + std::to_string(j.at_frame) + " is past the replay's " +
+                   std::to_string(frame_number) + " frames"};
+    for (size_t s = 0; s < play_.size(); ++s) {
+      const int64_t local = j.at_frame - play_[s].first_frame_number;
+      if (local >= 0 && local < static_cast<int64_t>(play_[s].scan->frames.size())) {
+        jumps_.push_back({s, play_[s].scan->frames[size_t(local)].timestamp_ns, &j});
+        break;
+      }
+    }
+  }
 
   timer_fd_ = ::timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC);
   if (timer_fd_ < 0) return Error{std::string("replay: timerfd_create: ") + std::strerror(errno)};
@@ -277,6 +335,36 @@ void ReplayImpl::DrainTimer() {
   uint64_t expirations = 0;
   while (::read(timer_fd_, &expirations, sizeof expirations) > 0) {
   }
+}
+
+int64_t ReplayImpl::ClockShiftNs(size_t scan, int64_t t_ns, bool positions) const {
+  int64_t shift = 0;
+  for (const auto& j : jumps_) {
+    if (!(positions ? j.jump->positions : j.jump->frames)) continue;
+    if (j.scan < scan || (j.scan == scan && t_ns >= j.from_ns)) shift += j.jump->step_ms * 1000000;
+  }
+  return shift;
+}
+
+void ReplayImpl::DeliverCanErrors(PlayScan& p, size_t index, PositionBatch* batch) {
+  const auto [first, last] = p.errors_before.equal_range(index);
+  if (first == last) return;
+  for (auto it = first; it != last; ++it) {
+    const ReplayFaults::CanErrors& e = *it->second.errors;
+    const int64_t t = it->second.t_ns;
+    CanFrame error;
+    error.error = true;
+    error.id = *CanErrorClassBit(e.error_class);  // validated
+    error.len = 8;
+    error.timestamp_ns = t + ClockShiftNs(pos_scan_, t, /*positions=*/true);
+    const std::string line = FormatCandumpLine(error);
+    for (int n = 0; n < e.count; ++n) {
+      batch->candump_lines.push_back(line);
+      ++can_stats_.frames;
+      ++can_stats_.errors_by_class[e.error_class];
+    }
+  }
+  p.errors_before.erase(first, last);
 }
 
 // The next can.log line of the current scan, with its timestamp (a line that
@@ -347,6 +435,28 @@ Status ReplayImpl::Read(PositionBatch* batch) {
     // Bounded batches: a long scan's reports (or a huge can.log) in fast mode
     // arrive over several Reads, the timer firing at once for the rest.
     bool capped = false;
+    // can.log lines that are due and older than `before_ns`, in file order.
+    auto send_lines = [&](int64_t before_ns) {
+      std::string line;
+      int64_t line_ns = 0;
+      while (!capped && NextCanLine(&line, &line_ns) && line_ns < before_ns) {
+        if (batch->candump_lines.size() >= static_cast<size_t>(options_.max_items_per_read)) {
+          capped = true;
+          break;
+        }
+        const int64_t due = DueNs(line_ns);
+        if (due > now) {
+          next_due = next_due < 0 ? due : std::min(next_due, due);
+          break;
+        }
+        if (const int64_t shift = ClockShiftNs(pos_scan_, line_ns, /*positions=*/true); shift != 0) {
+          if (auto shifted = ShiftCandumpTimestamp(line, shift)) line = std::move(*shifted);
+        }
+        batch->candump_lines.push_back(std::move(line));
+        have_pending_line_ = false;
+        ++can_stats_.frames;
+      }
+    };
     while (reports_sent_ < p.reports.size()) {
       if (batch->reports.size() >= static_cast<size_t>(options_.max_items_per_read)) {
         capped = true;
@@ -357,26 +467,21 @@ Status ReplayImpl::Read(PositionBatch* batch) {
         next_due = due;
         break;
       }
-      batch->reports.push_back(p.reports[reports_sent_++]);
+      if (p.errors_before.count(reports_sent_)) {
+        // Injected error frames go into the candump stream just before this report's line.
+        send_lines(p.reports[reports_sent_].timestamp_ns);
+        if (capped) break;
+        DeliverCanErrors(p, reports_sent_, batch);
+      }
+      PositionReport r = p.reports[reports_sent_++];
+      r.timestamp_ns += ClockShiftNs(pos_scan_, r.timestamp_ns, /*positions=*/true);
+      batch->reports.push_back(r);
       ++can_stats_.position_reports;
       progressed = true;
     }
-    std::string line;
-    int64_t line_ns = 0;
-    while (!capped && NextCanLine(&line, &line_ns)) {
-      if (batch->candump_lines.size() >= static_cast<size_t>(options_.max_items_per_read)) {
-        capped = true;
-        break;
-      }
-      const int64_t due = DueNs(line_ns);
-      if (due > now) {
-        next_due = next_due < 0 ? due : std::min(next_due, due);
-        break;
-      }
-      batch->candump_lines.push_back(std::move(line));
-      have_pending_line_ = false;
-      ++can_stats_.frames;
-    }
+    send_lines(INT64_MAX);
+    if (!capped && reports_sent_ == p.reports.size() && can_log_done_ && !have_pending_line_)
+      DeliverCanErrors(p, reports_sent_, batch);
     if (capped) {
       ArmTimer(0);
       break;
@@ -497,6 +602,7 @@ Result<std::optional<CameraFrame>> ReplayImpl::Grab(int timeout_ms) {
             cv::resize(frame.heatmap, frame.heatmap, frame.image.size(), 0, 0, cv::INTER_AREA);
         }
         frame.timestamp_ns = p.scan->frames[k].timestamp_ns;
+        frame.timestamp_ns += ClockShiftNs(scan_index, frame.timestamp_ns, /*positions=*/false);
         frame.frame_id = static_cast<uint64_t>(number);
         ++camera_stats_.frames;
         return std::optional<CameraFrame>(std::move(frame));

@@ -53,6 +53,28 @@ struct ReplayFaults {
   std::vector<ReportRange> position_gaps;      // these reports are never delivered
   std::vector<int64_t> duplicate_timestamps;   // report k carries report k-1's timestamp
   std::vector<int64_t> out_of_order;           // reports k and k+1 are delivered swapped
+  // A step of the host clock: from frame k's recorded time on (to the end of
+  // the replay) the chosen clocks read step_ms later (earlier when
+  // negative). Only the delivered timestamps change: the pace still follows
+  // the recorded ones, so receipt times are what a live step would give.
+  struct ClockJump {
+    int64_t at_frame = 0;
+    int64_t step_ms = 0;
+    bool frames = true;     // the camera's timestamps
+    bool positions = true;  // the reports' and the candump lines'
+  };
+  std::vector<ClockJump> clock_jumps;
+  // CAN error frames, delivered as candump lines just before report k
+  // (before the next delivered one when k falls in a gap; after the scan's
+  // last report when k is past it) and counted in
+  // CanStats::errors_by_class, as the SocketCAN driver counts them. With a
+  // position gap from k on this is a bus-off.
+  struct CanErrors {
+    int64_t before_report = 0;
+    std::string error_class = "bus_off";  // a CanErrorClasses name
+    int count = 1;
+  };
+  std::vector<CanErrors> can_errors;
 
   bool empty() const;
   bool IsValid(std::string* error) const;

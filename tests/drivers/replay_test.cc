@@ -325,6 +325,57 @@ TEST(Replay, FaultInjection) {
   EXPECT_EQ(seen.reports[8].timestamp_ns, recorded[10].timestamp_ns);
 }
 
+TEST(Replay, ClockJumpsAndCanErrorFramesAreInjected) {
+  const fs::path root = testing::TempDir("replay-clock");
+  ScanSpec spec;
+  spec.can_log = true;
+  ReplayOptions options;
+  options.scan_dirs = {WriteScan(root, spec)};
+  // Both clocks 5 s later from frame 2's time; the camera's alone 1 s back from frame 4's.
+  options.faults.clock_jumps = {{2, 5000, true, true}, {4, -1000, true, false}};
+  options.faults.can_errors = {{3, "bus_off", 1}, {3, "controller", 2}, {1000, "restarted", 1}};
+  auto replay = Replay::Create(options);
+  ASSERT_TRUE(replay.ok()) << replay.error().message;
+  const Scan& recorded = (*replay)->Scans()[0];
+  Seen seen;
+  RunThreaded(**replay, &seen);
+  ASSERT_EQ(seen.frames.size(), 6u);
+  const int64_t jump_ns = recorded.frames[2].timestamp_ns;
+  for (size_t k = 0; k < 6; ++k) {
+    const int64_t shift = (k >= 2 ? 5000 : 0) * kMs + (k >= 4 ? -1000 : 0) * kMs;
+    EXPECT_EQ(seen.frames[k].timestamp_ns, recorded.frames[k].timestamp_ns + shift) << k;
+  }
+  ASSERT_EQ(seen.reports.size(), recorded.positions.size());
+  for (size_t i = 0; i < seen.reports.size(); ++i) {
+    const int64_t t = recorded.positions[i].timestamp_ns;
+    EXPECT_EQ(seen.reports[i].timestamp_ns, t + (t >= jump_ns ? 5000 * kMs : 0)) << i;
+  }
+  // The candump lines step with the reports; the error frames come before
+  // report 3 (and after the last report, for a number past the scan's).
+  std::vector<std::string> errors;
+  size_t data_lines = 0;
+  for (const auto& line : seen.candump) {
+    auto f = ParseCandumpLine(line);
+    ASSERT_TRUE(f.ok()) << line;
+    if (f->error) {
+      errors.push_back(CanErrorClasses(f->id).front());
+      continue;
+    }
+    const int64_t t = recorded.positions[data_lines].timestamp_ns;
+    EXPECT_EQ(f->timestamp_ns, t + (t >= jump_ns ? 5000 * kMs : 0)) << line;
+    if (errors.size() == 3 && data_lines < 3) ADD_FAILURE() << "error frames before report " << data_lines;
+    ++data_lines;
+  }
+  EXPECT_EQ(errors, (std::vector<std::string>{"bus_off", "controller", "controller"}));
+  const CanStats stats = [&] {
+    auto positions = (*replay)->Positions();
+    return positions->Stats();
+  }();
+  EXPECT_EQ(stats.errors_by_class.at("bus_off"), 1);
+  EXPECT_EQ(stats.errors_by_class.at("controller"), 2);
+  EXPECT_EQ(stats.errors_by_class.count("restarted"), 0u);  // report 1000 is in no scan
+}
+
 TEST(Replay, FaultOptionsAreValidated) {
   ReplayOptions options;
   options.scan_dirs = {"x"};
@@ -335,6 +386,22 @@ TEST(Replay, FaultOptionsAreValidated) {
   options.faults = {};
   options.faults.duplicate_timestamps = {0};
   EXPECT_FALSE(options.IsValid(&error));
+  options.faults = {};
+  options.faults.can_errors = {{0, "bus-off", 1}};
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("bus-off"), std::string::npos);
+  options.faults = {};
+  options.faults.clock_jumps = {{0, 0, true, true}};
+  EXPECT_FALSE(options.IsValid(&error));
+  options.faults = {};
+  options.faults.clock_jumps = {{99, 1000, true, true}};
+  ASSERT_TRUE(options.IsValid(&error)) << error;
+  const fs::path root = testing::TempDir("replay-clock-range");
+  options.scan_dirs = {WriteScan(root, ScanSpec{})};
+  auto past = Replay::Create(options);
+  ASSERT_FALSE(past.ok());
+  EXPECT_NE(past.error().message.find("frame 99"), std::string::npos) << past.error().message;
+  options.scan_dirs = {"x"};
   options.faults = {};
   options.speed = -1;
   EXPECT_FALSE(options.IsValid(&error));
