@@ -41,7 +41,12 @@ ComponentHealth Worse(const ComponentHealth& a, const ComponentHealth& b) {
 
 ComponentHealth Driver(Component c, const DriverState& d, int64_t now_ns, const HealthThresholds& t) {
   if (!d.configured) return {c, ComponentStatus::kOk, "not configured"};
-  if (d.up) return {c, ComponentStatus::kOk, ""};
+  if (d.up && d.fault.empty()) return {c, ComponentStatus::kOk, ""};
+  if (d.up) {
+    const double s = double(std::max<int64_t>(0, now_ns - d.fault_since_ns)) * 1e-9;
+    const auto status = s > t.driver_down_seconds ? ComponentStatus::kError : ComponentStatus::kWarn;
+    return {c, status, d.fault + Format(" for %.0f s (error after %.0f s)", s, t.driver_down_seconds)};
+  }
   const double down_s = double(std::max<int64_t>(0, now_ns - d.down_since_ns)) * 1e-9;
   const auto status = down_s > t.driver_down_seconds ? ComponentStatus::kError : ComponentStatus::kWarn;
   return {c, status, Format("driver down for %.0f s (error after %.0f s)", down_s, t.driver_down_seconds)};

@@ -15,7 +15,10 @@
 //                 a tilted camera).
 //   camera        the frame source is up, or has been down for less than
 //                 driver_down_seconds.
-//   positions     the CAN position source, the same way.
+//   positions     the CAN position source, the same way; also a source that
+//                 is open but not delivering (a CAN bus-off, no report for
+//                 10 report periods during a scan): WARN, ERROR once that has
+//                 lasted driver_down_seconds.
 //   storage       the spool's free space, and whether the last spool write failed.
 //   mapping       the last mapping job failed, or the queue is too deep.
 // The three scan components are STALE when there has been no completed scan
@@ -68,6 +71,8 @@ struct DriverState {
   bool configured = true;     // false: the component is not used here (reported OK, "not configured")
   bool up = false;
   int64_t down_since_ns = 0;  // when it went down (or the daemon started), if !up
+  std::string fault;          // up but not delivering: why ("CAN bus-off"); empty = none
+  int64_t fault_since_ns = 0;
 };
 
 struct HealthInputs {

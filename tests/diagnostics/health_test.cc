@@ -117,10 +117,27 @@ TEST(Health, DriversWarnThenErrorWhenDownTooLong) {
   r = EvaluateHealth(in, HealthThresholds{});
   EXPECT_EQ(r.Of(Component::kCamera).status, ComponentStatus::kError);
   EXPECT_EQ(r.Of(Component::kCamera).reason, "driver down for 31 s (error after 30 s)");
-  in.positions = {false, false, 0};  // not configured
+  in.positions = DriverState{};  // not configured
+  in.positions.configured = false;
   r = EvaluateHealth(in, HealthThresholds{});
   EXPECT_EQ(r.Of(Component::kPositions).status, ComponentStatus::kOk);
   EXPECT_EQ(r.Of(Component::kPositions).reason, "not configured");
+}
+
+TEST(Health, AnOpenSourceThatDeliversNothingWarnsThenErrors) {
+  HealthInputs in = Healthy();
+  in.positions.fault = "CAN bus-off";
+  in.positions.fault_since_ns = in.now_ns - 4 * kSecond;
+  HealthReport r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kPositions).status, ComponentStatus::kWarn);
+  EXPECT_EQ(r.Of(Component::kPositions).reason, "CAN bus-off for 4 s (error after 30 s)");
+  EXPECT_FALSE(r.AnyError());
+  in.positions.fault_since_ns = in.now_ns - 45 * kSecond;
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kPositions).status, ComponentStatus::kError);
+  EXPECT_TRUE(r.AnyError());
+  in.positions.fault.clear();
+  EXPECT_EQ(EvaluateHealth(in, HealthThresholds{}).Of(Component::kPositions).status, ComponentStatus::kOk);
 }
 
 TEST(Health, StorageAndMapping) {
