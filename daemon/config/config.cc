@@ -348,6 +348,7 @@ const std::vector<Field>& Fields() {
         CW_FIELD(replay, scans),
         CW_FIELD(replay, speed),
         CW_FIELD(scan, inactivity_timeout_s),
+        CW_FIELD(scan, clock_step_threshold_ms),
         CW_FIELD(scan, pixel_size_um),
         CW_FIELD(scan, mm_to_px),
     };
@@ -654,6 +655,11 @@ std::vector<ConfigProblem> DaemonConfig::Problems() const {
   // scan
   if (!(Finite(scan.inactivity_timeout_s) && scan.inactivity_timeout_s >= 1 && scan.inactivity_timeout_s <= 3600)) {
     add("scan.inactivity_timeout_s", "must be in [1, 3600]" + Got(scan.inactivity_timeout_s));
+  }
+  if (!(Finite(scan.clock_step_threshold_ms) &&
+        (scan.clock_step_threshold_ms == 0 ||
+         (scan.clock_step_threshold_ms >= 10 && scan.clock_step_threshold_ms <= 3600000)))) {
+    add("scan.clock_step_threshold_ms", "must be 0 (off) or in [10, 3600000]" + Got(scan.clock_step_threshold_ms));
   }
   if (!(Finite(scan.pixel_size_um) && scan.pixel_size_um > 0 && scan.pixel_size_um <= 10000)) {
     add("scan.pixel_size_um", "must be > 0 and <= 10000" + Got(scan.pixel_size_um));

@@ -104,6 +104,9 @@ struct ReplaySection {
 
 struct ScanSection {
   double inactivity_timeout_s = 30;  // a scan with no frame for this long ends (no stop seen)
+  // A jump of the host clock larger than this, seen against the monotonic
+  // clock, is removed from the scan's timestamps (ClockStepFilter); 0 = off.
+  double clock_step_threshold_ms = 250;
   double pixel_size_um = 40;
   // Gantry mm to world px, row-major 2x2; empty: diag(1000 / pixel_size_um).
   std::optional<std::array<double, 4>> mm_to_px;

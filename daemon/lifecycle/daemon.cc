@@ -48,6 +48,11 @@ int64_t NowNs() {
       .count();
 }
 
+// The receipt clock of the clock-step filters: never steps.
+int64_t MonotonicNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+}
+
 // ---- configuration -> library options ----
 
 combwatch::HealthThresholds ToThresholds(const HealthThresholds& h) {
@@ -165,9 +170,11 @@ Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& 
 
 struct FrameEvent {
   drivers::CameraFrame frame;
+  int64_t received_ns = 0;  // MonotonicNs() when the driver handed it over
 };
 struct BatchEvent {
   drivers::PositionBatch batch;
+  int64_t received_ns = 0;
 };
 struct ControlEvent {
   drivers::ScanControlEvent control;
@@ -251,6 +258,14 @@ class Daemon {
   void StorageFailed(const std::string& what);
   void MarkStorageFailed(const std::string& what);
   bool StorageAcceptsWrites(std::string* why);
+  void ReportClockSteps();
+
+  // Acquisition helper: a CAN bus-off (an error frame of class bus_off) and
+  // the first report after it, logged once each; Tick turns the state into
+  // the positions component's health.
+  void WatchBusOff(const drivers::PositionBatch& batch);
+  // The positions source's fault for health ("" when none).
+  void PositionsFault(int64_t now_ns, DriverState* positions);
 
   // Finisher helpers.
   void Conclude(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason);
@@ -326,6 +341,10 @@ class Daemon {
   drivers::CameraStats camera_stats_;
   drivers::CanStats can_stats_;
   int64_t frames_dropped_backlog_ = 0, frames_dropped_no_scan_ = 0, frames_dropped_gap_ = 0;
+  // Positions delivery (the acquisition thread writes, Tick reads).
+  std::atomic<int64_t> last_report_received_ns_{0};  // MonotonicNs() of the last batch with reports
+  std::atomic<int64_t> bus_off_since_ns_{0};         // wall time of the bus-off; 0 = on the bus
+  int64_t bus_off_at_ns_ = 0;                        // acquisition only: the bus-off frame's timestamp
   int64_t exported_backlog_ = 0, exported_no_scan_ = 0, exported_gap_ = 0;
 };
 
@@ -389,7 +408,9 @@ void Daemon::Acquisition() {
     // Positions and GPIO first: whatever brackets the next frame is queued before it.
     if (pos_open) {
       drivers::PositionBatch batch;
-      if (Status st = pos.Read(&batch); !st) {
+      const Status read = pos.Read(&batch);
+      const int64_t received_ns = MonotonicNs();
+      if (Status st = read; !st) {
         log_.Error("positions", pos.Name() + " lost: " + st.error().message);
         pos.Close();
         pos_open = false;
@@ -407,10 +428,12 @@ void Daemon::Acquisition() {
         drivers::PositionBatch slice;
         slice.reports.assign(batch.reports.begin() + long(r0), batch.reports.begin() + long(r1));
         slice.candump_lines.assign(batch.candump_lines.begin() + long(l0), batch.candump_lines.begin() + long(l1));
-        events_.Push(BatchEvent{std::move(slice)}, true);
+        events_.Push(BatchEvent{std::move(slice), received_ns}, true);
         r0 = r1;
         l0 = l1;
       };
+      WatchBusOff(batch);
+      if (!batch.reports.empty()) last_report_received_ns_ = received_ns;
       for (auto& c : batch.control) {
         push_slice(c.report_index, c.line_index);
         events_.Push(ControlEvent{c}, true);
@@ -427,6 +450,7 @@ void Daemon::Acquisition() {
     }
     if (cam_open) {
       auto grabbed = cam.Grab(replay ? 5 : 20);
+      const int64_t received_ns = MonotonicNs();
       if (!grabbed.ok()) {
         log_.Error("camera", cam.Name() + " lost: " + grabbed.error().message + "; reconnecting");
         cam.Close();
@@ -442,7 +466,7 @@ void Daemon::Acquisition() {
         }
         last_frame_id = f.frame_id;
         if (metrics_) metrics_->AddFrames(1);
-        if (!events_.Push(FrameEvent{std::move(f)}, block, &stop_)) {
+        if (!events_.Push(FrameEvent{std::move(f), received_ns}, block, &stop_)) {
           std::lock_guard<std::mutex> lock(stats_mutex_);
           ++frames_dropped_backlog_;
         }
@@ -562,7 +586,14 @@ void Daemon::StartScan(const drivers::ScanControlEvent& control) {
     stream.heatmap_source = "scan";  // the frames' own heatmaps (replay), where they have one
   }
   if (metrics_) stream.on_pair = [m = metrics_.get()](const PairDiagnosis& p) { m->ObservePairRegistration(p.seconds); };
-  auto s = ScanSession::Start(scans_dir_, meta, d, std::move(stream), heatmap);
+  // Live sources run in real time; a paced replay at its speed; a replay as
+  // fast as possible has receipt times that say nothing about its clock.
+  ClockStepOptions clock;
+  clock.rate = drivers_.replay ? config_.replay.speed : 1.0;
+  if (config_.scan.clock_step_threshold_ms <= 0) clock.rate = 0;
+  clock.threshold_ns = int64_t(config_.scan.clock_step_threshold_ms * 1e6);
+  if (clock.rate == 0) clock.threshold_ns = ClockStepOptions{}.threshold_ns;
+  auto s = ScanSession::Start(scans_dir_, meta, d, std::move(stream), heatmap, clock);
   if (!s.ok()) {
     log_.Error("recorder", "cannot start scan " + meta.scan_id + ": " + s.error().message, meta.scan_id);
     if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
@@ -577,6 +608,19 @@ void Daemon::StartScan(const drivers::ScanControlEvent& control) {
   }
   if (metrics_) metrics_->SetScanInProgress(true);
   log_.Info("recorder", "scan started in " + session_->dir().string(), session_->meta().scan_id);
+}
+
+// Logs and counts the clock steps the session removed from its timestamps.
+void Daemon::ReportClockSteps() {
+  if (!session_) return;
+  for (const SessionClockStep& c : session_->TakeClockSteps()) {
+    char what[160];
+    std::snprintf(what, sizeof what, "host clock stepped %+.3f s in the %s timestamps", double(c.step.step_ns) * 1e-9,
+                  c.stream.c_str());
+    std::string where = c.frame_index >= 0 ? " at frame " + std::to_string(c.frame_index) : "";
+    log_.Warn("recorder", what + where + ": removed, the scan keeps one timeline", session_->meta().scan_id);
+    if (metrics_) metrics_->AddClockSteps(c.stream, 1);
+  }
 }
 
 void Daemon::StopScan(bool interrupted, const std::string& reason) {
@@ -614,22 +658,24 @@ void Daemon::Recorder() {
         continue;
       }
       last_frame_wall_ = Clock::now();
-      if (Status st = session_->AddFrame(f->frame); !st) StorageFailed(st.error().message);
+      if (Status st = session_->AddFrame(f->frame, f->received_ns); !st) StorageFailed(st.error().message);
+      ReportClockSteps();
     } else if (auto* b = std::get_if<BatchEvent>(&*e)) {
       if (!session_) continue;  // between scans: the gantry's idle reports are not recorded
       for (const auto& line : b->batch.candump_lines) {
-        if (Status st = session_->AddCanLine(line); !st) {
+        if (Status st = session_->AddCanLine(line, b->received_ns); !st) {
           StorageFailed(st.error().message);
           break;
         }
       }
       if (!session_) continue;
       for (const auto& r : b->batch.reports) {
-        if (Status st = session_->AddPosition(r); !st) {
+        if (Status st = session_->AddPosition(r, b->received_ns); !st) {
           StorageFailed(st.error().message);
           break;
         }
       }
+      ReportClockSteps();
     } else if (auto* c = std::get_if<ControlEvent>(&*e)) {
       if (c->control.kind == drivers::ScanControlEvent::Kind::kStart) StartScan(c->control);
       else StopScan(/*interrupted=*/false, "");
@@ -861,6 +907,56 @@ void Daemon::RecoverPartialScans() {
 // ---------------------------------------------------------------------------
 // Main loop.
 
+void Daemon::WatchBusOff(const drivers::PositionBatch& batch) {
+  int64_t bus_off_ns = -1;
+  for (const std::string& line : batch.candump_lines) {
+    // Error frames only: their id field has the CAN_ERR_FLAG (8 hex digits from 2).
+    const size_t hash = line.find('#');
+    if (hash == std::string::npos || hash < 8 || line[hash - 8] != '2') continue;
+    auto f = ParseCandumpLine(line);
+    if (!f.ok() || !f->error) continue;
+    for (const auto& c : CanErrorClasses(f->id))
+      if (c == "bus_off") bus_off_ns = std::max(bus_off_ns, f->timestamp_ns);
+  }
+  if (bus_off_ns >= 0) {
+    if (bus_off_since_ns_ == 0) {
+      bus_off_since_ns_ = NowNs();
+      log_.Warn("positions", "CAN bus-off: the controller left the bus; no position reports until it restarts "
+                             "(frames meanwhile are recorded, positioned across the gap)");
+    }
+    bus_off_at_ns_ = std::max(bus_off_at_ns_, bus_off_ns);
+  }
+  if (bus_off_since_ns_ == 0) return;
+  for (const auto& r : batch.reports) {
+    if (r.timestamp_ns <= bus_off_at_ns_) continue;
+    char what[120];
+    std::snprintf(what, sizeof what, "position reports again, %.3f s (report time) after the CAN bus-off",
+                  double(r.timestamp_ns - bus_off_at_ns_) * 1e-9);
+    log_.Info("positions", what);
+    bus_off_since_ns_ = 0;
+    return;
+  }
+}
+
+void Daemon::PositionsFault(int64_t now_ns, DriverState* positions) {
+  if (!positions->up) return;
+  if (const int64_t since = bus_off_since_ns_; since != 0) {
+    positions->fault = "CAN bus-off";
+    positions->fault_since_ns = since;
+    return;
+  }
+  // Silence during a scan, where reports arrive in real time (not a replay as fast as possible).
+  const int64_t last = last_report_received_ns_;
+  if (!scan_in_progress_ || last == 0 || (drivers_.replay && config_.replay.speed == 0)) return;
+  const double period_s = 1.0 / config_.positions.rate_hz / (drivers_.replay ? config_.replay.speed : 1.0);
+  const double silent_s = double(MonotonicNs() - last) * 1e-9;
+  if (silent_s <= 10 * period_s) return;
+  char what[120];
+  std::snprintf(what, sizeof what, "no position report during a scan (expected %g Hz)", config_.positions.rate_hz);
+  positions->fault = what;
+  positions->fault_since_ns = now_ns - int64_t(silent_s * 1e9);
+}
+
 void Daemon::UpdateDriverMetrics() {
   if (!metrics_) return;
   std::lock_guard<std::mutex> lock(stats_mutex_);
@@ -895,6 +991,7 @@ void Daemon::Tick() {
     in.last_scan_completed_ns = last_scan_completed_ns_;
     in.camera = camera_state_;
     in.positions = positions_state_;
+    PositionsFault(in.now_ns, &in.positions);
     in.storage_write_failed = storage_write_failed_;
     in.storage_error = storage_error_;
   }
@@ -1167,12 +1264,23 @@ Result<drivers::ReplayFaults> LoadReplayFaults(const fs::path& path) {
       f.disconnects.push_back({d.at("before_frame").get<int64_t>(), d.value("grab_errors", 1)});
     for (const auto& g : j.value("position_gaps", nlohmann::json::array()))
       f.position_gaps.push_back({g.at("first").get<int64_t>(), g.at("count").get<int64_t>()});
+    for (const auto& c : j.value("clock_jumps", nlohmann::json::array())) {
+      const std::string clocks = c.value("clocks", std::string("both"));
+      if (clocks != "both" && clocks != "frames" && clocks != "positions")
+        return Error{path.string() + ": clock_jumps: clocks must be \"both\", \"frames\" or \"positions\""};
+      f.clock_jumps.push_back({c.at("at_frame").get<int64_t>(), c.at("step_ms").get<int64_t>(), clocks != "positions",
+                               clocks != "frames"});
+    }
+    for (const auto& e : j.value("can_errors", nlohmann::json::array()))
+      f.can_errors.push_back({e.at("before_report").get<int64_t>(), e.value("class", std::string("bus_off")),
+                              e.value("count", 1)});
   } catch (const nlohmann::json::exception& e) {
-    return Error{path.string() + ": disconnects / position_gaps: " + e.what()};
+    return Error{path.string() + ": disconnects / position_gaps / clock_jumps / can_errors: " + e.what()};
   }
   for (const auto& [key, value] : j.items()) {
-    static const std::vector<std::string> known = {"drop_frames", "wrong_size_frames", "duplicate_timestamps",
-                                                   "out_of_order", "disconnects", "position_gaps"};
+    static const std::vector<std::string> known = {"drop_frames",  "wrong_size_frames", "duplicate_timestamps",
+                                                   "out_of_order", "disconnects",       "position_gaps",
+                                                   "clock_jumps",  "can_errors"};
     if (std::find(known.begin(), known.end(), key) == known.end()) return Error{path.string() + ": unknown key " + key};
   }
   std::string why;

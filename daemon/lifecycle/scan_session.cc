@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <utility>
 
 namespace fs = std::filesystem;
 
@@ -34,7 +35,7 @@ bool SafeScanId(const std::string& id) {
 
 Result<std::unique_ptr<ScanSession>> ScanSession::Start(const fs::path& scans_dir, ScanMeta meta,
                                                         const DiagnoseOptions& diagnose, StreamOptions stream,
-                                                        HeatmapFn heatmap) {
+                                                        HeatmapFn heatmap, ClockStepOptions clock) {
   if (!SafeScanId(meta.scan_id)) {
     return Error{"scan id '" + meta.scan_id + "' must be 1-128 characters of [A-Za-z0-9._-], not starting with '.'"};
   }
@@ -49,6 +50,9 @@ Result<std::unique_ptr<ScanSession>> ScanSession::Start(const fs::path& scans_di
   s->diagnose_ = diagnose;
   s->stream_options_ = std::move(stream);
   s->heatmap_fn_ = std::move(heatmap);
+  std::string why;
+  if (!clock.IsValid(&why)) return Error{why};
+  s->frame_clock_ = s->position_clock_ = s->can_clock_ = ClockStepFilter(clock);
   if (meta.width > 0 && meta.height > 0) {
     if (Status st = s->EnsureWriter(meta.width, meta.height); !st) return st.error();
   }
@@ -79,13 +83,21 @@ Status ScanSession::EnsureWriter(int width, int height) {
   return Status::Ok();
 }
 
-Status ScanSession::AddPosition(const drivers::PositionReport& report) {
+std::vector<SessionClockStep> ScanSession::TakeClockSteps() { return std::exchange(clock_steps_, {}); }
+
+Status ScanSession::AddPosition(const drivers::PositionReport& report, int64_t received_ns) {
+  std::optional<ClockStep> step;
+  const int64_t t = position_clock_.Map(report.timestamp_ns, received_ns, &step);
+  if (step) {
+    clock_steps_.push_back({"positions", *step});
+    ++counters_.clock_steps;
+  }
   if (!std::isfinite(report.x_mm) || !std::isfinite(report.y_mm) ||
-      (!positions_.empty() && report.timestamp_ns <= positions_.back().timestamp_ns)) {
+      (!positions_.empty() && t <= positions_.back().timestamp_ns)) {
     ++counters_.positions_rejected;
     return Status::Ok();
   }
-  const PositionSample p = RoundedAsRecorded({report.timestamp_ns, report.x_mm, report.y_mm});
+  const PositionSample p = RoundedAsRecorded({t, report.x_mm, report.y_mm});
   positions_.push_back(p);
   ++counters_.positions_recorded;
   if (writer_) {
@@ -95,32 +107,52 @@ Status ScanSession::AddPosition(const drivers::PositionReport& report) {
   return Status::Ok();
 }
 
-Status ScanSession::AddCanLine(const std::string& line) {
+Status ScanSession::AddCanLine(const std::string& raw_line, int64_t received_ns) {
   ++counters_.can_lines;
+  // A line on a stepped clock is written on the scan's timeline; a line
+  // without a timestamp is recorded as it came (readers report it).
+  std::string line = raw_line;
+  if (auto frame = ParseCandumpLine(raw_line); frame.ok()) {
+    std::optional<ClockStep> step;
+    const int64_t t = can_clock_.Map(frame->timestamp_ns, received_ns, &step);
+    if (step) {
+      clock_steps_.push_back({"can_log", *step});
+      ++counters_.clock_steps;
+    }
+    if (t != frame->timestamp_ns) {
+      if (auto shifted = ShiftCandumpTimestamp(raw_line, t - frame->timestamp_ns)) line = std::move(*shifted);
+    }
+  }
   if (writer_) return writer_->AddCanLogLine(line);
   // Before the first frame sets the image size the directory does not exist yet.
   constexpr size_t kMaxEarlyLines = 1 << 20;
-  if (early_can_lines_.size() < kMaxEarlyLines) early_can_lines_.push_back(line);
+  if (early_can_lines_.size() < kMaxEarlyLines) early_can_lines_.push_back(std::move(line));
   return Status::Ok();
 }
 
-Status ScanSession::AddFrame(const drivers::CameraFrame& frame) {
+Status ScanSession::AddFrame(const drivers::CameraFrame& frame, int64_t received_ns) {
   const cv::Mat& image = frame.image;
+  std::optional<ClockStep> step;
+  const int64_t t = frame_clock_.Map(frame.timestamp_ns, received_ns, &step);
+  if (step) {
+    clock_steps_.push_back({"frames", *step, next_index_});
+    ++counters_.clock_steps;
+  }
   if (image.empty() || (image.type() != CV_8UC1 && image.type() != CV_16UC1) ||
       (writer_ && (image.cols != meta_.width || image.rows != meta_.height)) ||
-      (last_frame_ns_ && frame.timestamp_ns <= *last_frame_ns_)) {
+      (last_frame_ns_ && t <= *last_frame_ns_)) {
     ++counters_.frames_rejected;
     return Status::Ok();
   }
   if (Status st = EnsureWriter(image.cols, image.rows); !st) return st;
   cv::Mat heatmap = frame.heatmap;
   if (!heatmap.empty() && (heatmap.type() != CV_8UC1 || heatmap.size() != image.size())) heatmap.release();
-  if (Status st = writer_->AddFrame(next_index_, frame.timestamp_ns, image, heatmap); !st) return st;
-  if (!last_frame_ns_) first_frame_ns_ = frame.timestamp_ns;
-  last_frame_ns_ = frame.timestamp_ns;
+  if (Status st = writer_->AddFrame(next_index_, t, image, heatmap); !st) return st;
+  if (!last_frame_ns_) first_frame_ns_ = t;
+  last_frame_ns_ = t;
   char name[32];
   std::snprintf(name, sizeof name, "frame_%06d.png", next_index_);
-  pending_.push_back({FrameEntry{next_index_, frame.timestamp_ns, name}, image, heatmap});
+  pending_.push_back({FrameEntry{next_index_, t, name}, image, heatmap});
   ++next_index_;
   ++counters_.frames_recorded;
   ReleaseBracketed();

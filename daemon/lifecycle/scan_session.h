@@ -13,6 +13,13 @@
 // stream sees what `combwatch diagnose` will read back. Frames never covered
 // by reports are recorded but not registered (counted).
 //
+// Timeline: live frames and reports are stamped on the host's wall clock,
+// which can step (NTP, an operator). Each stream (frames, reports, candump
+// lines) goes through its own ClockStepFilter, fed with the monotonic time
+// the item was received at, so a step is removed before anything is written
+// and the scan keeps one timeline (SCAN_FORMAT.md: one clock for frames and
+// positions). The steps are counted and handed to the daemon to log.
+//
 // Not thread-safe: the daemon's recorder thread owns the session.
 #pragma once
 
@@ -27,6 +34,7 @@
 #include <vector>
 
 #include "core/result.h"
+#include "core/scan/clock_steps.h"
 #include "core/scan/scan.h"
 #include "diagnostics/diagnose.h"
 #include "diagnostics/stream.h"
@@ -41,6 +49,14 @@ struct SessionCounters {
   int64_t positions_recorded = 0;
   int64_t positions_rejected = 0;   // duplicated, out-of-order or non-finite
   int64_t can_lines = 0;
+  int64_t clock_steps = 0;          // steps of an item clock removed from the timeline
+};
+
+// A clock step removed from one of the session's streams.
+struct SessionClockStep {
+  std::string stream;  // "frames", "positions", "can_log"
+  ClockStep step;
+  int64_t frame_index = -1;  // frames: the first frame on the stepped clock
 };
 
 struct SessionOutcome {
@@ -61,19 +77,26 @@ class ScanSession {
   // `heatmap` (optional) computes a frame's bee heatmap for the diagnosis
   // (an ONNX detector); without it the recorded heatmap, if the frame came
   // with one, is used, unless diagnose.heatmaps is kNone.
+  // `clock`: the step filter of every stream (rate 0: timestamps are kept as given).
   using HeatmapFn = std::function<Result<cv::Mat>(const cv::Mat& image)>;
   static Result<std::unique_ptr<ScanSession>> Start(const std::filesystem::path& scans_dir, ScanMeta meta,
                                                     const DiagnoseOptions& diagnose, StreamOptions stream,
-                                                    HeatmapFn heatmap = nullptr);
+                                                    HeatmapFn heatmap = nullptr, ClockStepOptions clock = {0});
   ~ScanSession();
   ScanSession(const ScanSession&) = delete;
   ScanSession& operator=(const ScanSession&) = delete;
 
   // Errors only when the disk refused a write (ENOSPC, EIO): recording
   // cannot go on. Bad data is counted and left out, never an error.
-  Status AddPosition(const drivers::PositionReport& report);
-  Status AddCanLine(const std::string& candump_line);
-  Status AddFrame(const drivers::CameraFrame& frame);
+  // `received_ns`: the monotonic time the item was received (the clock
+  // filters' reference; not read when they are off). Per stream, receipt
+  // times must not decrease.
+  Status AddPosition(const drivers::PositionReport& report, int64_t received_ns = 0);
+  Status AddCanLine(const std::string& candump_line, int64_t received_ns = 0);
+  Status AddFrame(const drivers::CameraFrame& frame, int64_t received_ns = 0);
+
+  // The clock steps removed since the last call, oldest first.
+  std::vector<SessionClockStep> TakeClockSteps();
 
   // Closes the scan: renames it complete, loads it back and finishes the diagnosis.
   Result<SessionOutcome> Finish();
@@ -107,6 +130,8 @@ class ScanSession {
   std::optional<int64_t> last_frame_ns_;
   int64_t first_frame_ns_ = 0;
   SessionCounters counters_;
+  ClockStepFilter frame_clock_, position_clock_, can_clock_;
+  std::vector<SessionClockStep> clock_steps_;
 };
 
 }  // namespace combwatch::daemon

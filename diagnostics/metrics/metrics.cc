@@ -119,6 +119,7 @@ struct MetricsExporter::Impl {
   Family<Counter>* frames_dropped = nullptr;
   Family<Counter>* can_frames = nullptr;
   Family<Counter>* can_errors = nullptr;
+  Family<Counter>* clock_steps = nullptr;
   Family<Counter>* reconnects = nullptr;
   Family<Counter>* scans = nullptr;
   Family<Counter>* pairs_skipped = nullptr;
@@ -213,6 +214,8 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
                                "Camera frames dropped before recording, by reason");
   impl->can_frames = &Make(BuildCounter(), r, "combwatch_can_frames_total", "CAN frames read");
   impl->can_errors = &Make(BuildCounter(), r, "combwatch_can_errors_total", "CAN error frames, by class");
+  impl->clock_steps = &Make(BuildCounter(), r, "combwatch_clock_steps_total",
+                            "Steps of the host clock removed from recorded timestamps, by stream");
   impl->reconnects = &Make(BuildCounter(), r, "combwatch_camera_reconnects_total", "Camera reconnects");
   impl->scans = &Make(BuildCounter(), r, "combwatch_scans_total", "Scans ended, by outcome");
   impl->pairs_skipped = &Make(BuildCounter(), r, "combwatch_pairs_skipped_total",
@@ -236,6 +239,7 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
   impl->can_frames->Add(impl->Device());
   impl->reconnects->Add(impl->Device());
   impl->pairs_skipped->Add(impl->Device());
+  for (const char* stream : {"frames", "positions", "can_log"}) impl->clock_steps->Add(impl->Device({{"stream", stream}}));
   for (ScanOutcome o : {ScanOutcome::kComplete, ScanOutcome::kInterrupted, ScanOutcome::kFailed}) {
     impl->scans->Add(impl->Device({{"outcome", ScanOutcomeName(o)}}));
   }
@@ -337,6 +341,12 @@ void MetricsExporter::AddCanErrors(const std::string& error_class, int64_t n) {
   impl_->can_errors->Add(impl_->Device({{"class", value}})).Increment(double(n));
 }
 
+void MetricsExporter::AddClockSteps(const std::string& stream, int64_t n) {
+  if (n <= 0) return;
+  const std::string value = impl_->Bounded(impl_->clock_steps, stream);
+  impl_->clock_steps->Add(impl_->Device({{"stream", value}})).Increment(double(n));
+}
+
 void MetricsExporter::AddCameraReconnects(int64_t n) {
   if (n > 0) impl_->reconnects->Add(impl_->Device()).Increment(double(n));
 }
@@ -398,6 +408,7 @@ std::vector<std::string> MetricsExporter::MetricNames() {
           "combwatch_frames_dropped_total",
           "combwatch_can_frames_total",
           "combwatch_can_errors_total",
+          "combwatch_clock_steps_total",
           "combwatch_camera_reconnects_total",
           "combwatch_scans_total",
           "combwatch_pairs_skipped_total",

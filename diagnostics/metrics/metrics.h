@@ -101,6 +101,7 @@ class MetricsExporter {
   void AddFramesDropped(const std::string& reason, int64_t n);  // "incomplete", "wrong_format", "device_gap", ...
   void AddCanFrames(int64_t n);
   void AddCanErrors(const std::string& error_class, int64_t n);  // CanStats::errors_by_class keys
+  void AddClockSteps(const std::string& stream, int64_t n);     // "frames", "positions", "can_log"
   void AddCameraReconnects(int64_t n);
   void AddPairsSkipped(int64_t n, const ScanLabels& labels);
   void CountMappingJob(MappingOutcome outcome);

@@ -101,6 +101,7 @@ TEST(DaemonConfig, EveryFieldReadsBackWhatItPrints) {
   c.replay.scans = {"/a", "/b c"};
   c.replay.speed = 2.5;
   c.scan.inactivity_timeout_s = 12;
+  c.scan.clock_step_threshold_ms = 500;
   c.scan.pixel_size_um = 33.3;
   c.scan.mm_to_px = std::array<double, 4>{30, 0.5, -0.25, -30};
   c.scan.image_width = 1280;
@@ -200,6 +201,8 @@ TEST(DaemonConfig, OutOfRangeValuesNameKeyAndLine) {
             "test.toml:2:13: daemon.state_dir: must be an absolute path (got \"spool\")");
   EXPECT_EQ(OnlyError("[scan]\nmm_to_px = [[1.0, 2.0], [2.0, 4.0]]\n"),
             "test.toml:2:12: scan.mm_to_px: must be finite and invertible");
+  EXPECT_EQ(OnlyError("[scan]\nclock_step_threshold_ms = 5\n"),
+            "test.toml:2:27: scan.clock_step_threshold_ms: must be 0 (off) or in [10, 3600000] (got 5.0)");
 }
 
 TEST(DaemonConfig, RegistrationRangesComeFromDiagnoseOptions) {
