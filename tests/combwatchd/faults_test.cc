@@ -6,12 +6,15 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
+#include <map>
 #include <regex>
 #include <thread>
 
 #include <nlohmann/json.hpp>
 
+#include "core/scan/can.h"
 #include "core/scan/scan.h"
 #include "diagnostics/diagnose.h"
 #include "diagnostics/history/history.h"
@@ -43,6 +46,7 @@ struct DaemonRun {
   int exit_code = -1;
   std::string log;
   std::string exposition;  // /metrics during the final scrape window
+  std::vector<std::string> expositions;  // every successful scrape, in order (~3 per second)
   fs::path state;
 };
 
@@ -75,7 +79,10 @@ DaemonRun Replay(const fs::path& work, const std::vector<fs::path>& scans, const
       break;
     }
     auto m = testing::HttpRequest("127.0.0.1", port, "GET", "/metrics", "", 1000);
-    if (m.ok() && m->status == 200) r.exposition = m->body;
+    if (m.ok() && m->status == 200) {
+      r.exposition = m->body;
+      r.expositions.push_back(m->body);
+    }
   }
   r.log = testing::ReadFile(work / "combwatchd.log");
   return r;
@@ -210,6 +217,109 @@ TEST(DaemonFaults, LockedHistoryIsRetriedAndNothingIsLost) {
   auto rows = (*h)->Scans();
   ASSERT_TRUE(rows.ok());
   EXPECT_EQ(rows->size(), 2u);
+}
+
+// Host clock steps mid-scan, live-like (paced, so receipt times mean
+// something): both clocks 30 s back at frame 8, then the CAN clock alone 20 s
+// forward at frame 16. The scan keeps its recorded timeline: no frame is lost,
+// every frame keeps its position. With the filter off the same faults lose
+// the frames after the backward step.
+TEST(DaemonFaults, HostClockStepsLoseNoFrameAndKeepOneTimeline) {
+  const fs::path work = testing::TempDir("faults_clock");
+  const fs::path scan = SmallScan(work / "scan", "clock", 67);
+  auto original = LoadScan(scan);
+  ASSERT_TRUE(original.ok());
+  ASSERT_EQ(original->frames.size(), 24u);
+  const std::string faults = R"({"clock_jumps": [{"at_frame": 8, "step_ms": -30000},
+                                                  {"at_frame": 16, "step_ms": 20000, "clocks": "positions"}]})";
+  const DaemonRun r = Replay(work, {scan}, faults, {"--replay-speed", "2"});
+  ASSERT_EQ(r.exit_code, 0) << r.log;
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_clock_steps_total", "stream=\"frames\""), 1.0) << r.exposition;
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_clock_steps_total", "stream=\"positions\""), 2.0) << r.exposition;
+  EXPECT_NE(r.log.find("host clock stepped -"), std::string::npos) << r.log;
+  EXPECT_NE(r.log.find("host clock stepped +"), std::string::npos) << r.log;
+  auto recorded = LoadScan(r.state / "scans/clock");
+  ASSERT_TRUE(recorded.ok());
+  EXPECT_TRUE(recorded->issues.empty()) << recorded->issues.front().ToString();
+  ASSERT_EQ(recorded->frames.size(), 24u) << r.log;
+  // The timeline is the recorded one, within the receipt delays (x speed);
+  // the steps were 20 and 30 s.
+  const double mm_to_px = original->meta.mm_to_px[0];
+  double worst_ms = 0, worst_px = 0;
+  for (size_t k = 0; k < 24; ++k) {
+    const double error_ms =
+        std::abs(double(recorded->frames[k].timestamp_ns - original->frames[k].timestamp_ns)) * 1e-6;
+    worst_ms = std::max(worst_ms, error_ms);
+    // A second (receipt time) after the step its removal is refined by the
+    // least delayed frames: then the timeline is the recorded one to a few ms.
+    if (k >= 13) EXPECT_LT(error_ms, 20.0) << "frame " << k;
+    ASSERT_TRUE(recorded->frame_position_mm[k] && original->frame_position_mm[k]) << k;
+    const auto& a = *recorded->frame_position_mm[k];
+    const auto& b = *original->frame_position_mm[k];
+    worst_px = std::max(worst_px, std::hypot(a[0] - b[0], a[1] - b[1]) * mm_to_px);
+  }
+  std::printf("clock steps removed: worst frame time error %.1f ms, worst frame position error %.2f px\n", worst_ms,
+              worst_px);
+  EXPECT_LT(worst_ms, 150.0);
+  EXPECT_LT(worst_px, 0.15 * 1000 * 0.03 * mm_to_px);  // 150 ms at the sim gantry's 30 mm/s
+  auto d = DiagnosisOf(r, "clock");
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->summary.positioned_frames, 24u);
+
+  // The same faults without the filter: the frames after the backward step are lost.
+  const fs::path off = work / "off";
+  fs::create_directories(off);
+  std::ofstream(off / "combwatchd.toml") << "[scan]\nclock_step_threshold_ms = 0\n";
+  const DaemonRun unfiltered =
+      Replay(off, {scan}, faults, {"--replay-speed", "2", "--config", (off / "combwatchd.toml").string()});
+  ASSERT_EQ(unfiltered.exit_code, 0) << unfiltered.log;
+  EXPECT_LT(RecordedFrames(unfiltered.state / "scans/clock"), 24u);
+  EXPECT_EQ(MetricSum(unfiltered.exposition, "combwatch_clock_steps_total"), 0.0);
+}
+
+// A CAN bus-off mid-scan: error frames, then no position report for 4 s
+// (recorded time; the replay runs at twice the pace), then the controller
+// restarts. Counted by class, logged once each way, written to can.log, the
+// positions component WARN meanwhile and OK after; every frame is recorded.
+TEST(DaemonFaults, CanBusOffIsCountedLoggedAndRecorded) {
+  const fs::path work = testing::TempDir("faults_busoff");
+  const fs::path scan = SmallScan(work / "scan", "busoff", 68);
+  const std::string faults = R"({"can_errors": [{"before_report": 150, "class": "bus_off"},
+                                                 {"before_report": 350, "class": "restarted"},
+                                                 {"before_report": 400, "class": "protocol", "count": 3}],
+                                 "position_gaps": [{"first": 150, "count": 200}]})";
+  const DaemonRun r = Replay(work, {scan}, faults, {"--replay-speed", "2"});
+  ASSERT_EQ(r.exit_code, 0) << r.log;
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_can_errors_total", "class=\"bus_off\""), 1.0) << r.exposition;
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_can_errors_total", "class=\"restarted\""), 1.0);
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_can_errors_total", "class=\"protocol\""), 3.0);
+  const size_t off = r.log.find("CAN bus-off: the controller left the bus");
+  ASSERT_NE(off, std::string::npos) << r.log;
+  EXPECT_EQ(r.log.find("CAN bus-off: the controller left the bus", off + 1), std::string::npos);  // once
+  const size_t back = r.log.find("position reports again");
+  ASSERT_NE(back, std::string::npos) << r.log;
+  EXPECT_GT(back, off);
+  EXPECT_NE(r.log.find("4.000 s (report time) after the CAN bus-off"), std::string::npos) << r.log;  // 200 reports at 50 Hz
+  // Health: some scrape during the gap saw positions WARN; the last one OK.
+  const std::string positions = "component=\"positions\"";
+  int warned = 0;
+  for (const auto& e : r.expositions) warned += MetricSum(e, "combwatch_component_status", positions) == 1.0;
+  EXPECT_GT(warned, 0) << r.expositions.size() << " scrapes";
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_component_status", positions), 0.0);
+  EXPECT_EQ(RecordedFrames(r.state / "scans/busoff"), 24u);
+  // can.log holds the five error frames, by class.
+  std::ifstream can_log(r.state / "scans/busoff/can.log");
+  std::map<std::string, int> classes;
+  for (std::string line; std::getline(can_log, line);) {
+    auto f = ParseCandumpLine(line);
+    ASSERT_TRUE(f.ok()) << line;
+    ASSERT_TRUE(f->error) << line;
+    ++classes[CanErrorClasses(f->id).front()];
+  }
+  EXPECT_EQ(classes, (std::map<std::string, int>{{"bus_off", 1}, {"protocol", 3}, {"restarted", 1}}));
+  auto d = DiagnosisOf(r, "busoff");
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->summary.frames, 24u);
 }
 
 }  // namespace
