@@ -183,8 +183,9 @@ Result<CanFrame> ParseCandumpLine(std::string_view line) {
 }
 
 std::optional<std::string> ShiftCandumpTimestamp(std::string_view line, int64_t delta_ns) {
-  const size_t open = line.find_first_not_of(" \t");
-  if (open == std::string_view::npos || line[open] != '(') return std::nullopt;
+  size_t open = 0;  // leading white space as ParseCandumpLine skips it
+  while (open < line.size() && IsSpace(line[open])) ++open;
+  if (open == line.size() || line[open] != '(') return std::nullopt;
   const size_t close = line.find(')', open);
   if (close == std::string_view::npos) return std::nullopt;
   const auto ts = ParseTimestampNs(line.substr(open + 1, close - open - 1));

@@ -488,6 +488,7 @@ TEST(CanShift, MovesTheTimestampAndKeepsTheRest) {
   EXPECT_EQ(ShiftCandumpTimestamp("(1723716000.123456) vcan1 20000040#0000000000000000 R", -123'457'000),
             "(1723715999.999999) vcan1 20000040#0000000000000000 R");
   EXPECT_EQ(ShiftCandumpTimestamp("(0000000001.5) can0 310#00", 0), "(0000000001.500000) can0 310#00");
+  EXPECT_EQ(ShiftCandumpTimestamp("\n (1.100000) can0 310#00", 1000), "\n (0000000001.100001) can0 310#00");
   EXPECT_FALSE(ShiftCandumpTimestamp("can0 310#00", 1));
   EXPECT_FALSE(ShiftCandumpTimestamp("(12x.5) can0 310#00", 1));
   EXPECT_FALSE(ShiftCandumpTimestamp("(1.000000) can0 310#00", -2'000'000'000));
