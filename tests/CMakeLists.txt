@@ -10,7 +10,7 @@ endif()
 file(GLOB DRIVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/drivers/*_test.cc)
 if(DRIVER_TESTS)
   combwatch_add_test(combwatch_drivers_tests SOURCES ${DRIVER_TESTS} tests_common.cc
-                     LIBS combwatch_drivers PkgConfig::ARAVIS PkgConfig::GPIODCXX)
+                     LIBS combwatch_drivers combwatch_test_support PkgConfig::ARAVIS PkgConfig::GPIODCXX)
 endif()
 
 file(GLOB DIAG_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/diagnostics/*_test.cc)

@@ -101,7 +101,7 @@ int main(int argc, char** argv) {
     std::printf("%s: configuration is valid\n", config_path.empty() ? "(defaults)" : config_path.c_str());
     return 0;
   }
-  if (exit_after_replay && config.camera.driver != CameraDriver::kReplay) {
+  if (exit_after_replay && config.positions.driver != PositionDriver::kReplay) {
     std::fprintf(stderr, "combwatchd: --exit-after-replay needs --replay (or replay drivers in the configuration)\n");
     return 2;
   }

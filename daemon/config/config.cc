@@ -607,10 +607,15 @@ std::vector<ConfigProblem> DaemonConfig::Problems() const {
   // positions
   const bool camera_replay = cam.driver == CameraDriver::kReplay;
   const bool positions_replay = positions.driver == PositionDriver::kReplay;
-  if (camera_replay != positions_replay) {
-    add("positions.driver", std::string("replay drives both camera and positions: camera.driver is \"") +
+  if (camera_replay && !positions_replay) {
+    add("positions.driver", std::string("a replayed camera needs the replayed positions: camera.driver is \"") +
                                 CameraDriverName(cam.driver) + "\", positions.driver is \"" +
                                 PositionDriverName(positions.driver) + "\"");
+  }
+  if (positions_replay && !camera_replay && replay.speed <= 0) {
+    // Recorded gantry motion for a live camera: the reports are re-timed onto the wall clock.
+    add("replay.speed", "must be > 0 when a live camera (camera.driver \"" + std::string(CameraDriverName(cam.driver)) +
+                            "\") takes its positions from the replay" + Got(replay.speed));
   }
   if (positions.driver == PositionDriver::kSocketCan &&
       (positions.interface.empty() || positions.interface.size() > 15 ||

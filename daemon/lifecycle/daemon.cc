@@ -97,6 +97,7 @@ ScanMeta LiveScanMeta(const DaemonConfig& c, int64_t start_ns, int64_t scan_numb
 
 struct Drivers {
   std::shared_ptr<drivers::Replay> replay;
+  bool replay_camera = false;  // the frames come from the replay too (else: a live camera, replayed positions)
   std::unique_ptr<drivers::FrameSource> camera;
   std::unique_ptr<drivers::PositionSource> positions;
   std::unique_ptr<drivers::GpioLines> gpio;
@@ -104,22 +105,26 @@ struct Drivers {
 
 Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& faults, int replay_gap_ms) {
   Drivers d;
-  const bool replay = c.camera.driver == CameraDriver::kReplay || c.positions.driver == PositionDriver::kReplay;
-  if (replay) {
-    if (c.camera.driver != CameraDriver::kReplay || c.positions.driver != PositionDriver::kReplay)
-      return Error{"camera.driver and positions.driver must both be \"replay\" to replay recorded scans"};
+  const bool camera_replay = c.camera.driver == CameraDriver::kReplay;
+  const bool positions_replay = c.positions.driver == PositionDriver::kReplay;
+  if (camera_replay && !positions_replay)
+    return Error{"camera.driver \"replay\" needs positions.driver \"replay\": the replay's frames need its positions"};
+  if (positions_replay) {
     drivers::ReplayOptions o;
     for (const auto& s : c.replay.scans) o.scan_dirs.emplace_back(s);
     o.speed = c.replay.speed;
     o.skip_unloadable_scans = true;  // the daemon never dies on data
     o.faults = faults;
     o.inter_scan_gap_ms = replay_gap_ms;
+    o.positions_only = !camera_replay;  // a live camera with recorded gantry motion
     auto r = drivers::Replay::Create(o);
     if (!r.ok()) return r.error();
     d.replay = *r;
-    d.camera = d.replay->Camera();
+    if (camera_replay) d.camera = d.replay->Camera();
+    d.replay_camera = camera_replay;
     d.positions = d.replay->Positions();
-  } else {
+  }
+  if (!camera_replay) {
     if (c.camera.driver == CameraDriver::kAravis) {
       drivers::AravisOptions o;
       o.device_id = c.camera.device_id;
@@ -146,6 +151,8 @@ Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& 
       if (!o.IsValid(&why)) return Error{"camera: " + why};
       d.camera = drivers::MakeV4l2Camera(o);
     }
+  }
+  if (!positions_replay) {
     drivers::SocketCanOptions o;
     o.interface = c.positions.interface;
     o.dbc_file = c.positions.dbc_file;
@@ -354,7 +361,7 @@ class Daemon {
 void Daemon::Acquisition() {
   auto& cam = *drivers_.camera;
   auto& pos = *drivers_.positions;
-  const bool replay = drivers_.replay != nullptr;
+  const bool replay = drivers_.replay_camera;
   // A live source never waits for the recorder (frames dropped there are
   // counted); a replay is not real time and waits instead of dropping.
   const bool block = replay;
@@ -479,7 +486,8 @@ void Daemon::Acquisition() {
       camera_stats_ = cam.Stats();
       can_stats_ = pos.Stats();
     }
-    if (replay && cam.Exhausted() && pos.Exhausted()) break;
+    // The replay is over once its positions are (and its frames, when it plays them).
+    if (drivers_.replay && pos.Exhausted() && (!replay || cam.Exhausted())) break;
   }
   acquisition_done_ = true;
   if (drivers_.gpio && gpio_open) {
@@ -545,6 +553,11 @@ bool Daemon::StorageAcceptsWrites(std::string* why) {
 void Daemon::StartScan(const drivers::ScanControlEvent& control) {
   if (session_) StopScan(/*interrupted=*/true, "a new scan started before this one stopped");
   ScanMeta meta = control.meta ? *control.meta : LiveScanMeta(config_, control.timestamp_ns ? control.timestamp_ns : NowNs(), control.scan_number);
+  if (control.meta && !drivers_.replay_camera) {
+    // Recorded gantry motion, live frames: the camera's size is the configured one.
+    meta.width = config_.scan.image_width;
+    meta.height = config_.scan.image_height;
+  }
   if (meta.robot.empty()) meta.robot = config_.labels.robot;
   if (meta.side.empty()) meta.side = config_.labels.side;
   if (storage_blocked_) {
@@ -567,7 +580,7 @@ void Daemon::StartScan(const drivers::ScanControlEvent& control) {
   StreamOptions stream;
   // A replay as fast as possible is not real time: registration may take the
   // time it needs. Anything live (or paced) must never hold up recording.
-  stream.block_when_full = drivers_.replay && config_.replay.speed == 0;
+  stream.block_when_full = drivers_.replay_camera && config_.replay.speed == 0;
   // Each queued task holds a decoded frame and each prepared one four float
   // planes (33 MB at 1920x1080): keep just enough work queued to feed the
   // workers, not the library's default.
@@ -586,10 +599,11 @@ void Daemon::StartScan(const drivers::ScanControlEvent& control) {
     stream.heatmap_source = "scan";  // the frames' own heatmaps (replay), where they have one
   }
   if (metrics_) stream.on_pair = [m = metrics_.get()](const PairDiagnosis& p) { m->ObservePairRegistration(p.seconds); };
-  // Live sources run in real time; a paced replay at its speed; a replay as
-  // fast as possible has receipt times that say nothing about its clock.
+  // Live sources run in real time (so do positions replayed for a live
+  // camera: re-timed onto the wall clock); a paced replay at its speed; a
+  // replay as fast as possible has receipt times that say nothing.
   ClockStepOptions clock;
-  clock.rate = drivers_.replay ? config_.replay.speed : 1.0;
+  clock.rate = drivers_.replay_camera ? config_.replay.speed : 1.0;
   if (config_.scan.clock_step_threshold_ms <= 0) clock.rate = 0;
   clock.threshold_ns = int64_t(config_.scan.clock_step_threshold_ms * 1e6);
   if (clock.rate == 0) clock.threshold_ns = ClockStepOptions{}.threshold_ns;

@@ -65,11 +65,18 @@ bool ReplayOptions::IsValid(std::string* error) const {
   if (!(speed >= 0) || speed > 1e6) return fail("replay: speed must be 0 (as fast as possible) or in (0, 1e6]");
   if (inter_scan_gap_ms < 0) return fail("replay: inter_scan_gap_ms must not be negative");
   if (max_items_per_read < 1) return fail("replay: max_items_per_read must be at least 1");
+  if (positions_only && speed <= 0)
+    return fail("replay: positions only (a live camera) needs speed > 0: the reports are re-timed onto the wall clock");
   if (image_limits.max_width < 1 || image_limits.max_height < 1) return fail("replay: image limits must be positive");
   return faults.IsValid(error);
 }
 
 namespace {
+
+int64_t RealtimeNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
 
 int64_t SteadyNowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
@@ -163,6 +170,9 @@ class ReplayImpl : public Replay, public std::enable_shared_from_this<ReplayImpl
   bool NextCanLine(std::string* line, int64_t* t_ns);
   // What the faulted clocks add to an item of scan `scan` recorded at t_ns.
   int64_t ClockShiftNs(size_t scan, int64_t t_ns, bool positions) const;
+  // The delivered timestamp of a position-side item of the current scan
+  // recorded at t_ns: re-timed (positions_only) and clock-faulted.
+  int64_t DeliveredNs(int64_t t_ns) const;
   // Delivers the injected error frames due before delivered report `index`.
   void DeliverCanErrors(PlayScan& p, size_t index, PositionBatch* batch);
 
@@ -186,6 +196,7 @@ class ReplayImpl : public Replay, public std::enable_shared_from_this<ReplayImpl
   bool started_ = false;       // kStart of pos_scan_ delivered
   size_t reports_sent_ = 0;    // of pos_scan_
   int64_t scan_wall_start_ns_ = 0;
+  int64_t scan_realtime_start_ns_ = 0;  // positions_only: CLOCK_REALTIME at the kStart
   int64_t next_start_ns_ = 0;  // steady time the next kStart may go
   std::ifstream can_log_;
   bool can_log_done_ = true;
@@ -298,7 +309,8 @@ Status ReplayImpl::Init() {
     for (const auto& fe : scan.frames) span(fe.timestamp_ns);
     play_.push_back(std::move(p));
   }
-  camera_done_.assign(play_.size(), false);
+  // Positions only: no camera face plays the frames, nothing to wait for.
+  camera_done_.assign(play_.size(), options_.positions_only);
   for (const auto& j : f.clock_jumps) {
     if (j.at_frame >= frame_number)
       return Error{"replay faults: clock_jumps: frame " + std::to_string(j.at_frame) + " is past the replay's " +
@@ -346,6 +358,14 @@ int64_t ReplayImpl::ClockShiftNs(size_t scan, int64_t t_ns, bool positions) cons
   return shift;
 }
 
+int64_t ReplayImpl::DeliveredNs(int64_t t_ns) const {
+  int64_t t = t_ns;
+  if (options_.positions_only)
+    t = scan_realtime_start_ns_ +
+        static_cast<int64_t>(static_cast<double>(t_ns - play_[pos_scan_].t0_ns) / options_.speed);
+  return t + ClockShiftNs(pos_scan_, t_ns, /*positions=*/true);
+}
+
 void ReplayImpl::DeliverCanErrors(PlayScan& p, size_t index, PositionBatch* batch) {
   const auto [first, last] = p.errors_before.equal_range(index);
   if (first == last) return;
@@ -356,7 +376,7 @@ void ReplayImpl::DeliverCanErrors(PlayScan& p, size_t index, PositionBatch* batc
     error.error = true;
     error.id = *CanErrorClassBit(e.error_class);  // validated
     error.len = 8;
-    error.timestamp_ns = t + ClockShiftNs(pos_scan_, t, /*positions=*/true);
+    error.timestamp_ns = DeliveredNs(t);
     const std::string line = FormatCandumpLine(error);
     for (int n = 0; n < e.count; ++n) {
       batch->candump_lines.push_back(line);
@@ -407,16 +427,17 @@ Status ReplayImpl::Read(PositionBatch* batch) {
         ArmTimer(next_start_ns_);
         break;
       }
+      scan_wall_start_ns_ = now;
+      scan_realtime_start_ns_ = RealtimeNowNs();
       ScanControlEvent start;
       start.kind = ScanControlEvent::Kind::kStart;
-      start.timestamp_ns = p.t0_ns;
+      start.timestamp_ns = DeliveredNs(p.t0_ns);
       start.meta = p.scan->meta;
       start.report_index = batch->reports.size();
       start.line_index = batch->candump_lines.size();
       batch->control.push_back(std::move(start));
       started_ = true;
       reports_sent_ = 0;
-      scan_wall_start_ns_ = now;
       can_log_.close();
       can_log_.clear();
       have_pending_line_ = false;
@@ -449,7 +470,7 @@ Status ReplayImpl::Read(PositionBatch* batch) {
           next_due = next_due < 0 ? due : std::min(next_due, due);
           break;
         }
-        if (const int64_t shift = ClockShiftNs(pos_scan_, line_ns, /*positions=*/true); shift != 0) {
+        if (const int64_t shift = DeliveredNs(line_ns) - line_ns; shift != 0) {
           if (auto shifted = ShiftCandumpTimestamp(line, shift)) line = std::move(*shifted);
         }
         batch->candump_lines.push_back(std::move(line));
@@ -474,7 +495,7 @@ Status ReplayImpl::Read(PositionBatch* batch) {
         DeliverCanErrors(p, reports_sent_, batch);
       }
       PositionReport r = p.reports[reports_sent_++];
-      r.timestamp_ns += ClockShiftNs(pos_scan_, r.timestamp_ns, /*positions=*/true);
+      r.timestamp_ns = DeliveredNs(r.timestamp_ns);
       batch->reports.push_back(r);
       ++can_stats_.position_reports;
       progressed = true;
@@ -498,7 +519,7 @@ Status ReplayImpl::Read(PositionBatch* batch) {
     }
     ScanControlEvent stop;
     stop.kind = ScanControlEvent::Kind::kStop;
-    stop.timestamp_ns = p.t_end_ns;
+    stop.timestamp_ns = DeliveredNs(p.t_end_ns);
     stop.report_index = batch->reports.size();
       stop.line_index = batch->candump_lines.size();
       batch->control.push_back(std::move(stop));

@@ -19,6 +19,12 @@
 // A frame whose image cannot be read is counted (CameraStats::unreadable)
 // and skipped; the replay never stops on data. The PositionSource's Fd() is
 // an eventfd, readable when Read has something to deliver.
+// Positions only (`positions_only`): a live camera supplies the frames and
+// the camera face is not used. Each scan's kStop then does not wait for a
+// camera, and every delivered timestamp is re-timed onto the wall clock
+// (CLOCK_REALTIME) from the moment its kStart is delivered, at the pace:
+// delivered = wall time at kStart + (recorded - scan start) / speed, so live
+// frames fall between the reports. Needs speed > 0.
 // Fault injection (ReplayFaults) perturbs what the consumers see, for the
 // reliability tests. Grab and Read may be called from different threads.
 #pragma once
@@ -87,6 +93,7 @@ struct ReplayOptions {
   bool heatmaps = true;           // deliver recorded heatmaps when present
   bool skip_unloadable_scans = false;  // false: Create fails naming the directory
   int max_items_per_read = 65536;      // reports (and candump lines) per Read; the fd stays readable for the rest
+  bool positions_only = false;         // a live camera supplies the frames (see above)
   ImageLimits image_limits;
   ReplayFaults faults;
 

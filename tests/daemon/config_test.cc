@@ -262,8 +262,12 @@ TEST(DaemonConfig, CrossFieldProblemsPointAtAKeyThatWasWritten) {
   EXPECT_EQ(OnlyError("[gpio]\nfault_line = 4\n"), "test.toml:2:14: gpio.fault_line: needs gpio.chip");
   // The key involved was not written: the file alone is named.
   EXPECT_EQ(OnlyError("[camera]\ndriver = \"replay\"\n[replay]\nscans = [\"/s\"]\n"),
-            "test.toml: positions.driver: replay drives both camera and positions: camera.driver is \"replay\", "
-            "positions.driver is \"socketcan\"");
+            "test.toml: positions.driver: a replayed camera needs the replayed positions: camera.driver is "
+            "\"replay\", positions.driver is \"socketcan\"");
+  // A live camera with recorded gantry motion needs a pace.
+  EXPECT_EQ(OnlyError("[positions]\ndriver = \"replay\"\n[replay]\nscans = [\"/s\"]\n"),
+            "test.toml: replay.speed: must be > 0 when a live camera (camera.driver \"aravis\") takes its positions "
+            "from the replay (got 0.0)");
   EXPECT_EQ(OnlyError("[camera]\ndriver = \"v4l2\"\nv4l2_format = \"Y16\"\n"),
             "test.toml: camera.pixel_format: must be Mono16 with v4l2_format = \"Y16\" (got \"Mono8\")");
 }

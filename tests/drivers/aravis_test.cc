@@ -4,19 +4,12 @@
 #include "drivers/aravis/aravis_camera.h"
 
 #include <gtest/gtest.h>
-#include <signal.h>
-#include <spawn.h>
-#include <fcntl.h>
-#include <sys/file.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
-#include <fstream>
 #include <thread>
 
-extern char** environ;
+#include "tests/support/fake_gv_camera.h"
 
 namespace combwatch::drivers {
 namespace {
@@ -152,69 +145,16 @@ TEST_F(AravisFake, UnknownDeviceAndBadOptionsAreErrors) {
 // ---------------------------------------------------------------------------
 // GigE Vision on loopback.
 
-constexpr const char* kFakeGv = "/usr/bin/arv-fake-gv-camera-0.8";
-
-// The fake listens on an interface address, and lo has only 127.0.0.1: one
-// fake at a time on this machine owns UDP port 3956 there. Test processes
-// (ctest runs each test in its own) take this lock for the fake's lifetime.
-class LoopbackLock {
- public:
-  LoopbackLock() {
-    fd_ = ::open("/tmp/combwatch-arv-fake-gv.lock", O_RDWR | O_CREAT | O_CLOEXEC, 0666);
-    if (fd_ >= 0) ::flock(fd_, LOCK_EX);
-  }
-  ~LoopbackLock() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-
- private:
-  int fd_ = -1;
-};
+using testing::FakeGvCamera;
+using testing::LoopbackLock;
+constexpr const char* kFakeGv = testing::kFakeGvCamera;
 
 std::string OwnLoopbackAddress() { return "127.0.0.1"; }
-
-class FakeGvCamera {
- public:
-  explicit FakeGvCamera(const std::string& address, int lost_per_thousand = 0) {
-    std::vector<std::string> args = {kFakeGv, "-i", address, "-s", "CW" + std::to_string(::getpid())};
-    if (lost_per_thousand > 0) args.insert(args.end(), {"-r", std::to_string(lost_per_thousand)});
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
-    posix_spawn_file_actions_addopen(&actions, 2, "/dev/null", O_WRONLY, 0);
-    if (posix_spawn(&pid_, kFakeGv, &actions, nullptr, argv.data(), environ) != 0) pid_ = -1;
-    posix_spawn_file_actions_destroy(&actions);
-  }
-  ~FakeGvCamera() { Kill(); }
-  bool started() const { return pid_ > 0; }
-  void Kill() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGKILL);
-    ::waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-  }
-
- private:
-  pid_t pid_ = -1;
-};
-
-// True once a UDP socket is bound to 127.0.0.1:3956 (/proc/net/udp lists
-// it as 0100007F:0F74), i.e. the fake is ready for Open.
-bool FakeListening() {
-  std::ifstream udp("/proc/net/udp");
-  std::string line;
-  while (std::getline(udp, line))
-    if (line.find(" 0100007F:0F74 ") != std::string::npos) return true;
-  return false;
-}
 
 // Opens once the fake has bound its socket (it takes a moment to start).
 Status OpenWithin(FrameSource& camera, int ms) {
   const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
-  while (!FakeListening() && std::chrono::steady_clock::now() < until)
+  while (!testing::FakeGvCameraListening() && std::chrono::steady_clock::now() < until)
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   Status s = camera.Open();
   while (!s.ok() && std::chrono::steady_clock::now() < until) {

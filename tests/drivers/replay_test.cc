@@ -376,6 +376,65 @@ TEST(Replay, ClockJumpsAndCanErrorFramesAreInjected) {
   EXPECT_EQ(stats.errors_by_class.count("restarted"), 0u);  // report 1000 is in no scan
 }
 
+TEST(Replay, PositionsOnlyRetimesOntoTheWallClockAndNeedsNoCamera) {
+  const fs::path root = testing::TempDir("replay-positions-only");
+  ScanSpec a, b;
+  a.can_log = true;
+  b.id = "replay-b";
+  ReplayOptions options;
+  options.scan_dirs = {WriteScan(root, a), WriteScan(root, b)};
+  options.positions_only = true;
+  options.speed = 4;
+  auto replay = Replay::Create(options);
+  ASSERT_TRUE(replay.ok()) << replay.error().message;
+  const auto& recorded = (*replay)->Scans()[0].positions;
+  auto positions = (*replay)->Positions();
+  ASSERT_TRUE(positions->Open().ok());
+  std::vector<PositionReport> reports;
+  std::vector<int64_t> delivered_wall;  // CLOCK_REALTIME when each report was read
+  std::vector<std::string> lines;
+  int starts = 0, stops = 0;
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (!positions->Exhausted() && std::chrono::steady_clock::now() < give_up) {
+    pollfd p{positions->Fd(), POLLIN, 0};
+    ::poll(&p, 1, 100);
+    PositionBatch batch;
+    ASSERT_TRUE(positions->Read(&batch).ok());
+    const int64_t wall = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                             std::chrono::system_clock::now().time_since_epoch()).count();
+    for (const auto& r : batch.reports) {
+      reports.push_back(r);
+      delivered_wall.push_back(wall);
+    }
+    for (const auto& l : batch.candump_lines) lines.push_back(l);
+    for (const auto& c : batch.control) (c.kind == ScanControlEvent::Kind::kStart ? starts : stops)++;
+  }
+  // Both scans ran to their stop without any camera.
+  EXPECT_EQ(starts, 2);
+  EXPECT_EQ(stops, 2);
+  ASSERT_GT(reports.size(), recorded.size());
+  // Each report is stamped on the wall clock, close to when it was read, and
+  // the recorded spacing is kept at a quarter.
+  for (size_t i = 0; i < reports.size(); ++i) {
+    EXPECT_LE(reports[i].timestamp_ns, delivered_wall[i] + 1 * kMs) << i;
+    EXPECT_GT(reports[i].timestamp_ns, delivered_wall[i] - 500 * kMs) << i;
+  }
+  for (size_t i = 1; i < recorded.size(); ++i)
+    EXPECT_NEAR(double(reports[i].timestamp_ns - reports[i - 1].timestamp_ns),
+                double(recorded[i].timestamp_ns - recorded[i - 1].timestamp_ns) / 4, 1000.0)
+        << i;
+  // can.log lines move with them.
+  ASSERT_EQ(lines.size(), recorded.size());
+  auto first = ParseCandumpLine(lines.front());
+  ASSERT_TRUE(first.ok());
+  EXPECT_EQ(first->timestamp_ns / 1000, reports.front().timestamp_ns / 1000);
+
+  options.speed = 0;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("speed > 0"), std::string::npos) << error;
+}
+
 TEST(Replay, FaultOptionsAreValidated) {
   ReplayOptions options;
   options.scan_dirs = {"x"};
