@@ -8,6 +8,8 @@
 #include <mutex>
 #include <thread>
 
+#include "drivers/realtime_clock.h"
+
 namespace combwatch::drivers {
 
 const char* ToString(AravisOptions::PixelFormat format) {
@@ -62,12 +64,6 @@ void EnableAravisFakeInterface(const std::string& genicam_xml_file) {
 }
 
 namespace {
-
-int64_t RealtimeNowNs() {
-  timespec ts{};
-  ::clock_gettime(CLOCK_REALTIME, &ts);
-  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
-}
 
 // Takes a GError into a message and frees it.
 std::string Take(GError*& error) {

@@ -2,6 +2,8 @@
 
 #include <ctime>
 
+#include "drivers/realtime_clock.h"
+
 namespace combwatch::drivers {
 
 bool GpioOptions::IsValid(std::string* error) const {
@@ -20,12 +22,6 @@ bool GpioOptions::IsValid(std::string* error) const {
 }
 
 namespace {
-
-int64_t RealtimeNowNs() {
-  timespec ts{};
-  ::clock_gettime(CLOCK_REALTIME, &ts);
-  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
-}
 
 class GpioLogic : public GpioLines {
  public:

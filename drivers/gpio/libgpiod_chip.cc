@@ -8,15 +8,10 @@
 #include <optional>
 
 #include "drivers/gpio/gpio_lines.h"
+#include "drivers/realtime_clock.h"
 
 namespace combwatch::drivers {
 namespace {
-
-int64_t RealtimeNowNs() {
-  timespec ts{};
-  ::clock_gettime(CLOCK_REALTIME, &ts);
-  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
-}
 
 class LibgpiodChip : public GpioChip {
  public:

@@ -15,6 +15,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "drivers/realtime_clock.h"
+
 namespace combwatch::drivers {
 namespace fs = std::filesystem;
 
@@ -72,11 +74,6 @@ bool ReplayOptions::IsValid(std::string* error) const {
 }
 
 namespace {
-
-int64_t RealtimeNowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 int64_t SteadyNowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())

@@ -9,14 +9,10 @@
 #include <cstring>
 #include <ctime>
 
+#include "drivers/realtime_clock.h"
+
 namespace combwatch::drivers {
 namespace {
-
-int64_t RealtimeNowNs() {
-  timespec ts{};
-  ::clock_gettime(CLOCK_REALTIME, &ts);
-  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
-}
 
 // The class table lives in core (the scan format counts error frames too);
 // its numbers must be the kernel's.

@@ -11,6 +11,8 @@
 #include <cstring>
 #include <ctime>
 
+#include "drivers/realtime_clock.h"
+
 namespace combwatch::drivers {
 
 bool V4l2Options::IsValid(std::string* error) const {
@@ -33,12 +35,6 @@ int Ioctl(int fd, unsigned long request, void* arg) {
     r = ::ioctl(fd, request, arg);
   } while (r < 0 && errno == EINTR);
   return r;
-}
-
-int64_t RealtimeNowNs() {
-  timespec ts{};
-  ::clock_gettime(CLOCK_REALTIME, &ts);
-  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
 }
 
 class V4l2Camera : public FrameSource {
