@@ -602,11 +602,14 @@ void Daemon::StartScan(const drivers::ScanControlEvent& control) {
   // Live sources run in real time (so do positions replayed for a live
   // camera: re-timed onto the wall clock); a paced replay at its speed; a
   // replay as fast as possible has receipt times that say nothing.
+  // A threshold of 0 turns the filters off (rate 0; the default threshold stays, valid).
   ClockStepOptions clock;
-  clock.rate = drivers_.replay_camera ? config_.replay.speed : 1.0;
-  if (config_.scan.clock_step_threshold_ms <= 0) clock.rate = 0;
-  clock.threshold_ns = int64_t(config_.scan.clock_step_threshold_ms * 1e6);
-  if (clock.rate == 0) clock.threshold_ns = ClockStepOptions{}.threshold_ns;
+  if (const double threshold_ms = config_.scan.clock_step_threshold_ms; threshold_ms > 0) {
+    clock.rate = drivers_.replay_camera ? config_.replay.speed : 1.0;
+    clock.threshold_ns = int64_t(threshold_ms * 1e6);
+  } else {
+    clock.rate = 0;
+  }
   auto s = ScanSession::Start(scans_dir_, meta, d, std::move(stream), heatmap, clock);
   if (!s.ok()) {
     log_.Error("recorder", "cannot start scan " + meta.scan_id + ": " + s.error().message, meta.scan_id);
