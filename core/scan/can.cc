@@ -224,6 +224,16 @@ std::vector<std::string> CanErrorClasses(uint32_t error_class_bits) {
   return out;
 }
 
+const std::vector<std::string>& CanErrorClassLabels() {
+  static const std::vector<std::string> labels = [] {
+    std::vector<std::string> out;
+    for (const auto& c : kErrorClasses) out.emplace_back(c.name);
+    out.insert(out.end(), {"unspecified", "rx_overflow", "malformed_record"});
+    return out;
+  }();
+  return labels;
+}
+
 std::optional<uint32_t> CanErrorClassBit(std::string_view name) {
   for (const auto& c : kErrorClasses)
     if (name == c.name) return c.bit;

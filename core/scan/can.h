@@ -48,6 +48,11 @@ std::optional<std::string> ShiftCandumpTimestamp(std::string_view line, int64_t 
 // "ack", "bus_off", "bus_error", "restarted", "counter".
 std::vector<std::string> CanErrorClasses(uint32_t error_class_bits);  // {"unspecified"} when no bit is known
 std::optional<uint32_t> CanErrorClassBit(std::string_view name);
+// Every class a CAN position source counts: the ten above, "unspecified",
+// "rx_overflow" (the kernel's receive queue dropped frames) and
+// "malformed_record" (a candump line that does not parse). The metric's
+// known label set, exported at 0 from the start.
+const std::vector<std::string>& CanErrorClassLabels();
 
 struct DbcSignal {
   std::string name;

@@ -1,5 +1,6 @@
 // combwatch sim: write a simulated serpentine scan.
 #include <cstdio>
+#include <optional>
 
 #include "daemon/cli/cli_common.h"
 #include "sim/sim.h"
@@ -13,6 +14,9 @@ struct SimArgs {
   uint64_t seed = 1;
   int rows = 0, cols = 0, width = 0, height = 0;
   double coverage = -1;
+  double overlap_x = -1, blur = -1, noise = -1;
+  std::optional<double> scale_error_x, scale_error_y;
+  std::string robot, side;
   int threads = 0;
   bool no_heatmaps = false, sixteen_bit = false, quiet = false;
   std::string scan_id;
@@ -27,7 +31,15 @@ void Bind(CLI::App& c, SimArgs& a) {
   c.add_option("--width", a.width, "Override the image width (px)");
   c.add_option("--height", a.height, "Override the image height (px)");
   c.add_option("--coverage", a.coverage, "Bee coverage of the comb (0 = none, 1 = carpet)");
+  c.add_option("--overlap-x", a.overlap_x, "Override the overlap of neighbours within a row (0..1)");
+  c.add_option("--scale-error-x", a.scale_error_x,
+               "Odometry scale error along x: reported = true * (1 + e) (a drift fault; the preset's is 0.004)");
+  c.add_option("--scale-error-y", a.scale_error_y, "The same along y");
+  c.add_option("--blur", a.blur, "Optical blur sigma, px (focus loss: registration fails; the preset's is 0.6)");
+  c.add_option("--noise", a.noise, "Sensor noise sigma, 8-bit levels");
   c.add_option("--scan-id", a.scan_id, "scan_id written to scan.json");
+  c.add_option("--robot", a.robot, "robot written to scan.json");
+  c.add_option("--side", a.side, "side written to scan.json");
   c.add_option("--threads", a.threads, "Render threads (default: all cores)");
   c.add_flag("--no-heatmaps", a.no_heatmaps, "Do not write heatmaps/");
   c.add_flag("--16bit", a.sixteen_bit, "Write 16-bit frames");
@@ -44,7 +56,14 @@ int Run(const SimArgs& a) {
   if (a.width) o.gantry.width = a.width;
   if (a.height) o.gantry.height = a.height;
   if (a.coverage >= 0) o.bees.coverage = a.coverage;
+  if (a.overlap_x >= 0) o.gantry.overlap_x = a.overlap_x;
+  if (a.scale_error_x) o.odometry.scale_error_x = *a.scale_error_x;
+  if (a.scale_error_y) o.odometry.scale_error_y = *a.scale_error_y;
+  if (a.blur >= 0) o.lighting.blur_sigma_px = a.blur;
+  if (a.noise >= 0) o.lighting.noise_sigma = a.noise;
   if (!a.scan_id.empty()) o.scan_id = a.scan_id;
+  if (!a.robot.empty()) o.robot = a.robot;
+  if (!a.side.empty()) o.side = a.side;
   o.write_heatmaps = !a.no_heatmaps;
   o.sixteen_bit = a.sixteen_bit;
   std::string why;

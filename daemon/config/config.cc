@@ -382,6 +382,8 @@ const std::vector<Field>& Fields() {
         CW_FIELD(metrics, bind),
         CW_FIELD(health, success_ratio_warn),
         CW_FIELD(health, success_ratio_error),
+        CW_FIELD(health, success_drop_warn),
+        CW_FIELD(health, success_drop_window_hours),
         CW_FIELD(health, drift_px_per_step_warn),
         CW_FIELD(health, drift_px_per_step_error),
         CW_FIELD(health, correction_px_warn),
@@ -390,8 +392,11 @@ const std::vector<Field>& Fields() {
         CW_FIELD(health, affine_deviation_error),
         CW_FIELD(health, seconds_without_scan_warn),
         CW_FIELD(health, seconds_without_scan_error),
+        CW_FIELD(health, driver_down_seconds),
+        CW_FIELD(health, min_pairs),
         CW_FIELD(health, storage_free_gb_warn),
         CW_FIELD(health, storage_free_gb_error),
+        CW_FIELD(health, mapping_queue_warn),
         CW_FIELD(retention, keep_scans),
         CW_FIELD(retention, max_gb),
         CW_FIELD(mapping, backend),
@@ -698,41 +703,8 @@ std::vector<ConfigProblem> DaemonConfig::Problems() const {
     if (!ParseBindAddress(metrics.bind, &host, &port, &why)) add("metrics.bind", why);
   }
 
-  // health: finite, in range, and the error level beyond the warning level
-  const HealthThresholds& h = health;
-  auto ratio = [&](const char* key, double v) {
-    if (!(Finite(v) && v >= 0 && v <= 1)) add(key, "must be in [0, 1]" + Got(v));
-  };
-  auto nonneg = [&](const char* key, double v) {
-    if (!(Finite(v) && v >= 0)) add(key, "must be >= 0" + Got(v));
-  };
-  ratio("health.success_ratio_warn", h.success_ratio_warn);
-  ratio("health.success_ratio_error", h.success_ratio_error);
-  if (h.success_ratio_error > h.success_ratio_warn) {
-    add("health.success_ratio_error", "must be <= health.success_ratio_warn (" + ShowDouble(h.success_ratio_warn) +
-                                          "): a ratio is worse when lower" + Got(h.success_ratio_error));
-  }
-  const struct { const char* warn_key; double warn; const char* error_key; double error; } above[] = {
-      {"health.drift_px_per_step_warn", h.drift_px_per_step_warn, "health.drift_px_per_step_error", h.drift_px_per_step_error},
-      {"health.correction_px_warn", h.correction_px_warn, "health.correction_px_error", h.correction_px_error},
-      {"health.affine_deviation_warn", h.affine_deviation_warn, "health.affine_deviation_error", h.affine_deviation_error},
-      {"health.seconds_without_scan_warn", h.seconds_without_scan_warn, "health.seconds_without_scan_error",
-       h.seconds_without_scan_error},
-  };
-  nonneg("health.storage_free_gb_warn", h.storage_free_gb_warn);
-  nonneg("health.storage_free_gb_error", h.storage_free_gb_error);
-  if (h.storage_free_gb_error > h.storage_free_gb_warn) {
-    add("health.storage_free_gb_error", "must be <= health.storage_free_gb_warn (" +
-                                            ShowDouble(h.storage_free_gb_warn) + "): free space is worse when lower" +
-                                            Got(h.storage_free_gb_error));
-  }
-  for (const auto& a : above) {
-    nonneg(a.warn_key, a.warn);
-    nonneg(a.error_key, a.error);
-    if (a.error < a.warn) {
-      add(a.error_key, std::string("must be >= ") + a.warn_key + " (" + ShowDouble(a.warn) + ")" + Got(a.error));
-    }
-  }
+  // health: the rules' own checks, keyed by their field (= the key under [health])
+  for (const auto& [field, message] : health.Problems("health.")) add("health." + field, message);
 
   // retention
   if (retention.keep_scans < 0) add("retention.keep_scans", "must be >= 0 (0 = no count limit)" + Got(retention.keep_scans));

@@ -30,6 +30,7 @@
 #include "core/result.h"
 #include "daemon/log/log_level.h"
 #include "diagnostics/diagnose.h"
+#include "diagnostics/health/health.h"
 
 namespace combwatch::daemon {
 
@@ -138,23 +139,10 @@ struct MetricsSection {
   std::string bind = "127.0.0.1:9464";  // host:port of the Prometheus exporter
 };
 
-// Health levels per component. Ratios WARN/ERROR when *below* their level,
-// the others when *above*; the error level must be at least as far out as
-// the warning one.
-struct HealthThresholds {
-  double success_ratio_warn = 0.80;         // intra-row registration success (visible pairs)
-  double success_ratio_error = 0.50;
-  double drift_px_per_step_warn = 0.5;      // |signed mean correction|, any axis and direction
-  double drift_px_per_step_error = 1.5;
-  double correction_px_warn = 2.0;          // median odometry correction norm
-  double correction_px_error = 5.0;
-  double affine_deviation_warn = 0.01;      // median affine deviation
-  double affine_deviation_error = 0.03;
-  double seconds_without_scan_warn = 6 * 3600.0;
-  double seconds_without_scan_error = 24 * 3600.0;
-  double storage_free_gb_warn = 20;         // free space of the state directory (bad when below)
-  double storage_free_gb_error = 5;
-};
+// [health]: the levels of the health rules, one type from this file to the
+// exported verdicts and the alert rules (diagnostics/health/health.h); its
+// field names are the keys.
+using HealthThresholds = combwatch::HealthThresholds;
 
 struct RetentionSection {
   int keep_scans = 20;   // keep at most this many recorded scans (0 = no count limit)

@@ -55,22 +55,6 @@ int64_t MonotonicNs() {
 
 // ---- configuration -> library options ----
 
-combwatch::HealthThresholds ToThresholds(const HealthThresholds& h) {
-  combwatch::HealthThresholds t;
-  t.success_ratio_warn = h.success_ratio_warn;
-  t.success_ratio_error = h.success_ratio_error;
-  t.drift_px_per_step_warn = h.drift_px_per_step_warn;
-  t.drift_px_per_step_error = h.drift_px_per_step_error;
-  t.correction_median_px_warn = h.correction_px_warn;
-  t.correction_median_px_error = h.correction_px_error;
-  t.affine_deviation_warn = h.affine_deviation_warn;
-  t.affine_deviation_error = h.affine_deviation_error;
-  t.max_seconds_without_scan = h.seconds_without_scan_warn;
-  t.storage_free_bytes_warn = h.storage_free_gb_warn * 1e9;
-  t.storage_free_bytes_error = h.storage_free_gb_error * 1e9;
-  return t;
-}
-
 ScanMeta LiveScanMeta(const DaemonConfig& c, int64_t start_ns, int64_t scan_number) {
   ScanMeta m;
   char stamp[32];
@@ -247,7 +231,7 @@ class Daemon {
  public:
   Daemon(const DaemonOptions& options, Logger& log)
       : options_(options), config_(options.config), log_(log), events_(size_t(std::max(1, config_.diagnostics.queue_frames))) {
-    thresholds_ = ToThresholds(config_.health);
+    thresholds_ = config_.health;
   }
 
   int Run();
@@ -279,6 +263,15 @@ class Daemon {
   void ApplyRetention();
   void RecoverPartialScans();
   void FlushHistory();
+
+  // Health: every rule from what the daemon knows now (any thread).
+  HealthReport EvaluateNow();
+  // The best health-figure success ratio of this daemon's robot and side in
+  // the history within success_drop_window_hours before end_ns (finisher thread).
+  std::optional<double> RecentBestSuccess(int64_t end_ns, const std::string& except_scan_id, const ScanMeta& meta);
+  // The last completed scan from the history, so that a restart does not
+  // forget it (health, the per-scan gauges).
+  void RestoreLastScan();
 
   // Main loop helpers.
   void Tick();
@@ -335,6 +328,11 @@ class Daemon {
   std::mutex state_mutex_;
   std::optional<ScanSummary> last_summary_;
   int64_t last_scan_completed_ns_ = 0;
+  std::optional<double> recent_best_success_;
+  int64_t started_ns_ = NowNs();
+  // The labels of every exported series and of the history's rows filter
+  // (docs/metrics.md): [labels], else the first replayed scan's, else "unknown".
+  std::string robot_ = "unknown", side_ = "unknown";
   DriverState camera_state_, positions_state_;
   bool storage_write_failed_ = false;
   std::string storage_error_;
@@ -566,7 +564,7 @@ void Daemon::StartScan(const drivers::ScanControlEvent& control) {
     if (!StorageAcceptsWrites(&why)) {
       log_.Error("storage", "scan " + meta.scan_id + " not recorded: the state directory still refuses writes (" +
                                 why + ")", meta.scan_id);
-      if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
+      if (metrics_) metrics_->CountScan(ScanOutcome::kFailed);
       return;
     }
     storage_blocked_ = false;
@@ -613,7 +611,7 @@ void Daemon::StartScan(const drivers::ScanControlEvent& control) {
   auto s = ScanSession::Start(scans_dir_, meta, d, std::move(stream), heatmap, clock);
   if (!s.ok()) {
     log_.Error("recorder", "cannot start scan " + meta.scan_id + ": " + s.error().message, meta.scan_id);
-    if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
+    if (metrics_) metrics_->CountScan(ScanOutcome::kFailed);
     return;
   }
   session_ = std::move(s).value();
@@ -742,19 +740,19 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
     log_.Error("storage", "scan could not be closed: " + outcome.error().message +
                               "; recording stops until the disk accepts writes again", scan_id);
     MarkStorageFailed(outcome.error().message);
-    if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
+    if (metrics_) metrics_->CountScan(ScanOutcome::kFailed);
     return;
   }
   const SessionOutcome& o = *outcome;
   if (!o.marker_error.empty()) log_.Warn("storage", o.marker_error + " (the scan stays .partial)", scan_id);
   if (o.counters.frames_recorded == 0) {
     log_.Warn("recorder", "scan ended without a frame; nothing kept", scan_id);
-    if (metrics_) metrics_->CountScan(ScanOutcome::kFailed, {meta.robot, meta.side});
+    if (metrics_) metrics_->CountScan(ScanOutcome::kFailed);
     return;
   }
   const double duration_s = double(o.last_frame_ns - o.first_frame_ns) * 1e-9;
   const int64_t completed_ns = NowNs();
-  if (metrics_ && o.skipped_pairs) metrics_->AddPairsSkipped(int64_t(o.skipped_pairs), {meta.robot, meta.side});
+  if (metrics_ && o.skipped_pairs) metrics_->AddPairsSkipped(int64_t(o.skipped_pairs));
 
   ScanRecord rec;
   rec.scan_id = scan_id;
@@ -787,19 +785,32 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
       MarkStorageFailed(what);
     }
     for (const auto& issue : d.issues) log_.Warn("scan", issue.ToString(), scan_id);
+    if ((!meta.robot.empty() && meta.robot != robot_) || (!meta.side.empty() && meta.side != side_)) {
+      log_.Warn("metrics", "scan.json names robot \"" + meta.robot + "\" side \"" + meta.side +
+                               "\"; exported under this daemon's robot \"" + robot_ + "\" side \"" + side_ +
+                               "\" (set [labels] to choose)", scan_id);
+    }
     if (metrics_) metrics_->PublishScan(d, duration_s, completed_ns, ScanOutcome::kComplete);
+    const std::optional<double> best = RecentBestSuccess(o.last_frame_ns, scan_id, meta);
     std::lock_guard<std::mutex> lock(state_mutex_);
     last_summary_ = d.summary;
     last_scan_completed_ns_ = completed_ns;
+    recent_best_success_ = best;
     log_.Info("diagnostics",
               "scan diagnosed: " + std::to_string(d.summary.frames) + " frames, " + std::to_string(d.summary.pairs) +
                   " adjacent pairs, success " + std::to_string(d.summary.success_ratio) + ", correction median " +
                   std::to_string(d.summary.correction_norm.median) + " px",
               scan_id);
   } else if (metrics_) {
-    metrics_->CountScan(ScanOutcome::kInterrupted, {meta.robot, meta.side});
+    metrics_->CountScan(ScanOutcome::kInterrupted);
     log_.Warn("recorder", "scan parked as interrupted (" + reason + "): " + o.dir.string(), scan_id);
   }
+  // The verdict as of this scan's end goes into its history row (and out at
+  // once, not at the next tick), so the history and the alerts agree.
+  const HealthReport verdict = EvaluateNow();
+  if (metrics_) metrics_->PublishHealth(verdict);
+  rec.health = verdict.Summary();
+  rec.worst_health = ComponentStatusName(verdict.Worst());
 
   if (metrics_ && o.counters.frames_rejected)
     metrics_->AddFramesDropped("wrong_format", o.counters.frames_rejected);
@@ -817,6 +828,61 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
   }
   FlushHistory();
   ApplyRetention();
+}
+
+std::optional<double> Daemon::RecentBestSuccess(int64_t end_ns, const std::string& except_scan_id,
+                                                const ScanMeta& meta) {
+  if (!history_) return std::nullopt;
+  double window_h;
+  {
+    std::lock_guard<std::mutex> lock(thresholds_mutex_);
+    window_h = thresholds_.success_drop_window_hours;
+  }
+  const int64_t from_ns = end_ns - int64_t(window_h * 3600e9);
+  HistoryQuery q;
+  q.robot = meta.robot;
+  q.side = meta.side;
+  q.last = 1000;  // a window of days holds far fewer scans
+  std::lock_guard<std::mutex> lock(history_mutex_);
+  auto scans = history_->Scans(q);
+  if (!scans.ok()) {
+    log_.Warn("history", "recent scans unreadable, no success-drop verdict: " + scans.error().message, except_scan_id);
+    return std::nullopt;
+  }
+  std::optional<double> best;
+  for (const ScanRecord& r : *scans) {
+    if (r.scan_id == except_scan_id || !r.has_summary || r.outcome != ScanOutcome::kComplete) continue;
+    if (r.end_ns < from_ns || r.end_ns > end_ns) continue;
+    const ScanSummary& s = r.summary;
+    const double ratio = s.visible_pairs > 0 ? s.success_ratio_visible : s.success_ratio;
+    if (s.pairs == 0 || !std::isfinite(ratio)) continue;
+    if (!best || ratio > *best) best = ratio;
+  }
+  return best;
+}
+
+void Daemon::RestoreLastScan() {
+  if (!history_) return;
+  HistoryQuery q;
+  q.robot = config_.labels.robot;  // empty: any
+  q.side = config_.labels.side;
+  q.last = 50;
+  std::lock_guard<std::mutex> lock(history_mutex_);
+  auto scans = history_->Scans(q);
+  if (!scans.ok()) {
+    log_.Warn("history", "cannot read the last scan back: " + scans.error().message);
+    return;
+  }
+  for (auto it = scans->rbegin(); it != scans->rend(); ++it) {
+    if (!it->has_summary || it->outcome != ScanOutcome::kComplete) continue;
+    const double duration_s = double(it->end_ns - it->start_ns) * 1e-9;
+    if (metrics_) metrics_->RestoreScan(it->summary, duration_s, it->end_ns);
+    std::lock_guard<std::mutex> state(state_mutex_);
+    last_summary_ = it->summary;
+    last_scan_completed_ns_ = it->end_ns;
+    log_.Info("history", "last completed scan " + it->scan_id + " read back from the history", it->scan_id);
+    return;
+  }
 }
 
 // Writes the scans the history has not taken yet (busy, locked, full disk):
@@ -917,7 +983,7 @@ void Daemon::RecoverPartialScans() {
     if (auto bytes = DirectoryBytes(entry.path()); bytes.ok()) rec.spool_bytes = *bytes;
     if (Status st = history_->RecordScan(rec); !st) log_.Error("history", st.error().message, scan_id);
     else log_.Warn("recorder", "found an unfinished scan from a previous run; recorded as interrupted", scan_id);
-    if (metrics_) metrics_->CountScan(ScanOutcome::kInterrupted, {rec.robot, rec.side});
+    if (metrics_) metrics_->CountScan(ScanOutcome::kInterrupted);
   }
 }
 
@@ -998,14 +1064,15 @@ void Daemon::UpdateDriverMetrics() {
   can_exported_ = can_stats_;
 }
 
-void Daemon::Tick() {
-  UpdateDriverMetrics();
+HealthReport Daemon::EvaluateNow() {
   HealthInputs in;
   in.now_ns = NowNs();
+  in.started_ns = started_ns_;
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
     in.last_scan = last_summary_;
     in.last_scan_completed_ns = last_scan_completed_ns_;
+    in.recent_best_success_ratio = recent_best_success_;
     in.camera = camera_state_;
     in.positions = positions_state_;
     PositionsFault(in.now_ns, &in.positions);
@@ -1017,15 +1084,22 @@ void Daemon::Tick() {
   if (mapping_) {
     in.mapping_queue_depth = mapping_->QueueDepth();
     in.last_mapping_job_failed = mapping_->LastFailed(&in.mapping_error);
-    if (metrics_) metrics_->SetMappingQueueDepth(int64_t(in.mapping_queue_depth));
   }
   combwatch::HealthThresholds t;
   {
     std::lock_guard<std::mutex> lock(thresholds_mutex_);
     t = thresholds_;
   }
-  const HealthReport report = EvaluateHealth(in, t);
-  if (metrics_) metrics_->PublishHealth(report);
+  return EvaluateHealth(in, t);
+}
+
+void Daemon::Tick() {
+  UpdateDriverMetrics();
+  const HealthReport report = EvaluateNow();
+  if (metrics_) {
+    if (mapping_) metrics_->SetMappingQueueDepth(int64_t(mapping_->QueueDepth()));
+    metrics_->PublishHealth(report);
+  }
   if (drivers_.gpio) (void)drivers_.gpio->SetFault(report.AnyError());
   std::string status = "idle";
   if (scan_in_progress_) {
@@ -1048,7 +1122,8 @@ void Daemon::Reload() {
       log_.SetLevel(r->settings.log_level);
       {
         std::lock_guard<std::mutex> lock(thresholds_mutex_);
-        thresholds_ = ToThresholds(r->settings.health);
+        thresholds_ = r->settings.health;
+        if (metrics_) metrics_->PublishThresholds(thresholds_);
       }
       for (const auto& key : r->restart_required) log_.Warn("config", key + " changed: takes effect after a restart");
       log_.Info("config", "reloaded log level and health thresholds");
@@ -1095,11 +1170,37 @@ int Daemon::Run() {
     return 1;
   }
 
+  auto drivers = MakeDrivers(config_, options_.replay_faults, options_.replay_gap_ms);
+  if (!drivers.ok()) {
+    log_.Error("drivers", drivers.error().message);
+    close(sfd);
+    return 1;
+  }
+  drivers_ = std::move(drivers).value();
+  if (drivers_.replay) {
+    for (const auto& issue : drivers_.replay->Issues()) log_.Warn("replay", issue);
+  }
+
+  // One robot and side on every series (docs/metrics.md): [labels]; where it
+  // is empty, the first replayed scan's scan.json; else "unknown".
+  const ScanMeta* first_replayed =
+      drivers_.replay && !drivers_.replay->Scans().empty() ? &drivers_.replay->Scans().front().meta : nullptr;
+  if (!config_.labels.robot.empty()) {
+    robot_ = config_.labels.robot;
+  } else if (first_replayed && !first_replayed->robot.empty()) {
+    robot_ = first_replayed->robot;
+  }
+  if (!config_.labels.side.empty()) {
+    side_ = config_.labels.side;
+  } else if (first_replayed && !first_replayed->side.empty()) {
+    side_ = first_replayed->side;
+  }
+
   MetricsOptions mo;
   mo.bind = config_.metrics.bind;
   mo.build_version = options_.version;
-  if (!config_.labels.robot.empty()) mo.robot = config_.labels.robot;
-  if (!config_.labels.side.empty()) mo.side = config_.labels.side;
+  mo.robot = robot_;
+  mo.side = side_;
   auto metrics = MetricsExporter::Create(mo);
   if (!metrics.ok()) {
     log_.Error("metrics", "cannot serve metrics on " + config_.metrics.bind + ": " + metrics.error().message);
@@ -1107,7 +1208,9 @@ int Daemon::Run() {
     return 1;
   }
   metrics_ = std::move(metrics).value();
-  log_.Info("metrics", "serving /metrics on " + metrics_->address());
+  metrics_->PublishThresholds(thresholds_);
+  log_.Info("metrics", "serving /metrics on " + metrics_->address() + " as robot \"" + robot_ + "\" side \"" +
+                           side_ + "\"");
 
   HistoryOptions ho;
   ho.recover_running_jobs = true;  // a job a crashed daemon left running runs again
@@ -1124,6 +1227,7 @@ int Daemon::Run() {
       log_.Warn("mapping", std::to_string(history_->recovered_jobs()) + " mapping job(s) left running by a previous run queued again");
   }
   RecoverPartialScans();
+  RestoreLastScan();
 
   if (config_.diagnostics.heatmaps == HeatmapSource::kOnnx) {
     DiagnoseOptions d = config_.diagnostics.ToDiagnoseOptions();
@@ -1136,16 +1240,6 @@ int Daemon::Run() {
     onnx_ = std::move(onnx).value();
   }
 
-  auto drivers = MakeDrivers(config_, options_.replay_faults, options_.replay_gap_ms);
-  if (!drivers.ok()) {
-    log_.Error("drivers", drivers.error().message);
-    close(sfd);
-    return 1;
-  }
-  drivers_ = std::move(drivers).value();
-  if (drivers_.replay) {
-    for (const auto& issue : drivers_.replay->Issues()) log_.Warn("replay", issue);
-  }
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
     camera_state_.down_since_ns = positions_state_.down_since_ns = NowNs();

@@ -1,87 +1,158 @@
-# Prometheus alert rules for combwatchd (docs/metrics.md). Thresholds are the
-# HealthThresholds defaults (diagnostics/health/health.h); change both together.
-# Per-scan gauges hold the last completed scan of each robot and side, so a rule
-# fires from the scan that crossed the line until a better scan replaces it.
-# Tested by tests/metrics/combwatch.rules.test.yml (promtool test rules).
+# Prometheus alert rules for combwatchd (docs/metrics.md, "Thresholds: from
+# the config to the alerts").
+#
+# No threshold lives in this file. combwatchd judges every health rule itself
+# with the levels of its [health] section (diagnostics/health/health.h, the
+# shipped defaults in systemd/combwatchd.toml) and exports, per rule:
+#   combwatch_health_rule_status{component,rule}  0 OK, 1 WARN, 2 ERROR, 3 STALE
+#   combwatch_health_rule_value{component,rule}   the figure it judged
+#   combwatch_health_threshold{component,rule,level="warn|error"}  the levels in force
+# A rule's WARN raises its warning alert and its ERROR the critical one, so an
+# alert fires exactly when the daemon (the gauge, the GPIO fault line, the
+# history) says so, and a config change or a SIGHUP reload changes what alerts.
+# Every series of one daemon carries the same robot and side labels (its
+# [labels], else its first replayed scan's, else "unknown"), and no rule joins
+# series across metrics by label, so the rules hold whether [labels] is set
+# or not. STALE (no scan yet, the last scan too old or too small for a
+# verdict) raises no scan-figure alert: CombwatchNoScanYet and
+# CombwatchNoRecentScan say why.
+# Tested by tests/metrics/combwatch.rules.test.yml (promtool test rules) and,
+# against a real Prometheus scraping combwatchd, by tests/combwatchd/alerts_test.cc.
 groups:
   - name: combwatch
     rules:
-      - alert: CombwatchOdometryDrift
-        expr: abs(combwatch_scan_drift_pixels_per_step) > 2
-        labels:
-          severity: warning
-        annotations:
-          summary: "{{ $labels.robot }} side {{ $labels.side }}: odometry drifts {{ $value | printf \"%.2f\" }} px/step ({{ $labels.axis }}, {{ $labels.direction }})"
-          description: "The mean correction per gantry step is above 2 px: the encoder, belt or mm_to_px calibration is off on this axis and direction."
-      - alert: CombwatchOdometryDriftCritical
-        expr: abs(combwatch_scan_drift_pixels_per_step) > 5
-        labels:
-          severity: critical
-        annotations:
-          summary: "{{ $labels.robot }} side {{ $labels.side }}: odometry drifts {{ $value | printf \"%.2f\" }} px/step ({{ $labels.axis }}, {{ $labels.direction }})"
-      - alert: CombwatchAffineDeviation
-        expr: combwatch_scan_affine_deviation{stat="median"} > 0.01
-        labels:
-          severity: warning
-        annotations:
-          summary: "{{ $labels.robot }} side {{ $labels.side }}: median affine deviation {{ $value | printf \"%.4f\" }}"
-          description: "Neighbouring frames are rotated, scaled or sheared against each other: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
-      - alert: CombwatchAffineDeviationCritical
-        expr: combwatch_scan_affine_deviation{stat="median"} > 0.03
-        labels:
-          severity: critical
-        annotations:
-          summary: "{{ $labels.robot }} side {{ $labels.side }}: median affine deviation {{ $value | printf \"%.4f\" }}"
       - alert: CombwatchRegistrationSuccessLow
-        expr: combwatch_scan_registration_success_ratio{kind="intra_visible"} < 0.8
+        expr: combwatch_health_rule_value{rule="registration_success"} and combwatch_health_rule_status{rule="registration_success"} == 1
         labels:
           severity: warning
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: intra-row success {{ $value | humanizePercentage }}"
-          description: "Fewer visible neighbouring frames register: focus loss, vibration, motion blur, or propolis / dirt on the glass."
+          description: "Fewer visible neighbouring frames register than health.success_ratio_warn: focus loss, vibration, motion blur, or propolis / dirt on the glass."
       - alert: CombwatchRegistrationSuccessCritical
-        expr: combwatch_scan_registration_success_ratio{kind="intra_visible"} < 0.5
+        expr: combwatch_health_rule_value{rule="registration_success"} and combwatch_health_rule_status{rule="registration_success"} == 2
         labels:
           severity: critical
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: intra-row success {{ $value | humanizePercentage }}"
+          description: "Fewer visible neighbouring frames register than health.success_ratio_error: focus loss, vibration, motion blur, or propolis / dirt on the glass."
       - alert: CombwatchRegistrationSuccessDropping
-        # The last scan is 15 points below the best scan of the last 3 days,
-        # even if still above the absolute threshold.
-        expr: >
-          max_over_time(combwatch_scan_registration_success_ratio{kind="intra_visible"}[3d])
-            - combwatch_scan_registration_success_ratio{kind="intra_visible"} > 0.15
+        expr: combwatch_health_rule_value{rule="registration_drop"} and combwatch_health_rule_status{rule="registration_drop"} == 1
         labels:
           severity: warning
         annotations:
-          summary: "{{ $labels.robot }} side {{ $labels.side }}: intra-row success dropped by {{ $value | humanizePercentage }}"
-          description: "Registration got worse than this hive's recent best: check focus, vibration and the glass (propolis)."
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: intra-row success {{ $value | humanizePercentage }} below its recent best"
+          description: "The last scan registers worse than this hive's best scan of the last health.success_drop_window_hours, by more than health.success_drop_warn, even if still above the absolute level: check focus, vibration and the glass (propolis)."
+      - alert: CombwatchOdometryDrift
+        expr: combwatch_health_rule_value{rule="odometry_drift"} and combwatch_health_rule_status{rule="odometry_drift"} == 1
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: odometry drifts {{ $value | printf \"%.2f\" }} px/step"
+          description: "The mean correction per gantry step is above health.drift_px_per_step_warn on some axis and direction (combwatch_scan_drift_pixels_per_step says which): the encoder, belt or mm_to_px calibration is off."
+      - alert: CombwatchOdometryDriftCritical
+        expr: combwatch_health_rule_value{rule="odometry_drift"} and combwatch_health_rule_status{rule="odometry_drift"} == 2
+        labels:
+          severity: critical
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: odometry drifts {{ $value | printf \"%.2f\" }} px/step"
+          description: "The mean correction per gantry step is above health.drift_px_per_step_error on some axis and direction (combwatch_scan_drift_pixels_per_step says which): the encoder, belt or mm_to_px calibration is off."
+      - alert: CombwatchOdometryCorrection
+        expr: combwatch_health_rule_value{rule="odometry_correction"} and combwatch_health_rule_status{rule="odometry_correction"} == 1
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: median odometry correction {{ $value | printf \"%.2f\" }} px"
+          description: "The gantry's reported steps are off from the measured ones by more than health.correction_px_warn (median): backlash, a slipping belt or a loose encoder."
+      - alert: CombwatchOdometryCorrectionCritical
+        expr: combwatch_health_rule_value{rule="odometry_correction"} and combwatch_health_rule_status{rule="odometry_correction"} == 2
+        labels:
+          severity: critical
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: median odometry correction {{ $value | printf \"%.2f\" }} px"
+          description: "The gantry's reported steps are off from the measured ones by more than health.correction_px_error (median): backlash, a slipping belt or a loose encoder."
+      - alert: CombwatchAffineDeviation
+        expr: combwatch_health_rule_value{rule="mount_affine"} and combwatch_health_rule_status{rule="mount_affine"} == 1
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: median affine deviation {{ $value | printf \"%.4f\" }}"
+          description: "Neighbouring frames are rotated, scaled or sheared against each other beyond health.affine_deviation_warn: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
+      - alert: CombwatchAffineDeviationCritical
+        expr: combwatch_health_rule_value{rule="mount_affine"} and combwatch_health_rule_status{rule="mount_affine"} == 2
+        labels:
+          severity: critical
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: median affine deviation {{ $value | printf \"%.4f\" }}"
+          description: "Neighbouring frames are rotated, scaled or sheared against each other beyond health.affine_deviation_error: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
       - alert: CombwatchNoRecentScan
-        expr: time() - combwatch_scan_completed_timestamp_seconds > 6 * 3600
-        for: 5m
+        expr: combwatch_health_rule_value{rule="scan_age"} and combwatch_health_rule_status{rule="scan_age"} == 1
         labels:
           severity: warning
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: no completed scan for {{ $value | humanizeDuration }}"
+          description: "The last completed scan is older than health.seconds_without_scan_warn: the scan schedule, the gantry or the camera stopped."
+      - alert: CombwatchNoRecentScanCritical
+        expr: combwatch_health_rule_value{rule="scan_age"} and combwatch_health_rule_status{rule="scan_age"} == 2
+        labels:
+          severity: critical
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: no completed scan for {{ $value | humanizeDuration }}"
+          description: "The last completed scan is older than health.seconds_without_scan_error: the scan schedule, the gantry or the camera stopped."
       - alert: CombwatchNoScanYet
-        # The daemon is up but has never completed a scan for this robot.
-        expr: combwatch_build_info unless on (robot) combwatch_scan_completed_timestamp_seconds
-        for: 6h
+        expr: combwatch_health_rule_value{rule="first_scan"} and combwatch_health_rule_status{rule="first_scan"} == 1
         labels:
           severity: warning
         annotations:
-          summary: "{{ $labels.robot }}: combwatchd {{ $labels.version }} has completed no scan in 6 h"
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: combwatchd up {{ $value | humanizeDuration }} without a completed scan"
+          description: "Neither this run nor the history has a completed scan, for longer than health.seconds_without_scan_warn: check the scan-active signal (CAN control frame or GPIO line) and the camera."
+      - alert: CombwatchNoScanYetCritical
+        expr: combwatch_health_rule_value{rule="first_scan"} and combwatch_health_rule_status{rule="first_scan"} == 2
+        labels:
+          severity: critical
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: combwatchd up {{ $value | humanizeDuration }} without a completed scan"
+          description: "Neither this run nor the history has a completed scan, for longer than health.seconds_without_scan_error: check the scan-active signal (CAN control frame or GPIO line) and the camera."
       - alert: CombwatchDriverDown
-        expr: combwatch_driver_up == 0
-        for: 1m
+        # WARN (down or silent for less than health.driver_down_seconds) is a
+        # reconnect in progress: no alert until it lasts.
+        expr: combwatch_health_rule_value{rule=~"camera|positions"} and combwatch_health_rule_status{rule=~"camera|positions"} == 2
         labels:
           severity: critical
         annotations:
-          summary: "{{ $labels.robot }}: driver {{ $labels.driver }} down"
-          description: "The {{ $labels.driver }} driver is not delivering (camera unplugged, control lost, CAN bus off); the daemon reconnects with backoff."
-      - alert: CombwatchComponentError
-        expr: combwatch_component_status == 2
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: {{ $labels.rule }} down or silent for {{ $value | humanizeDuration }}"
+          description: "The {{ $labels.rule }} source has not delivered for longer than health.driver_down_seconds (camera unplugged, CAN bus-off, no position report during a scan); the daemon keeps reconnecting with backoff."
+      - alert: CombwatchStorageLow
+        expr: combwatch_health_rule_value{rule="storage_free"} and combwatch_health_rule_status{rule="storage_free"} == 1
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: {{ $value | printf \"%.1f\" }} GB free in the state directory"
+          description: "Below health.storage_free_gb_warn: lower retention.keep_scans / retention.max_gb or add disk."
+      - alert: CombwatchStorageLowCritical
+        expr: combwatch_health_rule_value{rule="storage_free"} and combwatch_health_rule_status{rule="storage_free"} == 2
         labels:
           severity: critical
         annotations:
-          summary: "{{ $labels.robot }}: {{ $labels.component }} health is ERROR"
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: {{ $value | printf \"%.1f\" }} GB free in the state directory"
+          description: "Below health.storage_free_gb_error: the next scans may not fit. Lower retention.keep_scans / retention.max_gb or add disk."
+      - alert: CombwatchStorageWriteFailed
+        expr: combwatch_health_rule_status{rule="storage_write"} == 2
+        labels:
+          severity: critical
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: a spool or history write failed"
+          description: "Recording stops until the disk accepts writes again; journalctl -u combwatchd COMPONENT=storage has the error."
+      - alert: CombwatchMappingJobFailed
+        expr: combwatch_health_rule_status{rule="mapping_job"} == 1
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: the last mapping job failed"
+          description: "combwatch history shows the job's error; it is retried up to its attempt limit."
+      - alert: CombwatchMappingQueueDeep
+        expr: combwatch_health_rule_value{rule="mapping_queue"} and combwatch_health_rule_status{rule="mapping_queue"} == 1
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: {{ $value }} mapping jobs queued"
+          description: "More than health.mapping_queue_warn jobs wait: mapping is slower than scanning."

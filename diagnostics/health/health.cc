@@ -14,10 +14,17 @@ std::string Format(const char* fmt, double a, double b) {
 }
 
 // Higher is worse against a warn / error pair.
-ComponentHealth Above(Component c, double value, double warn, double error, const char* what) {
-  if (value > error) return {c, ComponentStatus::kError, Format(what, value, error) + " (error)"};
-  if (value > warn) return {c, ComponentStatus::kWarn, Format(what, value, warn) + " (warn)"};
-  return {c, ComponentStatus::kOk, ""};
+RuleVerdict Above(HealthRule r, double value, double warn, double error, const char* what) {
+  if (value > error) return {r, ComponentStatus::kError, value, Format(what, value, error) + " (error)"};
+  if (value > warn) return {r, ComponentStatus::kWarn, value, Format(what, value, warn) + " (warn)"};
+  return {r, ComponentStatus::kOk, value, ""};
+}
+
+// Lower is worse.
+RuleVerdict Below(HealthRule r, double value, double warn, double error, const char* what) {
+  if (value < error) return {r, ComponentStatus::kError, value, Format(what, value, error) + " (error)"};
+  if (value < warn) return {r, ComponentStatus::kWarn, value, Format(what, value, warn) + " (warn)"};
+  return {r, ComponentStatus::kOk, value, ""};
 }
 
 int Severity(ComponentStatus s) {
@@ -34,22 +41,36 @@ int Severity(ComponentStatus s) {
 ComponentHealth Worse(const ComponentHealth& a, const ComponentHealth& b) {
   if (Severity(b.status) > Severity(a.status)) return b;
   if (Severity(b.status) < Severity(a.status) || b.reason.empty()) return a;
+  if (a.reason.find(b.reason) != std::string::npos) return a;  // the scan rules' shared STALE reason, once
   ComponentHealth out = a;
   out.reason = a.reason.empty() ? b.reason : a.reason + "; " + b.reason;
   return out;
 }
 
-ComponentHealth Driver(Component c, const DriverState& d, int64_t now_ns, const HealthThresholds& t) {
-  if (!d.configured) return {c, ComponentStatus::kOk, "not configured"};
-  if (d.up && d.fault.empty()) return {c, ComponentStatus::kOk, ""};
-  if (d.up) {
-    const double s = double(std::max<int64_t>(0, now_ns - d.fault_since_ns)) * 1e-9;
-    const auto status = s > t.driver_down_seconds ? ComponentStatus::kError : ComponentStatus::kWarn;
-    return {c, status, d.fault + Format(" for %.0f s (error after %.0f s)", s, t.driver_down_seconds)};
+RuleVerdict Driver(HealthRule r, const DriverState& d, int64_t now_ns, const HealthThresholds& t) {
+  if (!d.configured) return {r, ComponentStatus::kOk, 0, "not configured"};
+  if (d.up && d.fault.empty()) return {r, ComponentStatus::kOk, 0, ""};
+  const int64_t since = d.up ? d.fault_since_ns : d.down_since_ns;
+  const double s = double(std::max<int64_t>(0, now_ns - since)) * 1e-9;
+  const auto status = s > t.driver_down_seconds ? ComponentStatus::kError : ComponentStatus::kWarn;
+  const std::string what = d.up ? d.fault : std::string("driver down");
+  return {r, status, s, what + Format(" for %.0f s (error after %.0f s)", s, t.driver_down_seconds)};
+}
+
+// The scan's drift figure: the largest |drift| over the axes of the
+// directions that have a successful pair, and which one it is.
+std::optional<std::pair<double, std::string>> WorstDrift(const ScanSummary& s) {
+  std::optional<std::pair<double, std::string>> worst;
+  struct Dir { const char* name; const DirectionSummary* d; };
+  for (const Dir& dir : {Dir{"forward", &s.forward}, Dir{"reverse", &s.reverse}}) {
+    if (dir.d->pairs == 0 || dir.d->success_ratio == 0) continue;  // no successful pair: no drift figure
+    for (int axis = 0; axis < 2; ++axis) {
+      const double v = std::abs(dir.d->drift_px_per_step[axis]);
+      if (!std::isfinite(v)) continue;
+      if (!worst || v > worst->first) worst = {{v, std::string(axis ? "y " : "x ") + dir.name}};
+    }
   }
-  const double down_s = double(std::max<int64_t>(0, now_ns - d.down_since_ns)) * 1e-9;
-  const auto status = down_s > t.driver_down_seconds ? ComponentStatus::kError : ComponentStatus::kWarn;
-  return {c, status, Format("driver down for %.0f s (error after %.0f s)", down_s, t.driver_down_seconds)};
+  return worst;
 }
 
 }  // namespace
@@ -69,6 +90,7 @@ const char* ComponentName(Component component) {
     case Component::kRegistration: return "registration";
     case Component::kOdometry: return "odometry";
     case Component::kMount: return "mount";
+    case Component::kScanning: return "scanning";
     case Component::kCamera: return "camera";
     case Component::kPositions: return "positions";
     case Component::kStorage: return "storage";
@@ -87,41 +109,138 @@ bool ParseComponent(const std::string& name, Component* component) {
   return false;
 }
 
-bool HealthThresholds::IsValid(std::string* error) const {
-  auto in01 = [](double v) { return v >= 0 && v <= 1; };
-  if (!in01(success_ratio_warn) || !in01(success_ratio_error)) {
-    *error = "success_ratio_warn and success_ratio_error must be in [0, 1]";
-    return false;
+const char* HealthRuleName(HealthRule rule) {
+  switch (rule) {
+    case HealthRule::kRegistrationSuccess: return "registration_success";
+    case HealthRule::kRegistrationDrop: return "registration_drop";
+    case HealthRule::kOdometryDrift: return "odometry_drift";
+    case HealthRule::kOdometryCorrection: return "odometry_correction";
+    case HealthRule::kMountAffine: return "mount_affine";
+    case HealthRule::kScanAge: return "scan_age";
+    case HealthRule::kFirstScan: return "first_scan";
+    case HealthRule::kCamera: return "camera";
+    case HealthRule::kPositions: return "positions";
+    case HealthRule::kStorageFree: return "storage_free";
+    case HealthRule::kStorageWrite: return "storage_write";
+    case HealthRule::kMappingJob: return "mapping_job";
+    case HealthRule::kMappingQueue: return "mapping_queue";
   }
+  return "unknown";
+}
+
+Component RuleComponent(HealthRule rule) {
+  switch (rule) {
+    case HealthRule::kRegistrationSuccess:
+    case HealthRule::kRegistrationDrop: return Component::kRegistration;
+    case HealthRule::kOdometryDrift:
+    case HealthRule::kOdometryCorrection: return Component::kOdometry;
+    case HealthRule::kMountAffine: return Component::kMount;
+    case HealthRule::kScanAge:
+    case HealthRule::kFirstScan: return Component::kScanning;
+    case HealthRule::kCamera: return Component::kCamera;
+    case HealthRule::kPositions: return Component::kPositions;
+    case HealthRule::kStorageFree:
+    case HealthRule::kStorageWrite: return Component::kStorage;
+    case HealthRule::kMappingJob:
+    case HealthRule::kMappingQueue: return Component::kMapping;
+  }
+  return Component::kMapping;
+}
+
+bool ParseHealthRule(const std::string& name, HealthRule* rule) {
+  for (HealthRule r : kAllHealthRules) {
+    if (name == HealthRuleName(r)) {
+      *rule = r;
+      return true;
+    }
+  }
+  return false;
+}
+
+std::vector<RuleLevel> RuleLevels(const HealthThresholds& t) {
+  using R = HealthRule;
+  const ComponentStatus W = ComponentStatus::kWarn, E = ComponentStatus::kError;
+  return {
+      {R::kRegistrationSuccess, W, t.success_ratio_warn, "success_ratio_warn"},
+      {R::kRegistrationSuccess, E, t.success_ratio_error, "success_ratio_error"},
+      {R::kRegistrationDrop, W, t.success_drop_warn, "success_drop_warn"},
+      {R::kOdometryDrift, W, t.drift_px_per_step_warn, "drift_px_per_step_warn"},
+      {R::kOdometryDrift, E, t.drift_px_per_step_error, "drift_px_per_step_error"},
+      {R::kOdometryCorrection, W, t.correction_px_warn, "correction_px_warn"},
+      {R::kOdometryCorrection, E, t.correction_px_error, "correction_px_error"},
+      {R::kMountAffine, W, t.affine_deviation_warn, "affine_deviation_warn"},
+      {R::kMountAffine, E, t.affine_deviation_error, "affine_deviation_error"},
+      {R::kScanAge, W, t.seconds_without_scan_warn, "seconds_without_scan_warn"},
+      {R::kScanAge, E, t.seconds_without_scan_error, "seconds_without_scan_error"},
+      {R::kFirstScan, W, t.seconds_without_scan_warn, "seconds_without_scan_warn"},
+      {R::kFirstScan, E, t.seconds_without_scan_error, "seconds_without_scan_error"},
+      {R::kCamera, E, t.driver_down_seconds, "driver_down_seconds"},
+      {R::kPositions, E, t.driver_down_seconds, "driver_down_seconds"},
+      {R::kStorageFree, W, t.storage_free_gb_warn, "storage_free_gb_warn"},
+      {R::kStorageFree, E, t.storage_free_gb_error, "storage_free_gb_error"},
+      {R::kMappingQueue, W, double(t.mapping_queue_warn), "mapping_queue_warn"},
+  };
+}
+
+std::vector<std::pair<std::string, std::string>> HealthThresholds::Problems(const std::string& prefix) const {
+  std::vector<std::pair<std::string, std::string>> out;
+  auto key = [&](const char* field) { return prefix + field; };
+  auto show = [](double v) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%g", v);
+    return std::string(buf);
+  };
+  auto got = [&](double v) { return " (got " + show(v) + ")"; };
+  auto ratio = [&](const char* field, double v) {
+    if (!(std::isfinite(v) && v >= 0 && v <= 1)) out.emplace_back(field, "must be in [0, 1]" + got(v));
+  };
+  auto nonneg = [&](const char* field, double v) {
+    if (!(std::isfinite(v) && v >= 0)) out.emplace_back(field, "must be >= 0" + got(v));
+  };
+  auto positive = [&](const char* field, double v) {
+    if (!(std::isfinite(v) && v > 0)) out.emplace_back(field, "must be > 0" + got(v));
+  };
+  ratio("success_ratio_warn", success_ratio_warn);
+  ratio("success_ratio_error", success_ratio_error);
   if (success_ratio_error > success_ratio_warn) {
-    *error = "success_ratio_error must not exceed success_ratio_warn (lower is worse)";
-    return false;
+    out.emplace_back("success_ratio_error", "must be <= " + key("success_ratio_warn") + " (" + show(success_ratio_warn) +
+                                                "): a ratio is worse when lower" + got(success_ratio_error));
   }
-  struct Pair { const char* name; double warn, error; };
-  for (const Pair& p : {Pair{"drift_px_per_step", drift_px_per_step_warn, drift_px_per_step_error},
-                        Pair{"correction_median_px", correction_median_px_warn, correction_median_px_error},
-                        Pair{"affine_deviation", affine_deviation_warn, affine_deviation_error},
-                        Pair{"storage_free_bytes", storage_free_bytes_error, storage_free_bytes_warn}}) {
-    if (!(p.warn >= 0) || !(p.error >= 0) || !std::isfinite(p.warn) || !std::isfinite(p.error)) {
-      *error = std::string(p.name) + " thresholds must be finite and >= 0";
-      return false;
+  ratio("success_drop_warn", success_drop_warn);
+  positive("success_drop_window_hours", success_drop_window_hours);
+  struct Pair { const char* warn_field; double warn; const char* error_field; double error; };
+  for (const Pair& p : {Pair{"drift_px_per_step_warn", drift_px_per_step_warn, "drift_px_per_step_error",
+                             drift_px_per_step_error},
+                        Pair{"correction_px_warn", correction_px_warn, "correction_px_error", correction_px_error},
+                        Pair{"affine_deviation_warn", affine_deviation_warn, "affine_deviation_error",
+                             affine_deviation_error},
+                        Pair{"seconds_without_scan_warn", seconds_without_scan_warn, "seconds_without_scan_error",
+                             seconds_without_scan_error}}) {
+    nonneg(p.warn_field, p.warn);
+    nonneg(p.error_field, p.error);
+    if (p.error < p.warn) {
+      out.emplace_back(p.error_field, "must be >= " + key(p.warn_field) + " (" + show(p.warn) + ")" +
+                                          got(p.error));
     }
-    if (p.warn > p.error) {
-      *error = std::string(p.name) + (p.name == std::string("storage_free_bytes")
-                                           ? "_error must not exceed its _warn (less free space is worse)"
-                                           : "_warn must not exceed its _error");
-      return false;
-    }
   }
-  if (!(max_seconds_without_scan > 0) || !std::isfinite(max_seconds_without_scan)) {
-    *error = "max_seconds_without_scan must be > 0";
-    return false;
+  positive("seconds_without_scan_warn", seconds_without_scan_warn);
+  nonneg("driver_down_seconds", driver_down_seconds);
+  if (min_pairs < 1) out.emplace_back("min_pairs", "must be >= 1" + got(min_pairs));
+  nonneg("storage_free_gb_warn", storage_free_gb_warn);
+  nonneg("storage_free_gb_error", storage_free_gb_error);
+  if (storage_free_gb_error > storage_free_gb_warn) {
+    out.emplace_back("storage_free_gb_error", "must be <= " + key("storage_free_gb_warn") + " (" + show(storage_free_gb_warn) +
+                                                  "): free space is worse when lower" + got(storage_free_gb_error));
   }
-  if (!(driver_down_seconds >= 0) || !std::isfinite(driver_down_seconds)) {
-    *error = "driver_down_seconds must be >= 0";
-    return false;
-  }
-  return true;
+  if (mapping_queue_warn < 0) out.emplace_back("mapping_queue_warn", "must be >= 0" + got(mapping_queue_warn));
+  return out;
+}
+
+bool HealthThresholds::IsValid(std::string* error) const {
+  const auto problems = Problems();
+  if (problems.empty()) return true;
+  *error = problems.front().first + ": " + problems.front().second;
+  return false;
 }
 
 bool HealthReport::AnyError() const {
@@ -149,94 +268,120 @@ std::string HealthReport::Summary() const {
 
 HealthReport EvaluateHealth(const HealthInputs& in, const HealthThresholds& t) {
   HealthReport report;
-  for (int i = 0; i < kComponentCount; ++i) report.components[i] = {kAllComponents[i], ComponentStatus::kOk, ""};
-  auto set = [&](const ComponentHealth& h) { report.components[static_cast<int>(h.component)] = h; };
+  for (int i = 0; i < kHealthRuleCount; ++i) report.rules[i] = {kAllHealthRules[i], ComponentStatus::kOk, NAN, ""};
+  auto set = [&](const RuleVerdict& v) { report.rules[static_cast<int>(v.rule)] = v; };
+  const double warn_s = t.seconds_without_scan_warn, error_s = t.seconds_without_scan_error;
 
-  // The three components judged from the last scan.
+  // Scanning: how long since the last completed scan (or, before the first,
+  // since the daemon started).
+  if (in.last_scan) {
+    const double age_s = double(in.now_ns - in.last_scan_completed_ns) * 1e-9;
+    set(Above(HealthRule::kScanAge, age_s, warn_s, error_s, "last scan %.0f s ago > %.0f s"));
+    set({HealthRule::kFirstScan, ComponentStatus::kOk, 0, ""});
+  } else {
+    const double up_s = in.started_ns > 0 ? double(std::max<int64_t>(0, in.now_ns - in.started_ns)) * 1e-9 : 0;
+    RuleVerdict v = Above(HealthRule::kFirstScan, up_s, warn_s, error_s, "no completed scan in %.0f s > %.0f s");
+    if (v.status == ComponentStatus::kOk) v.reason = "no completed scan yet";
+    set(v);
+    set({HealthRule::kScanAge, ComponentStatus::kOk, NAN, "no completed scan yet"});
+  }
+
+  // The rules judged from the last scan.
   std::string stale;
   if (!in.last_scan) {
     stale = "no completed scan yet";
   } else {
     const double age_s = double(in.now_ns - in.last_scan_completed_ns) * 1e-9;
-    if (age_s > t.max_seconds_without_scan) {
-      stale = Format("last scan %.0f s ago (stale after %.0f s)", age_s, t.max_seconds_without_scan);
-    } else if (in.last_scan->pairs < t.min_pairs) {
+    if (age_s > warn_s) {
+      stale = Format("last scan %.0f s ago (stale after %.0f s)", age_s, warn_s);
+    } else if (in.last_scan->pairs < size_t(std::max(0, t.min_pairs))) {
       stale = Format("last scan has %.0f adjacent pairs (< %.0f, no verdict)", double(in.last_scan->pairs),
                      double(t.min_pairs));
     }
   }
   if (!stale.empty()) {
-    for (Component c : {Component::kRegistration, Component::kOdometry, Component::kMount}) {
-      set({c, ComponentStatus::kStale, stale});
+    for (HealthRule r : {HealthRule::kRegistrationSuccess, HealthRule::kRegistrationDrop, HealthRule::kOdometryDrift,
+                         HealthRule::kOdometryCorrection, HealthRule::kMountAffine}) {
+      set({r, ComponentStatus::kStale, NAN, stale});
     }
   } else {
     const ScanSummary& s = *in.last_scan;
     // The health figure: pairs a bee carpet did not hide.
     const bool visible = s.visible_pairs > 0;
     const double ratio = visible ? s.success_ratio_visible : s.success_ratio;
-    const char* what = visible ? "visible-pair success ratio %.2f < %.2f" : "success ratio %.2f < %.2f";
-    if (ratio < t.success_ratio_error) {
-      set({Component::kRegistration, ComponentStatus::kError, Format(what, ratio, t.success_ratio_error) + " (error)"});
-    } else if (ratio < t.success_ratio_warn) {
-      set({Component::kRegistration, ComponentStatus::kWarn, Format(what, ratio, t.success_ratio_warn) + " (warn)"});
+    set(Below(HealthRule::kRegistrationSuccess, ratio, t.success_ratio_warn, t.success_ratio_error,
+              visible ? "visible-pair success ratio %.2f < %.2f" : "success ratio %.2f < %.2f"));
+    if (in.recent_best_success_ratio) {
+      const double drop = *in.recent_best_success_ratio - ratio;
+      RuleVerdict v{HealthRule::kRegistrationDrop, ComponentStatus::kOk, drop, ""};
+      if (drop > t.success_drop_warn) {
+        v.status = ComponentStatus::kWarn;
+        v.reason = Format("success ratio %.2f below this side's recent best (> %.2f, warn)", drop, t.success_drop_warn);
+      }
+      set(v);
+    } else {
+      set({HealthRule::kRegistrationDrop, ComponentStatus::kOk, NAN, "no earlier scan to compare with"});
     }
 
-    ComponentHealth odo{Component::kOdometry, ComponentStatus::kOk, ""};
-    struct Dir { const char* name; const DirectionSummary* d; };
-    for (const Dir& dir : {Dir{"forward", &s.forward}, Dir{"reverse", &s.reverse}}) {
-      if (dir.d->pairs == 0 || dir.d->success_ratio == 0) continue;  // no successful pair: no drift figure
-      for (int axis = 0; axis < 2; ++axis) {
-        const std::string label = std::string("drift ") + (axis ? "y " : "x ") + dir.name + " |%.2f| px/step > %.2f";
-        odo = Worse(odo, Above(Component::kOdometry, std::abs(dir.d->drift_px_per_step[axis]),
-                               t.drift_px_per_step_warn, t.drift_px_per_step_error, label.c_str()));
-      }
+    if (const auto worst = WorstDrift(s)) {
+      const std::string what = "drift " + worst->second + " |%.2f| px/step > %.2f";
+      set(Above(HealthRule::kOdometryDrift, worst->first, t.drift_px_per_step_warn, t.drift_px_per_step_error,
+                what.c_str()));
+    } else {
+      set({HealthRule::kOdometryDrift, ComponentStatus::kOk, NAN, "no successful pair: no drift figure"});
     }
     if (s.correction_norm.count > 0) {
-      odo = Worse(odo, Above(Component::kOdometry, s.correction_norm.median, t.correction_median_px_warn,
-                             t.correction_median_px_error, "median correction %.2f px > %.2f"));
+      set(Above(HealthRule::kOdometryCorrection, s.correction_norm.median, t.correction_px_warn,
+                t.correction_px_error, "median correction %.2f px > %.2f"));
+    } else {
+      set({HealthRule::kOdometryCorrection, ComponentStatus::kOk, NAN, "no successful pair: no correction figure"});
     }
-    set(odo);
     if (s.affine_deviation.count > 0) {
-      set(Above(Component::kMount, s.affine_deviation.median, t.affine_deviation_warn, t.affine_deviation_error,
-                "median affine deviation %.4f > %.4f"));
+      set(Above(HealthRule::kMountAffine, s.affine_deviation.median, t.affine_deviation_warn,
+                t.affine_deviation_error, "median affine deviation %.4f > %.4f"));
+    } else {
+      set({HealthRule::kMountAffine, ComponentStatus::kOk, NAN, "no successful pair: no affine figure"});
     }
   }
 
-  set(Driver(Component::kCamera, in.camera, in.now_ns, t));
-  set(Driver(Component::kPositions, in.positions, in.now_ns, t));
+  set(Driver(HealthRule::kCamera, in.camera, in.now_ns, t));
+  set(Driver(HealthRule::kPositions, in.positions, in.now_ns, t));
 
-  ComponentHealth storage{Component::kStorage, ComponentStatus::kOk, ""};
   if (in.storage_write_failed) {
-    storage = {Component::kStorage, ComponentStatus::kError,
-               "write failed" + (in.storage_error.empty() ? std::string() : ": " + in.storage_error)};
+    set({HealthRule::kStorageWrite, ComponentStatus::kError, 1,
+         "write failed" + (in.storage_error.empty() ? std::string() : ": " + in.storage_error)});
+  } else {
+    set({HealthRule::kStorageWrite, ComponentStatus::kOk, 0, ""});
   }
   if (in.storage_free_bytes) {
-    const double free_gb = *in.storage_free_bytes / 1e9;
-    ComponentHealth space{Component::kStorage, ComponentStatus::kOk, ""};
-    if (*in.storage_free_bytes < t.storage_free_bytes_error) {
-      space = {Component::kStorage, ComponentStatus::kError,
-               Format("%.1f GB free < %.1f GB (error)", free_gb, t.storage_free_bytes_error / 1e9)};
-    } else if (*in.storage_free_bytes < t.storage_free_bytes_warn) {
-      space = {Component::kStorage, ComponentStatus::kWarn,
-               Format("%.1f GB free < %.1f GB (warn)", free_gb, t.storage_free_bytes_warn / 1e9)};
-    }
-    storage = Worse(storage, space);
-  } else if (storage.status == ComponentStatus::kOk) {
-    storage.reason = "free space unknown";
+    set(Below(HealthRule::kStorageFree, *in.storage_free_bytes / 1e9, t.storage_free_gb_warn, t.storage_free_gb_error,
+              "%.1f GB free < %.1f GB"));
+  } else {
+    set({HealthRule::kStorageFree, ComponentStatus::kOk, NAN, "free space unknown"});
   }
-  set(storage);
 
-  ComponentHealth mapping{Component::kMapping, ComponentStatus::kOk, ""};
   if (in.last_mapping_job_failed) {
-    mapping = {Component::kMapping, ComponentStatus::kWarn,
-               "last mapping job failed" + (in.mapping_error.empty() ? std::string() : ": " + in.mapping_error)};
+    set({HealthRule::kMappingJob, ComponentStatus::kWarn, 1,
+         "last mapping job failed" + (in.mapping_error.empty() ? std::string() : ": " + in.mapping_error)});
+  } else {
+    set({HealthRule::kMappingJob, ComponentStatus::kOk, 0, ""});
   }
-  if (in.mapping_queue_depth > t.mapping_queue_warn) {
-    mapping = Worse(mapping, {Component::kMapping, ComponentStatus::kWarn,
-                              Format("%.0f jobs queued > %.0f", double(in.mapping_queue_depth),
-                                     double(t.mapping_queue_warn))});
+  const double depth = double(in.mapping_queue_depth);
+  RuleVerdict queue{HealthRule::kMappingQueue, ComponentStatus::kOk, depth, ""};
+  if (depth > double(t.mapping_queue_warn)) {
+    queue.status = ComponentStatus::kWarn;
+    queue.reason = Format("%.0f jobs queued > %.0f", depth, double(t.mapping_queue_warn));
   }
-  set(mapping);
+  set(queue);
+
+  // Each component: the worst of its rules (reasons of equally bad ones joined).
+  for (int i = 0; i < kComponentCount; ++i) report.components[i] = {kAllComponents[i], ComponentStatus::kOk, ""};
+  for (const RuleVerdict& v : report.rules) {
+    const Component c = RuleComponent(v.rule);
+    ComponentHealth& h = report.components[static_cast<int>(c)];
+    // An OK rule's note ("not configured", "free space unknown") only shows while the whole component is OK.
+    h = Worse(h, {c, v.status, v.reason});
+  }
   return report;
 }
 

@@ -1,36 +1,49 @@
-// Health rules: the per-component verdict the daemon exports
-// (combwatch_component_status), drives the GPIO fault line with (any ERROR)
-// and writes to the history. Pure functions of their inputs: no clock, no I/O;
-// the caller passes `now_ns` and what it knows about the drivers.
+// Health rules: the per-rule and per-component verdicts the daemon exports
+// (combwatch_health_rule_status, combwatch_component_status), drives the GPIO
+// fault line with (any ERROR) and writes to the history. Pure functions of
+// their inputs: no clock, no I/O; the caller passes `now_ns` and what it knows
+// about the drivers.
 //
-// Components and what decides them:
-//   registration  intra-row success ratio of the last scan (the health figure:
-//                 success_ratio_visible, pairs with occlusion <= the diagnosis'
-//                 visible_occlusion; success_ratio when no pair was visible).
-//                 A drop means blur, focus loss, vibration or dirt / propolis
-//                 on the glass.
-//   odometry      |drift| (signed mean correction, px per step, per axis and
-//                 direction) and the median correction norm of the last scan.
-//   mount         median affine deviation of the last scan (a loose mount or
-//                 a tilted camera).
-//   camera        the frame source is up, or has been down for less than
-//                 driver_down_seconds.
-//   positions     the CAN position source, the same way; also a source that
-//                 is open but not delivering (a CAN bus-off, no report for
-//                 10 report periods during a scan): WARN, ERROR once that has
-//                 lasted driver_down_seconds.
-//   storage       the spool's free space, and whether the last spool write failed.
-//   mapping       the last mapping job failed, or the queue is too deep.
-// The three scan components are STALE when there has been no completed scan
-// yet, or none for more than max_seconds_without_scan; too few pairs in the
-// last scan (min_pairs) also makes them STALE, since no verdict can be drawn.
-// A threshold of a WARN level must not exceed its ERROR level.
+// Every verdict comes from one rule; a component is the worst of its rules.
+//   rule                  component     value (combwatch_health_rule_value)        WARN / ERROR when
+//   registration_success  registration  intra-row success ratio of the last scan  below success_ratio_warn / _error
+//                                       (success_ratio_visible: pairs with occlusion <= the diagnosis'
+//                                       visible_occlusion; success_ratio when no pair was visible).
+//                                       A drop means blur, focus loss, vibration or dirt on the glass.
+//   registration_drop     registration  best ratio of this robot and side over     above success_drop_warn / never
+//                                       success_drop_window_hours minus this one
+//   odometry_drift        odometry      max |drift| (signed mean correction, px    above drift_px_per_step_warn / _error
+//                                       per step) over axes and directions
+//   odometry_correction   odometry      median correction norm, px                 above correction_px_warn / _error
+//   mount_affine          mount         median affine deviation (loose mount,      above affine_deviation_warn / _error
+//                                       tilted camera)
+//   scan_age              scanning      seconds since the last completed scan      above seconds_without_scan_warn / _error
+//   first_scan            scanning      seconds since the daemon started, while    the same levels
+//                                       no scan has completed yet (0 after one)
+//   camera, positions     camera, ...   seconds the driver has been down or not    WARN at once / ERROR after
+//                                       delivering (CAN bus-off, silence)           driver_down_seconds
+//   storage_free          storage       free GB of the state directory             below storage_free_gb_warn / _error
+//   storage_write         storage       1 when the last spool / history write      never / at once
+//                                       failed
+//   mapping_job           mapping       1 when the last mapping job failed         at once / never
+//   mapping_queue         mapping       pending mapping jobs                       above mapping_queue_warn / never
+// The scan rules (registration_*, odometry_*, mount_affine) are STALE when
+// there has been no completed scan yet, or none for more than
+// seconds_without_scan_warn, or the last scan had fewer than min_pairs
+// adjacent pairs: no verdict can be drawn. A rule with no figure (no
+// successful pair in a direction, no free-space reading) is OK with a reason.
+// The thresholds are the daemon's [health] section (daemon/config), one type
+// from the config file to the alert rules: combwatch_health_threshold carries
+// each of them, and the alert rules key on the daemon's verdicts.
 #pragma once
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "diagnostics/diagnose.h"
 
@@ -39,32 +52,69 @@ namespace combwatch {
 enum class ComponentStatus { kOk = 0, kWarn = 1, kError = 2, kStale = 3 };  // the exported gauge values
 const char* ComponentStatusName(ComponentStatus status);  // "OK", "WARN", "ERROR", "STALE"
 
-enum class Component { kRegistration, kOdometry, kMount, kCamera, kPositions, kStorage, kMapping };
-inline constexpr int kComponentCount = 7;
+enum class Component { kRegistration, kOdometry, kMount, kScanning, kCamera, kPositions, kStorage, kMapping };
+inline constexpr int kComponentCount = 8;
 inline constexpr std::array<Component, kComponentCount> kAllComponents = {
-    Component::kRegistration, Component::kOdometry, Component::kMount,   Component::kCamera,
-    Component::kPositions,    Component::kStorage,  Component::kMapping};
+    Component::kRegistration, Component::kOdometry, Component::kMount,   Component::kScanning,
+    Component::kCamera,       Component::kPositions, Component::kStorage, Component::kMapping};
 const char* ComponentName(Component component);  // "registration", ..., the metric label value
 bool ParseComponent(const std::string& name, Component* component);
 
+// The levels of every rule. Ratios and free space are bad when *below* their
+// level, everything else when *above*; an error level is at least as far out
+// as its warning level. These defaults are the shipped ones (the example
+// config systemd/combwatchd.toml carries the same values; a test checks).
 struct HealthThresholds {
-  double success_ratio_warn = 0.8;    // below: WARN
-  double success_ratio_error = 0.5;   // below: ERROR
-  double drift_px_per_step_warn = 2.0;   // |signed mean correction| on either axis / direction, above: WARN
-  double drift_px_per_step_error = 5.0;
-  double correction_median_px_warn = 3.0;  // median |correction|, above: WARN
-  double correction_median_px_error = 8.0;
-  double affine_deviation_warn = 0.01;     // median affine deviation, above: WARN
+  double success_ratio_warn = 0.80;      // registration_success
+  double success_ratio_error = 0.50;
+  double success_drop_warn = 0.15;       // registration_drop: below the recent best by more than this
+  double success_drop_window_hours = 72;
+  double drift_px_per_step_warn = 0.5;   // odometry_drift
+  double drift_px_per_step_error = 1.5;
+  double correction_px_warn = 2.0;       // odometry_correction
+  double correction_px_error = 5.0;
+  double affine_deviation_warn = 0.01;   // mount_affine
   double affine_deviation_error = 0.03;
-  double max_seconds_without_scan = 6 * 3600.0;  // longer: the scan components go STALE
-  double driver_down_seconds = 30;                // a driver down longer: ERROR (shorter: WARN)
-  size_t min_pairs = 10;                          // fewer adjacent pairs: no verdict (STALE)
-  double storage_free_bytes_warn = 20e9;
-  double storage_free_bytes_error = 5e9;
-  size_t mapping_queue_warn = 5;                  // pending jobs, above: WARN
+  double seconds_without_scan_warn = 6 * 3600.0;   // scan_age, first_scan; also when the scan rules go STALE
+  double seconds_without_scan_error = 24 * 3600.0;
+  double driver_down_seconds = 30;       // camera, positions: down or not delivering longer: ERROR
+  int min_pairs = 10;                    // fewer adjacent pairs in the last scan: scan rules STALE
+  double storage_free_gb_warn = 20;      // storage_free
+  double storage_free_gb_error = 5;
+  int mapping_queue_warn = 5;            // mapping_queue: pending jobs above this: WARN
 
-  bool IsValid(std::string* error) const;
+  // Every problem as (field name, message), e.g. ("drift_px_per_step_error",
+  // "must be >= drift_px_per_step_warn (0.5) (got 0.2)"); empty = valid. A
+  // field named in a message gets `prefix` ("health.": the config key). A
+  // value that is not finite fails every range.
+  std::vector<std::pair<std::string, std::string>> Problems(const std::string& prefix = "") const;
+  bool IsValid(std::string* error) const;  // the first problem as "field: message"
 };
+
+enum class HealthRule {
+  kRegistrationSuccess, kRegistrationDrop, kOdometryDrift, kOdometryCorrection, kMountAffine,
+  kScanAge, kFirstScan, kCamera, kPositions, kStorageFree, kStorageWrite, kMappingJob, kMappingQueue
+};
+inline constexpr int kHealthRuleCount = 13;
+inline constexpr std::array<HealthRule, kHealthRuleCount> kAllHealthRules = {
+    HealthRule::kRegistrationSuccess, HealthRule::kRegistrationDrop, HealthRule::kOdometryDrift,
+    HealthRule::kOdometryCorrection,  HealthRule::kMountAffine,      HealthRule::kScanAge,
+    HealthRule::kFirstScan,           HealthRule::kCamera,           HealthRule::kPositions,
+    HealthRule::kStorageFree,         HealthRule::kStorageWrite,     HealthRule::kMappingJob,
+    HealthRule::kMappingQueue};
+const char* HealthRuleName(HealthRule rule);   // "registration_success", ..., the metric label value
+Component RuleComponent(HealthRule rule);      // the component the rule judges
+bool ParseHealthRule(const std::string& name, HealthRule* rule);
+
+// One level of one rule, as exported (combwatch_health_threshold{rule, level}).
+struct RuleLevel {
+  HealthRule rule;
+  ComponentStatus level;   // kWarn or kError
+  double value;
+  const char* field;       // the HealthThresholds field = the config key under [health]
+};
+// Every numeric level the rules compare against, in rule order.
+std::vector<RuleLevel> RuleLevels(const HealthThresholds& thresholds);
 
 // What a driver looked like at evaluation time.
 struct DriverState {
@@ -79,6 +129,10 @@ struct HealthInputs {
   int64_t now_ns = 0;
   std::optional<ScanSummary> last_scan;  // the last completed scan's summary, if any
   int64_t last_scan_completed_ns = 0;
+  int64_t started_ns = 0;                // when the daemon started (first_scan counts from it)
+  // The best health-figure success ratio of this robot and side within
+  // success_drop_window_hours before the last scan (the history), if any.
+  std::optional<double> recent_best_success_ratio;
   DriverState camera, positions;
   std::optional<double> storage_free_bytes;  // nullopt: unknown (OK, "free space unknown")
   bool storage_write_failed = false;         // the last spool / history write failed
@@ -94,9 +148,18 @@ struct ComponentHealth {
   std::string reason;  // one human line: "success ratio 0.42 < 0.50 (error)"
 };
 
+struct RuleVerdict {
+  HealthRule rule = HealthRule::kRegistrationSuccess;
+  ComponentStatus status = ComponentStatus::kOk;
+  double value = std::numeric_limits<double>::quiet_NaN();  // the figure judged; NaN = none
+  std::string reason;  // one human line; empty when OK with nothing to say
+};
+
 struct HealthReport {
   std::array<ComponentHealth, kComponentCount> components;  // in kAllComponents order
+  std::array<RuleVerdict, kHealthRuleCount> rules;          // in kAllHealthRules order
   const ComponentHealth& Of(Component c) const { return components[static_cast<int>(c)]; }
+  const RuleVerdict& Rule(HealthRule r) const { return rules[static_cast<int>(r)]; }
   bool AnyError() const;              // drives the GPIO fault line
   ComponentStatus Worst() const;      // ERROR > WARN > STALE > OK
   std::string Summary() const;        // "registration=OK odometry=WARN(...) ..." one line

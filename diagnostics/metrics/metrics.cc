@@ -18,6 +18,8 @@
 #include <cstring>
 #include <set>
 
+#include "core/scan/can.h"
+
 namespace combwatch {
 namespace {
 
@@ -127,6 +129,9 @@ struct MetricsExporter::Impl {
   // Others.
   Family<Histogram>* registration_seconds = nullptr;
   Family<Gauge>* component_status = nullptr;
+  Family<Gauge>* rule_status = nullptr;
+  Family<Gauge>* rule_value = nullptr;
+  Family<Gauge>* threshold = nullptr;
   Family<Gauge>* driver_up = nullptr;
   Family<Gauge>* in_progress = nullptr;
   Family<Gauge>* queue_depth = nullptr;
@@ -140,11 +145,13 @@ struct MetricsExporter::Impl {
     extra["side"] = options.side;
     return extra;
   }
-  Labels Scan(const std::string& robot, const std::string& side, Labels extra = {}) const {
-    extra["robot"] = robot.empty() ? options.robot : robot;
-    extra["side"] = side.empty() ? options.side : side;
-    return extra;
+  Labels Rule(HealthRule rule, Labels extra = {}) const {
+    extra["component"] = ComponentName(RuleComponent(rule));
+    extra["rule"] = HealthRuleName(rule);
+    return Device(std::move(extra));
   }
+  // The per-last-scan gauges (PublishScan, RestoreScan).
+  void SetScanGauges(const ScanSummary& s, double scan_duration_seconds, int64_t completed_ns);
   // A sanitised value, or "other" once the family has kMaxLabelValues of them.
   std::string Bounded(const void* family, const std::string& raw) {
     const std::string value = Sanitize(raw);
@@ -226,6 +233,12 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
                                      "Time to register one pair");
   impl->component_status = &Make(BuildGauge(), r, "combwatch_component_status",
                                  "Health per component: 0 OK, 1 WARN, 2 ERROR, 3 STALE");
+  impl->rule_status = &Make(BuildGauge(), r, "combwatch_health_rule_status",
+                            "Health per rule (what the alert rules key on): 0 OK, 1 WARN, 2 ERROR, 3 STALE");
+  impl->rule_value = &Make(BuildGauge(), r, "combwatch_health_rule_value",
+                           "The figure each health rule judged (NaN: none), in the unit of its threshold");
+  impl->threshold = &Make(BuildGauge(), r, "combwatch_health_threshold",
+                          "The configured level of each health rule ([health] in combwatchd.toml)");
   impl->driver_up = &Make(BuildGauge(), r, "combwatch_driver_up", "1 when the driver is open and delivering");
   impl->in_progress = &Make(BuildGauge(), r, "combwatch_scan_in_progress", "1 while a scan is being recorded");
   impl->queue_depth = &Make(BuildGauge(), r, "combwatch_mapping_queue_depth", "Mapping jobs pending or running");
@@ -246,6 +259,22 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
   for (MappingOutcome o : {MappingOutcome::kDone, MappingOutcome::kFailed}) {
     impl->mapping_jobs->Add(impl->Device({{"outcome", MappingOutcomeName(o)}}));
   }
+  for (const char* reason : kFrameDropReasons) {
+    impl->Bounded(impl->frames_dropped, reason);
+    impl->frames_dropped->Add(impl->Device({{"reason", reason}}));
+  }
+  for (const std::string& cls : CanErrorClassLabels()) {
+    impl->Bounded(impl->can_errors, cls);
+    impl->can_errors->Add(impl->Device({{"class", cls}}));
+  }
+  // Health: STALE until the first evaluation, the default levels until PublishThresholds.
+  for (Component c : kAllComponents) {
+    impl->component_status->Add(impl->Device({{"component", ComponentName(c)}})).Set(double(int(ComponentStatus::kStale)));
+  }
+  for (HealthRule rule : kAllHealthRules) {
+    impl->rule_status->Add(impl->Rule(rule)).Set(double(int(ComponentStatus::kStale)));
+    impl->rule_value->Add(impl->Rule(rule)).Set(std::nan(""));
+  }
   impl->registration_seconds->Add(impl->Device(), Histogram::BucketBoundaries(options.registration_buckets));
 
   std::string host;
@@ -264,7 +293,9 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
   } catch (const std::exception& e) {
     return Error{"metrics: cannot listen on " + options.bind + ": " + e.what()};
   }
-  return std::unique_ptr<MetricsExporter>(new MetricsExporter(std::move(impl)));
+  auto exporter = std::unique_ptr<MetricsExporter>(new MetricsExporter(std::move(impl)));
+  exporter->PublishThresholds(HealthThresholds{});
+  return exporter;
 }
 
 MetricsExporter::MetricsExporter(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -281,44 +312,49 @@ std::string MetricsExporter::address() const {
 
 const MetricsOptions& MetricsExporter::options() const { return impl_->options; }
 
-void MetricsExporter::PublishScan(const Diagnosis& d, double scan_duration_seconds, int64_t completed_ns,
-                                  ScanOutcome outcome) {
-  Impl& m = *impl_;
-  const ScanSummary& s = d.summary;
-  auto L = [&](Labels extra = {}) { return m.Scan(d.robot, d.side, std::move(extra)); };
-
-  m.success_ratio->Add(L({{"kind", "intra"}})).Set(s.success_ratio);
-  m.success_ratio->Add(L({{"kind", "intra_visible"}})).Set(s.success_ratio_visible);
-  m.success_ratio->Add(L({{"kind", "intra_criterion"}})).Set(s.criterion_ratio);
+void MetricsExporter::Impl::SetScanGauges(const ScanSummary& s, double scan_duration_seconds, int64_t completed_ns) {
+  auto L = [&](Labels extra = {}) { return Device(std::move(extra)); };
+  success_ratio->Add(L({{"kind", "intra"}})).Set(s.success_ratio);
+  success_ratio->Add(L({{"kind", "intra_visible"}})).Set(s.success_ratio_visible);
+  success_ratio->Add(L({{"kind", "intra_criterion"}})).Set(s.criterion_ratio);
 
   const double meters_per_px = s.pixel_size_um * 1e-6;
   struct Axis { const char* name; const Stats* stats; };
   for (const Axis& a : {Axis{"x", &s.correction_x}, Axis{"y", &s.correction_y}, Axis{"norm", &s.correction_norm}}) {
     struct Stat { const char* name; double value; };
     for (const Stat& st : {Stat{"median", a.stats->median}, Stat{"mean", a.stats->mean}, Stat{"p95", a.stats->p95}}) {
-      m.correction_px->Add(L({{"axis", a.name}, {"stat", st.name}})).Set(st.value);
-      m.correction_m->Add(L({{"axis", a.name}, {"stat", st.name}})).Set(st.value * meters_per_px);
+      correction_px->Add(L({{"axis", a.name}, {"stat", st.name}})).Set(st.value);
+      correction_m->Add(L({{"axis", a.name}, {"stat", st.name}})).Set(st.value * meters_per_px);
     }
   }
   struct Dir { const char* name; const DirectionSummary* d; };
   for (const Dir& dir : {Dir{"forward", &s.forward}, Dir{"reverse", &s.reverse}}) {
-    m.drift->Add(L({{"axis", "x"}, {"direction", dir.name}})).Set(dir.d->drift_px_per_step[0]);
-    m.drift->Add(L({{"axis", "y"}, {"direction", dir.name}})).Set(dir.d->drift_px_per_step[1]);
+    drift->Add(L({{"axis", "x"}, {"direction", dir.name}})).Set(dir.d->drift_px_per_step[0]);
+    drift->Add(L({{"axis", "y"}, {"direction", dir.name}})).Set(dir.d->drift_px_per_step[1]);
   }
-  m.affine->Add(L({{"stat", "median"}})).Set(s.affine_deviation.median);
-  m.rotation->Add(L()).Set(s.rotation_rad.median);
-  m.scale->Add(L()).Set(s.scale_deviation.median);
-  m.shear->Add(L()).Set(s.shear.median);
-  m.pairs->Add(L({{"kind", "intra"}})).Set(double(s.pairs));
-  m.pairs->Add(L({{"kind", "intra_visible"}})).Set(double(s.visible_pairs));
-  m.frames->Add(L()).Set(double(s.frames));
-  m.duration->Add(L()).Set(scan_duration_seconds);
-  m.completed->Add(L()).Set(double(completed_ns) * 1e-9);
-  m.scans->Add(L({{"outcome", ScanOutcomeName(outcome)}})).Increment();
+  affine->Add(L({{"stat", "median"}})).Set(s.affine_deviation.median);
+  rotation->Add(L()).Set(s.rotation_rad.median);
+  scale->Add(L()).Set(s.scale_deviation.median);
+  shear->Add(L()).Set(s.shear.median);
+  pairs->Add(L({{"kind", "intra"}})).Set(double(s.pairs));
+  pairs->Add(L({{"kind", "intra_visible"}})).Set(double(s.visible_pairs));
+  frames->Add(L()).Set(double(s.frames));
+  duration->Add(L()).Set(scan_duration_seconds);
+  completed->Add(L()).Set(double(completed_ns) * 1e-9);
 }
 
-void MetricsExporter::CountScan(ScanOutcome outcome, const ScanLabels& labels) {
-  impl_->scans->Add(impl_->Scan(labels.robot, labels.side, {{"outcome", ScanOutcomeName(outcome)}})).Increment();
+void MetricsExporter::PublishScan(const Diagnosis& d, double scan_duration_seconds, int64_t completed_ns,
+                                  ScanOutcome outcome) {
+  impl_->SetScanGauges(d.summary, scan_duration_seconds, completed_ns);
+  CountScan(outcome);
+}
+
+void MetricsExporter::RestoreScan(const ScanSummary& summary, double scan_duration_seconds, int64_t completed_ns) {
+  impl_->SetScanGauges(summary, scan_duration_seconds, completed_ns);
+}
+
+void MetricsExporter::CountScan(ScanOutcome outcome) {
+  impl_->scans->Add(impl_->Device({{"outcome", ScanOutcomeName(outcome)}})).Increment();
 }
 
 void MetricsExporter::AddFrames(int64_t n) {
@@ -351,8 +387,8 @@ void MetricsExporter::AddCameraReconnects(int64_t n) {
   if (n > 0) impl_->reconnects->Add(impl_->Device()).Increment(double(n));
 }
 
-void MetricsExporter::AddPairsSkipped(int64_t n, const ScanLabels& labels) {
-  if (n > 0) impl_->pairs_skipped->Add(impl_->Scan(labels.robot, labels.side)).Increment(double(n));
+void MetricsExporter::AddPairsSkipped(int64_t n) {
+  if (n > 0) impl_->pairs_skipped->Add(impl_->Device()).Increment(double(n));
 }
 
 void MetricsExporter::CountMappingJob(MappingOutcome outcome) {
@@ -372,6 +408,17 @@ void MetricsExporter::SetComponentStatus(Component component, ComponentStatus st
 
 void MetricsExporter::PublishHealth(const HealthReport& report) {
   for (const ComponentHealth& c : report.components) SetComponentStatus(c.component, c.status);
+  for (const RuleVerdict& v : report.rules) {
+    impl_->rule_status->Add(impl_->Rule(v.rule)).Set(double(static_cast<int>(v.status)));
+    impl_->rule_value->Add(impl_->Rule(v.rule)).Set(v.value);
+  }
+}
+
+void MetricsExporter::PublishThresholds(const HealthThresholds& thresholds) {
+  for (const RuleLevel& l : RuleLevels(thresholds)) {
+    const char* level = l.level == ComponentStatus::kError ? "error" : "warn";
+    impl_->threshold->Add(impl_->Rule(l.rule, {{"level", level}})).Set(l.value);
+  }
 }
 
 void MetricsExporter::SetDriverUp(const std::string& driver, bool up) {
@@ -415,6 +462,9 @@ std::vector<std::string> MetricsExporter::MetricNames() {
           "combwatch_mapping_jobs_total",
           "combwatch_pair_registration_seconds",
           "combwatch_component_status",
+          "combwatch_health_rule_status",
+          "combwatch_health_rule_value",
+          "combwatch_health_threshold",
           "combwatch_driver_up",
           "combwatch_scan_in_progress",
           "combwatch_mapping_queue_depth",

@@ -10,13 +10,17 @@
 // back as an Error, never as an exception. Destruction takes up to ~2 s
 // (civetweb's master thread polls its sockets in 2 s quanta).
 //
-// Every metric carries the labels `robot` and `side`. Per-scan metrics take
-// them from the scan (Diagnosis::robot / side, or ScanLabels), falling back to
-// MetricsOptions::robot / side when the scan has none; device metrics (frames,
-// CAN, drivers, queue, components, build info) use MetricsOptions'. Label
-// values that come from outside (drop reasons, CAN error classes, driver
-// names) are reduced to [a-z0-9_] and capped at kMaxLabelValues distinct
-// values per metric (further ones count as "other"): no unbounded labels.
+// Every series carries the same labels `robot` and `side`:
+// MetricsOptions::robot / side, the daemon's (its [labels]). A scan whose
+// scan.json names another robot or side is exported under the daemon's
+// labels all the same (the daemon logs the mismatch): one daemon, one set of
+// series, so joins in alert rules and dashboards never split. Label values
+// that come from outside (drop reasons, CAN error classes, driver names) are
+// reduced to [a-z0-9_] and capped at kMaxLabelValues distinct values per
+// metric (further ones count as "other"): no unbounded labels. Every label
+// value of a known set (drop reasons, CAN error classes, scan and mapping
+// outcomes, clock-step streams, components, health rules and their levels)
+// exists from the start at 0, so a healthy robot's panels show 0, not "No data".
 //
 // Per last completed scan (gauges, set by PublishScan from the Diagnosis that
 // `combwatch diagnose` computes; never recomputed here):
@@ -35,6 +39,10 @@
 //   combwatch_pairs_skipped_total, combwatch_mapping_jobs_total{outcome}.
 // Others: combwatch_pair_registration_seconds (histogram),
 //   combwatch_component_status{component} (0 OK, 1 WARN, 2 ERROR, 3 STALE),
+//   combwatch_health_rule_status{component,rule} (the same values, per rule: what
+//       the alert rules key on), combwatch_health_rule_value{component,rule} (the
+//       figure the rule judged; NaN when it has none), combwatch_health_threshold
+//       {component,rule,level="warn|error"} (the configured levels; PublishThresholds),
 //   combwatch_driver_up{driver}, combwatch_scan_in_progress,
 //   combwatch_mapping_queue_depth, combwatch_build_info{version} (always 1).
 //
@@ -56,22 +64,20 @@
 namespace combwatch {
 
 inline constexpr size_t kMaxLabelValues = 16;
+// combwatch_frames_dropped_total{reason}: every reason the daemon counts.
+inline constexpr const char* kFrameDropReasons[] = {"incomplete",       "wrong_format", "unreadable",
+                                                    "recorder_backlog", "no_scan",      "device_gap"};
 
 struct MetricsOptions {
   std::string bind = "127.0.0.1:9464";  // HOST:PORT; port 0 = ephemeral
   std::string build_version = "0.1.0";  // combwatch_build_info{version}
-  std::string robot = "unknown";        // labels when the scan carries none
+  std::string robot = "unknown";        // the labels of every series
   std::string side = "unknown";
   int server_threads = 2;
   // combwatch_pair_registration_seconds bucket upper bounds, increasing.
   std::vector<double> registration_buckets = {0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5};
 
   bool IsValid(std::string* error) const;
-};
-
-// robot / side of a scan; empty fields fall back to MetricsOptions'.
-struct ScanLabels {
-  std::string robot, side;
 };
 
 class MetricsExporter {
@@ -88,14 +94,17 @@ class MetricsExporter {
   std::string address() const;            // "HOST:PORT" as bound
   const MetricsOptions& options() const;
 
-  // The per-last-scan gauges from a Diagnosis (labels from the scan),
+  // The per-last-scan gauges from a Diagnosis,
   // scan_duration_seconds = end - start of the recording, completed_ns = its
   // end (Unix epoch ns). Also counts scans_total{outcome} once.
   void PublishScan(const Diagnosis& diagnosis, double scan_duration_seconds, int64_t completed_ns,
                    ScanOutcome outcome = ScanOutcome::kComplete);
+  // The last scan's gauges restored at start (from the history): the same
+  // gauges as PublishScan, without counting a scan.
+  void RestoreScan(const ScanSummary& summary, double scan_duration_seconds, int64_t completed_ns);
   // A scan that produced no diagnosis (interrupted before any pair, failed):
   // counts scans_total{outcome} and leaves the last scan's gauges alone.
-  void CountScan(ScanOutcome outcome, const ScanLabels& labels);
+  void CountScan(ScanOutcome outcome);
 
   void AddFrames(int64_t n);
   void AddFramesDropped(const std::string& reason, int64_t n);  // "incomplete", "wrong_format", "device_gap", ...
@@ -103,11 +112,12 @@ class MetricsExporter {
   void AddCanErrors(const std::string& error_class, int64_t n);  // CanStats::errors_by_class keys
   void AddClockSteps(const std::string& stream, int64_t n);     // "frames", "positions", "can_log"
   void AddCameraReconnects(int64_t n);
-  void AddPairsSkipped(int64_t n, const ScanLabels& labels);
+  void AddPairsSkipped(int64_t n);
   void CountMappingJob(MappingOutcome outcome);
   void ObservePairRegistration(double seconds);
   void SetComponentStatus(Component component, ComponentStatus status);
-  void PublishHealth(const HealthReport& report);  // every component at once
+  void PublishHealth(const HealthReport& report);  // every component and rule at once
+  void PublishThresholds(const HealthThresholds& thresholds);  // at start and after a reload
   void SetDriverUp(const std::string& driver, bool up);  // "camera", "positions", "gpio", ...
   void SetScanInProgress(bool in_progress);
   void SetMappingQueueDepth(int64_t depth);

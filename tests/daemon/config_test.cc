@@ -121,7 +121,23 @@ TEST(DaemonConfig, EveryFieldReadsBackWhatItPrints) {
   c.diagnostics.max_iterations = 80;
   c.diagnostics.min_unchanged_share = 0.2;
   c.metrics.bind = "[::1]:9500";
-  c.health = {0.9, 0.6, 0.4, 1.2, 1.5, 4, 0.02, 0.05, 3600, 7200, 2.5, 0.5};
+  c.health.success_ratio_warn = 0.9;
+  c.health.success_ratio_error = 0.6;
+  c.health.success_drop_warn = 0.25;
+  c.health.success_drop_window_hours = 24;
+  c.health.drift_px_per_step_warn = 0.4;
+  c.health.drift_px_per_step_error = 1.2;
+  c.health.correction_px_warn = 1.5;
+  c.health.correction_px_error = 4;
+  c.health.affine_deviation_warn = 0.02;
+  c.health.affine_deviation_error = 0.05;
+  c.health.seconds_without_scan_warn = 3600;
+  c.health.seconds_without_scan_error = 7200;
+  c.health.driver_down_seconds = 12;
+  c.health.min_pairs = 4;
+  c.health.storage_free_gb_warn = 2.5;
+  c.health.storage_free_gb_error = 0.5;
+  c.health.mapping_queue_warn = 9;
   c.retention = {5, 1.5};
   c.mapping.backend = MappingBackend::kSlurm;
   c.mapping.partition = "mapping";
@@ -255,10 +271,10 @@ TEST(DaemonConfig, CrossFieldProblemsPointAtAKeyThatWasWritten) {
   EXPECT_EQ(OnlyError("[health]\ndrift_px_per_step_error = 0.1\n"),
             "test.toml:2:27: health.drift_px_per_step_error: must be >= health.drift_px_per_step_warn (0.5) (got 0.1)");
   EXPECT_EQ(OnlyError("[health]\nstorage_free_gb_error = 30.0\n"),
-            "test.toml:2:25: health.storage_free_gb_error: must be <= health.storage_free_gb_warn (20.0): free space "
-            "is worse when lower (got 30.0)");
+            "test.toml:2:25: health.storage_free_gb_error: must be <= health.storage_free_gb_warn (20): free space "
+            "is worse when lower (got 30)");
   EXPECT_EQ(OnlyError("[health]\nstorage_free_gb_error = -2.0\n"),
-            "test.toml:2:25: health.storage_free_gb_error: must be >= 0 (got -2.0)");
+            "test.toml:2:25: health.storage_free_gb_error: must be >= 0 (got -2)");
   EXPECT_EQ(OnlyError("[gpio]\nfault_line = 4\n"), "test.toml:2:14: gpio.fault_line: needs gpio.chip");
   // The key involved was not written: the file alone is named.
   EXPECT_EQ(OnlyError("[camera]\ndriver = \"replay\"\n[replay]\nscans = [\"/s\"]\n"),
@@ -351,7 +367,7 @@ TEST(ReloadSettings, AppliesThresholdsAndLogLevelAndNamesTheRest) {
   std::ofstream(file) << "[health]\nsuccess_ratio_warn = 2\n";
   Result<Reload> bad = ReloadSettings(file, *running);
   ASSERT_FALSE(bad.ok());
-  EXPECT_EQ(bad.error().message, file.string() + ":2:22: health.success_ratio_warn: must be in [0, 1] (got 2.0)");
+  EXPECT_EQ(bad.error().message, file.string() + ":2:22: health.success_ratio_warn: must be in [0, 1] (got 2)");
 }
 
 }  // namespace

@@ -8,6 +8,8 @@ if ! command -v promtool >/dev/null 2>&1; then
   exit 77
 fi
 promtool check rules "$SRC/diagnostics/alerts/combwatch.rules.yml"
+# The unit tests are generated from the rules (every alert has one): current?
+python3 "$SRC/tests/metrics/make_rules_test.py" --check
 cd "$SRC/tests/metrics"
 for t in *.test.yml; do
   echo "== $t"

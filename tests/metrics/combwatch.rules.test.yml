@@ -1,178 +1,1569 @@
-# promtool test rules: every alert of diagnostics/alerts/combwatch.rules.yml
-# fires on a bad series and stays silent on a good one.
+# promtool test rules: each alert of diagnostics/alerts/combwatch.rules.yml
+# fires while the daemon rates its rule at the alert's severity, and only
+# then; OK (0), the other level and STALE (3) stay silent, and while it
+# fires no other alert does. Written by tests/metrics/make_rules_test.py:
+# edit that and run it again.
 rule_files:
   - ../../diagnostics/alerts/combwatch.rules.yml
 evaluation_interval: 1m
 tests:
-  - name: drift above 2 and 5 px/step
+  - name: CombwatchRegistrationSuccessLow on registration_success status 1
     interval: 1m
     input_series:
-      - series: 'combwatch_scan_drift_pixels_per_step{robot="r1",side="A",axis="x",direction="forward"}'
-        values: '-2.5x10'
-      - series: 'combwatch_scan_drift_pixels_per_step{robot="r1",side="A",axis="y",direction="reverse"}'
-        values: '6x10'
-      - series: 'combwatch_scan_drift_pixels_per_step{robot="r1",side="A",axis="x",direction="reverse"}'
-        values: '0.4x10'
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="registration",rule="registration_success",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="registration",rule="registration_success",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 0.7x4 0.7x4 0.7x4'
     alert_rule_test:
-      - eval_time: 5m
+      - eval_time: 2m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: registration, rule: registration_success, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: intra-row success 70%"
+              description: "Fewer visible neighbouring frames register than health.success_ratio_warn: focus loss, vibration, motion blur, or propolis / dirt on the glass."
+      - eval_time: 12m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchOdometryDrift
-        exp_alerts:
-          - exp_labels: {severity: warning, robot: r1, side: A, axis: x, direction: forward}
-            exp_annotations:
-              summary: "r1 side A: odometry drifts 2.50 px/step (x, forward)"
-              description: "The mean correction per gantry step is above 2 px: the encoder, belt or mm_to_px calibration is off on this axis and direction."
-          - exp_labels: {severity: warning, robot: r1, side: A, axis: y, direction: reverse}
-            exp_annotations:
-              summary: "r1 side A: odometry drifts 6.00 px/step (y, reverse)"
-              description: "The mean correction per gantry step is above 2 px: the encoder, belt or mm_to_px calibration is off on this axis and direction."
-      - eval_time: 5m
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchOdometryDriftCritical
-        exp_alerts:
-          - exp_labels: {severity: critical, robot: r1, side: A, axis: y, direction: reverse}
-            exp_annotations:
-              summary: "r1 side A: odometry drifts 6.00 px/step (y, reverse)"
-
-  - name: affine deviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchRegistrationSuccessCritical on registration_success status 2
     interval: 1m
     input_series:
-      - series: 'combwatch_scan_affine_deviation{robot="r1",side="A",stat="median"}'
-        values: '0.002x5 0.015x5 0.04x5'
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="registration",rule="registration_success",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="registration",rule="registration_success",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 0.4x4 0.4x4 0.4x4'
     alert_rule_test:
-      - eval_time: 3m
-        alertname: CombwatchAffineDeviation
-        exp_alerts: []
-      - eval_time: 8m
-        alertname: CombwatchAffineDeviation
-        exp_alerts:
-          - exp_labels: {severity: warning, robot: r1, side: A, stat: median}
-            exp_annotations:
-              summary: "r1 side A: median affine deviation 0.0150"
-              description: "Neighbouring frames are rotated, scaled or sheared against each other: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
-      - eval_time: 8m
-        alertname: CombwatchAffineDeviationCritical
-        exp_alerts: []
-      - eval_time: 13m
-        alertname: CombwatchAffineDeviationCritical
-        exp_alerts:
-          - exp_labels: {severity: critical, robot: r1, side: A, stat: median}
-            exp_annotations:
-              summary: "r1 side A: median affine deviation 0.0400"
-
-  - name: intra-row success low, and dropping from a good level
-    interval: 1h
-    input_series:
-      # side A: good for a day, then focus is lost (0.95 -> 0.78 -> 0.4)
-      - series: 'combwatch_scan_registration_success_ratio{robot="r1",side="A",kind="intra_visible"}'
-        values: '0.95x24 0.78x4 0.4x4'
-      # side B: steady at 0.9; the all-pairs kind is never alerted on
-      - series: 'combwatch_scan_registration_success_ratio{robot="r1",side="B",kind="intra_visible"}'
-        values: '0.9x32'
-      - series: 'combwatch_scan_registration_success_ratio{robot="r1",side="B",kind="intra"}'
-        values: '0.3x32'
-    alert_rule_test:
-      - eval_time: 20h
-        alertname: CombwatchRegistrationSuccessLow
-        exp_alerts: []
-      - eval_time: 20h
-        alertname: CombwatchRegistrationSuccessDropping
-        exp_alerts: []
-      - eval_time: 26h
-        alertname: CombwatchRegistrationSuccessLow
-        exp_alerts:
-          - exp_labels: {severity: warning, robot: r1, side: A, kind: intra_visible}
-            exp_annotations:
-              summary: "r1 side A: intra-row success 78%"
-              description: "Fewer visible neighbouring frames register: focus loss, vibration, motion blur, or propolis / dirt on the glass."
-      - eval_time: 26h
-        alertname: CombwatchRegistrationSuccessDropping
-        exp_alerts:
-          - exp_labels: {severity: warning, robot: r1, side: A, kind: intra_visible}
-            exp_annotations:
-              summary: "r1 side A: intra-row success dropped by 17%"
-              description: "Registration got worse than this hive's recent best: check focus, vibration and the glass (propolis)."
-      - eval_time: 26h
+      - eval_time: 2m
         alertname: CombwatchRegistrationSuccessCritical
         exp_alerts: []
-      - eval_time: 30h
+      - eval_time: 7m
         alertname: CombwatchRegistrationSuccessCritical
         exp_alerts:
-          - exp_labels: {severity: critical, robot: r1, side: A, kind: intra_visible}
+          - exp_labels: {severity: critical, robot: r1, side: A, component: registration, rule: registration_success, instance: "127.0.0.1:9464", job: combwatch}
             exp_annotations:
               summary: "r1 side A: intra-row success 40%"
-
-  - name: no scan for too long
-    interval: 1m
-    input_series:
-      # a scan completed at t = 0 (Unix time 0 in promtool's clock), none since
-      - series: 'combwatch_scan_completed_timestamp_seconds{robot="r1",side="A"}'
-        values: '0x600'
-    alert_rule_test:
-      - eval_time: 5h
+              description: "Fewer visible neighbouring frames register than health.success_ratio_error: focus loss, vibration, motion blur, or propolis / dirt on the glass."
+      - eval_time: 12m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchNoRecentScan
         exp_alerts: []
-      - eval_time: 7h
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchRegistrationSuccessDropping on registration_drop status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="registration",rule="registration_drop",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="registration",rule="registration_drop",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 0.2x4 0.2x4 0.2x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: registration, rule: registration_drop, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: intra-row success 20% below its recent best"
+              description: "The last scan registers worse than this hive's best scan of the last health.success_drop_window_hours, by more than health.success_drop_warn, even if still above the absolute level: check focus, vibration and the glass (propolis)."
+      - eval_time: 12m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchOdometryDrift on odometry_drift status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="odometry",rule="odometry_drift",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="odometry",rule="odometry_drift",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 0.92x4 0.92x4 0.92x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: odometry, rule: odometry_drift, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: odometry drifts 0.92 px/step"
+              description: "The mean correction per gantry step is above health.drift_px_per_step_warn on some axis and direction (combwatch_scan_drift_pixels_per_step says which): the encoder, belt or mm_to_px calibration is off."
+      - eval_time: 12m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchOdometryDriftCritical on odometry_drift status 2
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="odometry",rule="odometry_drift",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="odometry",rule="odometry_drift",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1.92x4 1.92x4 1.92x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts:
+          - exp_labels: {severity: critical, robot: r1, side: A, component: odometry, rule: odometry_drift, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: odometry drifts 1.92 px/step"
+              description: "The mean correction per gantry step is above health.drift_px_per_step_error on some axis and direction (combwatch_scan_drift_pixels_per_step says which): the encoder, belt or mm_to_px calibration is off."
+      - eval_time: 12m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchOdometryCorrection on odometry_correction status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="odometry",rule="odometry_correction",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="odometry",rule="odometry_correction",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2.5x4 2.5x4 2.5x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: odometry, rule: odometry_correction, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: median odometry correction 2.50 px"
+              description: "The gantry's reported steps are off from the measured ones by more than health.correction_px_warn (median): backlash, a slipping belt or a loose encoder."
+      - eval_time: 12m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchOdometryCorrectionCritical on odometry_correction status 2
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="odometry",rule="odometry_correction",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="odometry",rule="odometry_correction",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 6x4 6x4 6x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts:
+          - exp_labels: {severity: critical, robot: r1, side: A, component: odometry, rule: odometry_correction, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: median odometry correction 6.00 px"
+              description: "The gantry's reported steps are off from the measured ones by more than health.correction_px_error (median): backlash, a slipping belt or a loose encoder."
+      - eval_time: 12m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchAffineDeviation on mount_affine status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="mount",rule="mount_affine",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="mount",rule="mount_affine",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 0.015x4 0.015x4 0.015x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: mount, rule: mount_affine, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: median affine deviation 0.0150"
+              description: "Neighbouring frames are rotated, scaled or sheared against each other beyond health.affine_deviation_warn: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
+      - eval_time: 12m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchAffineDeviationCritical on mount_affine status 2
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="mount",rule="mount_affine",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="mount",rule="mount_affine",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 0.04x4 0.04x4 0.04x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts:
+          - exp_labels: {severity: critical, robot: r1, side: A, component: mount, rule: mount_affine, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: median affine deviation 0.0400"
+              description: "Neighbouring frames are rotated, scaled or sheared against each other beyond health.affine_deviation_error: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
+      - eval_time: 12m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchNoRecentScan on scan_age status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="scanning",rule="scan_age",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="scan_age",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 30000x4 30000x4 30000x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchNoRecentScan
         exp_alerts:
-          - exp_labels: {severity: warning, robot: r1, side: A}
+          - exp_labels: {severity: warning, robot: r1, side: A, component: scanning, rule: scan_age, instance: "127.0.0.1:9464", job: combwatch}
             exp_annotations:
-              summary: "r1 side A: no completed scan for 7h 0m 0s"
-
-  - name: daemon up without any scan
-    interval: 1m
-    input_series:
-      - series: 'combwatch_build_info{robot="r2",side="unknown",version="0.1.0"}'
-        values: '1x600'
-      - series: 'combwatch_build_info{robot="r1",side="unknown",version="0.1.0"}'
-        values: '1x600'
-      - series: 'combwatch_scan_completed_timestamp_seconds{robot="r1",side="A"}'
-        values: '0x600'
-    alert_rule_test:
-      - eval_time: 5h
+              summary: "r1 side A: no completed scan for 8h 20m 0s"
+              description: "The last completed scan is older than health.seconds_without_scan_warn: the scan schedule, the gantry or the camera stopped."
+      - eval_time: 12m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchNoScanYet
         exp_alerts: []
-      - eval_time: 7h
-        alertname: CombwatchNoScanYet
-        exp_alerts:
-          - exp_labels: {severity: warning, robot: r2, side: unknown, version: 0.1.0}
-            exp_annotations:
-              summary: "r2: combwatchd 0.1.0 has completed no scan in 6 h"
-
-  - name: driver down for a minute
-    interval: 15s
-    input_series:
-      - series: 'combwatch_driver_up{robot="r1",side="unknown",driver="camera"}'
-        values: '1x8 0x12'
-      - series: 'combwatch_driver_up{robot="r1",side="unknown",driver="positions"}'
-        values: '1x20'
-    alert_rule_test:
-      - eval_time: 2m30s
-        alertname: CombwatchDriverDown
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
         exp_alerts: []
-      - eval_time: 3m
-        alertname: CombwatchDriverDown
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
         exp_alerts: []
-      - eval_time: 4m30s
-        alertname: CombwatchDriverDown
-        exp_alerts:
-          - exp_labels: {severity: critical, robot: r1, side: unknown, driver: camera}
-            exp_annotations:
-              summary: "r1: driver camera down"
-              description: "The camera driver is not delivering (camera unplugged, control lost, CAN bus off); the daemon reconnects with backoff."
-
-  - name: component health ERROR
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchNoRecentScanCritical on scan_age status 2
     interval: 1m
     input_series:
-      - series: 'combwatch_component_status{robot="r1",side="unknown",component="mount"}'
-        values: '0x3 1x3 2x3'
-      - series: 'combwatch_component_status{robot="r1",side="unknown",component="registration"}'
-        values: '3x9'
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="scanning",rule="scan_age",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="scan_age",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 90000x4 90000x4 90000x4'
     alert_rule_test:
-      - eval_time: 6m
-        alertname: CombwatchComponentError
+      - eval_time: 2m
+        alertname: CombwatchNoRecentScanCritical
         exp_alerts: []
-      - eval_time: 9m
-        alertname: CombwatchComponentError
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
         exp_alerts:
-          - exp_labels: {severity: critical, robot: r1, side: unknown, component: mount}
+          - exp_labels: {severity: critical, robot: r1, side: A, component: scanning, rule: scan_age, instance: "127.0.0.1:9464", job: combwatch}
             exp_annotations:
-              summary: "r1: mount health is ERROR"
+              summary: "r1 side A: no completed scan for 1d 1h 0m 0s"
+              description: "The last completed scan is older than health.seconds_without_scan_error: the scan schedule, the gantry or the camera stopped."
+      - eval_time: 12m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchNoScanYet on first_scan status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="scanning",rule="first_scan",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="first_scan",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 30000x4 30000x4 30000x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: scanning, rule: first_scan, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: combwatchd up 8h 20m 0s without a completed scan"
+              description: "Neither this run nor the history has a completed scan, for longer than health.seconds_without_scan_warn: check the scan-active signal (CAN control frame or GPIO line) and the camera."
+      - eval_time: 12m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchNoScanYetCritical on first_scan status 2
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="scanning",rule="first_scan",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="first_scan",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 90000x4 90000x4 90000x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts:
+          - exp_labels: {severity: critical, robot: r1, side: A, component: scanning, rule: first_scan, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: combwatchd up 1d 1h 0m 0s without a completed scan"
+              description: "Neither this run nor the history has a completed scan, for longer than health.seconds_without_scan_error: check the scan-active signal (CAN control frame or GPIO line) and the camera."
+      - eval_time: 12m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchDriverDown on camera status 2
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="camera",rule="camera",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="camera",rule="camera",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 45x4 45x4 45x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts:
+          - exp_labels: {severity: critical, robot: r1, side: A, component: camera, rule: camera, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: camera down or silent for 45s"
+              description: "The camera source has not delivered for longer than health.driver_down_seconds (camera unplugged, CAN bus-off, no position report during a scan); the daemon keeps reconnecting with backoff."
+      - eval_time: 12m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchDriverDown on positions status 2
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="positions",rule="positions",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="positions",rule="positions",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 120x4 120x4 120x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts:
+          - exp_labels: {severity: critical, robot: r1, side: A, component: positions, rule: positions, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: positions down or silent for 2m 0s"
+              description: "The positions source has not delivered for longer than health.driver_down_seconds (camera unplugged, CAN bus-off, no position report during a scan); the daemon keeps reconnecting with backoff."
+      - eval_time: 12m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchStorageLow on storage_free status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="storage",rule="storage_free",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="storage",rule="storage_free",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 12.5x4 12.5x4 12.5x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: storage, rule: storage_free, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: 12.5 GB free in the state directory"
+              description: "Below health.storage_free_gb_warn: lower retention.keep_scans / retention.max_gb or add disk."
+      - eval_time: 12m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchStorageLowCritical on storage_free status 2
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="storage",rule="storage_free",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="storage",rule="storage_free",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2.25x4 2.25x4 2.25x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts:
+          - exp_labels: {severity: critical, robot: r1, side: A, component: storage, rule: storage_free, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: 2.2 GB free in the state directory"
+              description: "Below health.storage_free_gb_error: the next scans may not fit. Lower retention.keep_scans / retention.max_gb or add disk."
+      - eval_time: 12m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchStorageWriteFailed on storage_write status 2
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="storage",rule="storage_write",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 2x4 1x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="storage",rule="storage_write",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 1x4 1x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts:
+          - exp_labels: {severity: critical, robot: r1, side: A, component: storage, rule: storage_write, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: a spool or history write failed"
+              description: "Recording stops until the disk accepts writes again; journalctl -u combwatchd COMPONENT=storage has the error."
+      - eval_time: 12m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+  - name: CombwatchMappingJobFailed on mapping_job status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="mapping",rule="mapping_job",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="mapping",rule="mapping_job",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 1x4 1x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: mapping, rule: mapping_job, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: the last mapping job failed"
+              description: "combwatch history shows the job's error; it is retried up to its attempt limit."
+      - eval_time: 12m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchMappingQueueDeep on mapping_queue status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="mapping",rule="mapping_queue",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="mapping",rule="mapping_queue",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 7x4 7x4 7x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: mapping, rule: mapping_queue, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: 7 mapping jobs queued"
+              description: "More than health.mapping_queue_warn jobs wait: mapping is slower than scanning."
+      - eval_time: 12m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []

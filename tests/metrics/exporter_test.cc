@@ -5,10 +5,12 @@
 
 #include <cstdio>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <set>
 #include <sstream>
 
+#include "core/scan/can.h"
 #include "diagnostics/metrics/metrics.h"
 #include "tests/metrics/exposition.h"
 #include "tests/support/http_client.h"
@@ -86,7 +88,7 @@ TEST(MetricsExporter, PerScanGaugesEqualTheDiagnosis) {
   const Diagnosis d = Distinct();
   e->PublishScan(d, 612.5, 1'765'000'000'123'000'000, ScanOutcome::kComplete);
   const Exposition x = Exposition::Parse(Scrape(*e));
-  const Labels scan = {{"robot", "hive-robot"}, {"side", "A"}};
+  const Labels scan = {{"robot", "r1"}, {"side", "config_side"}};  // the daemon's, not the scan's hive-robot / A
   auto with = [&](Labels extra) {
     extra.insert(scan.begin(), scan.end());
     return extra;
@@ -127,15 +129,87 @@ TEST(MetricsExporter, PerScanGaugesEqualTheDiagnosis) {
   EXPECT_EQ(x.Value("combwatch_scans_total", with({{"outcome", "complete"}})), 1);
 }
 
-TEST(MetricsExporter, ScanWithoutRobotOrSideTakesTheConfiguredLabels) {
+TEST(MetricsExporter, EverySeriesCarriesTheDaemonsLabelsWhateverTheScanSays) {
   auto e = Exporter();
   ASSERT_TRUE(e);
-  Diagnosis d = Distinct();
+  Diagnosis d = Distinct();  // scan.json said robot hive-robot, side A
+  e->PublishScan(d, 1, 0);
   d.robot.clear();
   d.side.clear();
   e->PublishScan(d, 1, 0);
+  e->CountScan(ScanOutcome::kFailed);
+  e->AddPairsSkipped(2);
+  e->PublishHealth(EvaluateHealth(HealthInputs{}, HealthThresholds{}));
   const Exposition x = Exposition::Parse(Scrape(*e));
   EXPECT_EQ(x.Value("combwatch_scan_frames", {{"robot", "r1"}, {"side", "config_side"}}), 123);
+  EXPECT_EQ(x.Count("combwatch_scan_frames"), 1u);  // one series, not one per label set a scan carried
+  EXPECT_EQ(x.Value("combwatch_scans_total", {{"outcome", "complete"}}), 2);
+  size_t checked = 0;
+  for (const auto& sample : x.samples) {
+    if (sample.name.rfind("combwatch_", 0) != 0) continue;
+    EXPECT_EQ(sample.labels.at("robot"), "r1") << sample.line;
+    EXPECT_EQ(sample.labels.at("side"), "config_side") << sample.line;
+    ++checked;
+  }
+  EXPECT_GT(checked, 100u);
+}
+
+TEST(MetricsExporter, KnownLabelValuesExistFromTheStart) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  const Exposition x = Exposition::Parse(Scrape(*e));
+  for (const char* reason : kFrameDropReasons) {
+    EXPECT_EQ(x.Value("combwatch_frames_dropped_total", {{"reason", reason}}), 0) << reason;
+  }
+  EXPECT_EQ(x.Count("combwatch_frames_dropped_total"), std::size(kFrameDropReasons));
+  for (const std::string& cls : CanErrorClassLabels()) {
+    EXPECT_EQ(x.Value("combwatch_can_errors_total", {{"class", cls}}), 0) << cls;
+  }
+  EXPECT_EQ(x.Count("combwatch_can_errors_total"), CanErrorClassLabels().size());
+  for (const char* outcome : {"complete", "interrupted", "failed"}) {
+    EXPECT_EQ(x.Value("combwatch_scans_total", {{"outcome", outcome}}), 0) << outcome;
+  }
+  for (const char* stream : {"frames", "positions", "can_log"}) {
+    EXPECT_EQ(x.Value("combwatch_clock_steps_total", {{"stream", stream}}), 0) << stream;
+  }
+  // Health: STALE until the daemon's first evaluation; every rule and its levels.
+  for (Component c : kAllComponents) {
+    EXPECT_EQ(x.Value("combwatch_component_status", {{"component", ComponentName(c)}}), 3) << ComponentName(c);
+  }
+  for (HealthRule r : kAllHealthRules) {
+    const Labels l = {{"rule", HealthRuleName(r)}, {"component", ComponentName(RuleComponent(r))}};
+    EXPECT_EQ(x.Value("combwatch_health_rule_status", l), 3) << HealthRuleName(r);
+  }
+  EXPECT_EQ(x.Count("combwatch_health_rule_value"), size_t(kHealthRuleCount));
+  const std::vector<RuleLevel> levels = RuleLevels(HealthThresholds{});
+  EXPECT_EQ(x.Count("combwatch_health_threshold"), levels.size());
+  for (const RuleLevel& l : levels) {
+    const char* level = l.level == ComponentStatus::kError ? "error" : "warn";
+    EXPECT_DOUBLE_EQ(x.Value("combwatch_health_threshold", {{"rule", HealthRuleName(l.rule)}, {"level", level}}),
+                     l.value)
+        << l.field;
+  }
+  // A unknown CAN class still fits under the bound beside the known ones.
+  e->AddCanErrors("vendor_specific", 1);
+  EXPECT_EQ(Exposition::Parse(Scrape(*e)).Value("combwatch_can_errors_total", {{"class", "vendor_specific"}}), 1);
+}
+
+TEST(MetricsExporter, ThresholdsAreTheConfiguredOnes) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  HealthThresholds t;
+  t.drift_px_per_step_warn = 0.25;
+  t.drift_px_per_step_error = 0.75;
+  t.seconds_without_scan_warn = 600;
+  e->PublishThresholds(t);
+  const Exposition x = Exposition::Parse(Scrape(*e));
+  EXPECT_EQ(x.Value("combwatch_health_threshold", {{"rule", "odometry_drift"}, {"level", "warn"}}), 0.25);
+  EXPECT_EQ(x.Value("combwatch_health_threshold", {{"rule", "odometry_drift"}, {"level", "error"}}), 0.75);
+  EXPECT_EQ(x.Value("combwatch_health_threshold", {{"rule", "scan_age"}, {"level", "warn"}}), 600);
+  EXPECT_EQ(x.Value("combwatch_health_threshold", {{"rule", "first_scan"}, {"level", "warn"}}), 600);
+  EXPECT_EQ(x.Value("combwatch_health_threshold",
+                    {{"rule", "odometry_drift"}, {"level", "error"}, {"component", "odometry"}}),
+            0.75);
 }
 
 TEST(MetricsExporter, CountersGaugesAndHistogram) {
@@ -148,8 +222,8 @@ TEST(MetricsExporter, CountersGaugesAndHistogram) {
   e->AddCanFrames(100);
   e->AddCanErrors("bus_off", 3);
   e->AddCameraReconnects(1);
-  e->CountScan(ScanOutcome::kInterrupted, {"hive-robot", "B"});
-  e->AddPairsSkipped(4, {"hive-robot", "B"});
+  e->CountScan(ScanOutcome::kInterrupted);
+  e->AddPairsSkipped(4);
   e->CountMappingJob(MappingOutcome::kDone);
   e->CountMappingJob(MappingOutcome::kFailed);
   e->CountMappingJob(MappingOutcome::kFailed);
@@ -168,8 +242,8 @@ TEST(MetricsExporter, CountersGaugesAndHistogram) {
   EXPECT_EQ(x.Value("combwatch_can_frames_total", {}), 100);
   EXPECT_EQ(x.Value("combwatch_can_errors_total", {{"class", "bus_off"}}), 3);
   EXPECT_EQ(x.Value("combwatch_camera_reconnects_total", {}), 1);
-  EXPECT_EQ(x.Value("combwatch_scans_total", {{"outcome", "interrupted"}, {"side", "B"}}), 1);
-  EXPECT_EQ(x.Value("combwatch_pairs_skipped_total", {{"side", "B"}}), 4);
+  EXPECT_EQ(x.Value("combwatch_scans_total", {{"outcome", "interrupted"}, {"side", "config_side"}}), 1);
+  EXPECT_EQ(x.Value("combwatch_pairs_skipped_total", {{"side", "config_side"}}), 4);
   EXPECT_EQ(x.Value("combwatch_mapping_jobs_total", {{"outcome", "done"}}), 1);
   EXPECT_EQ(x.Value("combwatch_mapping_jobs_total", {{"outcome", "failed"}}), 2);
   EXPECT_EQ(x.Value("combwatch_pair_registration_seconds_count", {}), 2);
@@ -196,6 +270,22 @@ TEST(MetricsExporter, PublishHealthSetsEveryComponent) {
         << ComponentName(c.component);
   }
   EXPECT_EQ(x.Value("combwatch_component_status", {{"component", "registration"}}), 3);
+  for (const RuleVerdict& v : report.rules) {
+    EXPECT_EQ(x.Value("combwatch_health_rule_status", {{"rule", HealthRuleName(v.rule)}}),
+              double(static_cast<int>(v.status)))
+        << HealthRuleName(v.rule);
+  }
+  EXPECT_EQ(x.Value("combwatch_health_rule_status", {{"rule", "registration_success"}}), 3);
+
+  // A drift the rules rate ERROR: its status is 2 and its value the figure.
+  in.last_scan = Distinct().summary;
+  in.last_scan->forward = {20, 1.0, {1.92, 0}};
+  in.now_ns = in.last_scan_completed_ns = 1'000'000'000'000;
+  e->PublishHealth(EvaluateHealth(in, HealthThresholds{}));
+  const Exposition y = Exposition::Parse(Scrape(*e));
+  EXPECT_EQ(y.Value("combwatch_health_rule_status", {{"rule", "odometry_drift"}, {"component", "odometry"}}), 2);
+  EXPECT_DOUBLE_EQ(y.Value("combwatch_health_rule_value", {{"rule", "odometry_drift"}}), 1.92);
+  EXPECT_EQ(y.Value("combwatch_component_status", {{"component", "odometry"}}), 2);
 }
 
 TEST(MetricsExporter, LabelsFromOutsideStayBounded) {

@@ -46,7 +46,8 @@ TEST(PrometheusEndToEnd, ScrapedGaugesEqualTheDiagnosisOfASimScan) {
 
   MetricsOptions mo;
   mo.bind = "127.0.0.1:0";
-  mo.robot = "e2e-robot";  // the sim scan's own robot / side win where set
+  mo.robot = "e2e-robot";  // the exporter's labels, whatever the scan's scan.json says
+  mo.side = "e2e-side";
   auto exporter = MetricsExporter::Create(mo);
   ASSERT_TRUE(exporter.ok()) << exporter.error().message;
   const double duration =
@@ -61,8 +62,8 @@ TEST(PrometheusEndToEnd, ScrapedGaugesEqualTheDiagnosisOfASimScan) {
   ASSERT_TRUE(prom.ok()) << prom.error().message;
   auto first = (*prom)->WaitForQuery("combwatch_scan_frames", 30000);
   ASSERT_TRUE(first.ok()) << first.error().message;
-  const std::string robot = d.robot.empty() ? mo.robot : d.robot;
-  const std::string side = d.side.empty() ? mo.side : d.side;
+  const std::string robot = mo.robot;
+  const std::string side = mo.side;
   EXPECT_EQ((*first)[0].labels.at("robot"), robot);
   EXPECT_EQ((*first)[0].labels.at("side"), side);
 

@@ -90,6 +90,10 @@ Result<std::unique_ptr<PrometheusServer>> PrometheusServer::Start(const Promethe
         << "      - targets: [";
     for (size_t i = 0; i < o.targets.size(); ++i) out << (i ? ", " : "") << "'" << o.targets[i] << "'";
     out << "]\n";
+    if (!o.rule_files.empty()) {
+      out << "rule_files:\n";
+      for (const fs::path& f : o.rule_files) out << "  - '" << fs::absolute(f).string() << "'\n";
+    }
     if (!out) return Error{config.string() + ": cannot write"};
   }
   const fs::path log = o.work_dir / "prometheus.log";
@@ -177,6 +181,25 @@ Result<std::vector<PromSample>> PrometheusServer::WaitForQuery(const std::string
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
+}
+
+Result<std::vector<PromAlert>> PrometheusServer::Alerts() {
+  auto r = HttpRequest("127.0.0.1", port_, "GET", "/api/v1/alerts", "", 5000);
+  if (!r.ok()) return r.error();
+  const nlohmann::json j = nlohmann::json::parse(r->body, nullptr, false);
+  if (j.is_discarded() || j.value("status", "") != "success") {
+    return Error{"alerts: HTTP " + std::to_string(r->status) + ": " + r->body.substr(0, 300)};
+  }
+  std::vector<PromAlert> out;
+  for (const auto& a : j["data"]["alerts"]) {
+    PromAlert p;
+    for (const auto& [k, v] : a["labels"].items()) p.labels[k] = v.get<std::string>();
+    for (const auto& [k, v] : a["annotations"].items()) p.annotations[k] = v.get<std::string>();
+    p.state = a.value("state", "");
+    p.value = std::strtod(a.value("value", "nan").c_str(), nullptr);
+    out.push_back(std::move(p));
+  }
+  return out;
 }
 
 void PrometheusServer::Stop() {
