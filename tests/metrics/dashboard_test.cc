@@ -3,11 +3,13 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <optional>
 #include <regex>
 #include <set>
 
 #include <nlohmann/json.hpp>
 
+#include "diagnostics/health/health.h"
 #include "diagnostics/metrics/metrics.h"
 
 namespace combwatch {
@@ -84,6 +86,92 @@ TEST(Dashboard, ParsesAndUsesOnlyExportedMetrics) {
   }
   std::set<int> ids;
   for (const auto& p : dash["panels"]) EXPECT_TRUE(ids.insert(p["id"].get<int>()).second) << "duplicate panel id";
+}
+
+// The rule a panel's colours stand for: the rule of the combwatch_health_rule_value
+// it shows, or scan_age for the time since the last scan.
+std::optional<HealthRule> PanelRule(const nlohmann::json& panel) {
+  if (!panel.contains("targets")) return std::nullopt;
+  for (const auto& t : panel.at("targets")) {
+    const std::string e = t.value("expr", "");
+    static const std::regex rule_value(R"re(combwatch_health_rule_value\{rule="([a-z_]+)")re");
+    std::smatch m;
+    HealthRule r;
+    if (std::regex_search(e, m, rule_value) && ParseHealthRule(m[1].str(), &r)) return r;
+    if (e.find("combwatch_scan_completed_timestamp_seconds") != std::string::npos) return HealthRule::kScanAge;
+  }
+  return std::nullopt;
+}
+
+TEST(Dashboard, ColourStepsAreTheShippedHealthLevels) {
+  const nlohmann::json dash = nlohmann::json::parse(ReadAll(kSource + "/diagnostics/dashboards/combwatch.json"));
+  const std::vector<RuleLevel> levels = RuleLevels(HealthThresholds{});
+  std::set<HealthRule> shown;
+  for (const auto& panel : dash["panels"]) {
+    const nlohmann::json::json_pointer where("/fieldConfig/defaults/thresholds/steps");
+    if (!panel.contains(where)) continue;
+    const nlohmann::json& steps = panel.at(where);
+    const std::optional<HealthRule> rule = PanelRule(panel);
+    ASSERT_TRUE(rule) << panel["title"] << ": colour steps that stand for no health rule";
+    std::multiset<double> in_panel, in_rule;
+    for (const auto& step : steps) {
+      if (!step["value"].is_null()) in_panel.insert(step["value"].get<double>());
+    }
+    for (const RuleLevel& l : levels) {
+      if (l.rule == *rule) in_rule.insert(l.value);
+    }
+    EXPECT_EQ(in_panel, in_rule) << panel["title"] << " against " << HealthRuleName(*rule);
+    // Worse is red: the error level's colour is red, the warning's yellow.
+    for (const auto& step : steps) {
+      if (step["value"].is_null()) continue;
+      const double v = step["value"].get<double>();
+      for (const RuleLevel& l : levels) {
+        if (l.rule != *rule || l.value != v) continue;
+        const bool lower_is_worse = *rule == HealthRule::kRegistrationSuccess || *rule == HealthRule::kStorageFree;
+        const char* want = l.level == ComponentStatus::kError ? (lower_is_worse ? "yellow" : "red")
+                                                               : (lower_is_worse ? "green" : "yellow");
+        EXPECT_EQ(step["color"].get<std::string>(), want) << panel["title"] << " at " << v;
+      }
+    }
+    shown.insert(*rule);
+  }
+  for (HealthRule r : {HealthRule::kOdometryDrift, HealthRule::kOdometryCorrection, HealthRule::kMountAffine,
+                       HealthRule::kRegistrationSuccess, HealthRule::kScanAge}) {
+    EXPECT_TRUE(shown.count(r)) << HealthRuleName(r) << " has no coloured panel";
+  }
+  // The verdicts themselves are on the dashboard too.
+  std::vector<std::string> exprs;
+  CollectExprs(dash, exprs);
+  bool verdicts = false;
+  for (const std::string& e : exprs) verdicts = verdicts || e.find("combwatch_health_rule_status") != std::string::npos;
+  EXPECT_TRUE(verdicts);
+}
+
+TEST(AlertRules, EveryRuleLevelHasItsAlert) {
+  // Each WARN a rule can give raises a warning alert and each ERROR a
+  // critical one, keyed on combwatch_health_rule_status (the camera and
+  // positions WARN, a reconnect in progress, on purpose alerts nothing).
+  const std::string text = ReadAll(kSource + "/diagnostics/alerts/combwatch.rules.yml");
+  auto alerted = [&](const std::string& rule, int status) {
+    const std::regex re("combwatch_health_rule_status\\{rule=~?\"[a-z_|]*\\b" + rule + "\\b[a-z_|]*\"\\} == " +
+                        std::to_string(status));
+    return std::regex_search(text, re);
+  };
+  for (HealthRule r : kAllHealthRules) {
+    const std::string name = HealthRuleName(r);
+    const bool driver = r == HealthRule::kCamera || r == HealthRule::kPositions;
+    const bool warns = r != HealthRule::kStorageWrite && !driver;
+    const bool errors = r != HealthRule::kRegistrationDrop && r != HealthRule::kMappingJob &&
+                        r != HealthRule::kMappingQueue;
+    if (warns) {
+      EXPECT_TRUE(alerted(name, 1)) << name << " WARN raises no alert";
+    }
+    if (errors) {
+      EXPECT_TRUE(alerted(name, 2)) << name << " ERROR raises no alert";
+    }
+  }
+  // No number of the daemon's is repeated in the file.
+  EXPECT_FALSE(std::regex_search(text, std::regex(R"(expr:.*[<>] *[0-9])"))) << "a threshold in an alert expression";
 }
 
 TEST(AlertRules, UseOnlyExportedMetrics) {
