@@ -1,5 +1,7 @@
 #include "core/mapping/map_chunks.h"
 
+#include "core/io/atomic_file.h"
+
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -152,35 +154,6 @@ std::string ChunkFileText(const MapGraph& graph, size_t chunk, size_t begin, siz
   return o.str();
 }
 
-Status WriteFileAtomically(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp." + std::to_string(::getpid());
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return Error{tmp.string() + ": " + std::strerror(errno)};
-  size_t written = 0;
-  while (written < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const std::string why = std::strerror(errno);
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      return Error{tmp.string() + ": write: " + why};
-    }
-    written += size_t(n);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    const std::string why = std::strerror(errno);
-    ::unlink(tmp.c_str());
-    return Error{tmp.string() + ": " + why};
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    ::unlink(tmp.c_str());
-    return Error{path.string() + ": rename: " + ec.message()};
-  }
-  return Status::Ok();
-}
 
 Status RunMapChunk(const Scan& scan, const MappingOptions& options, size_t chunk, size_t chunk_pairs,
                    const fs::path& path, const MappingProgress& progress) {

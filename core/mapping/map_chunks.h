@@ -66,8 +66,6 @@ Status RunMapChunk(const Scan& scan, const MappingOptions& options, size_t chunk
 // that range; issues from graph.issues[issues_from..] are the chunk's own.
 std::string ChunkFileText(const MapGraph& graph, size_t chunk, size_t begin, size_t end, size_t issues_from);
 
-// Writes through `path`.tmp.<pid>, fsync and rename.
-Status WriteFileAtomically(const std::filesystem::path& path, const std::string& text);
 
 // Stage 2: the graph of BuildCandidatePairs with every pair's result read
 // from `files`. Errors name the file and line: a malformed record, a chunk of

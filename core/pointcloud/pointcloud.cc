@@ -9,6 +9,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "core/io/atomic_file.h"
+
 namespace combwatch::pointcloud {
 namespace {
 
@@ -56,19 +58,7 @@ Result<std::string> Slurp(const std::filesystem::path& path) {
 }
 
 Status WriteBytes(const std::filesystem::path& path, const std::string& bytes) {
-  std::filesystem::path tmp = path;
-  tmp += ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return Error::At(path.string(), 0, "cannot open for writing");
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out.flush();
-    if (!out) return Error::At(path.string(), 0, "write error");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) return Error::At(path.string(), 0, "cannot rename into place: " + ec.message());
-  return Status::Ok();
+  return WriteFileAtomically(path, bytes);
 }
 
 // ---- scalar types shared by both formats ----------------------------------

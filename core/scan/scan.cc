@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/io/atomic_file.h"
 #include "core/scan/can.h"
 #include "core/scan/image_header.h"
 #include "core/scan/scan_internal.h"
@@ -625,66 +626,6 @@ Result<cv::Mat> LoadCheckedImage(const Scan& scan, size_t k, const char* subdir,
 // ---------------------------------------------------------------------------
 // Writing
 
-// "write: No space left on device (ENOSPC)": the symbolic name as well, so
-// that a log line or a test can tell a full disk from an I/O error.
-Error WriteError(const fs::path& path, const std::string& what, int err) {
-  std::string message = what + ": " + std::strerror(err);
-  if (const char* name = ::strerrorname_np(err)) message += std::string(" (") + name + ")";
-  return Error::At(path.string(), 0, message);
-}
-
-Status SyncDirectory(const fs::path& dir) {
-  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd < 0) return WriteError(dir, "cannot open directory for fsync", errno);
-  const int rc = ::fsync(fd);
-  const int e = errno;
-  ::close(fd);
-  if (rc != 0) return WriteError(dir, "fsync", e);
-  return Status::Ok();
-}
-
-// Writes `bytes` to a hidden temporary name beside `path` and renames it into
-// place, so `path` either does not exist or is complete.
-Status WriteFileAtomically(const fs::path& path, const void* bytes, size_t n, bool sync) {
-  const fs::path tmp = path.parent_path() / ("." + path.filename().string() + ".tmp");
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return WriteError(tmp, "cannot create", errno);
-  const char* p = static_cast<const char*>(bytes);
-  size_t left = n;
-  while (left > 0) {
-    const ssize_t w = ::write(fd, p, left);
-    if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) {
-      const int e = w < 0 ? errno : EIO;
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      return WriteError(tmp, "write", e);
-    }
-    p += w;
-    left -= static_cast<size_t>(w);
-  }
-  if (sync && ::fsync(fd) != 0) {
-    const int e = errno;
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    return WriteError(tmp, "fsync", e);
-  }
-  if (::close(fd) != 0) {
-    const int e = errno;
-    ::unlink(tmp.c_str());
-    return WriteError(tmp, "close", e);
-  }
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int e = errno;
-    ::unlink(tmp.c_str());
-    return WriteError(path, "rename", e);
-  }
-  return Status::Ok();
-}
-
-Status WriteFileAtomically(const fs::path& path, const std::string& text, bool sync) {
-  return WriteFileAtomically(path, text.data(), text.size(), sync);
-}
 
 Result<FilePtr> CreateTextFile(const fs::path& path, std::string_view header) {
   FilePtr f(std::fopen(path.c_str(), "wxe"));  // x: never append to an existing file
@@ -724,6 +665,10 @@ Status SyncAndClose(FilePtr* file, const fs::path& path) {
   if (std::fclose(f) != 0 && !err) err = errno;
   if (err) return WriteError(path, "cannot flush and close", err);
   return Status::Ok();
+}
+
+std::string_view AsBytes(const std::vector<uchar>& v) {
+  return std::string_view(reinterpret_cast<const char*>(v.data()), v.size());
 }
 
 Result<std::vector<uchar>> EncodePng(const cv::Mat& image) {
@@ -921,7 +866,7 @@ Result<ScanWriter> ScanWriter::Create(const fs::path& dir_in, const ScanMeta& me
   } catch (const nlohmann::json::exception& e) {
     return Error::At((dir / "scan.json").string(), 0, std::string("cannot serialise: ") + e.what());
   }
-  if (Status s = WriteFileAtomically(dir / "scan.json", json_text, /*sync=*/true); !s) return s.error();
+  if (Status s = WriteFileAtomically(dir / "scan.json", json_text); !s) return s.error();
 
   auto impl = std::make_unique<Impl>();
   impl->dir = dir;
@@ -957,7 +902,7 @@ Status ScanWriter::AddFrame(int index, int64_t timestamp_ns, const cv::Mat& imag
   std::snprintf(name, sizeof name, "frame_%06d.png", index);
   auto png = EncodePng(image);
   if (!png) return Error::At((w.dir / "frames" / name).string(), 0, png.error().message);
-  if (Status s = WriteFileAtomically(w.dir / "frames" / name, png->data(), png->size(), /*sync=*/false); !s) return s;
+  if (Status s = WriteFileAtomically(w.dir / "frames" / name, AsBytes(*png), {.sync = false}); !s) return s;
   if (!heatmap.empty()) {
     const fs::path heatmaps = w.dir / "heatmaps";
     if (!w.heatmaps_created) {
@@ -968,7 +913,7 @@ Status ScanWriter::AddFrame(int index, int64_t timestamp_ns, const cv::Mat& imag
     }
     auto heat_png = EncodePng(heatmap);
     if (!heat_png) return Error::At((heatmaps / name).string(), 0, heat_png.error().message);
-    if (Status s = WriteFileAtomically(heatmaps / name, heat_png->data(), heat_png->size(), false); !s) return s;
+    if (Status s = WriteFileAtomically(heatmaps / name, AsBytes(*heat_png), {.sync = false}); !s) return s;
   }
   // The row goes in only after its images are complete.
   char row[96];
@@ -1024,7 +969,7 @@ Status ScanWriter::WriteTruth(const std::vector<Affine2>& truth) {
     std::snprintf(row, sizeof row, "%zu,%.17g,%.17g,%.9f,%.17g,%.17g,%.9f\n", i, t.a, t.b, t.tx, t.c, t.d, t.ty);
     text += row;
   }
-  return WriteFileAtomically(path, text, /*sync=*/true);
+  return WriteFileAtomically(path, text);
 }
 
 Result<fs::path> ScanWriter::Finish() {

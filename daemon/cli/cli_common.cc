@@ -8,6 +8,8 @@
 #include <fstream>
 #include <thread>
 
+#include "core/io/atomic_file.h"
+
 namespace fs = std::filesystem;
 
 namespace combwatch::cli {
@@ -41,19 +43,7 @@ Result<fs::path> FindViewerDir() {
                "); build the combwatch_web target or set COMBWATCH_WEB_DIR"};
 }
 
-Status WriteText(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    if (!out) return Error{path.string() + ": cannot write"};
-    out << text;
-    if (!out.flush()) return Error{path.string() + ": write failed"};
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return Error{path.string() + ": " + ec.message()};
-  return Status::Ok();
-}
+Status WriteText(const fs::path& path, const std::string& text) { return WriteFileAtomically(path, text); }
 
 ProgressBar::ProgressBar(std::string label, bool quiet) : label_(std::move(label)), enabled_(!quiet && isatty(2)) {}
 

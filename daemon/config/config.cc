@@ -525,39 +525,6 @@ DiagnoseOptions DiagnosticsSection::ToDiagnoseOptions() const {
   return o;
 }
 
-bool ParseBindAddress(std::string_view bind, std::string* host, int* port, std::string* error) {
-  const size_t colon = bind.rfind(':');
-  if (colon == std::string_view::npos || colon == 0) {
-    *error = "must be host:port (got \"" + std::string(bind) + "\")";
-    return false;
-  }
-  std::string h(bind.substr(0, colon));
-  const std::string_view p = bind.substr(colon + 1);
-  if (h.front() == '[') {
-    if (h.back() != ']' || h.size() < 3) {
-      *error = "an IPv6 host must be in brackets: [::1]:9464 (got \"" + std::string(bind) + "\")";
-      return false;
-    }
-  } else if (h.find(':') != std::string::npos) {
-    *error = "an IPv6 host must be in brackets: [::1]:9464 (got \"" + std::string(bind) + "\")";
-    return false;
-  }
-  int value = 0;
-  auto [end, ec] = std::from_chars(p.data(), p.data() + p.size(), value);
-  if (p.empty() || ec != std::errc() || end != p.data() + p.size() || value < 1 || value > 65535) {
-    *error = "port must be 1..65535 (got \"" + std::string(p) + "\")";
-    return false;
-  }
-  for (char c : h) {
-    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == ':' || c == '[' || c == ']')) {
-      *error = "host has a character that no address or host name has (got \"" + h + "\")";
-      return false;
-    }
-  }
-  *host = h;
-  *port = value;
-  return true;
-}
 
 std::vector<ConfigProblem> DaemonConfig::Problems() const {
   std::vector<ConfigProblem> p;
@@ -697,11 +664,7 @@ std::vector<ConfigProblem> DaemonConfig::Problems() const {
   }
 
   // metrics
-  {
-    std::string host, why;
-    int port = 0;
-    if (!ParseBindAddress(metrics.bind, &host, &port, &why)) add("metrics.bind", why);
-  }
+  if (auto bind = ParseHostPort(metrics.bind); !bind.ok()) add("metrics.bind", bind.error().message);
 
   // health: the rules' own checks, keyed by their field (= the key under [health])
   for (const auto& [field, message] : health.Problems("health.")) add("health." + field, message);

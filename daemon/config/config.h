@@ -27,6 +27,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/host_port.h"
 #include "core/result.h"
 #include "daemon/log/log_level.h"
 #include "diagnostics/diagnose.h"
@@ -196,8 +197,6 @@ Result<DaemonConfig> ParseDaemonConfig(std::string_view text, const std::string&
 Result<DaemonConfig> LoadDaemonConfig(const std::filesystem::path& path,
                                       std::vector<std::string>* all_problems = nullptr);
 
-// "host:port" (host may be an IPv4, "[IPv6]" or a name; port 1..65535).
-bool ParseBindAddress(std::string_view bind, std::string* host, int* port, std::string* error);
 
 // What a SIGHUP may change without a restart.
 struct ReloadableSettings {

@@ -21,6 +21,8 @@
 #include <thread>
 #include <vector>
 
+#include "core/host_port.h"
+
 namespace combwatch::http {
 namespace fs = std::filesystem;
 
@@ -133,6 +135,7 @@ bool IsLoopback(const sockaddr* addr) {
   return false;
 }
 
+// The bind address as getaddrinfo wants it: host and service strings.
 struct BindAddress {
   std::string host;  // without brackets
   std::string port;
@@ -140,28 +143,9 @@ struct BindAddress {
 };
 
 Result<BindAddress> SplitBind(const std::string& bind) {
-  BindAddress b;
-  std::string port;
-  if (!bind.empty() && bind.front() == '[') {
-    const size_t close = bind.find(']');
-    if (close == std::string::npos || close + 1 >= bind.size() || bind[close + 1] != ':')
-      return Error{"bind address '" + bind + "' is not [IPv6]:PORT"};
-    b.host = bind.substr(1, close - 1);
-    b.ipv6_literal = true;
-    port = bind.substr(close + 2);
-  } else {
-    const size_t colon = bind.rfind(':');
-    if (colon == std::string::npos || colon == 0) return Error{"bind address '" + bind + "' is not HOST:PORT"};
-    b.host = bind.substr(0, colon);
-    port = bind.substr(colon + 1);
-    if (b.host.find(':') != std::string::npos)
-      return Error{"bind address '" + bind + "': write an IPv6 address as [ADDRESS]:PORT"};
-  }
-  const bool digits = std::all_of(port.begin(), port.end(), [](unsigned char c) { return std::isdigit(c) != 0; });
-  if (port.empty() || port.size() > 5 || !digits || std::stoi(port) > 65535)
-    return Error{"bind address '" + bind + "': port must be 0..65535"};
-  b.port = port;
-  return b;
+  auto address = ParseHostPort(bind);
+  if (!address.ok()) return Error{"bind address " + address.error().message};
+  return BindAddress{address->host, std::to_string(address->port), address->ipv6};
 }
 
 }  // namespace

@@ -23,6 +23,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "core/clock.h"
+#include "core/io/atomic_file.h"
 #include "daemon/lifecycle/mapping_worker.h"
 #include "daemon/lifecycle/slurm_mapping_worker.h"
 #include "daemon/lifecycle/scan_session.h"
@@ -43,15 +45,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-int64_t NowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
-// The receipt clock of the clock-step filters: never steps.
-int64_t MonotonicNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
-}
 
 // ---- configuration -> library options ----
 
@@ -161,7 +155,7 @@ Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& 
 
 struct FrameEvent {
   drivers::CameraFrame frame;
-  int64_t received_ns = 0;  // MonotonicNs() when the driver handed it over
+  int64_t received_ns = 0;  // MonotonicNowNs() when the driver handed it over
 };
 struct BatchEvent {
   drivers::PositionBatch batch;
@@ -329,7 +323,7 @@ class Daemon {
   std::optional<ScanSummary> last_summary_;
   int64_t last_scan_completed_ns_ = 0;
   std::optional<double> recent_best_success_;
-  int64_t started_ns_ = NowNs();
+  int64_t started_ns_ = RealtimeNowNs();
   // The labels of every exported series and of the history's rows filter
   // (docs/metrics.md): [labels], else the first replayed scan's, else "unknown".
   std::string robot_ = "unknown", side_ = "unknown";
@@ -347,7 +341,7 @@ class Daemon {
   drivers::CanStats can_stats_;
   int64_t frames_dropped_backlog_ = 0, frames_dropped_no_scan_ = 0, frames_dropped_gap_ = 0;
   // Positions delivery (the acquisition thread writes, Tick reads).
-  std::atomic<int64_t> last_report_received_ns_{0};  // MonotonicNs() of the last batch with reports
+  std::atomic<int64_t> last_report_received_ns_{0};  // MonotonicNowNs() of the last batch with reports
   std::atomic<int64_t> bus_off_since_ns_{0};         // wall time of the bus-off; 0 = on the bus
   int64_t bus_off_at_ns_ = 0;                        // acquisition only: the bus-off frame's timestamp
   int64_t exported_backlog_ = 0, exported_no_scan_ = 0, exported_gap_ = 0;
@@ -370,7 +364,7 @@ void Daemon::Acquisition() {
   std::optional<uint64_t> last_frame_id;
   auto set_state = [&](DriverState& s, bool up) {
     std::lock_guard<std::mutex> lock(state_mutex_);
-    if (s.up != up && !up) s.down_since_ns = NowNs();
+    if (s.up != up && !up) s.down_since_ns = RealtimeNowNs();
     s.up = up;
   };
   if (drivers_.gpio) {
@@ -379,7 +373,7 @@ void Daemon::Acquisition() {
     if (metrics_) metrics_->SetDriverUp("gpio", gpio_open);
   }
   while (!stop_) {
-    heartbeat_acq_ = NowNs();
+    heartbeat_acq_ = RealtimeNowNs();
     const auto now = Clock::now();
     if (!pos_open && now >= pos_retry) {
       if (Status st = pos.Open(); st) {
@@ -414,7 +408,7 @@ void Daemon::Acquisition() {
     if (pos_open) {
       drivers::PositionBatch batch;
       const Status read = pos.Read(&batch);
-      const int64_t received_ns = MonotonicNs();
+      const int64_t received_ns = MonotonicNowNs();
       if (Status st = read; !st) {
         log_.Error("positions", pos.Name() + " lost: " + st.error().message);
         pos.Close();
@@ -455,7 +449,7 @@ void Daemon::Acquisition() {
     }
     if (cam_open) {
       auto grabbed = cam.Grab(replay ? 5 : 20);
-      const int64_t received_ns = MonotonicNs();
+      const int64_t received_ns = MonotonicNowNs();
       if (!grabbed.ok()) {
         log_.Error("camera", cam.Name() + " lost: " + grabbed.error().message + "; reconnecting");
         cam.Close();
@@ -550,7 +544,7 @@ bool Daemon::StorageAcceptsWrites(std::string* why) {
 
 void Daemon::StartScan(const drivers::ScanControlEvent& control) {
   if (session_) StopScan(/*interrupted=*/true, "a new scan started before this one stopped");
-  ScanMeta meta = control.meta ? *control.meta : LiveScanMeta(config_, control.timestamp_ns ? control.timestamp_ns : NowNs(), control.scan_number);
+  ScanMeta meta = control.meta ? *control.meta : LiveScanMeta(config_, control.timestamp_ns ? control.timestamp_ns : RealtimeNowNs(), control.scan_number);
   if (control.meta && !drivers_.replay_camera) {
     // Recorded gantry motion, live frames: the camera's size is the configured one.
     meta.width = config_.scan.image_width;
@@ -655,7 +649,7 @@ void Daemon::HandOver(std::unique_ptr<ScanSession> session, bool interrupted, co
 void Daemon::Recorder() {
   const auto inactivity = std::chrono::duration<double>(config_.scan.inactivity_timeout_s);
   for (;;) {
-    heartbeat_rec_ = NowNs();
+    heartbeat_rec_ = RealtimeNowNs();
     auto e = events_.Pop(std::chrono::milliseconds(100));
     if (!e) {
       if (session_ && Clock::now() - last_frame_wall_ > inactivity) {
@@ -751,7 +745,7 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
     return;
   }
   const double duration_s = double(o.last_frame_ns - o.first_frame_ns) * 1e-9;
-  const int64_t completed_ns = NowNs();
+  const int64_t completed_ns = RealtimeNowNs();
   if (metrics_ && o.skipped_pairs) metrics_->AddPairsSkipped(int64_t(o.skipped_pairs));
 
   ScanRecord rec;
@@ -771,18 +765,9 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
     const fs::path out = diagnostics_dir_ / scan_id;
     std::error_code ec;
     fs::create_directories(out, ec);
-    errno = 0;
-    std::ofstream f(out / "diagnostics.json.tmp", std::ios::trunc);
-    f << ToJson(d).dump(1) << "\n";
-    f.close();
-    if (f.good()) fs::rename(out / "diagnostics.json.tmp", out / "diagnostics.json", ec);
-    if (!f.good() || ec) {
-      const int e = ec ? ec.value() : (errno ? errno : EIO);
-      std::string what = "cannot write " + (out / "diagnostics.json").string() + ": " + std::strerror(e);
-      if (const char* name = ::strerrorname_np(e)) what += std::string(" (") + name + ")";
-      fs::remove(out / "diagnostics.json.tmp", ec);
-      log_.Error("storage", what + "; the scan itself is recorded", scan_id);
-      MarkStorageFailed(what);
+    if (Status st = WriteFileAtomically(out / "diagnostics.json", ToJson(d).dump(1) + "\n"); !st) {
+      log_.Error("storage", st.error().message + "; the scan itself is recorded", scan_id);
+      MarkStorageFailed(st.error().message);
     }
     for (const auto& issue : d.issues) log_.Warn("scan", issue.ToString(), scan_id);
     if ((!meta.robot.empty() && meta.robot != robot_) || (!meta.side.empty() && meta.side != side_)) {
@@ -842,7 +827,7 @@ std::optional<double> Daemon::RecentBestSuccess(int64_t end_ns, const std::strin
   HistoryQuery q;
   q.robot = meta.robot;
   q.side = meta.side;
-  q.last = 1000;  // a window of days holds far fewer scans
+  q.last = 5000;  // a scan every minute for three days and a half
   std::lock_guard<std::mutex> lock(history_mutex_);
   auto scans = history_->Scans(q);
   if (!scans.ok()) {
@@ -866,23 +851,34 @@ void Daemon::RestoreLastScan() {
   HistoryQuery q;
   q.robot = config_.labels.robot;  // empty: any
   q.side = config_.labels.side;
-  q.last = 50;
-  std::lock_guard<std::mutex> lock(history_mutex_);
-  auto scans = history_->Scans(q);
-  if (!scans.ok()) {
-    log_.Warn("history", "cannot read the last scan back: " + scans.error().message);
-    return;
+  q.last = 200;
+  std::optional<ScanRecord> last;
+  {
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    auto scans = history_->Scans(q);
+    if (!scans.ok()) {
+      log_.Warn("history", "cannot read the last scan back: " + scans.error().message);
+      return;
+    }
+    for (auto it = scans->rbegin(); it != scans->rend() && !last; ++it) {
+      if (it->has_summary && it->outcome == ScanOutcome::kComplete) last = *it;
+    }
   }
-  for (auto it = scans->rbegin(); it != scans->rend(); ++it) {
-    if (!it->has_summary || it->outcome != ScanOutcome::kComplete) continue;
-    const double duration_s = double(it->end_ns - it->start_ns) * 1e-9;
-    if (metrics_) metrics_->RestoreScan(it->summary, duration_s, it->end_ns);
-    std::lock_guard<std::mutex> state(state_mutex_);
-    last_summary_ = it->summary;
-    last_scan_completed_ns_ = it->end_ns;
-    log_.Info("history", "last completed scan " + it->scan_id + " read back from the history", it->scan_id);
-    return;
-  }
+  if (!last) return;
+  // The row keeps the recording's end, not the diagnosis' (seconds later);
+  // one from "the future" (a clock set back since) counts as just ended.
+  const int64_t completed_ns = std::min(last->end_ns, RealtimeNowNs());
+  const double duration_s = double(last->end_ns - last->start_ns) * 1e-9;
+  if (metrics_) metrics_->RestoreScan(last->summary, duration_s, completed_ns);
+  ScanMeta meta;
+  meta.robot = last->robot;
+  meta.side = last->side;
+  const std::optional<double> best = RecentBestSuccess(last->end_ns, last->scan_id, meta);
+  std::lock_guard<std::mutex> state(state_mutex_);
+  last_summary_ = last->summary;
+  last_scan_completed_ns_ = completed_ns;
+  recent_best_success_ = best;
+  log_.Info("history", "last completed scan " + last->scan_id + " read back from the history", last->scan_id);
 }
 
 // Writes the scans the history has not taken yet (busy, locked, full disk):
@@ -897,7 +893,7 @@ void Daemon::FlushHistory() {
       // The scan's row and its mapping job commit together: a kill between
       // two transactions would lose the job for good.
       const HistoryDb::JobRequest job{MappingBackendName(config_.mapping.backend),
-                                      (maps_dir_ / p.record.scan_id).string(), NowNs()};
+                                      (maps_dir_ / p.record.scan_id).string(), RealtimeNowNs()};
       Status st = history_->RecordScan(p.record, p.diagnosis ? &*p.diagnosis : nullptr, p.queue_job ? &job : nullptr);
       if (!st) {
         if (!history_retrying_) log_.Error("history", st.error().message + "; will retry", p.record.scan_id);
@@ -960,8 +956,11 @@ void Daemon::RecoverPartialScans() {
       continue;
     const std::string scan_id = name.substr(0, name.size() - suffix.size());
     if (!fs::exists(entry.path() / "interrupted", ec)) {
-      std::ofstream marker(entry.path() / "interrupted", std::ios::trunc);
-      marker << "the daemon stopped without closing the scan (crash or power loss)\n";
+      if (Status st = WriteFileAtomically(entry.path() / "interrupted",
+                                          "the daemon stopped without closing the scan (crash or power loss)\n");
+          !st) {
+        log_.Warn("storage", "cannot mark the interrupted scan: " + st.error().message, scan_id);
+      }
     }
     if (!history_) continue;
     std::lock_guard<std::mutex> lock(history_mutex_);
@@ -1003,7 +1002,7 @@ void Daemon::WatchBusOff(const drivers::PositionBatch& batch) {
   }
   if (bus_off_ns >= 0) {
     if (bus_off_since_ns_ == 0) {
-      bus_off_since_ns_ = NowNs();
+      bus_off_since_ns_ = RealtimeNowNs();
       log_.Warn("positions", "CAN bus-off: the controller left the bus; no position reports until it restarts "
                              "(frames meanwhile are recorded, positioned across the gap)");
     }
@@ -1032,7 +1031,7 @@ void Daemon::PositionsFault(int64_t now_ns, DriverState* positions) {
   const int64_t last = last_report_received_ns_;
   if (!scan_in_progress_ || last == 0 || (drivers_.replay && config_.replay.speed == 0)) return;
   const double period_s = 1.0 / config_.positions.rate_hz / (drivers_.replay ? config_.replay.speed : 1.0);
-  const double silent_s = double(MonotonicNs() - last) * 1e-9;
+  const double silent_s = double(MonotonicNowNs() - last) * 1e-9;
   if (silent_s <= 10 * period_s) return;
   char what[120];
   std::snprintf(what, sizeof what, "no position report during a scan (expected %g Hz)", config_.positions.rate_hz);
@@ -1066,7 +1065,7 @@ void Daemon::UpdateDriverMetrics() {
 
 HealthReport Daemon::EvaluateNow() {
   HealthInputs in;
-  in.now_ns = NowNs();
+  in.now_ns = RealtimeNowNs();
   in.started_ns = started_ns_;
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
@@ -1242,7 +1241,7 @@ int Daemon::Run() {
 
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
-    camera_state_.down_since_ns = positions_state_.down_since_ns = NowNs();
+    camera_state_.down_since_ns = positions_state_.down_since_ns = RealtimeNowNs();
   }
 
   if (history_ && config_.mapping.backend == MappingBackend::kLocal) {
@@ -1305,7 +1304,7 @@ int Daemon::Run() {
     }
     // The watchdog is fed only while the threads doing the work are alive.
     const int64_t stale_ns = 30'000'000'000;  // a loop that has not turned for 30 s is stuck
-    const int64_t t = NowNs();
+    const int64_t t = RealtimeNowNs();
     const bool acq_ok = acquisition_done_ || t - heartbeat_acq_ < stale_ns;
     const bool rec_ok = t - heartbeat_rec_ < stale_ns;
     if (acq_ok && rec_ok) (void)notifier_.WatchdogIfDue();

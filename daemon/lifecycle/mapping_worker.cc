@@ -12,18 +12,11 @@
 #include <cstring>
 #include <filesystem>
 
+#include "core/clock.h"
+
 namespace fs = std::filesystem;
 
 namespace combwatch::daemon {
-
-namespace {
-
-int64_t NowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
-
-}  // namespace
 
 std::string DefaultMappingCommand() {
   std::error_code ec;
@@ -74,7 +67,7 @@ bool MappingQueueWorker::Stopping() const {
 
 std::optional<MappingJob> MappingQueueWorker::ClaimNext() {
   std::lock_guard<std::mutex> lock(history_mutex_);
-  auto claimed = history_.ClaimNextJob(NowNs());
+  auto claimed = history_.ClaimNextJob(RealtimeNowNs());
   if (!claimed.ok()) {
     log_.Error("mapping", "cannot claim a job: " + claimed.error().message);
     return std::nullopt;
@@ -102,7 +95,7 @@ void MappingQueueWorker::RecordOutcome(const MappingJob& job, bool ok, const std
   }
   {
     std::lock_guard<std::mutex> lock(history_mutex_);
-    if (Status st = history_.FinishJob(job.id, ok, error, NowNs()); !st)
+    if (Status st = history_.FinishJob(job.id, ok, error, RealtimeNowNs()); !st)
       log_.Error("mapping", "cannot record the job's outcome: " + st.error().message, job.scan_id);
   }
   if (!ok) log_.Error("mapping", "mapping job failed: " + error, job.scan_id);

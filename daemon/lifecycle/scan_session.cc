@@ -4,6 +4,8 @@
 #include <fstream>
 #include <utility>
 
+#include "core/io/atomic_file.h"
+
 namespace fs = std::filesystem;
 
 namespace combwatch::daemon {
@@ -222,9 +224,9 @@ Result<SessionOutcome> ScanSession::Interrupt(const std::string& reason) {
   // The marker only says why; the `.partial` name alone already keeps the
   // scan from looking complete. A marker the disk refuses (full) is no reason
   // to lose the scan's history row: it is reported, not an error.
-  std::ofstream marker(partial_dir_ / "interrupted", std::ios::trunc);
-  marker << reason << "\n";
-  if (!marker.flush()) out.marker_error = "cannot write " + (partial_dir_ / "interrupted").string();
+  if (Status st = WriteFileAtomically(partial_dir_ / "interrupted", reason + "\n"); !st) {
+    out.marker_error = "cannot write the marker: " + st.error().message;
+  }
   return out;
 }
 

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <filesystem>
 
+#include "core/clock.h"
+
 namespace fs = std::filesystem;
 
 namespace combwatch::daemon {
@@ -14,10 +16,6 @@ namespace {
 constexpr int kExitSubmitFailed = 4;  // combwatch map --backend slurm: sbatch/squeue failed (daemon/cli/cli_common.h)
 constexpr int kExitInputDefects = 3;
 
-int64_t NowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 // The reason on the last line of the CLI's stderr ("combwatch: ...").
 std::string LastLine(const std::string& text) {
@@ -96,7 +94,7 @@ void SlurmMappingWorker::SubmitClaimed(const MappingJob& job) {
     const double wait_s = options_.submit_retry_seconds * std::pow(2.0, std::min(failures - 1, 5));
     {
       std::lock_guard<std::mutex> lock(history_mutex_);
-      if (Status st = history_.DeferJob(job.id, why, NowNs() + int64_t(wait_s * 1e9)); !st)
+      if (Status st = history_.DeferJob(job.id, why, RealtimeNowNs() + int64_t(wait_s * 1e9)); !st)
         log_.Error("mapping", "cannot defer the job: " + st.error().message, job.scan_id);
     }
     log_.Warn("mapping",

@@ -1,7 +1,5 @@
 #include "daemon/slurm/slurm_map.h"
 
-#include "core/mapping/map_chunks.h"
-
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -17,6 +15,10 @@
 #include <set>
 #include <sstream>
 
+#include "core/clock.h"
+#include "core/io/atomic_file.h"
+#include "core/mapping/map_chunks.h"
+
 namespace fs = std::filesystem;
 
 namespace combwatch::slurm {
@@ -25,10 +27,6 @@ namespace {
 
 constexpr const char* kSlurmPrefix = "slurm: ";
 
-int64_t NowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 Error SlurmError(const std::string& what) { return Error{kSlurmPrefix + what}; }
 
@@ -41,19 +39,7 @@ std::string FirstLine(const std::string& s) {
 }
 
 Status WriteTextFile(const fs::path& path, const std::string& text, bool executable) {
-  const fs::path tmp = path.string() + ".tmp." + std::to_string(::getpid());
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) return Error{tmp.string() + ": cannot write"};
-    f << text;
-    f.flush();
-    if (!f) return Error{tmp.string() + ": write failed"};
-  }
-  if (executable) ::chmod(tmp.c_str(), 0755);
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return Error{path.string() + ": " + ec.message()};
-  return Status::Ok();
+  return WriteFileAtomically(path, text, {.sync = true, .mode = mode_t(executable ? 0755 : 0644)});
 }
 
 // "0-3,7,9-10" for sbatch --array.
@@ -440,7 +426,7 @@ Result<SubmitResult> SubmitMap(const MapSpool& wanted, const SubmitOptions& o) {
   };
   const auto timeout = std::chrono::duration_cast<std::chrono::milliseconds>(o.command_timeout);
   Submission sub;
-  sub.submitted_ns = NowNs();
+  sub.submitted_ns = RealtimeNowNs();
   if (!todo.empty()) {
     std::vector<std::string> argv = {o.sbatch, "--parsable", "--array=" + ArrayList(todo),
                                      "--output=" + (spool_dir / "logs" / "chunk-%a.log").string()};

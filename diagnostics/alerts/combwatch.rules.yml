@@ -112,6 +112,13 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: combwatchd up {{ $value | humanizeDuration }} without a completed scan"
           description: "Neither this run nor the history has a completed scan, for longer than health.seconds_without_scan_error: check the scan-active signal (CAN control frame or GPIO line) and the camera."
+      - alert: CombwatchScanTooSmall
+        expr: combwatch_health_rule_value{rule="scan_pairs"} and combwatch_health_rule_status{rule="scan_pairs"} == 1
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: the last scan had {{ $value }} adjacent pairs, too few to judge"
+          description: "Fewer than health.min_pairs adjacent pairs: the scan figures are STALE. Frames without bracketing position reports (CAN ids, DBC, interface) or a scan cut short; journalctl -u combwatchd COMPONENT=recorder says which."
       - alert: CombwatchDriverDown
         # WARN (down or silent for less than health.driver_down_seconds) is a
         # reconnect in progress: no alert until it lasts.
@@ -121,6 +128,16 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: {{ $labels.rule }} down or silent for {{ $value | humanizeDuration }}"
           description: "The {{ $labels.rule }} source has not delivered for longer than health.driver_down_seconds (camera unplugged, CAN bus-off, no position report during a scan); the daemon keeps reconnecting with backoff."
+      - alert: CombwatchGpioDown
+        # The GPIO lines are how the daemon signals a fault locally, so they
+        # have no health rule of their own: the driver's state is the verdict.
+        expr: combwatch_driver_up{driver="gpio"} == 0
+        for: 1m
+        labels:
+          severity: critical
+        annotations:
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: the GPIO lines cannot be opened"
+          description: "The scan-active input and the fault output (gpio.chip, gpio.*_line) are not available: the local fault light says nothing. journalctl -u combwatchd COMPONENT=gpio has the error."
       - alert: CombwatchStorageLow
         expr: combwatch_health_rule_value{rule="storage_free"} and combwatch_health_rule_status{rule="storage_free"} == 1
         labels:
@@ -140,7 +157,7 @@ groups:
         labels:
           severity: critical
         annotations:
-          summary: "{{ $labels.robot }} side {{ $labels.side }}: a spool or history write failed"
+          summary: "{{ $labels.robot }} side {{ $labels.side }}: a spool write failed or the history cannot be opened"
           description: "Recording stops until the disk accepts writes again; journalctl -u combwatchd COMPONENT=storage has the error."
       - alert: CombwatchMappingJobFailed
         expr: combwatch_health_rule_status{rule="mapping_job"} == 1

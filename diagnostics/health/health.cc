@@ -15,6 +15,7 @@ std::string Format(const char* fmt, double a, double b) {
 
 // Higher is worse against a warn / error pair.
 RuleVerdict Above(HealthRule r, double value, double warn, double error, const char* what) {
+  if (!std::isfinite(value)) return {r, ComponentStatus::kOk, NAN, "no finite figure"};
   if (value > error) return {r, ComponentStatus::kError, value, Format(what, value, error) + " (error)"};
   if (value > warn) return {r, ComponentStatus::kWarn, value, Format(what, value, warn) + " (warn)"};
   return {r, ComponentStatus::kOk, value, ""};
@@ -22,6 +23,7 @@ RuleVerdict Above(HealthRule r, double value, double warn, double error, const c
 
 // Lower is worse.
 RuleVerdict Below(HealthRule r, double value, double warn, double error, const char* what) {
+  if (!std::isfinite(value)) return {r, ComponentStatus::kOk, NAN, "no finite figure"};
   if (value < error) return {r, ComponentStatus::kError, value, Format(what, value, error) + " (error)"};
   if (value < warn) return {r, ComponentStatus::kWarn, value, Format(what, value, warn) + " (warn)"};
   return {r, ComponentStatus::kOk, value, ""};
@@ -118,6 +120,7 @@ const char* HealthRuleName(HealthRule rule) {
     case HealthRule::kMountAffine: return "mount_affine";
     case HealthRule::kScanAge: return "scan_age";
     case HealthRule::kFirstScan: return "first_scan";
+    case HealthRule::kScanPairs: return "scan_pairs";
     case HealthRule::kCamera: return "camera";
     case HealthRule::kPositions: return "positions";
     case HealthRule::kStorageFree: return "storage_free";
@@ -136,7 +139,8 @@ Component RuleComponent(HealthRule rule) {
     case HealthRule::kOdometryCorrection: return Component::kOdometry;
     case HealthRule::kMountAffine: return Component::kMount;
     case HealthRule::kScanAge:
-    case HealthRule::kFirstScan: return Component::kScanning;
+    case HealthRule::kFirstScan:
+    case HealthRule::kScanPairs: return Component::kScanning;
     case HealthRule::kCamera: return Component::kCamera;
     case HealthRule::kPositions: return Component::kPositions;
     case HealthRule::kStorageFree:
@@ -174,6 +178,7 @@ std::vector<RuleLevel> RuleLevels(const HealthThresholds& t) {
       {R::kScanAge, E, t.seconds_without_scan_error, "seconds_without_scan_error"},
       {R::kFirstScan, W, t.seconds_without_scan_warn, "seconds_without_scan_warn"},
       {R::kFirstScan, E, t.seconds_without_scan_error, "seconds_without_scan_error"},
+      {R::kScanPairs, W, double(t.min_pairs), "min_pairs"},
       {R::kCamera, E, t.driver_down_seconds, "driver_down_seconds"},
       {R::kPositions, E, t.driver_down_seconds, "driver_down_seconds"},
       {R::kStorageFree, W, t.storage_free_gb_warn, "storage_free_gb_warn"},
@@ -187,7 +192,7 @@ std::vector<std::pair<std::string, std::string>> HealthThresholds::Problems(cons
   auto key = [&](const char* field) { return prefix + field; };
   auto show = [](double v) {
     char buf[64];
-    std::snprintf(buf, sizeof buf, "%g", v);
+    std::snprintf(buf, sizeof buf, "%.10g", v);
     return std::string(buf);
   };
   auto got = [&](double v) { return " (got " + show(v) + ")"; };
@@ -197,9 +202,6 @@ std::vector<std::pair<std::string, std::string>> HealthThresholds::Problems(cons
   auto nonneg = [&](const char* field, double v) {
     if (!(std::isfinite(v) && v >= 0)) out.emplace_back(field, "must be >= 0" + got(v));
   };
-  auto positive = [&](const char* field, double v) {
-    if (!(std::isfinite(v) && v > 0)) out.emplace_back(field, "must be > 0" + got(v));
-  };
   ratio("success_ratio_warn", success_ratio_warn);
   ratio("success_ratio_error", success_ratio_error);
   if (success_ratio_error > success_ratio_warn) {
@@ -207,7 +209,10 @@ std::vector<std::pair<std::string, std::string>> HealthThresholds::Problems(cons
                                                 "): a ratio is worse when lower" + got(success_ratio_error));
   }
   ratio("success_drop_warn", success_drop_warn);
-  positive("success_drop_window_hours", success_drop_window_hours);
+  if (!(std::isfinite(success_drop_window_hours) && success_drop_window_hours > 0 &&
+        success_drop_window_hours <= 8760)) {
+    out.emplace_back("success_drop_window_hours", "must be > 0 and <= 8760 (a year)" + got(success_drop_window_hours));
+  }
   struct Pair { const char* warn_field; double warn; const char* error_field; double error; };
   for (const Pair& p : {Pair{"drift_px_per_step_warn", drift_px_per_step_warn, "drift_px_per_step_error",
                              drift_px_per_step_error},
@@ -223,7 +228,7 @@ std::vector<std::pair<std::string, std::string>> HealthThresholds::Problems(cons
                                           got(p.error));
     }
   }
-  positive("seconds_without_scan_warn", seconds_without_scan_warn);
+  if (seconds_without_scan_warn == 0) out.emplace_back("seconds_without_scan_warn", "must be > 0" + got(0));
   nonneg("driver_down_seconds", driver_down_seconds);
   if (min_pairs < 1) out.emplace_back("min_pairs", "must be >= 1" + got(min_pairs));
   nonneg("storage_free_gb_warn", storage_free_gb_warn);
@@ -274,16 +279,27 @@ HealthReport EvaluateHealth(const HealthInputs& in, const HealthThresholds& t) {
 
   // Scanning: how long since the last completed scan (or, before the first,
   // since the daemon started).
+  // A scan that ended "after now" (the clock was set back) has just ended.
+  const double age_s =
+      in.last_scan ? double(std::max<int64_t>(0, in.now_ns - in.last_scan_completed_ns)) * 1e-9 : 0.0;
   if (in.last_scan) {
-    const double age_s = double(in.now_ns - in.last_scan_completed_ns) * 1e-9;
     set(Above(HealthRule::kScanAge, age_s, warn_s, error_s, "last scan %.0f s ago > %.0f s"));
     set({HealthRule::kFirstScan, ComponentStatus::kOk, 0, ""});
+    const double pairs = double(in.last_scan->pairs);
+    RuleVerdict v{HealthRule::kScanPairs, ComponentStatus::kOk, pairs, ""};
+    if (pairs < double(t.min_pairs)) {
+      v.status = ComponentStatus::kWarn;
+      v.reason = Format("last scan has %.0f adjacent pairs < %.0f: no verdict (positions not decoded? scan cut short?)",
+                        pairs, double(t.min_pairs));
+    }
+    set(v);
   } else {
     const double up_s = in.started_ns > 0 ? double(std::max<int64_t>(0, in.now_ns - in.started_ns)) * 1e-9 : 0;
     RuleVerdict v = Above(HealthRule::kFirstScan, up_s, warn_s, error_s, "no completed scan in %.0f s > %.0f s");
     if (v.status == ComponentStatus::kOk) v.reason = "no completed scan yet";
     set(v);
     set({HealthRule::kScanAge, ComponentStatus::kOk, NAN, "no completed scan yet"});
+    set({HealthRule::kScanPairs, ComponentStatus::kOk, NAN, "no completed scan yet"});
   }
 
   // The rules judged from the last scan.
@@ -291,7 +307,6 @@ HealthReport EvaluateHealth(const HealthInputs& in, const HealthThresholds& t) {
   if (!in.last_scan) {
     stale = "no completed scan yet";
   } else {
-    const double age_s = double(in.now_ns - in.last_scan_completed_ns) * 1e-9;
     if (age_s > warn_s) {
       stale = Format("last scan %.0f s ago (stale after %.0f s)", age_s, warn_s);
     } else if (in.last_scan->pairs < size_t(std::max(0, t.min_pairs))) {
@@ -316,7 +331,8 @@ HealthReport EvaluateHealth(const HealthInputs& in, const HealthThresholds& t) {
       RuleVerdict v{HealthRule::kRegistrationDrop, ComponentStatus::kOk, drop, ""};
       if (drop > t.success_drop_warn) {
         v.status = ComponentStatus::kWarn;
-        v.reason = Format("success ratio %.2f below this side's recent best (> %.2f, warn)", drop, t.success_drop_warn);
+        v.reason = Format("success ratio %.2f below this side's recent best, more than %.2f (warn)", drop,
+                          t.success_drop_warn);
       }
       set(v);
     } else {

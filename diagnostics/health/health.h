@@ -20,6 +20,10 @@
 //   scan_age              scanning      seconds since the last completed scan      above seconds_without_scan_warn / _error
 //   first_scan            scanning      seconds since the daemon started, while    the same levels
 //                                       no scan has completed yet (0 after one)
+//   scan_pairs            scanning      adjacent pairs of the last scan            below min_pairs / never
+//                                       (a scan that completes with too few pairs
+//                                       to judge: positions not decoded, a scan
+//                                       cut short; the scan rules are STALE)
 //   camera, positions     camera, ...   seconds the driver has been down or not    WARN at once / ERROR after
 //                                       delivering (CAN bus-off, silence)           driver_down_seconds
 //   storage_free          storage       free GB of the state directory             below storage_free_gb_warn / _error
@@ -30,8 +34,10 @@
 // The scan rules (registration_*, odometry_*, mount_affine) are STALE when
 // there has been no completed scan yet, or none for more than
 // seconds_without_scan_warn, or the last scan had fewer than min_pairs
-// adjacent pairs: no verdict can be drawn. A rule with no figure (no
-// successful pair in a direction, no free-space reading) is OK with a reason.
+// adjacent pairs: no verdict can be drawn, and the scanning rules say why.
+// A rule with no figure (no successful pair in a direction, no free-space
+// reading, a figure that is not finite) is OK with a reason. A scan that ended
+// "after now" (the clock set back) counts as just ended.
 // The thresholds are the daemon's [health] section (daemon/config), one type
 // from the config file to the alert rules: combwatch_health_threshold carries
 // each of them, and the alert rules key on the daemon's verdicts.
@@ -68,7 +74,7 @@ struct HealthThresholds {
   double success_ratio_warn = 0.80;      // registration_success
   double success_ratio_error = 0.50;
   double success_drop_warn = 0.15;       // registration_drop: below the recent best by more than this
-  double success_drop_window_hours = 72;
+  double success_drop_window_hours = 72;  // at most 8760 (a year)
   double drift_px_per_step_warn = 0.5;   // odometry_drift
   double drift_px_per_step_error = 1.5;
   double correction_px_warn = 2.0;       // odometry_correction
@@ -78,7 +84,7 @@ struct HealthThresholds {
   double seconds_without_scan_warn = 6 * 3600.0;   // scan_age, first_scan; also when the scan rules go STALE
   double seconds_without_scan_error = 24 * 3600.0;
   double driver_down_seconds = 30;       // camera, positions: down or not delivering longer: ERROR
-  int min_pairs = 10;                    // fewer adjacent pairs in the last scan: scan rules STALE
+  int min_pairs = 10;                    // fewer adjacent pairs in the last scan: scan rules STALE, scan_pairs WARN
   double storage_free_gb_warn = 20;      // storage_free
   double storage_free_gb_error = 5;
   int mapping_queue_warn = 5;            // mapping_queue: pending jobs above this: WARN
@@ -93,15 +99,15 @@ struct HealthThresholds {
 
 enum class HealthRule {
   kRegistrationSuccess, kRegistrationDrop, kOdometryDrift, kOdometryCorrection, kMountAffine,
-  kScanAge, kFirstScan, kCamera, kPositions, kStorageFree, kStorageWrite, kMappingJob, kMappingQueue
+  kScanAge, kFirstScan, kScanPairs, kCamera, kPositions, kStorageFree, kStorageWrite, kMappingJob, kMappingQueue
 };
-inline constexpr int kHealthRuleCount = 13;
+inline constexpr int kHealthRuleCount = 14;
 inline constexpr std::array<HealthRule, kHealthRuleCount> kAllHealthRules = {
     HealthRule::kRegistrationSuccess, HealthRule::kRegistrationDrop, HealthRule::kOdometryDrift,
     HealthRule::kOdometryCorrection,  HealthRule::kMountAffine,      HealthRule::kScanAge,
-    HealthRule::kFirstScan,           HealthRule::kCamera,           HealthRule::kPositions,
-    HealthRule::kStorageFree,         HealthRule::kStorageWrite,     HealthRule::kMappingJob,
-    HealthRule::kMappingQueue};
+    HealthRule::kFirstScan,           HealthRule::kScanPairs,        HealthRule::kCamera,
+    HealthRule::kPositions,           HealthRule::kStorageFree,      HealthRule::kStorageWrite,
+    HealthRule::kMappingJob,          HealthRule::kMappingQueue};
 const char* HealthRuleName(HealthRule rule);   // "registration_success", ..., the metric label value
 Component RuleComponent(HealthRule rule);      // the component the rule judges
 bool ParseHealthRule(const std::string& name, HealthRule* rule);

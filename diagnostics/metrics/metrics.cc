@@ -18,6 +18,7 @@
 #include <cstring>
 #include <set>
 
+#include "core/host_port.h"
 #include "core/scan/can.h"
 
 namespace combwatch {
@@ -28,17 +29,6 @@ using prometheus::Family;
 using prometheus::Gauge;
 using prometheus::Histogram;
 using prometheus::Labels;
-
-// "HOST:PORT" or "[V6]:PORT", port 0..65535.
-bool ParseBind(const std::string& bind, std::string* host, int* port) {
-  const size_t colon = bind.rfind(':');
-  if (colon == std::string::npos || colon == 0 || colon + 1 == bind.size()) return false;
-  const std::string p = bind.substr(colon + 1);
-  if (p.size() > 5 || !std::all_of(p.begin(), p.end(), [](char c) { return c >= '0' && c <= '9'; })) return false;
-  *port = std::stoi(p);
-  *host = bind.substr(0, colon);
-  return *port <= 65535;
-}
 
 // Label values from outside the exporter: [a-z0-9_], never empty.
 std::string Sanitize(const std::string& value) {
@@ -76,10 +66,8 @@ int StrictRequest(mg_connection* conn) {
 }  // namespace
 
 bool MetricsOptions::IsValid(std::string* error) const {
-  std::string host;
-  int port = 0;
-  if (!ParseBind(bind, &host, &port)) {
-    *error = "bind \"" + bind + "\" is not HOST:PORT with a port in 0..65535";
+  if (auto address = ParseHostPort(bind); !address.ok()) {
+    *error = "bind " + address.error().message;
     return false;
   }
   if (build_version.empty()) { *error = "build_version must not be empty"; return false; }
@@ -277,9 +265,6 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
   }
   impl->registration_seconds->Add(impl->Device(), Histogram::BucketBoundaries(options.registration_buckets));
 
-  std::string host;
-  int port = 0;
-  ParseBind(options.bind, &host, &port);
   try {
     impl->callbacks.begin_request = StrictRequest;
     impl->exposer = std::make_unique<prometheus::Exposer>(
@@ -304,10 +289,9 @@ MetricsExporter::~MetricsExporter() = default;
 int MetricsExporter::port() const { return impl_->port; }
 
 std::string MetricsExporter::address() const {
-  std::string host;
-  int port = 0;
-  ParseBind(impl_->options.bind, &host, &port);
-  return host + ":" + std::to_string(impl_->port);
+  auto address = ParseHostPort(impl_->options.bind);  // valid: Create checked it
+  address->port = impl_->port;
+  return address->ToString();
 }
 
 const MetricsOptions& MetricsExporter::options() const { return impl_->options; }

@@ -8,7 +8,7 @@
 #include <mutex>
 #include <thread>
 
-#include "drivers/realtime_clock.h"
+#include "core/clock.h"
 
 namespace combwatch::drivers {
 

@@ -2,7 +2,7 @@
 
 #include <ctime>
 
-#include "drivers/realtime_clock.h"
+#include "core/clock.h"
 
 namespace combwatch::drivers {
 

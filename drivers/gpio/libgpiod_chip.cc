@@ -8,7 +8,7 @@
 #include <optional>
 
 #include "drivers/gpio/gpio_lines.h"
-#include "drivers/realtime_clock.h"
+#include "core/clock.h"
 
 namespace combwatch::drivers {
 namespace {

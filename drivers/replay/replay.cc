@@ -15,7 +15,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "drivers/realtime_clock.h"
+#include "core/clock.h"
 
 namespace combwatch::drivers {
 namespace fs = std::filesystem;
@@ -74,11 +74,6 @@ bool ReplayOptions::IsValid(std::string* error) const {
 }
 
 namespace {
-
-int64_t SteadyNowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
 
 // One scan, ready to play: reports after the position faults, the report
 // count each frame needs, and the scan's time span.
@@ -417,7 +412,7 @@ Status ReplayImpl::Read(PositionBatch* batch) {
   std::unique_lock<std::mutex> lock(mu_);
   bool progressed = false;
   while (pos_scan_ < play_.size()) {
-    const int64_t now = SteadyNowNs();
+    const int64_t now = MonotonicNowNs();
     PlayScan& p = play_[pos_scan_];
     if (!started_) {
       if (now < next_start_ns_) {
@@ -544,7 +539,7 @@ void ReplayImpl::CameraClose() {
 }
 
 Result<std::optional<CameraFrame>> ReplayImpl::Grab(int timeout_ms) {
-  const int64_t deadline = SteadyNowNs() + static_cast<int64_t>(std::max(timeout_ms, 0)) * 1000000;
+  const int64_t deadline = MonotonicNowNs() + static_cast<int64_t>(std::max(timeout_ms, 0)) * 1000000;
   std::unique_lock<std::mutex> lock(mu_);
   if (!camera_open_) return Error{"replay camera: Grab before Open"};
   if (returned_last_of_ >= 0) {
@@ -570,7 +565,7 @@ Result<std::optional<CameraFrame>> ReplayImpl::Grab(int timeout_ms) {
     }
     // Wait for the scan's start and the bracketing reports, then the pace.
     const bool gate = pos_scan_ == cam_scan_ && started_ && reports_sent_ >= p.reports_needed[cam_frame_];
-    const int64_t now = SteadyNowNs();
+    const int64_t now = MonotonicNowNs();
     int64_t wait_until = deadline;
     if (gate) {
       const int64_t due = DueNs(p.scan->frames[cam_frame_].timestamp_ns);
@@ -606,7 +601,7 @@ Result<std::optional<CameraFrame>> ReplayImpl::Grab(int timeout_ms) {
           ++stats_.frames_unreadable;
           ++camera_stats_.unreadable;
           finish_scan();
-          if (SteadyNowNs() >= deadline) return std::optional<CameraFrame>();
+          if (MonotonicNowNs() >= deadline) return std::optional<CameraFrame>();
           continue;
         }
         if (last) returned_last_of_ = static_cast<int64_t>(scan_index);

@@ -9,7 +9,7 @@
 #include <cstring>
 #include <ctime>
 
-#include "drivers/realtime_clock.h"
+#include "core/clock.h"
 
 namespace combwatch::drivers {
 namespace {

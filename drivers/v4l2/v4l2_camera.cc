@@ -11,7 +11,7 @@
 #include <cstring>
 #include <ctime>
 
-#include "drivers/realtime_clock.h"
+#include "core/clock.h"
 
 namespace combwatch::drivers {
 

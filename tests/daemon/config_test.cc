@@ -330,23 +330,6 @@ TEST(DaemonConfig, LogLevelAcceptsWarningAndRejectsOthers) {
             "test.toml:2:13: daemon.log_level: must be one of error | warn | info | debug (got \"verbose\")");
 }
 
-TEST(DaemonConfig, BindAddresses) {
-  std::string host, why;
-  int port = 0;
-  EXPECT_TRUE(ParseBindAddress("127.0.0.1:9464", &host, &port, &why));
-  EXPECT_EQ(host, "127.0.0.1");
-  EXPECT_EQ(port, 9464);
-  EXPECT_TRUE(ParseBindAddress("[::1]:80", &host, &port, &why));
-  EXPECT_EQ(host, "[::1]");
-  EXPECT_TRUE(ParseBindAddress("robot-pc.local:1", &host, &port, &why));
-  EXPECT_FALSE(ParseBindAddress("::1:80", &host, &port, &why));
-  EXPECT_FALSE(ParseBindAddress("127.0.0.1:0", &host, &port, &why));
-  EXPECT_FALSE(ParseBindAddress("127.0.0.1:65536", &host, &port, &why));
-  EXPECT_FALSE(ParseBindAddress("127.0.0.1:94x", &host, &port, &why));
-  EXPECT_FALSE(ParseBindAddress(":9464", &host, &port, &why));
-  EXPECT_FALSE(ParseBindAddress("a b:1", &host, &port, &why));
-}
-
 TEST(ReloadSettings, AppliesThresholdsAndLogLevelAndNamesTheRest) {
   const fs::path dir = testing::TempDir("reload");
   const fs::path file = dir / "combwatchd.toml";

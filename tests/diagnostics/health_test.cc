@@ -137,6 +137,15 @@ TEST(Health, RegistrationDropAgainstTheRecentBest) {
   EXPECT_EQ(EvaluateHealth(in, HealthThresholds{}).Rule(HealthRule::kRegistrationDrop).status, ComponentStatus::kOk);
 }
 
+TEST(Health, AScanThatEndedAfterNowHasJustEnded) {
+  HealthInputs in = Healthy();
+  in.last_scan_completed_ns = in.now_ns + 3600 * kSecond;  // the clock was set back an hour
+  const HealthReport r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Rule(HealthRule::kScanAge).status, ComponentStatus::kOk);
+  EXPECT_DOUBLE_EQ(r.Rule(HealthRule::kScanAge).value, 0);
+  EXPECT_EQ(r.Rule(HealthRule::kOdometryDrift).status, ComponentStatus::kOk);
+}
+
 TEST(Health, ScanAgeAndFirstScan) {
   constexpr int64_t kHour = 3600 * kSecond;
   HealthInputs in = Healthy();
@@ -221,7 +230,13 @@ TEST(Health, ScanComponentsGoStale) {
   EXPECT_EQ(r.Worst(), ComponentStatus::kWarn);  // scanning: the last scan is older than the warning level
   in = Healthy();
   in.last_scan->pairs = 3;
-  EXPECT_EQ(EvaluateHealth(in, HealthThresholds{}).Of(Component::kMount).status, ComponentStatus::kStale);
+  r = EvaluateHealth(in, HealthThresholds{});
+  EXPECT_EQ(r.Of(Component::kMount).status, ComponentStatus::kStale);
+  // ... and a scan too small to judge is not silent: the scanning component says so.
+  EXPECT_EQ(r.Rule(HealthRule::kScanPairs).status, ComponentStatus::kWarn);
+  EXPECT_EQ(r.Rule(HealthRule::kScanPairs).value, 3);
+  EXPECT_EQ(r.Of(Component::kScanning).status, ComponentStatus::kWarn);
+  EXPECT_EQ(r.Worst(), ComponentStatus::kWarn);
 }
 
 TEST(Health, DriversWarnThenErrorWhenDownTooLong) {
@@ -308,6 +323,12 @@ TEST(Health, ThresholdsValidate) {
   t = {};
   t.success_drop_window_hours = 0;
   EXPECT_FALSE(t.IsValid(&why));
+  t.success_drop_window_hours = 1e9;  // would overflow the window in ns
+  EXPECT_FALSE(t.IsValid(&why));
+  EXPECT_EQ(why, "success_drop_window_hours: must be > 0 and <= 8760 (a year) (got 1000000000)");
+  t = {};
+  t.seconds_without_scan_warn = -1;  // one problem per key
+  EXPECT_EQ(t.Problems().size(), 1u);
 }
 
 TEST(Health, NamesRoundTrip) {

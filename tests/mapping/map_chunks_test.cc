@@ -2,6 +2,7 @@
 // in any order and with any thread count merge into the graph the local
 // backend registers, and the solve gives the same poses; the merge refuses
 // chunk sets that do not cover the candidates exactly once.
+#include "core/io/atomic_file.h"
 #include "core/mapping/map_chunks.h"
 
 #include <fstream>

@@ -41,6 +41,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -75,6 +78,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -119,6 +125,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -153,6 +162,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -197,6 +209,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -231,6 +246,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -275,6 +293,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -309,6 +330,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -353,6 +377,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -387,6 +414,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -431,6 +461,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -465,6 +498,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -509,6 +545,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -543,6 +582,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -584,6 +626,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -621,6 +666,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -662,6 +710,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -699,6 +750,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -743,6 +797,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -777,6 +834,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -821,6 +881,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -855,6 +918,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -899,6 +965,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -933,6 +1002,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -977,6 +1049,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -990,6 +1065,93 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrection
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryCorrectionCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDrift
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchOdometryDriftCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessDropping
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageLowCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchScanTooSmall on scan_pairs status 1
+    interval: 1m
+    input_series:
+      - series: 'combwatch_health_rule_status{robot="r1",side="A",component="scanning",rule="scan_pairs",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 1x4 2x4 3x4'
+      - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="scan_pairs",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '0x4 3x4 3x4 3x4'
+    alert_rule_test:
+      - eval_time: 2m
+        alertname: CombwatchScanTooSmall
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
+        exp_alerts:
+          - exp_labels: {severity: warning, robot: r1, side: A, component: scanning, rule: scan_pairs, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: the last scan had 3 adjacent pairs, too few to judge"
+              description: "Fewer than health.min_pairs adjacent pairs: the scan figures are STALE. Frames without bracketing position reports (CAN ids, DBC, interface) or a scan cut short; journalctl -u combwatchd COMPONENT=recorder says which."
+      - eval_time: 12m
+        alertname: CombwatchScanTooSmall
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: CombwatchScanTooSmall
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviation
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchAffineDeviationCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingJobFailed
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchMappingQueueDeep
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScan
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoRecentScanCritical
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYet
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchNoScanYetCritical
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchOdometryCorrection
@@ -1052,6 +1214,9 @@ tests:
         alertname: CombwatchAffineDeviationCritical
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -1089,6 +1254,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -1130,6 +1298,9 @@ tests:
         alertname: CombwatchAffineDeviationCritical
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -1167,6 +1338,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -1211,6 +1385,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -1248,6 +1425,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLowCritical
@@ -1289,6 +1469,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -1326,6 +1509,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -1349,7 +1535,7 @@ tests:
         exp_alerts:
           - exp_labels: {severity: critical, robot: r1, side: A, component: storage, rule: storage_write, instance: "127.0.0.1:9464", job: combwatch}
             exp_annotations:
-              summary: "r1 side A: a spool or history write failed"
+              summary: "r1 side A: a spool write failed or the history cannot be opened"
               description: "Recording stops until the disk accepts writes again; journalctl -u combwatchd COMPONENT=storage has the error."
       - eval_time: 12m
         alertname: CombwatchStorageWriteFailed
@@ -1365,6 +1551,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchDriverDown
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchGpioDown
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchMappingJobFailed
@@ -1404,6 +1593,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -1445,6 +1637,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingQueueDeep
         exp_alerts: []
       - eval_time: 7m
@@ -1479,6 +1674,9 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchRegistrationSuccessLow
+        exp_alerts: []
+      - eval_time: 7m
+        alertname: CombwatchScanTooSmall
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageLow
@@ -1523,6 +1721,9 @@ tests:
         alertname: CombwatchDriverDown
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchMappingJobFailed
         exp_alerts: []
       - eval_time: 7m
@@ -1559,6 +1760,9 @@ tests:
         alertname: CombwatchRegistrationSuccessLow
         exp_alerts: []
       - eval_time: 7m
+        alertname: CombwatchScanTooSmall
+        exp_alerts: []
+      - eval_time: 7m
         alertname: CombwatchStorageLow
         exp_alerts: []
       - eval_time: 7m
@@ -1566,4 +1770,26 @@ tests:
         exp_alerts: []
       - eval_time: 7m
         alertname: CombwatchStorageWriteFailed
+        exp_alerts: []
+  - name: CombwatchGpioDown
+    interval: 1m
+    input_series:
+      - series: 'combwatch_driver_up{robot="r1",side="A",driver="gpio",instance="127.0.0.1:9464",job="combwatch"}'
+        values: '1x4 0x9 1x5'
+    alert_rule_test:
+      - eval_time: 3m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 5m
+        alertname: CombwatchGpioDown
+        exp_alerts: []
+      - eval_time: 8m
+        alertname: CombwatchGpioDown
+        exp_alerts:
+          - exp_labels: {severity: critical, robot: r1, side: A, driver: gpio, instance: "127.0.0.1:9464", job: combwatch}
+            exp_annotations:
+              summary: "r1 side A: the GPIO lines cannot be opened"
+              description: "The scan-active input and the fault output (gpio.chip, gpio.*_line) are not available: the local fault light says nothing. journalctl -u combwatchd COMPONENT=gpio has the error."
+      - eval_time: 16m
+        alertname: CombwatchGpioDown
         exp_alerts: []

@@ -162,7 +162,7 @@ TEST(AlertRules, EveryRuleLevelHasItsAlert) {
     const bool driver = r == HealthRule::kCamera || r == HealthRule::kPositions;
     const bool warns = r != HealthRule::kStorageWrite && !driver;
     const bool errors = r != HealthRule::kRegistrationDrop && r != HealthRule::kMappingJob &&
-                        r != HealthRule::kMappingQueue;
+                        r != HealthRule::kMappingQueue && r != HealthRule::kScanPairs;
     if (warns) {
       EXPECT_TRUE(alerted(name, 1)) << name << " WARN raises no alert";
     }

@@ -328,7 +328,7 @@ TEST(MetricsExporter, BindErrorsComeBackAsValues) {
   EXPECT_NE(again.error().message.find("cannot listen on 127.0.0.1:"), std::string::npos) << again.error().message;
   auto bad = MetricsExporter::Create("localhost", "1");
   ASSERT_FALSE(bad.ok());
-  EXPECT_NE(bad.error().message.find("HOST:PORT"), std::string::npos);
+  EXPECT_NE(bad.error().message.find("must be host:port"), std::string::npos) << bad.error().message;
   auto big = MetricsExporter::Create("127.0.0.1:70000", "1");
   EXPECT_FALSE(big.ok());
   MetricsOptions o;

@@ -43,6 +43,8 @@ ALERTS = [
      "r1 side A: combwatchd up 8h 20m 0s without a completed scan"),
     ("CombwatchNoScanYetCritical", "first_scan", "scanning", 2, "critical", 90000,
      "r1 side A: combwatchd up 1d 1h 0m 0s without a completed scan"),
+    ("CombwatchScanTooSmall", "scan_pairs", "scanning", 1, "warning", 3,
+     "r1 side A: the last scan had 3 adjacent pairs, too few to judge"),
     ("CombwatchDriverDown", "camera", "camera", 2, "critical", 45,
      "r1 side A: camera down or silent for 45s"),
     ("CombwatchDriverDown", "positions", "positions", 2, "critical", 120,
@@ -52,11 +54,21 @@ ALERTS = [
     ("CombwatchStorageLowCritical", "storage_free", "storage", 2, "critical", 2.25,
      "r1 side A: 2.2 GB free in the state directory"),
     ("CombwatchStorageWriteFailed", "storage_write", "storage", 2, "critical", 1,
-     "r1 side A: a spool or history write failed"),
+     "r1 side A: a spool write failed or the history cannot be opened"),
     ("CombwatchMappingJobFailed", "mapping_job", "mapping", 1, "warning", 1,
      "r1 side A: the last mapping job failed"),
     ("CombwatchMappingQueueDeep", "mapping_queue", "mapping", 1, "warning", 7,
      "r1 side A: 7 mapping jobs queued"),
+]
+
+
+# Alerts on a series other than the rule verdicts: name, series, values over
+# minutes 0..19, (minute, firing?) checks, labels and summary when firing.
+OTHER = [
+    ("CombwatchGpioDown", 'combwatch_driver_up{robot="r1",side="A",driver="gpio",instance="127.0.0.1:9464",job="combwatch"}',
+     "1x4 0x9 1x5", [(3, False), (5, False), (8, True), (16, False)],  # for: 1m
+     "{severity: critical, robot: r1, side: A, driver: gpio, instance: \"127.0.0.1:9464\", job: combwatch}",
+     "r1 side A: the GPIO lines cannot be opened"),
 ]
 
 
@@ -75,7 +87,7 @@ def descriptions():
 
 
 def main():
-    names = sorted({a[0] for a in ALERTS})
+    names = sorted({a[0] for a in ALERTS} | {o[0] for o in OTHER})
     described = descriptions()
     missing = set(described) - set(names)
     if missing:
@@ -124,6 +136,23 @@ def main():
         for other_alert in names:
             if other_alert != alert:
                 out += ["      - eval_time: 7m", f"        alertname: {other_alert}", "        exp_alerts: []"]
+    for alert, series, values, checks, labels, summary in OTHER:
+        out += [
+            f"  - name: {alert}",
+            "    interval: 1m",
+            "    input_series:",
+            f"      - series: '{series}'",
+            f"        values: '{values}'",
+            "    alert_rule_test:",
+        ]
+        for minute, firing in checks:
+            out += [f"      - eval_time: {minute}m", f"        alertname: {alert}"]
+            if firing:
+                out += ["        exp_alerts:", f"          - exp_labels: {labels}", "            exp_annotations:",
+                        f'              summary: "{summary}"',
+                        f'              description: "{described[alert]}"']
+            else:
+                out.append("        exp_alerts: []")
     path = os.path.join(HERE, "combwatch.rules.test.yml")
     text = "\n".join(out) + "\n"
     if "--check" in sys.argv:
