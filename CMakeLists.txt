@@ -83,6 +83,12 @@ find_package(nanoflann REQUIRED)  # header-only k-d tree of the 3D registration'
 # Sources include headers by their path from the repository root: "core/affine.h".
 include_directories(${CMAKE_SOURCE_DIR})
 
+# The version string, once: project(VERSION) -> combwatch/version.h (an
+# interface library, so whoever prints or exports it says so in CMake).
+configure_file(${CMAKE_SOURCE_DIR}/core/version.h.in ${CMAKE_BINARY_DIR}/generated/combwatch/version.h @ONLY)
+add_library(combwatch_version INTERFACE)
+target_include_directories(combwatch_version INTERFACE ${CMAKE_BINARY_DIR}/generated)
+
 # One helper registers every test: combwatch_add_test(name SOURCES a.cc LIBS lib...)
 if(COMBWATCH_BUILD_TESTS)
   enable_testing()

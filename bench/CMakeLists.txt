@@ -21,8 +21,8 @@ add_subdirectory(abc_recovery)
 add_library(combwatch_bench_graph STATIC mapping/synthetic_graph.cc)
 target_link_libraries(combwatch_bench_graph PUBLIC combwatch_core)
 # The allocator policy of the combwatch binary, whose map command runs this solve.
-add_executable(graph_bench mapping/graph_bench.cc ${PROJECT_SOURCE_DIR}/daemon/process/memory.cc)
-target_link_libraries(graph_bench PRIVATE combwatch_bench_graph)
+add_executable(graph_bench mapping/graph_bench.cc)
+target_link_libraries(graph_bench PRIVATE combwatch_bench_graph combwatch_process)
 
 # 3D scant-overlap registration against PCL (optional peer; docs/register3d.md).
 add_subdirectory(register3d)

@@ -4,6 +4,7 @@
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBSYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 
+add_subdirectory(process)
 add_subdirectory(log)
 add_subdirectory(systemd)
 add_subdirectory(config)

@@ -16,7 +16,7 @@ if(METRICS_SOURCES)
   find_package(prometheus-cpp CONFIG REQUIRED)
   find_package(civetweb CONFIG REQUIRED)  # the exposer's server: a request filter (metrics.cc)
   add_library(combwatch_metrics STATIC ${METRICS_SOURCES})
-  target_link_libraries(combwatch_metrics PUBLIC combwatch_diagnostics
+  target_link_libraries(combwatch_metrics PUBLIC combwatch_diagnostics combwatch_version
                         PRIVATE prometheus-cpp::pull civetweb::civetweb-cpp civetweb::civetweb)
 endif()
 

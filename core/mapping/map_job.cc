@@ -187,45 +187,4 @@ nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptio
   return j;
 }
 
-Result<std::map<int, Affine2>> ReadPosesCsv(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  const std::string name = path.string();
-  if (!in) return Error::At(name, 0, "cannot read");
-  std::string line;
-  if (!std::getline(in, line)) return Error::At(name, 1, "empty file");
-  if (!line.empty() && line.back() == '\r') line.pop_back();
-  if (line != "index,a,b,tx,c,d,ty") return Error::At(name, 1, "header must be index,a,b,tx,c,d,ty");
-  std::map<int, Affine2> poses;
-  int number = 1;
-  while (std::getline(in, line)) {
-    ++number;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty()) continue;
-    std::istringstream s(line);
-    std::string field;
-    std::vector<std::string> fields;
-    while (std::getline(s, field, ',')) fields.push_back(field);
-    if (fields.size() != 7) return Error::At(name, number, "expected 7 fields, got " + std::to_string(fields.size()));
-    std::array<double, 6> p{};
-    long index = 0;
-    try {
-      size_t used = 0;
-      index = std::stol(fields[0], &used);
-      if (used != fields[0].size() || index < 0 || index > 100000000) throw std::invalid_argument("index");
-      for (int k = 0; k < 6; ++k) {
-        p[size_t(k)] = std::stod(fields[size_t(k + 1)], &used);
-        if (used != fields[size_t(k + 1)].size() || !std::isfinite(p[size_t(k)])) throw std::invalid_argument("v");
-      }
-    } catch (const std::exception&) {
-      return Error::At(name, number, "not an index and six finite numbers: '" + line + "'");
-    }
-    const Affine2 pose = Affine2::FromArray(p);
-    if (!(std::abs(pose.Determinant()) > 1e-9)) return Error::At(name, number, "singular pose");
-    if (!poses.emplace(int(index), pose).second) {
-      return Error::At(name, number, "index " + std::to_string(index) + " appears twice");
-    }
-  }
-  return poses;
-}
-
 }  // namespace combwatch

@@ -75,9 +75,5 @@ std::string PosesCsv(const Scan& scan, const MapResult& result);
 std::string EdgesCsv(const MapResult& result);
 nlohmann::json MapReport(const Scan& scan, const MapResult& result, const MapJobOptions& options);
 
-// Reads a poses.csv (or truth.csv: the same columns): frames.csv index ->
-// pose. Errors name file:line; duplicate indices and non-finite or singular
-// poses are errors.
-Result<std::map<int, Affine2>> ReadPosesCsv(const std::filesystem::path& path);
 
 }  // namespace combwatch

@@ -561,6 +561,8 @@ Result<Dbc> ParseDbc(std::string_view text, const std::string& file) {
 
 PositionDecoder::PositionDecoder() = default;
 
+PositionDecoder::PositionDecoder(uint32_t id) : id_(id), extended_(id > 0x7FF) {}
+
 Result<PositionDecoder> PositionDecoder::FromDbc(const Dbc& dbc) {
   const DbcMessage* msg = dbc.Message("GantryPosition");
   if (!msg) return Error{"DBC has no message GantryPosition"};

@@ -91,6 +91,8 @@ Result<Dbc> ParseDbc(std::string_view text, const std::string& file = "gantry.db
 class PositionDecoder {
  public:
   PositionDecoder();                  // default 0x310 layout
+  // The default layout on another id (an id above 0x7FF is an extended one).
+  explicit PositionDecoder(uint32_t id);
   static Result<PositionDecoder> FromDbc(const Dbc& dbc);  // needs GantryPosition with X and Y
   // Position in mm if this frame is a position report, nullopt otherwise.
   std::optional<std::array<double, 2>> Decode(const CanFrame& frame) const;

@@ -535,7 +535,9 @@ bool ReadPoseRows(LineReader& reader, IssueSink& issues, std::vector<std::pair<i
     if (!rows->empty() && index <= rows->back().first)
       return issues.Add(line, "index " + std::to_string(index) + " not increasing (previous " +
                                   std::to_string(rows->back().first) + ")");
-    rows->emplace_back(index, Affine2::FromArray(p));
+    const Affine2 pose = Affine2::FromArray(p);
+    if (!(std::abs(pose.Determinant()) > 1e-9)) return issues.Add(line, "singular pose (determinant 0)");
+    rows->emplace_back(index, pose);
   });
 }
 

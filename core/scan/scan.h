@@ -118,8 +118,11 @@ struct PoseTable {
   std::vector<ScanIssue> issues;              // bad rows ("<path>:<line>: ..."), left out
 };
 
-// Reads a pose file. An error when it cannot be opened or its header is not
-// the one above; every bad row becomes an issue and the rest is read.
+// Reads a pose file: the one reader of truth.csv and poses.csv (the mosaic,
+// `combwatch evaluate`, the scan loader). An error when it cannot be opened or
+// its header is not the one above; every bad row (not 7 columns, a bad index,
+// a value that is not finite, an index not above the previous one, a singular
+// pose) becomes an issue naming file and line, and the rest is read.
 Result<PoseTable> ReadPoseCsv(const std::filesystem::path& path);
 
 // Writes a scan directory. Used by the simulator and the daemon's recorder.

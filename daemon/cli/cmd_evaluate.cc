@@ -42,12 +42,17 @@ int EvaluateDiagnosis(const Scan& scan, const fs::path& path, double wrong_px) {
 }
 
 int EvaluateMap(const Scan& scan, const fs::path& path) {
-  auto poses = ReadPosesCsv(path);
-  if (!poses.ok()) return Fail(poses.error().message);
-  auto ev = EvaluatePoses(scan, *poses);
+  auto table = ReadPoseCsv(path);
+  if (!table.ok()) return Fail(table.error().message);
+  std::map<int, Affine2> poses;
+  for (size_t k = 0; k < table->poses.size(); ++k) {
+    if (table->poses[k]) poses.emplace(int(k), *table->poses[k]);
+  }
+  for (const auto& issue : table->issues) std::fprintf(stderr, "combwatch: %s: left out\n", issue.ToString().c_str());
+  auto ev = EvaluatePoses(scan, poses);
   if (!ev.ok()) return Fail(ev.error().message);
   std::printf("%s", ev->ToText().c_str());
-  return 0;
+  return table->issues.empty() ? 0 : kExitInputDefects;
 }
 
 int Run(const EvaluateArgs& a) {

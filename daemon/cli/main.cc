@@ -7,6 +7,7 @@
 // 4 (map --backend slurm) Slurm refused or could not be reached: try again later.
 #include <cstdio>
 
+#include "combwatch/version.h"
 #include "daemon/cli/cli_common.h"
 #include "daemon/process/memory.h"
 
@@ -17,7 +18,7 @@ int main(int argc, char** argv) {
   KeepLargeAllocations();
   CLI::App app{"combwatch: hardware diagnostics and comb mapping for robotic observation hives"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "combwatch 0.1.0");
+  app.set_version_flag("--version", std::string("combwatch ") + kVersion);
 
   Subcommands commands;
   AddSimCommand(app, commands);

@@ -11,6 +11,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "combwatch/version.h"
 #include "daemon/config/config.h"
 #include "daemon/lifecycle/daemon.h"
 #include "daemon/log/logger.h"
@@ -21,7 +22,6 @@ using namespace combwatch;
 using namespace combwatch::daemon;
 
 namespace {
-constexpr const char* kVersion = "0.1.0";
 }
 
 int main(int argc, char** argv) {

@@ -118,6 +118,7 @@ Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& 
                   : c.camera.trigger == TriggerMode::kSoftware ? drivers::AravisOptions::TriggerMode::kSoftware
                                                                : drivers::AravisOptions::TriggerMode::kFreeRun;
       o.packet_size_bytes = c.camera.packet_size;
+      o.socket_buffer_bytes = c.camera.socket_buffer_bytes;
       std::string why;
       if (!o.IsValid(&why)) return Error{"camera: " + why};
       d.camera = drivers::MakeAravisCamera(o);
@@ -134,6 +135,8 @@ Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& 
     drivers::SocketCanOptions o;
     o.interface = c.positions.interface;
     o.dbc_file = c.positions.dbc_file;
+    o.position_id = c.positions.position_id;
+    o.control_id = c.positions.control_id;
     auto p = drivers::MakeSocketCanPositions(o);
     if (!p.ok()) return p.error();
     d.positions = std::move(p).value();

@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "combwatch/version.h"
 #include "daemon/config/config.h"
 #include "daemon/log/logger.h"
 #include "drivers/replay/replay.h"
@@ -34,7 +35,7 @@ struct DaemonOptions {
   bool exit_after_replay = false;        // replay: exit 0 once every scan is diagnosed and exported
   double final_scrape_seconds = 3.0;     // ...after this long, so a scraper sees the final values
   bool wait_for_mapping = false;         // ...and once the mapping queue is empty
-  std::string version = "0.1.0";
+  std::string version = kVersion;
   drivers::ReplayFaults replay_faults;   // fault injection for the reliability tests (--replay-faults)
   int replay_gap_ms = 0;                 // replay: idle time between scans (--replay-gap-ms; the soak samples there)
 };

@@ -56,6 +56,7 @@
 #include <string>
 #include <vector>
 
+#include "combwatch/version.h"
 #include "core/result.h"
 #include "diagnostics/diagnose.h"
 #include "diagnostics/health/health.h"
@@ -70,7 +71,7 @@ inline constexpr const char* kFrameDropReasons[] = {"incomplete",       "wrong_f
 
 struct MetricsOptions {
   std::string bind = "127.0.0.1:9464";  // HOST:PORT; port 0 = ephemeral
-  std::string build_version = "0.1.0";  // combwatch_build_info{version}
+  std::string build_version = kVersion;  // combwatch_build_info{version}
   std::string robot = "unknown";        // the labels of every series
   std::string side = "unknown";
   int server_threads = 2;

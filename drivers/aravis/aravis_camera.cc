@@ -54,6 +54,7 @@ bool AravisOptions::IsValid(std::string* error) const {
   if (trigger == TriggerMode::kHardware && trigger_source.empty()) return fail("hardware trigger needs trigger_source");
   if (packet_size_bytes != 0 && (packet_size_bytes < 576 || packet_size_bytes > 16384))
     return fail("packet_size_bytes must be 0 (negotiate) or in [576, 16384]");
+  if (socket_buffer_bytes < 0) return fail("socket_buffer_bytes must be 0 (automatic) or positive");
   if (n_buffers < 2 || n_buffers > 256) return fail("n_buffers must be in [2, 256]");
   return true;
 }
@@ -168,9 +169,15 @@ class AravisCamera : public FrameSource {
     }
     if (!stream_) return fail("cannot create the stream");
     if (ARV_IS_GV_STREAM(stream_)) {
-      g_object_set(stream_, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, "packet-resend",
+      g_object_set(stream_, "packet-resend",
                    options_.packet_resend ? ARV_GV_STREAM_PACKET_RESEND_ALWAYS : ARV_GV_STREAM_PACKET_RESEND_NEVER,
                    nullptr);
+      if (options_.socket_buffer_bytes > 0) {
+        g_object_set(stream_, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
+                     gint(options_.socket_buffer_bytes), nullptr);
+      } else {
+        g_object_set(stream_, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, nullptr);
+      }
     }
     const guint payload = arv_camera_get_payload(camera_, &error);
     if (error) return fail("PayloadSize");

@@ -46,6 +46,9 @@ struct AravisOptions {
   // (arv_camera_gv_auto_packet_size); otherwise set this size in bytes.
   int packet_size_bytes = 0;
   bool use_packet_socket = true;             // retried without it when stream creation fails
+  // GigE Vision only: the stream socket's receive buffer, bytes. 0 = Aravis's
+  // automatic size (the payload); more rides out scheduling hiccups.
+  int socket_buffer_bytes = 0;
   bool packet_resend = true;
   int n_buffers = 8;
 

@@ -6,6 +6,8 @@ namespace combwatch::drivers {
 
 ScanControlDecoder::ScanControlDecoder() = default;
 
+ScanControlDecoder::ScanControlDecoder(uint32_t id) : id_(id), extended_(id > 0x7FF) {}
+
 Result<ScanControlDecoder> ScanControlDecoder::FromDbc(const Dbc& dbc) {
   ScanControlDecoder decoder;
   const DbcMessage* msg = dbc.Message("ScanControl");

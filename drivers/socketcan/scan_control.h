@@ -26,6 +26,8 @@ struct ScanControlCommand {
 class ScanControlDecoder {
  public:
   ScanControlDecoder();  // the default 0x311 layout
+  // The default layout on another id (an id above 0x7FF is an extended one).
+  explicit ScanControlDecoder(uint32_t id);
   // The DBC's ScanControl message; the default layout when the DBC has no
   // message of that name; an error when it lacks Command or ScanNumber, or
   // a signal does not fit the message's length.

@@ -26,6 +26,7 @@ bool SocketCanOptions::IsValid(std::string* error) const {
   if (interface.size() >= IFNAMSIZ) return fail("interface name '" + interface + "' is longer than IFNAMSIZ-1");
   if (receive_buffer_bytes < 0) return fail("receive_buffer_bytes must not be negative");
   if (max_records_per_read < 1) return fail("max_records_per_read must be at least 1");
+  if (position_id > 0x1FFFFFFF || control_id > 0x1FFFFFFF) return fail("a CAN id must be in 0..0x1FFFFFFF");
   return true;
 }
 
@@ -109,8 +110,8 @@ class SocketCanPositions : public PositionSource {
 Result<std::unique_ptr<PositionSource>> MakeSocketCanPositions(const SocketCanOptions& options) {
   std::string error;
   if (!options.IsValid(&error)) return Error{error};
-  PositionDecoder positions;
-  ScanControlDecoder control;
+  PositionDecoder positions(options.position_id);
+  ScanControlDecoder control(options.control_id);
   if (!options.dbc_file.empty()) {
     std::ifstream in(options.dbc_file, std::ios::binary);
     if (!in) return Error::At(options.dbc_file, 0, std::string("cannot open: ") + std::strerror(errno));

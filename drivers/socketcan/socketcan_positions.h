@@ -7,9 +7,11 @@
 // `receive_buffer_bytes` > 0; bind to `interface` (if_nametoindex). Errors
 // name the interface and the call. Read() goes through CanReader
 // (can_reader.h). Decoding: the DBC's GantryPosition / ScanControl when
-// `dbc_file` is set, else the default 0x310 / 0x311 layouts.
+// `dbc_file` is set, else the default layouts on position_id / control_id
+// (0x310 / 0x311 unless configured).
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -20,6 +22,8 @@ namespace combwatch::drivers {
 struct SocketCanOptions {
   std::string interface = "can0";
   std::string dbc_file;              // empty = default layouts
+  uint32_t position_id = 0x310;      // without a DBC: the default layouts' ids (above 0x7FF: extended)
+  uint32_t control_id = 0x311;
   bool receive_error_frames = true;
   int receive_buffer_bytes = 0;      // 0 = kernel default
   int max_records_per_read = 4096;

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <regex>
 #include <thread>
 
@@ -38,9 +39,15 @@ fs::path SmallScan(const fs::path& dir, const std::string& id, uint64_t seed) {
   return dir;
 }
 
-// Sum of a metric's samples (all label sets), 0 when it is absent.
+// Sum of a metric's samples (all label sets, or those matching the filter).
+// A metric that is absent fails the test (every series the daemon exports,
+// the known label values included, exists from the start at 0) and reads NaN,
+// so no comparison with it can pass.
 double MetricSum(const std::string& exposition, const std::string& name, const std::string& label_filter = "") {
-  return testing::MetricSum(exposition, name, label_filter).value_or(0);
+  const std::optional<double> sum = testing::MetricSum(exposition, name, label_filter);
+  EXPECT_TRUE(sum.has_value()) << name << (label_filter.empty() ? "" : "{" + label_filter + "}")
+                               << " is not in the exposition";
+  return sum.value_or(std::nan(""));
 }
 
 struct DaemonRun {

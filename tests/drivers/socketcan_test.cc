@@ -91,6 +91,40 @@ TEST_F(CanPair, DecodesPositionsControlAndErrorClasses) {
   EXPECT_TRUE(empty.candump_lines.empty());
 }
 
+// positions.position_id / control_id: a gantry whose reports are not on
+// 0x310 / 0x311 (here 0x123 / 0x124, and an extended id) keeps its positions.
+TEST_F(CanPair, ConfiguredIdsAreTheOnesDecoded) {
+  CanReader reader(fds_[0], PositionDecoder(0x123), ScanControlDecoder(0x124));
+  Send(0x124, {1, 7, 0, 0, 0});       // start scan 7
+  Send(0x310, Position(1000, 1000));  // the default id: not this gantry's report
+  Send(0x123, Position(2500, -500));
+  Send(0x311, {0, 7, 0, 0, 0});       // the default control id: ignored
+  PositionBatch batch;
+  CanStats stats;
+  ASSERT_TRUE(reader.ReadAvailable(&batch, &stats).ok());
+  EXPECT_EQ(stats.position_reports, 1);
+  EXPECT_EQ(stats.control_messages, 1);
+  ASSERT_EQ(batch.reports.size(), 1u);
+  EXPECT_DOUBLE_EQ(batch.reports[0].x_mm, 2.5);
+  EXPECT_DOUBLE_EQ(batch.reports[0].y_mm, -0.5);
+  ASSERT_EQ(batch.control.size(), 1u);
+  EXPECT_EQ(batch.control[0].scan_number, 7);
+
+  // An id above 0x7FF is an extended one.
+  CanReader extended(fds_[0], PositionDecoder(0x18FF0010), ScanControlDecoder());
+  Send(0x18FF0010 | CAN_EFF_FLAG, Position(100, 200));
+  Send(0x0010, Position(1, 1));  // a standard id with the same low bits: not it
+  PositionBatch b2;
+  ASSERT_TRUE(extended.ReadAvailable(&b2, &stats).ok());
+  ASSERT_EQ(b2.reports.size(), 1u);
+  EXPECT_DOUBLE_EQ(b2.reports[0].x_mm, 0.1);
+
+  SocketCanOptions o;
+  o.position_id = 0x20000000;
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+}
+
 TEST_F(CanPair, MalformedRecordsAreCountedAndSkipped) {
   CanReader reader(fds_[0], PositionDecoder(), ScanControlDecoder());
   const char junk[10] = {};

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
+#include <atomic>
 #include <fstream>
 #include <set>
 #include <thread>
@@ -283,19 +284,44 @@ TEST(History, ConcurrentClaimsFromTwoConnectionsNeverShareAJob) {
     }
   }
   std::vector<int64_t> got[2];
+  std::string failure[2];
+  std::atomic<int> opened{0};
+  std::atomic<size_t> claims[2] = {0, 0};
+  std::atomic<bool> done[2] = {false, false};
   std::thread workers[2];
   for (int w = 0; w < 2; ++w) {
     workers[w] = std::thread([&, w] {
       auto db = HistoryDb::Open(path);
-      if (!db.ok()) return;
+      ++opened;  // counted even on failure, so the other worker never waits forever
+      struct Done {
+        std::atomic<bool>& flag;
+        ~Done() { flag = true; }
+      } mark{done[w]};
+      if (!db.ok()) {
+        failure[w] = "open: " + db.error().message;
+        return;
+      }
+      while (opened < 2) std::this_thread::yield();  // both claim at once
       for (;;) {
         auto job = (*db)->ClaimNextJob(100);
-        if (!job.ok() || !job->has_value()) return;
+        if (!job.ok()) {
+          failure[w] = "claim: " + job.error().message;
+          return;
+        }
+        if (!job->has_value()) return;
         got[w].push_back((*job)->id);
+        // Neither runs ahead by more than a claim: their transactions overlap
+        // all along, and both must get jobs (no lock is held while waiting).
+        ++claims[w];
+        while (!done[1 - w] && claims[1 - w] + 1 < claims[w]) std::this_thread::yield();
       }
     });
   }
   for (auto& t : workers) t.join();
+  for (int w = 0; w < 2; ++w) EXPECT_EQ(failure[w], "") << "worker " << w;
+  // Both raced for the queue: a test where one worker drained it alone shows nothing.
+  EXPECT_GT(got[0].size(), 0u);
+  EXPECT_GT(got[1].size(), 0u);
   std::set<int64_t> all(got[0].begin(), got[0].end());
   all.insert(got[1].begin(), got[1].end());
   EXPECT_EQ(got[0].size() + got[1].size(), 40u);

@@ -74,10 +74,12 @@ TEST(MapJob, SmallPresetMapsBetterThanOdometry) {
     std::ofstream f(out / "poses.csv");
     f << PosesCsv(*scan, *r);
   }
-  auto back = ReadPosesCsv(out / "poses.csv");
+  auto back = ReadPoseCsv(out / "poses.csv");
   ASSERT_TRUE(back.ok()) << back.error().message;
-  ASSERT_EQ(back->size(), 24u);
-  EXPECT_NEAR((*back)[5].tx, poses[5].tx, 1e-6);
+  EXPECT_TRUE(back->issues.empty());
+  ASSERT_EQ(back->poses.size(), 24u);
+  ASSERT_TRUE(back->poses[5]);
+  EXPECT_NEAR(back->poses[5]->tx, poses[5].tx, 1e-6);
 
   const nlohmann::json report = MapReport(*scan, *r, Options());
   EXPECT_EQ(report["format"], kMapFormat);
@@ -137,24 +139,27 @@ TEST(MapJob, MissingFrameIsAnIssueNotAFailure) {
   EXPECT_GT(r->graph.frames_prepared, 23u);  // the small LRU prepared frames again
 }
 
-TEST(MapJob, PosesCsvErrorsNameFileAndLine) {
+TEST(MapJob, PosesCsvDefectsNameFileAndLineAndTheRestIsRead) {
   const fs::path d = testing::TempDir("poses_bad");
   auto write = [&](const std::string& text) {
     std::ofstream(d / "poses.csv") << text;
-    return ReadPosesCsv(d / "poses.csv");
+    return ReadPoseCsv(d / "poses.csv");
   };
   auto bad_header = write("index,a,b\n");
   ASSERT_FALSE(bad_header.ok());
-  EXPECT_NE(bad_header.error().message.find("poses.csv:1"), std::string::npos);
-  auto bad_number = write("index,a,b,tx,c,d,ty\n0,1,0,0,0,1,0\n1,1,0,x,0,1,0\n");
-  ASSERT_FALSE(bad_number.ok());
-  EXPECT_NE(bad_number.error().message.find("poses.csv:3"), std::string::npos);
-  auto twice = write("index,a,b,tx,c,d,ty\n0,1,0,0,0,1,0\n0,1,0,0,0,1,0\n");
-  ASSERT_FALSE(twice.ok());
-  EXPECT_NE(twice.error().message.find("twice"), std::string::npos);
-  auto singular = write("index,a,b,tx,c,d,ty\n0,0,0,0,0,0,0\n");
-  EXPECT_FALSE(singular.ok());
-  EXPECT_FALSE(ReadPosesCsv(d / "absent.csv").ok());
+  EXPECT_NE(bad_header.error().message.find("poses.csv:1"), std::string::npos) << bad_header.error().message;
+  // A bad row is an issue naming its line; the good rows are kept.
+  auto only_issue = [](const Result<PoseTable>& t, const std::string& want) {
+    ASSERT_TRUE(t.ok()) << t.error().message;
+    ASSERT_EQ(t->issues.size(), 1u);
+    EXPECT_NE(t->issues[0].ToString().find(want), std::string::npos) << t->issues[0].ToString();
+    ASSERT_GE(t->poses.size(), 1u);
+    EXPECT_TRUE(t->poses[0]);
+  };
+  only_issue(write("index,a,b,tx,c,d,ty\n0,1,0,0,0,1,0\n1,1,0,x,0,1,0\n"), "poses.csv:3");
+  only_issue(write("index,a,b,tx,c,d,ty\n0,1,0,0,0,1,0\n0,1,0,0,0,1,0\n"), "not increasing");
+  only_issue(write("index,a,b,tx,c,d,ty\n0,1,0,0,0,1,0\n1,0,0,0,0,0,0\n"), "singular pose");
+  EXPECT_FALSE(ReadPoseCsv(d / "absent.csv").ok());
 }
 
 // Rows 1 and 2 are adjacent in capture order but 300 px apart on an 80 px

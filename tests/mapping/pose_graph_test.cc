@@ -1,6 +1,7 @@
 #include "core/posegraph/pose_graph.h"
 
 #include <cmath>
+#include <cstdio>
 
 #include <gtest/gtest.h>
 
@@ -73,6 +74,13 @@ TEST(PoseGraph, RejectsCellSizedOutliers) {
   auto k = SolvePoseGraph(g.odometry, g.edges, 640, 360, keep);
   ASSERT_TRUE(k.ok());
   EXPECT_EQ(k->rejected_count, 0u);
+  for (size_t e = 0; e < g.edges.size(); ++e) EXPECT_FALSE(k->rejected[e]) << e;
+  // ... and that pull is what the rejection removes: the map is worse without
+  // it (measured here: 0.217 px with, 0.255 px without).
+  const double with = bench::PoseRmsPx(s->poses, g.truth, 640, 360);
+  const double without = bench::PoseRmsPx(k->poses, g.truth, 640, 360);
+  std::printf("pose RMS with rejection %.4f px, without %.4f px\n", with, without);
+  EXPECT_GT(without, with * 1.1);
 }
 
 // A frame that lost every visual edge sits where the odometry step from its
