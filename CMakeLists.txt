@@ -99,7 +99,7 @@ function(combwatch_add_test name)
   if(NOT COMBWATCH_BUILD_TESTS)
     return()
   endif()
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(T "" "RESOURCE_LOCK" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
@@ -108,7 +108,12 @@ function(combwatch_add_test name)
   # Test names start with the area ("mapping.MapJob.SmallPresetMapsBetterThanOdometry"),
   # so `ctest -R 'mapping|history'` selects areas as the labels do.
   string(REGEX REPLACE "^combwatch_(.*)_tests$" "\\1" area ${name})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${area}." PROPERTIES LABELS "${T_LABELS}")
+  set(extra_properties)
+  if(T_RESOURCE_LOCK)
+    set(extra_properties RESOURCE_LOCK ${T_RESOURCE_LOCK})
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${area}."
+                       PROPERTIES LABELS "${T_LABELS}" ${extra_properties})
 endfunction()
 
 add_subdirectory(core)

@@ -89,8 +89,12 @@ endif()
 file(GLOB COMBWATCHD_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/combwatchd/*_test.cc)
 if(COMBWATCHD_TESTS)
   find_package(SQLite3 REQUIRED)
+  # Whole daemons at real pace (faults, kills, soak, a real Prometheus): one at
+  # a time (RESOURCE_LOCK combwatchd_daemons), so `ctest -j` never runs two
+  # against each other; the light tests still run beside them.
   combwatch_add_test(combwatch_combwatchd_tests SOURCES ${COMBWATCHD_TESTS} combwatchd/daemon_support.cc tests_common.cc
-                     LIBS combwatch_history combwatch_test_support SQLite::SQLite3 LABELS e2e)
+                     LIBS combwatch_history combwatch_test_support SQLite::SQLite3 LABELS e2e
+                     RESOURCE_LOCK combwatchd_daemons)
   add_dependencies(combwatch_combwatchd_tests combwatchd combwatch)
 endif()
 

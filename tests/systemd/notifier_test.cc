@@ -161,9 +161,13 @@ TEST(Notifier, WatchdogCadenceOnTheWire) {
   const auto& all = listener->Drain();
   ASSERT_GE(all.size(), 2u);
   EXPECT_LE(all.size(), size_t(elapsed / 30ms) + 1);
+  // The exact pacing is tested on injected clocks above; on the wire, a
+  // receive time can lag its send by a scheduling delay on a loaded machine,
+  // so a gap is only held to half the period: still 15 x what a loop that
+  // pinged on every 1 ms iteration would show.
   for (size_t i = 1; i < all.size(); ++i) {
     const int64_t gap_ns = all[i].received_ns - all[i - 1].received_ns;
-    EXPECT_GE(gap_ns, 29'000'000) << "ping " << i;  // 1 ms slack for the clocks' granularity
+    EXPECT_GE(gap_ns, 15'000'000) << "ping " << i;
   }
 }
 
