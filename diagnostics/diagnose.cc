@@ -43,6 +43,17 @@ const char* ConsistencyName(Consistency c) {
   return "?";
 }
 
+bool ParseConsistency(const std::string& name, Consistency* c) {
+  for (Consistency v : {Consistency::kUnchecked, Consistency::kCorroborated, Consistency::kContradicted,
+                        Consistency::kUncorroborated}) {
+    if (name == ConsistencyName(v)) {
+      *c = v;
+      return true;
+    }
+  }
+  return false;
+}
+
 bool DiagnoseOptions::IsValid(std::string* error) const {
   std::string why;
   if (neighbours < 1 || neighbours > 8) { *error = "neighbours must be in 1..8"; return false; }
@@ -286,6 +297,26 @@ nlohmann::json DirectionJson(const DirectionSummary& d, double um_per_px) {
           {"drift_um_per_step", {d.drift_px_per_step[0] * um_per_px, d.drift_px_per_step[1] * um_per_px}}};
 }
 
+// ScanIssue::ToString back: "file:line: message" or "file: message".
+ScanIssue IssueFromString(const std::string& text) {
+  ScanIssue issue;
+  const size_t sep = text.find(": ");
+  if (sep == std::string::npos) {
+    issue.message = text;
+    return issue;
+  }
+  std::string where = text.substr(0, sep);
+  issue.message = text.substr(sep + 2);
+  const size_t colon = where.rfind(':');
+  if (colon != std::string::npos && colon + 1 < where.size() &&
+      where.find_first_not_of("0123456789", colon + 1) == std::string::npos && where[colon + 1] != '0') {
+    issue.line = std::stoi(where.substr(colon + 1));
+    where.resize(colon);
+  }
+  issue.file = where;
+  return issue;
+}
+
 DirectionSummary DirectionFromJson(const nlohmann::json& j) {
   DirectionSummary d;
   d.pairs = j.value("pairs", size_t{0});
@@ -393,6 +424,13 @@ Result<Diagnosis> DiagnosisFromJson(const nlohmann::json& j) {
       q.klt.inlier_share = p.value("inlier_share", 0.0);
       q.klt.converged = p.value("converged", false);
       q.klt.failure = p.value("failure", "");
+      q.klt.changed_share = p.value("changed_share", q.klt.changed_share);
+      q.klt.predicted_error_px = p.value("predicted_error_px", q.klt.predicted_error_px);
+      if (p.contains("consistency") && !ParseConsistency(p["consistency"].get<std::string>(), &q.consistency)) {
+        return Error{"diagnostics.json: pair " + std::to_string(q.i) + "-" + std::to_string(q.j) +
+                     ": unknown consistency \"" + p["consistency"].get<std::string>() + "\""};
+      }
+      q.occlusion_from_heatmap = p.value("occlusion_source", "model-free") == "heatmap";
       q.occlusion = p.value("occlusion", 0.0);
       q.klt.T = Affine2::FromArray(p.at("T").get<std::array<double, 6>>());
       if (p.contains("T_odometry")) q.T_odometry = Affine2::FromArray(p["T_odometry"].get<std::array<double, 6>>());
@@ -432,8 +470,21 @@ Result<Diagnosis> DiagnosisFromJson(const nlohmann::json& j) {
       out.forward = DirectionFromJson(s["by_direction"].value("forward", nlohmann::json::object()));
       out.reverse = DirectionFromJson(s["by_direction"].value("reverse", nlohmann::json::object()));
     }
+    if (s.contains("per_row")) {
+      for (const auto& r : s["per_row"]) {
+        RowSummary row;
+        row.row = r.value("row", 0);
+        row.direction = r.value("direction", "forward") == "reverse" ? -1 : 1;
+        row.frames = r.value("frames", size_t{0});
+        row.pairs = r.value("pairs", size_t{0});
+        row.success_ratio = r.value("success_ratio", 0.0);
+        if (r.contains("mean_correction_px"))
+          row.mean_correction_px = r["mean_correction_px"].get<std::array<double, 2>>();
+        out.rows_detail.push_back(row);
+      }
+    }
     if (j.contains("issues"))
-      for (const auto& i : j["issues"]) d.issues.push_back({"", 0, i.get<std::string>()});
+      for (const auto& i : j["issues"]) d.issues.push_back(IssueFromString(i.get<std::string>()));
     return d;
   } catch (const nlohmann::json::exception& e) {
     return Error{std::string("diagnostics.json: ") + e.what()};

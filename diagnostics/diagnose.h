@@ -67,6 +67,7 @@ struct DiagnoseOptions {
 
 enum class Consistency { kUnchecked, kCorroborated, kContradicted, kUncorroborated };
 const char* ConsistencyName(Consistency c);
+bool ParseConsistency(const std::string& name, Consistency* c);  // ConsistencyName's inverse
 
 struct PairDiagnosis {
   int i = 0, j = 0;       // frame indices (frames.csv index)

@@ -122,6 +122,28 @@ TEST(Diagnose, JsonRoundTripKeepsTheContract) {
   EXPECT_DOUBLE_EQ(back->pairs[3].klt.T.tx, d.pairs[3].klt.T.tx);
   EXPECT_EQ(back->summary.pairs, d.summary.pairs);
   EXPECT_DOUBLE_EQ(back->summary.correction_norm.median, d.summary.correction_norm.median);
+  // The whole file, not three numbers: what is read back writes the same
+  // diagnostics.json, through the text as the daemon writes it, too.
+  EXPECT_EQ(ToJson(*back), j) << "written: " << j.dump().substr(0, 400) << "\nread back: " << ToJson(*back).dump().substr(0, 400);
+  const nlohmann::json on_disk = nlohmann::json::parse(j.dump(1));
+  auto again = DiagnosisFromJson(on_disk);
+  ASSERT_TRUE(again.ok()) << again.error().message;
+  EXPECT_EQ(ToJson(*again), on_disk);
+  ASSERT_FALSE(back->summary.rows_detail.empty());
+  EXPECT_EQ(back->summary.rows_detail.size(), d.summary.rows_detail.size());
+  // Issues keep file and line.
+  Diagnosis with_issues = d;
+  with_issues.issues = {{"frames.csv", 12, "timestamp not increasing"}, {"heatmaps/0003.png", 0, "unreadable: x: y"}};
+  auto issues = DiagnosisFromJson(ToJson(with_issues));
+  ASSERT_TRUE(issues.ok());
+  ASSERT_EQ(issues->issues.size(), 2u);
+  EXPECT_EQ(issues->issues[0].file, "frames.csv");
+  EXPECT_EQ(issues->issues[0].line, 12);
+  EXPECT_EQ(issues->issues[1].message, "unreadable: x: y");
+  EXPECT_EQ(ToJson(*issues), ToJson(with_issues));
+  nlohmann::json bad_consistency = j;
+  bad_consistency["pairs"][0]["consistency"] = "maybe";
+  EXPECT_FALSE(DiagnosisFromJson(bad_consistency).ok());
   nlohmann::json bad = j;
   bad["format"] = "combwatch-diagnostics/9";
   EXPECT_FALSE(DiagnosisFromJson(bad).ok());
