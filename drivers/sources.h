@@ -88,10 +88,18 @@ struct CanStats {
 };
 
 // Everything a PositionSource produced since the last Read.
+// A CAN error frame, decoded: what health acts on (a bus-off), without
+// reading candump text back.
+struct CanErrorEvent {
+  int64_t timestamp_ns = 0;
+  uint32_t classes = 0;  // the error-class bits of linux/can/error.h; CanErrorClasses() names them
+};
+
 struct PositionBatch {
   std::vector<PositionReport> reports;
   std::vector<ScanControlEvent> control;
   std::vector<std::string> candump_lines;  // raw traffic for can.log (candump -l format, no newline)
+  std::vector<CanErrorEvent> can_errors;   // the error frames among those lines, in order
 };
 
 class PositionSource {

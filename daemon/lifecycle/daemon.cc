@@ -993,15 +993,10 @@ void Daemon::RecoverPartialScans() {
 // Main loop.
 
 void Daemon::WatchBusOff(const drivers::PositionBatch& batch) {
+  static const uint32_t kBusOff = *CanErrorClassBit("bus_off");
   int64_t bus_off_ns = -1;
-  for (const std::string& line : batch.candump_lines) {
-    // Error frames only: their id field has the CAN_ERR_FLAG (8 hex digits from 2).
-    const size_t hash = line.find('#');
-    if (hash == std::string::npos || hash < 8 || line[hash - 8] != '2') continue;
-    auto f = ParseCandumpLine(line);
-    if (!f.ok() || !f->error) continue;
-    for (const auto& c : CanErrorClasses(f->id))
-      if (c == "bus_off") bus_off_ns = std::max(bus_off_ns, f->timestamp_ns);
+  for (const drivers::CanErrorEvent& e : batch.can_errors) {
+    if (e.classes & kBusOff) bus_off_ns = std::max(bus_off_ns, e.timestamp_ns);
   }
   if (bus_off_ns >= 0) {
     if (bus_off_since_ns_ == 0) {

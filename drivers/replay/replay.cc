@@ -372,6 +372,7 @@ void ReplayImpl::DeliverCanErrors(PlayScan& p, size_t index, PositionBatch* batc
     const std::string line = FormatCandumpLine(error);
     for (int n = 0; n < e.count; ++n) {
       batch->candump_lines.push_back(line);
+      batch->can_errors.push_back(CanErrorEvent{error.timestamp_ns, error.id});
       ++can_stats_.frames;
       ++can_stats_.errors_by_class[e.error_class];
     }
@@ -464,6 +465,10 @@ Status ReplayImpl::Read(PositionBatch* batch) {
         }
         if (const int64_t shift = DeliveredNs(line_ns) - line_ns; shift != 0) {
           if (auto shifted = ShiftCandumpTimestamp(line, shift)) line = std::move(*shifted);
+        }
+        // A recorded error frame is delivered decoded too, as a live source's is.
+        if (auto f = ParseCandumpLine(line); f.ok() && f->error) {
+          batch->can_errors.push_back(CanErrorEvent{f->timestamp_ns, f->id});
         }
         batch->candump_lines.push_back(std::move(line));
         have_pending_line_ = false;

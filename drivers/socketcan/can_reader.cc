@@ -87,6 +87,7 @@ Status CanReader::ReadAvailable(PositionBatch* batch, CanStats* stats) {
     batch->candump_lines.push_back(FormatCandumpLine(frame, interface_));
     if (frame.error) {
       for (const auto& name : CanErrorClasses(frame.id)) ++stats->errors_by_class[name];
+      batch->can_errors.push_back(CanErrorEvent{timestamp_ns, frame.id});
       continue;
     }
     if (auto p = positions_.Decode(frame)) {

@@ -71,6 +71,7 @@ struct Seen {
   std::vector<PositionReport> reports;
   std::vector<ScanControlEvent> control;
   std::vector<std::string> candump;
+  std::vector<CanErrorEvent> can_errors;
   std::vector<CameraFrame> frames;
   std::vector<std::string> violations;
 };
@@ -103,6 +104,7 @@ void RunThreaded(Replay& replay, Seen* seen, int max_seconds = 20) {
       }
       for (const auto& r : batch.reports) seen->reports.push_back(r);
       for (auto& l : batch.candump_lines) seen->candump.push_back(l);
+      for (const auto& e : batch.can_errors) seen->can_errors.push_back(e);
     }
   });
   const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(max_seconds);
@@ -367,6 +369,11 @@ TEST(Replay, ClockJumpsAndCanErrorFramesAreInjected) {
     ++data_lines;
   }
   EXPECT_EQ(errors, (std::vector<std::string>{"bus_off", "controller", "controller"}));
+  // ... and each comes decoded, in the same order, with the line's time.
+  ASSERT_EQ(seen.can_errors.size(), errors.size());
+  for (size_t k = 0; k < errors.size(); ++k) {
+    EXPECT_EQ(CanErrorClasses(seen.can_errors[k].classes).front(), errors[k]) << k;
+  }
   const CanStats stats = [&] {
     auto positions = (*replay)->Positions();
     return positions->Stats();

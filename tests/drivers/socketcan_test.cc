@@ -67,6 +67,11 @@ TEST_F(CanPair, DecodesPositionsControlAndErrorClasses) {
   EXPECT_EQ(stats.errors_by_class["controller"], 1);
   EXPECT_EQ(stats.errors_by_class["ack"], 1);
   EXPECT_EQ(stats.errors_by_class.size(), 3u);
+  // The error frames come decoded as well, for health to act on.
+  ASSERT_EQ(batch.can_errors.size(), 2u);
+  EXPECT_EQ(batch.can_errors[0].classes, uint32_t(CAN_ERR_BUSOFF | CAN_ERR_CRTL));
+  EXPECT_EQ(batch.can_errors[1].classes, uint32_t(CAN_ERR_ACK));
+  EXPECT_GT(batch.can_errors[0].timestamp_ns, 0);
   ASSERT_EQ(batch.reports.size(), 1u);
   EXPECT_DOUBLE_EQ(batch.reports[0].x_mm, 1.5);
   EXPECT_DOUBLE_EQ(batch.reports[0].y_mm, -0.25);
