@@ -25,6 +25,7 @@
 
 #include "core/clock.h"
 #include "core/io/atomic_file.h"
+#include "daemon/config/driver_options.h"
 #include "daemon/lifecycle/mapping_worker.h"
 #include "daemon/lifecycle/slurm_mapping_worker.h"
 #include "daemon/lifecycle/scan_session.h"
@@ -88,14 +89,7 @@ Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& 
   if (camera_replay && !positions_replay)
     return Error{"camera.driver \"replay\" needs positions.driver \"replay\": the replay's frames need its positions"};
   if (positions_replay) {
-    drivers::ReplayOptions o;
-    for (const auto& s : c.replay.scans) o.scan_dirs.emplace_back(s);
-    o.speed = c.replay.speed;
-    o.skip_unloadable_scans = true;  // the daemon never dies on data
-    o.faults = faults;
-    o.inter_scan_gap_ms = replay_gap_ms;
-    o.positions_only = !camera_replay;  // a live camera with recorded gantry motion
-    auto r = drivers::Replay::Create(o);
+    auto r = drivers::Replay::Create(ReplayOptionsFrom(c, faults, replay_gap_ms));
     if (!r.ok()) return r.error();
     d.replay = *r;
     if (camera_replay) d.camera = d.replay->Camera();
@@ -104,52 +98,26 @@ Result<Drivers> MakeDrivers(const DaemonConfig& c, const drivers::ReplayFaults& 
   }
   if (!camera_replay) {
     if (c.camera.driver == CameraDriver::kAravis) {
-      drivers::AravisOptions o;
-      o.device_id = c.camera.device_id;
-      o.pixel_format = c.camera.pixel_format == PixelFormat::kMono16 ? drivers::AravisOptions::PixelFormat::kMono16
-                                                                     : drivers::AravisOptions::PixelFormat::kMono8;
-      o.region_x = c.camera.region.x;
-      o.region_y = c.camera.region.y;
-      o.region_width = c.camera.region.width;
-      o.region_height = c.camera.region.height;
-      o.exposure_us = c.camera.exposure_us;
-      o.gain_db = c.camera.gain_db;
-      o.trigger = c.camera.trigger == TriggerMode::kLine       ? drivers::AravisOptions::TriggerMode::kHardware
-                  : c.camera.trigger == TriggerMode::kSoftware ? drivers::AravisOptions::TriggerMode::kSoftware
-                                                               : drivers::AravisOptions::TriggerMode::kFreeRun;
-      o.packet_size_bytes = c.camera.packet_size;
-      o.socket_buffer_bytes = c.camera.socket_buffer_bytes;
-      std::string why;
-      if (!o.IsValid(&why)) return Error{"camera: " + why};
-      d.camera = drivers::MakeAravisCamera(o);
+      auto o = AravisOptionsFrom(c.camera);
+      if (!o.ok()) return o.error();
+      d.camera = drivers::MakeAravisCamera(*o);
     } else {
-      drivers::V4l2Options o;
-      o.device = c.camera.v4l2_device;
-      o.pixel_format = c.camera.v4l2_format == "Y16" ? drivers::V4l2PixelFormat::kY16 : drivers::V4l2PixelFormat::kGrey;
-      std::string why;
-      if (!o.IsValid(&why)) return Error{"camera: " + why};
-      d.camera = drivers::MakeV4l2Camera(o);
+      auto o = V4l2OptionsFrom(c.camera);
+      if (!o.ok()) return o.error();
+      d.camera = drivers::MakeV4l2Camera(*o);
     }
   }
   if (!positions_replay) {
-    drivers::SocketCanOptions o;
-    o.interface = c.positions.interface;
-    o.dbc_file = c.positions.dbc_file;
-    o.position_id = c.positions.position_id;
-    o.control_id = c.positions.control_id;
-    auto p = drivers::MakeSocketCanPositions(o);
+    auto o = SocketCanOptionsFrom(c.positions);
+    if (!o.ok()) return o.error();
+    auto p = drivers::MakeSocketCanPositions(*o);
     if (!p.ok()) return p.error();
     d.positions = std::move(p).value();
   }
-  if (!c.gpio.chip.empty() && (c.gpio.scan_active_line || c.gpio.fault_line)) {
-    drivers::GpioOptions o;
-    o.chip = c.gpio.chip;
-    o.scan_active_line = c.gpio.scan_active_line.value_or(-1);
-    o.scan_active_low = c.gpio.active_low;
-    o.fault_line = c.gpio.fault_line.value_or(-1);
-    std::string why;
-    if (!o.IsValid(&why)) return Error{"gpio: " + why};
-    d.gpio = drivers::MakeGpioLines(o);
+  if (GpioConfigured(c.gpio)) {
+    auto o = GpioOptionsFrom(c.gpio);
+    if (!o.ok()) return o.error();
+    d.gpio = drivers::MakeGpioLines(*o);
   }
   return d;
 }
