@@ -1,11 +1,7 @@
 # Benchmarks and evaluation harnesses. They are run by hand or through
 # `combwatch bench`, never as timed tests.
-# Real-frame evaluation data cut from ../shared (core only, so core tests use it).
-add_library(combwatch_tiles STATIC static_camera_tiles.cc)
-target_link_libraries(combwatch_tiles PUBLIC combwatch_core)
-
-add_library(combwatch_bench STATIC pair_bench.cc)
-target_link_libraries(combwatch_bench PUBLIC combwatch_tiles combwatch_sim)
+# The fixtures they share with the tests and `combwatch bench` (static-camera
+# tiles, the pair benchmark, synthetic graphs, 3D cases) are in sim/fixtures.
 
 add_executable(klt_explore klt_explore.cc)
 target_link_libraries(klt_explore PRIVATE combwatch_bench)
@@ -18,8 +14,6 @@ target_link_libraries(replay_bench PRIVATE combwatch_drivers)
 add_subdirectory(abc_recovery)
 
 # The pose-graph scaling benchmark (bench/mapping): synthetic graphs with truth.
-add_library(combwatch_bench_graph STATIC mapping/synthetic_graph.cc)
-target_link_libraries(combwatch_bench_graph PUBLIC combwatch_core)
 # The allocator policy of the combwatch binary, whose map command runs this solve.
 add_executable(graph_bench mapping/graph_bench.cc)
 target_link_libraries(graph_bench PRIVATE combwatch_bench_graph combwatch_process)

@@ -7,8 +7,8 @@
 #include <cstdio>
 #include <cstdlib>
 
-#include "bench/pair_bench.h"
-#include "bench/static_camera_tiles.h"
+#include "sim/fixtures/pair_bench.h"
+#include "sim/fixtures/static_camera_tiles.h"
 #include "core/registration/klt.h"
 
 using namespace combwatch;

@@ -1,5 +1,5 @@
 // graph_bench: the pose-graph solver's scaling benchmark. A synthetic
-// 9000-frame / 30000-edge serpentine graph (bench/mapping/synthetic_graph.h:
+// 9000-frame / 30000-edge serpentine graph (sim/fixtures/synthetic_graph.h:
 // 20 rows x 450 frames of 1920x1080, 1 % outliers a cell off, odometry with
 // tens of px of drift) solved on one thread; prints the solve time and the
 // pose error against truth before and after.
@@ -13,7 +13,7 @@
 #include <cstring>
 #include <string>
 
-#include "bench/mapping/synthetic_graph.h"
+#include "sim/fixtures/synthetic_graph.h"
 #include "daemon/process/memory.h"
 
 using namespace combwatch;

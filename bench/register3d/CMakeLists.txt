@@ -1,8 +1,5 @@
 # The 3D registration benchmark. PCL's ICP joins as a peer only when PCL is
 # installed (scripts/setup.sh --bench); the main build never needs it.
-add_library(combwatch_register3d_cases STATIC views.cc)
-target_link_libraries(combwatch_register3d_cases PUBLIC combwatch_core)
-
 add_executable(register3d_bench register3d_bench.cc)
 target_link_libraries(register3d_bench PRIVATE combwatch_register3d_cases CLI11::CLI11)
 # PCL's config looks for VTK (an optional dependency of registration's

@@ -17,7 +17,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "bench/register3d/views.h"
+#include "sim/fixtures/register3d_views.h"
 #include "core/pointcloud/pointcloud.h"
 #include "core/register3d/register3d.h"
 

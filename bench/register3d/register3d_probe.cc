@@ -10,7 +10,7 @@
 #include <CLI/CLI.hpp>
 #include <Eigen/Eigenvalues>
 
-#include "bench/register3d/views.h"
+#include "sim/fixtures/register3d_views.h"
 #include "core/register3d/register3d.h"
 
 using namespace combwatch;

@@ -1,8 +1,8 @@
 // combwatch bench and beesbook-scan: the measurement harnesses of bench/.
 #include <cstdio>
 
-#include "bench/pair_bench.h"
-#include "bench/static_camera_tiles.h"
+#include "sim/fixtures/pair_bench.h"
+#include "sim/fixtures/static_camera_tiles.h"
 #include "daemon/cli/cli_common.h"
 
 namespace combwatch::cli {

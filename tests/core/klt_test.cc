@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "bench/static_camera_tiles.h"
+#include "sim/fixtures/static_camera_tiles.h"
 #include "core/image/preprocess.h"
 #include "tests/tests_common.h"
 

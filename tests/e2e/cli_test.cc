@@ -8,7 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <sys/wait.h>
 
-#include "bench/static_camera_tiles.h"
+#include "sim/fixtures/static_camera_tiles.h"
 #include "core/scan/scan.h"
 #include "diagnostics/diagnose.h"
 #include "diagnostics/evaluate.h"

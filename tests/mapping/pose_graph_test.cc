@@ -5,7 +5,7 @@
 
 #include <gtest/gtest.h>
 
-#include "bench/mapping/synthetic_graph.h"
+#include "sim/fixtures/synthetic_graph.h"
 
 namespace combwatch {
 namespace {

@@ -9,7 +9,7 @@
 
 #include <gtest/gtest.h>
 
-#include "bench/register3d/views.h"
+#include "sim/fixtures/register3d_views.h"
 
 namespace combwatch::register3d {
 namespace {
