@@ -119,7 +119,7 @@ int main(int argc, char** argv) {
   options.replay_gap_ms = replay_gap_ms;
   options.version = kVersion;
   if (!replay_faults.empty()) {
-    auto faults = LoadReplayFaults(replay_faults);
+    auto faults = drivers::LoadReplayFaults(replay_faults);
     if (!faults.ok()) {
       std::fprintf(stderr, "combwatchd: %s\n", faults.error().message.c_str());
       return 2;

@@ -26,6 +26,7 @@
 #include "core/clock.h"
 #include "core/io/atomic_file.h"
 #include "daemon/config/driver_options.h"
+#include "daemon/lifecycle/backoff.h"
 #include "daemon/lifecycle/mapping_worker.h"
 #include "daemon/lifecycle/slurm_mapping_worker.h"
 #include "daemon/lifecycle/scan_session.h"
@@ -329,8 +330,7 @@ void Daemon::Acquisition() {
   // counted); a replay is not real time and waits instead of dropping.
   const bool block = replay;
   bool cam_open = false, pos_open = false, gpio_open = false;
-  Clock::time_point cam_retry = Clock::now(), pos_retry = Clock::now();
-  std::chrono::milliseconds cam_backoff{500}, pos_backoff{500};
+  Backoff cam_retry, pos_retry;
   bool cam_ever_opened = false;
   std::optional<uint64_t> last_frame_id;
   auto set_state = [&](DriverState& s, bool up) {
@@ -346,33 +346,25 @@ void Daemon::Acquisition() {
   while (!stop_) {
     heartbeat_acq_ = RealtimeNowNs();
     const auto now = Clock::now();
-    if (!pos_open && now >= pos_retry) {
-      if (Status st = pos.Open(); st) {
-        pos_open = true;
-        pos_backoff = std::chrono::milliseconds(500);
-        log_.Info("positions", pos.Name() + " open");
+    // One rule for both sources: try when due, back off on failure, report the state.
+    auto reopen = [&](auto& source, const char* component, Backoff& retry, DriverState& state) {
+      if (!retry.Due(now)) return false;
+      const Status st = source.Open();
+      if (st) {
+        retry.Succeeded();
+        log_.Info(component, source.Name() + " open");
       } else {
-        log_.Warn("positions", "cannot open " + pos.Name() + ": " + st.error().message);
-        pos_retry = now + pos_backoff;
-        pos_backoff = std::min(pos_backoff * 2, std::chrono::milliseconds(30000));
+        log_.Warn(component, "cannot open " + source.Name() + ": " + st.error().message);
+        retry.Failed(now);
       }
-      set_state(positions_state_, pos_open);
-      if (metrics_) metrics_->SetDriverUp("positions", pos_open);
-    }
-    if (!cam_open && now >= cam_retry) {
-      if (Status st = cam.Open(); st) {
-        cam_open = true;
-        if (cam_ever_opened && metrics_) metrics_->AddCameraReconnects(1);
-        cam_ever_opened = true;
-        cam_backoff = std::chrono::milliseconds(500);
-        log_.Info("camera", cam.Name() + " open");
-      } else {
-        log_.Warn("camera", "cannot open " + cam.Name() + ": " + st.error().message);
-        cam_retry = now + cam_backoff;
-        cam_backoff = std::min(cam_backoff * 2, std::chrono::milliseconds(30000));
-      }
-      set_state(camera_state_, cam_open);
-      if (metrics_) metrics_->SetDriverUp("camera", cam_open);
+      set_state(state, bool(st));
+      if (metrics_) metrics_->SetDriverUp(component, bool(st));
+      return bool(st);
+    };
+    if (!pos_open) pos_open = reopen(pos, "positions", pos_retry, positions_state_);
+    if (!cam_open && (cam_open = reopen(cam, "camera", cam_retry, camera_state_))) {
+      if (cam_ever_opened && metrics_) metrics_->AddCameraReconnects(1);
+      cam_ever_opened = true;
     }
 
     // Positions and GPIO first: whatever brackets the next frame is queued before it.
@@ -386,7 +378,7 @@ void Daemon::Acquisition() {
         pos_open = false;
         set_state(positions_state_, false);
         if (metrics_) metrics_->SetDriverUp("positions", false);
-        pos_retry = Clock::now() + pos_backoff;
+        pos_retry.Lost(Clock::now());
       }
       // A batch may end one scan and start the next: deliver it in the order
       // the source saw it, reports and lines up to each control event first.
@@ -427,7 +419,7 @@ void Daemon::Acquisition() {
         cam_open = false;
         set_state(camera_state_, false);
         if (metrics_) metrics_->SetDriverUp("camera", false);
-        cam_retry = Clock::now() + cam_backoff;
+        cam_retry.Lost(Clock::now());
       } else if (*grabbed) {
         drivers::CameraFrame& f = **grabbed;
         if (last_frame_id && f.frame_id > *last_frame_id + 1) {
@@ -1309,60 +1301,6 @@ int Daemon::Run() {
 }
 
 }  // namespace
-
-Result<drivers::ReplayFaults> LoadReplayFaults(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) return Error{path.string() + ": cannot read"};
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const nlohmann::json::exception& e) {
-    return Error{path.string() + ": " + e.what()};
-  }
-  if (!j.is_object()) return Error{path.string() + ": expected a JSON object"};
-  drivers::ReplayFaults f;
-  auto ints = [&](const char* key, std::vector<int64_t>* out) -> Status {
-    if (!j.contains(key)) return Status::Ok();
-    if (!j[key].is_array()) return Error{path.string() + ": " + key + " must be an array of frame/report numbers"};
-    for (const auto& v : j[key]) {
-      if (!v.is_number_integer() || v.get<int64_t>() < 0) return Error{path.string() + ": " + key + ": expected integers >= 0"};
-      out->push_back(v.get<int64_t>());
-    }
-    return Status::Ok();
-  };
-  for (auto [key, out] : {std::pair{"drop_frames", &f.drop_frames}, std::pair{"wrong_size_frames", &f.wrong_size_frames},
-                          std::pair{"duplicate_timestamps", &f.duplicate_timestamps},
-                          std::pair{"out_of_order", &f.out_of_order}}) {
-    if (Status st = ints(key, out); !st) return st.error();
-  }
-  try {
-    for (const auto& d : j.value("disconnects", nlohmann::json::array()))
-      f.disconnects.push_back({d.at("before_frame").get<int64_t>(), d.value("grab_errors", 1)});
-    for (const auto& g : j.value("position_gaps", nlohmann::json::array()))
-      f.position_gaps.push_back({g.at("first").get<int64_t>(), g.at("count").get<int64_t>()});
-    for (const auto& c : j.value("clock_jumps", nlohmann::json::array())) {
-      const std::string clocks = c.value("clocks", std::string("both"));
-      if (clocks != "both" && clocks != "frames" && clocks != "positions")
-        return Error{path.string() + ": clock_jumps: clocks must be \"both\", \"frames\" or \"positions\""};
-      f.clock_jumps.push_back({c.at("at_frame").get<int64_t>(), c.at("step_ms").get<int64_t>(), clocks != "positions",
-                               clocks != "frames"});
-    }
-    for (const auto& e : j.value("can_errors", nlohmann::json::array()))
-      f.can_errors.push_back({e.at("before_report").get<int64_t>(), e.value("class", std::string("bus_off")),
-                              e.value("count", 1)});
-  } catch (const nlohmann::json::exception& e) {
-    return Error{path.string() + ": disconnects / position_gaps / clock_jumps / can_errors: " + e.what()};
-  }
-  for (const auto& [key, value] : j.items()) {
-    static const std::vector<std::string> known = {"drop_frames",  "wrong_size_frames", "duplicate_timestamps",
-                                                   "out_of_order", "disconnects",       "position_gaps",
-                                                   "clock_jumps",  "can_errors"};
-    if (std::find(known.begin(), known.end(), key) == known.end()) return Error{path.string() + ": unknown key " + key};
-  }
-  std::string why;
-  if (!f.IsValid(&why)) return Error{path.string() + ": " + why};
-  return f;
-}
 
 int RunDaemon(const DaemonOptions& options, Logger& log) {
   Daemon d(options, log);

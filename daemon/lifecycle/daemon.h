@@ -44,9 +44,4 @@ struct DaemonOptions {
 // Returns the process exit status: 0 clean, 1 failed to start.
 int RunDaemon(const DaemonOptions& options, Logger& log);
 
-// Reads a ReplayFaults JSON file: {"drop_frames": [k...], "wrong_size_frames": [k...],
-// "disconnects": [{"before_frame": k, "grab_errors": n}], "position_gaps": [{"first": k, "count": n}],
-// "duplicate_timestamps": [k...], "out_of_order": [k...]}. Errors name the file and the key.
-Result<drivers::ReplayFaults> LoadReplayFaults(const std::filesystem::path& path);
-
 }  // namespace combwatch::daemon

@@ -109,6 +109,13 @@ struct ReplayStats {
   int64_t reports_dropped_by_fault = 0;
 };
 
+// Reads a faults file (`combwatchd --replay-faults FILE`): a JSON object of
+// the fields above, e.g. {"drop_frames": [5], "can_errors": [{"before_report":
+// 40, "class": "bus_off"}], "clock_jumps": [{"at_frame": 8, "step_ms": -3000,
+// "clocks": "frames"}]}. An unknown key, a value of the wrong type or an
+// invalid fault is an error naming the file.
+Result<ReplayFaults> LoadReplayFaults(const std::filesystem::path& path);
+
 class Replay {
  public:
   // Loads every scan's metadata, frames.csv and positions (LoadScan); images
