@@ -200,8 +200,8 @@ TEST(DaemonFaults, LockedHistoryIsRetriedAndNothingIsLost) {
   ASSERT_EQ(first.exit_code, 0) << first.log;
   const fs::path b = SmallScan(work / "b", "lock-b", 66);
   fs::remove(work / "combwatchd.log");
-  // Once the daemon is up (it has opened the history), lock the database for
-  // longer than the 5 s busy timeout while the paced scan ends.
+  // Once the daemon is up (it has opened the history), lock the database
+  // while the paced scan ends, until the daemon's write has timed out.
   std::thread release([&] {
     const auto deadline = std::chrono::steady_clock::now() + 60s;
     while (testing::ReadFile(work / "combwatchd.log").find("ready") == std::string::npos &&
@@ -211,7 +211,12 @@ TEST(DaemonFaults, LockedHistoryIsRetriedAndNothingIsLost) {
     if (sqlite3_open((first.state / "history.db").c_str(), &db) != SQLITE_OK) return;
     sqlite3_busy_timeout(db, 10000);
     if (sqlite3_exec(db, "BEGIN EXCLUSIVE", nullptr, nullptr, nullptr) == SQLITE_OK) {
-      std::this_thread::sleep_for(15s);
+      // Held until the daemon says it gave up for now and will retry (after
+      // its 5 s busy timeout): the event under test, not a guessed duration.
+      const auto held_until = std::chrono::steady_clock::now() + 60s;
+      while (testing::ReadFile(work / "combwatchd.log").find("will retry") == std::string::npos &&
+             std::chrono::steady_clock::now() < held_until)
+        std::this_thread::sleep_for(50ms);
       sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr);
     }
     sqlite3_close(db);
@@ -348,13 +353,13 @@ TEST(DaemonFaults, GigECameraKilledMidScanIsReopenedAndTheScanCompletes) {
                                              "[positions]\ndriver = \"replay\"\n"
                                              "[replay]\nscans = [\"" + scan.string() + "\"]\nspeed = 0.5\n"
                                              "[scan]\nimage_size = [256, 128]\n";
-  // Kill the camera 4 s into the scan (of 22 s), start it again a second later.
+  // Kill the camera once the scan (of 22 s) has recorded a few of its frames,
+  // start it again a second later (the outage).
   std::thread chaos([&] {
     const auto deadline = std::chrono::steady_clock::now() + 60s;
-    while (testing::ReadFile(work / "combwatchd.log").find("scan started") == std::string::npos &&
+    while (testing::FrameRows(work / "state/scans/gige.partial").size() < 4 &&
            std::chrono::steady_clock::now() < deadline)
       std::this_thread::sleep_for(50ms);
-    std::this_thread::sleep_for(4s);
     fake->Kill();
     std::this_thread::sleep_for(1s);
     fake = std::make_unique<testing::FakeGvCamera>("127.0.0.1");
