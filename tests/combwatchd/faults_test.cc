@@ -353,11 +353,12 @@ TEST(DaemonFaults, GigECameraKilledMidScanIsReopenedAndTheScanCompletes) {
                                              "[positions]\ndriver = \"replay\"\n"
                                              "[replay]\nscans = [\"" + scan.string() + "\"]\nspeed = 0.5\n"
                                              "[scan]\nimage_size = [256, 128]\n";
-  // Kill the camera once the scan (of 22 s) has recorded a few of its frames,
-  // start it again a second later (the outage).
+  // Kill the camera once the scan (of 22 s) has recorded ten of its frames
+  // (at least five on each side of the outage are checked below), start it
+  // again a second later.
   std::thread chaos([&] {
     const auto deadline = std::chrono::steady_clock::now() + 60s;
-    while (testing::FrameRows(work / "state/scans/gige.partial").size() < 4 &&
+    while (testing::FrameRows(work / "state/scans/gige.partial").size() < 10 &&
            std::chrono::steady_clock::now() < deadline)
       std::this_thread::sleep_for(50ms);
     fake->Kill();
