@@ -1,6 +1,20 @@
 #include "daemon/config/driver_options.h"
 
+#include <string>
+#include <utility>
+
 namespace combwatch::daemon {
+namespace {
+
+// The driver's own IsValid on what the config gave it, the error naming the section.
+template <typename Options>
+Result<Options> Checked(Options o, const char* section) {
+  std::string why;
+  if (!o.IsValid(&why)) return Error{std::string(section) + ": " + why};
+  return o;
+}
+
+}  // namespace
 
 Result<drivers::AravisOptions> AravisOptionsFrom(const CameraSection& c) {
   drivers::AravisOptions o;
@@ -18,18 +32,14 @@ Result<drivers::AravisOptions> AravisOptionsFrom(const CameraSection& c) {
                                                     : drivers::AravisOptions::TriggerMode::kFreeRun;
   o.packet_size_bytes = c.packet_size;
   o.socket_buffer_bytes = c.socket_buffer_bytes;
-  std::string why;
-  if (!o.IsValid(&why)) return Error{"camera: " + why};
-  return o;
+  return Checked(std::move(o), "camera");
 }
 
 Result<drivers::V4l2Options> V4l2OptionsFrom(const CameraSection& c) {
   drivers::V4l2Options o;
   o.device = c.v4l2_device;
   o.pixel_format = c.v4l2_format == "Y16" ? drivers::V4l2PixelFormat::kY16 : drivers::V4l2PixelFormat::kGrey;
-  std::string why;
-  if (!o.IsValid(&why)) return Error{"camera: " + why};
-  return o;
+  return Checked(std::move(o), "camera");
 }
 
 Result<drivers::SocketCanOptions> SocketCanOptionsFrom(const PositionsSection& p) {
@@ -38,9 +48,7 @@ Result<drivers::SocketCanOptions> SocketCanOptionsFrom(const PositionsSection& p
   o.dbc_file = p.dbc_file;
   o.position_id = p.position_id;
   o.control_id = p.control_id;
-  std::string why;
-  if (!o.IsValid(&why)) return Error{"positions: " + why};
-  return o;
+  return Checked(std::move(o), "positions");
 }
 
 bool GpioConfigured(const GpioSection& g) { return !g.chip.empty() && (g.scan_active_line || g.fault_line); }
@@ -51,9 +59,7 @@ Result<drivers::GpioOptions> GpioOptionsFrom(const GpioSection& g) {
   o.scan_active_line = g.scan_active_line.value_or(-1);
   o.scan_active_low = g.active_low;
   o.fault_line = g.fault_line.value_or(-1);
-  std::string why;
-  if (!o.IsValid(&why)) return Error{"gpio: " + why};
-  return o;
+  return Checked(std::move(o), "gpio");
 }
 
 drivers::ReplayOptions ReplayOptionsFrom(const DaemonConfig& c, const drivers::ReplayFaults& faults, int gap_ms) {

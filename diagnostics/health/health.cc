@@ -327,14 +327,9 @@ HealthReport EvaluateHealth(const HealthInputs& in, const HealthThresholds& t) {
     set(Below(HealthRule::kRegistrationSuccess, ratio, t.success_ratio_warn, t.success_ratio_error,
               visible ? "visible-pair success ratio %.2f < %.2f" : "success ratio %.2f < %.2f"));
     if (in.recent_best_success_ratio) {
-      const double drop = *in.recent_best_success_ratio - ratio;
-      RuleVerdict v{HealthRule::kRegistrationDrop, ComponentStatus::kOk, drop, ""};
-      if (drop > t.success_drop_warn) {
-        v.status = ComponentStatus::kWarn;
-        v.reason = Format("success ratio %.2f below this side's recent best, more than %.2f (warn)", drop,
-                          t.success_drop_warn);
-      }
-      set(v);
+      // WARN only: a drop has no error level.
+      set(Above(HealthRule::kRegistrationDrop, *in.recent_best_success_ratio - ratio, t.success_drop_warn, INFINITY,
+                "success ratio %.2f below this side's recent best, more than %.2f"));
     } else {
       set({HealthRule::kRegistrationDrop, ComponentStatus::kOk, NAN, "no earlier scan to compare with"});
     }
