@@ -77,7 +77,7 @@ struct CameraSection {
   TriggerMode trigger = TriggerMode::kFreeRun;
   int packet_size = 0;              // GigE Vision packet size, bytes; 0 = negotiate with the camera
   int socket_buffer_bytes = 0;      // GigE stream socket buffer; 0 = Aravis's automatic size
-  int frame_timeout_ms = 2000;      // Grab gives up after this (counted, not fatal)
+  int frame_timeout_ms = 2000;      // silent this long while the gantry moves along a row: stalled, reopened (frame_stall.h)
   std::string v4l2_device = "/dev/video0";
   std::string v4l2_format = "GREY";  // fourcc: GREY (8-bit) or Y16 (16-bit)
 };

@@ -27,6 +27,7 @@
 #include "core/io/atomic_file.h"
 #include "daemon/config/driver_options.h"
 #include "daemon/lifecycle/backoff.h"
+#include "daemon/lifecycle/frame_stall.h"
 #include "daemon/lifecycle/mapping_worker.h"
 #include "daemon/lifecycle/slurm_mapping_worker.h"
 #include "daemon/lifecycle/scan_session.h"
@@ -221,6 +222,9 @@ class Daemon {
   // the first report after it, logged once each; Tick turns the state into
   // the positions component's health.
   void WatchBusOff(const drivers::PositionBatch& batch);
+  // A scan's start or stop, for the camera's stall watch (its footprint from
+  // the scan's metadata, as StartScan will record it).
+  void WatchScanControl(const drivers::ScanControlEvent& control, FrameStallWatch* watch) const;
   // The positions source's fault for health ("" when none).
   void PositionsFault(int64_t now_ns, DriverState* positions);
 
@@ -322,6 +326,24 @@ class Daemon {
 // ---------------------------------------------------------------------------
 // Acquisition: camera, positions and GPIO in one thread and one order.
 
+void Daemon::WatchScanControl(const drivers::ScanControlEvent& control, FrameStallWatch* watch) const {
+  // A replay as fast as possible delivers a scan's reports ahead of its
+  // frames: there is no silence to judge (nor a clock step to filter).
+  const bool timed = !(drivers_.replay_camera && config_.replay.speed == 0);
+  if (control.kind == drivers::ScanControlEvent::Kind::kStop || !timed) {
+    watch->ScanStopped();
+    return;
+  }
+  const ScanMeta meta = control.meta ? *control.meta : LiveScanMeta(config_, control.timestamp_ns, control.scan_number);
+  const bool live_frames = control.meta && !drivers_.replay_camera;  // as StartScan sizes them
+  const int width = live_frames ? config_.scan.image_width : meta.width;
+  const int height = live_frames ? config_.scan.image_height : meta.height;
+  *watch = FrameStallWatch(config_.camera.frame_timeout_ms,
+                           FrameStallWatch::FootprintOf(width, height, meta.mm_to_px[0], meta.mm_to_px[3],
+                                                        config_.diagnostics.row_change_fraction));
+  watch->ScanStarted(control.timestamp_ns);
+}
+
 void Daemon::Acquisition() {
   auto& cam = *drivers_.camera;
   auto& pos = *drivers_.positions;
@@ -333,6 +355,7 @@ void Daemon::Acquisition() {
   Backoff cam_retry, pos_retry;
   bool cam_ever_opened = false;
   std::optional<uint64_t> last_frame_id;
+  FrameStallWatch stall_watch(config_.camera.frame_timeout_ms, {});
   auto set_state = [&](DriverState& s, bool up) {
     std::lock_guard<std::mutex> lock(state_mutex_);
     if (s.up != up && !up) s.down_since_ns = RealtimeNowNs();
@@ -383,12 +406,16 @@ void Daemon::Acquisition() {
       // A batch may end one scan and start the next: deliver it in the order
       // the source saw it, reports and lines up to each control event first.
       size_t r0 = 0, l0 = 0;
+      std::optional<FrameStallWatch::Stall> camera_stalled;
       auto push_slice = [&](size_t r1, size_t l1) {
         r1 = std::clamp(r1, r0, batch.reports.size());
         l1 = std::clamp(l1, l0, batch.candump_lines.size());
         if (r1 == r0 && l1 == l0) return;
         drivers::PositionBatch slice;
         slice.reports.assign(batch.reports.begin() + long(r0), batch.reports.begin() + long(r1));
+        for (const auto& report : slice.reports) {
+          if (auto stall = stall_watch.Report(report.timestamp_ns, report.x_mm, report.y_mm)) camera_stalled = stall;
+        }
         slice.candump_lines.assign(batch.candump_lines.begin() + long(l0), batch.candump_lines.begin() + long(l1));
         events_.Push(BatchEvent{std::move(slice), received_ns}, true);
         r0 = r1;
@@ -398,14 +425,28 @@ void Daemon::Acquisition() {
       if (!batch.reports.empty()) last_report_received_ns_ = received_ns;
       for (auto& c : batch.control) {
         push_slice(c.report_index, c.line_index);
+        WatchScanControl(c, &stall_watch);
         events_.Push(ControlEvent{c}, true);
       }
       push_slice(batch.reports.size(), batch.candump_lines.size());
+      if (camera_stalled && cam_open) {
+        log_.Warn("camera", cam.Name() + ": " + camera_stalled->ToString() + " (camera.frame_timeout_ms = " +
+                                std::to_string(config_.camera.frame_timeout_ms) + "): stalled, reopening it");
+        if (metrics_) metrics_->AddCameraStalls(1);
+        cam.Close();
+        cam_open = false;
+        set_state(camera_state_, false);
+        if (metrics_) metrics_->SetDriverUp("camera", false);
+        cam_retry.Lost(Clock::now());
+      }
     }
     if (gpio_open) {
       auto edges = drivers_.gpio->ReadEvents();
       if (edges.ok()) {
-        for (auto& c : *edges) events_.Push(ControlEvent{c}, true);
+        for (auto& c : *edges) {
+          WatchScanControl(c, &stall_watch);
+          events_.Push(ControlEvent{c}, true);
+        }
       } else {
         log_.Error("gpio", edges.error().message);
       }
@@ -427,6 +468,7 @@ void Daemon::Acquisition() {
           frames_dropped_gap_ += int64_t(f.frame_id - *last_frame_id - 1);
         }
         last_frame_id = f.frame_id;
+        stall_watch.Frame(f.timestamp_ns);
         if (metrics_) metrics_->AddFrames(1);
         if (!events_.Push(FrameEvent{std::move(f), received_ns}, block, &stop_)) {
           std::lock_guard<std::mutex> lock(stats_mutex_);

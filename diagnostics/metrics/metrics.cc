@@ -111,6 +111,7 @@ struct MetricsExporter::Impl {
   Family<Counter>* can_errors = nullptr;
   Family<Counter>* clock_steps = nullptr;
   Family<Counter>* reconnects = nullptr;
+  Family<Counter>* stalls = nullptr;
   Family<Counter>* scans = nullptr;
   Family<Counter>* pairs_skipped = nullptr;
   Family<Counter>* mapping_jobs = nullptr;
@@ -212,6 +213,8 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
   impl->clock_steps = &Make(BuildCounter(), r, "combwatch_clock_steps_total",
                             "Steps of the host clock removed from recorded timestamps, by stream");
   impl->reconnects = &Make(BuildCounter(), r, "combwatch_camera_reconnects_total", "Camera reconnects");
+  impl->stalls = &Make(BuildCounter(), r, "combwatch_camera_stalls_total",
+                       "Camera silent for camera.frame_timeout_ms while the gantry moved along its row");
   impl->scans = &Make(BuildCounter(), r, "combwatch_scans_total", "Scans ended, by outcome");
   impl->pairs_skipped = &Make(BuildCounter(), r, "combwatch_pairs_skipped_total",
                               "Intra-row pairs not registered because diagnostics fell behind");
@@ -239,6 +242,7 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
   impl->frames_total->Add(impl->Device());
   impl->can_frames->Add(impl->Device());
   impl->reconnects->Add(impl->Device());
+  impl->stalls->Add(impl->Device());
   impl->pairs_skipped->Add(impl->Device());
   for (const char* stream : {"frames", "positions", "can_log"}) impl->clock_steps->Add(impl->Device({{"stream", stream}}));
   for (ScanOutcome o : {ScanOutcome::kComplete, ScanOutcome::kInterrupted, ScanOutcome::kFailed}) {
@@ -371,6 +375,10 @@ void MetricsExporter::AddCameraReconnects(int64_t n) {
   if (n > 0) impl_->reconnects->Add(impl_->Device()).Increment(double(n));
 }
 
+void MetricsExporter::AddCameraStalls(int64_t n) {
+  if (n > 0) impl_->stalls->Add(impl_->Device()).Increment(double(n));
+}
+
 void MetricsExporter::AddPairsSkipped(int64_t n) {
   if (n > 0) impl_->pairs_skipped->Add(impl_->Device()).Increment(double(n));
 }
@@ -441,6 +449,7 @@ std::vector<std::string> MetricsExporter::MetricNames() {
           "combwatch_can_errors_total",
           "combwatch_clock_steps_total",
           "combwatch_camera_reconnects_total",
+          "combwatch_camera_stalls_total",
           "combwatch_scans_total",
           "combwatch_pairs_skipped_total",
           "combwatch_mapping_jobs_total",

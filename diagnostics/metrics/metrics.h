@@ -35,7 +35,7 @@
 //   combwatch_scan_frames, combwatch_scan_duration_seconds, combwatch_scan_completed_timestamp_seconds
 // Counters: combwatch_frames_total, combwatch_frames_dropped_total{reason},
 //   combwatch_can_frames_total, combwatch_can_errors_total{class},
-//   combwatch_camera_reconnects_total, combwatch_scans_total{outcome},
+//   combwatch_camera_reconnects_total, combwatch_camera_stalls_total, combwatch_scans_total{outcome},
 //   combwatch_pairs_skipped_total, combwatch_mapping_jobs_total{outcome}.
 // Others: combwatch_pair_registration_seconds (histogram),
 //   combwatch_component_status{component} (0 OK, 1 WARN, 2 ERROR, 3 STALE),
@@ -113,6 +113,7 @@ class MetricsExporter {
   void AddCanErrors(const std::string& error_class, int64_t n);  // CanStats::errors_by_class keys
   void AddClockSteps(const std::string& stream, int64_t n);     // "frames", "positions", "can_log"
   void AddCameraReconnects(int64_t n);
+  void AddCameraStalls(int64_t n);  // FrameStallWatch (daemon/lifecycle/frame_stall.h)
   void AddPairsSkipped(int64_t n);
   void CountMappingJob(MappingOutcome outcome);
   void ObservePairRegistration(double seconds);

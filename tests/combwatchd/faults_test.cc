@@ -135,6 +135,37 @@ TEST(DaemonFaults, DroppedAndWrongSizeFramesAreCountedAndTheRestRecorded) {
   EXPECT_GT(d->summary.successes, 0u);
 }
 
+// camera.frame_timeout_ms: frames 1..5 of the first row never come (1.5 s
+// of silence while the gantry travels 37 mm, more than the 25.6 mm
+// footprint). At 600 ms that is one stall (the camera is reopened); the two
+// row changes, 2 s each without a frame, are none. At the default 2000 ms
+// the same silence is no stall. Paced replays: one as fast as possible
+// delivers the reports ahead of the frames and has no silence to judge.
+TEST(DaemonFaults, CameraSilentAlongARowIsAStallAndARowChangeIsNot) {
+  const fs::path work = testing::TempDir("faults_stall");
+  const fs::path scan = SmallScan(work / "scan", "stall", 66);
+  const std::string faults = R"({"drop_frames": [1, 2, 3, 4, 5]})";
+  const fs::path fast = work / "fast";
+  fs::create_directories(fast);
+  std::ofstream(fast / "combwatchd.toml") << "[camera]\nframe_timeout_ms = 600\n";
+  const DaemonRun r =
+      Replay(fast, {scan}, faults, {"--replay-speed", "2", "--config", (fast / "combwatchd.toml").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.log;
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_camera_stalls_total"), 1.0) << r.log;
+  EXPECT_GE(MetricSum(r.exposition, "combwatch_camera_reconnects_total"), 1.0) << r.exposition;
+  EXPECT_NE(r.log.find("along its row (camera.frame_timeout_ms = 600): stalled, reopening it"), std::string::npos)
+      << r.log;
+  EXPECT_EQ(RecordedFrames(r.state / "scans/stall"), 19u) << r.log;  // the reopen loses no frame
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_scans_total", "outcome=\"complete\""), 1.0);
+
+  const fs::path slow = work / "default";
+  fs::create_directories(slow);
+  const DaemonRun d = Replay(slow, {scan}, faults, {"--replay-speed", "2"});
+  ASSERT_EQ(d.exit_code, 0) << d.log;
+  EXPECT_EQ(MetricSum(d.exposition, "combwatch_camera_stalls_total"), 0.0) << d.log;
+  EXPECT_EQ(RecordedFrames(d.state / "scans/stall"), 19u) << d.log;
+}
+
 TEST(DaemonFaults, PositionGapsDuplicatesAndDisorderLoseNoFrame) {
   const fs::path work = testing::TempDir("faults_positions");
   const fs::path scan = SmallScan(work / "scan", "pos", 63);
