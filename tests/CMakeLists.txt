@@ -48,6 +48,17 @@ add_test(NAME metrics.alert_rules
          COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/metrics/check_rules.sh ${CMAKE_SOURCE_DIR})
 set_tests_properties(metrics.alert_rules PROPERTIES SKIP_RETURN_CODE 77)
 
+# The regression scans (tests/regression/README.md): diagnose and map outputs
+# against the checked-in expectations, one test per case; the BeesBook cases
+# skip (77) without ../shared.
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+foreach(case sim-can damaged beesbook-2016 beesbook-2015)
+  add_test(NAME regression.${case}
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/regression/regress.py
+                   --combwatch $<TARGET_FILE:combwatch> --case ${case})
+  set_tests_properties(regression.${case} PROPERTIES SKIP_RETURN_CODE 77 LABELS regression)
+endforeach()
+
 file(GLOB HISTORY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/history/*_test.cc)
 if(HISTORY_TESTS)
   find_package(SQLite3 REQUIRED)  # the tests build odd files with SQLite directly

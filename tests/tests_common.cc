@@ -5,12 +5,25 @@
 #include <sys/socket.h>
 
 #include <cstdlib>
+#include <fstream>
+#include <stdexcept>
 #include <system_error>
 #include <unistd.h>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 namespace combwatch::testing {
 namespace fs = std::filesystem;
+
+size_t SmallPresetMapCandidates() {
+  const fs::path report = fs::path(COMBWATCH_SOURCE_DIR) / "tests/regression/expected/sim-can/map/report.json";
+  std::ifstream in(report);
+  if (!in) throw std::runtime_error(report.string() + ": cannot read");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  return j.at("edges").at("intra").at("candidates").get<size_t>() +
+         j.at("edges").at("inter").at("candidates").get<size_t>();
+}
 
 std::optional<fs::path> BeesbookDir() {
   std::vector<fs::path> candidates;

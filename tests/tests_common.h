@@ -1,6 +1,7 @@
 // Helpers shared by the test executables.
 #pragma once
 
+#include <cstddef>
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -18,6 +19,13 @@ std::filesystem::path TempDir(const std::string& name);
 // Sends `request` as it is to 127.0.0.1:port and returns everything the
 // server sends back until it closes (empty on a connection failure).
 std::string RawHttp(int port, const std::string& request);
+
+// The map candidate pairs (intra- plus inter-row) of every `--preset small`
+// scan (3 rows of 8 frames; seeds change bees and errors, not the geometry):
+// read from the expectations of the regression scan sim-can
+// (tests/regression/expected/sim-can/map/report.json), so that tests which
+// count chunks or pairs of a small scan follow one checked-in figure.
+size_t SmallPresetMapCandidates();
 
 // Path of a built binary (e.g. "combwatch") in the build tree.
 std::filesystem::path BinaryPath(const std::string& name);

@@ -16,6 +16,7 @@
 #include "diagnostics/history/history.h"
 #include "tests/support/http_client.h"
 #include "tests/support/process.h"
+#include "core/mapping/map_chunks.h"
 #include "tests/tests_common.h"
 
 namespace combwatch {
@@ -79,7 +80,8 @@ TEST(DaemonSlurm, UnreachableControllerKeepsTheScanQueuedAndRetries) {
   const std::string calls = ReadFile(work / "sbatch.calls");
   EXPECT_NE(calls.find("--partition=bees"), std::string::npos) << calls;
   EXPECT_NE(calls.find("--account=hive"), std::string::npos) << calls;
-  EXPECT_NE(calls.find("--array=0-3"), std::string::npos) << calls;  // 55 pairs, chunks of 16
+  const size_t chunks = ChunkCount(testing::SmallPresetMapCandidates(), 16);
+  EXPECT_NE(calls.find("--array=0-" + std::to_string(chunks - 1)), std::string::npos) << calls;
   // The queue still holds it; nothing counted as failed.
   auto r = testing::HttpRequest("127.0.0.1", port, "GET", "/metrics");
   ASSERT_TRUE(r.ok());

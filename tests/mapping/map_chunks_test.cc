@@ -49,7 +49,8 @@ TEST(MapChunks, ChunksInAnyOrderMergeIntoTheLocalMap) {
 
   const size_t chunk = 7;
   const size_t chunks = ChunkCount(local->graph.pairs.size(), chunk);
-  ASSERT_EQ(chunks, 8u);  // 55 candidates
+  ASSERT_EQ(local->graph.pairs.size(), testing::SmallPresetMapCandidates());
+  ASSERT_GT(chunks, 4u);
   std::vector<fs::path> files;
   for (size_t k = chunks; k-- > 0;) {  // last chunk first, alternating thread counts
     files.push_back(dir.parent_path() / ChunkFileName(k));
@@ -111,9 +112,11 @@ class MapChunkFiles : public ::testing::Test {
 };
 
 TEST_F(MapChunkFiles, RefuseMissingDuplicateTruncatedAndForeignChunks) {
-  ASSERT_EQ(files_.size(), 3u);  // 55 candidates in chunks of 20
+  const size_t candidates = testing::SmallPresetMapCandidates();
+  ASSERT_EQ(graph_.pairs.size(), candidates);
+  ASSERT_EQ(files_.size(), 3u) << "chunks of 20: the tests below need three";
   EXPECT_EQ(Merge(files_), "");
-  EXPECT_EQ(Merge({files_[0], files_[2]}), "pairs 20..39 (of 55) are in no chunk file");
+  EXPECT_EQ(Merge({files_[0], files_[2]}), "pairs 20..39 (of " + std::to_string(candidates) + ") are in no chunk file");
   EXPECT_NE(Merge({files_[0], files_[1], files_[1], files_[2]}).find("is also in"), std::string::npos);
 
   // Truncated: the last record cut off.

@@ -18,6 +18,7 @@
 #include "tests/support/http_client.h"
 #include "tests/support/process.h"
 #include "tests/support/slurm_cluster.h"
+#include "core/mapping/map_chunks.h"
 #include "tests/tests_common.h"
 
 namespace combwatch {
@@ -120,7 +121,7 @@ TEST(SlurmDaemon, RetriesWhileTheControllerIsAwayThenMapsAndRecordsTheJobIds) {
   auto subs = (*db)->SubmissionsOf(job->id);
   ASSERT_TRUE(subs.ok());
   ASSERT_EQ(subs->size(), 1u);
-  EXPECT_EQ((*subs)[0].chunks, 4);  // 55 pairs in chunks of 16
+  EXPECT_EQ(size_t((*subs)[0].chunks), ChunkCount(testing::SmallPresetMapCandidates(), 16));
   EXPECT_EQ("array " + (*subs)[0].array_id + ", merge " + (*subs)[0].merge_id, job->external_id);
 
   // `combwatch history --json` shows them too.

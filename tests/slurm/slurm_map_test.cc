@@ -12,6 +12,7 @@
 #include "sim/sim.h"
 #include "tests/support/process.h"
 #include "tests/support/slurm_cluster.h"
+#include "core/mapping/map_chunks.h"
 #include "tests/tests_common.h"
 
 namespace combwatch {
@@ -106,7 +107,8 @@ TEST_F(SlurmMap, MatchesTheLocalBackend) {
   std::string out;
   ASSERT_EQ(Combwatch(slurm_, args, &out), 0) << out;
   EXPECT_NE(out.find("submitted: array "), std::string::npos) << out;
-  EXPECT_NE(out.find("done: chunks 4/4 done; merge done"), std::string::npos) << out;  // 55 pairs, chunks of 16
+  const std::string chunks = std::to_string(ChunkCount(testing::SmallPresetMapCandidates(), 16));
+  EXPECT_NE(out.find("done: chunks " + chunks + "/" + chunks + " done; merge done"), std::string::npos) << out;
   ASSERT_TRUE(fs::exists(dir_ / "slurm" / "report.json"));
   EXPECT_FALSE(fs::exists(dir_ / "slurm.partial"));
   ExpectSameMap(dir_ / "local", dir_ / "slurm");
@@ -119,7 +121,8 @@ TEST_F(SlurmMap, MatchesTheLocalBackend) {
 }
 
 TEST_F(SlurmMap, KilledChunkIsResubmittedAndTheMapIsStillIdentical) {
-  // 55 pairs in chunks of 14: 4 tasks, two at a time on the 2-CPU node.
+  // A small scan's pairs in chunks of 14: 4 tasks, two at a time on the 2-CPU node.
+  ASSERT_EQ(ChunkCount(testing::SmallPresetMapCandidates(), 14), 4u);
   // Task 1 is cancelled once squeue shows it running (it registers for
   // about a second). On a loaded machine the cancel can land after the task
   // has written its chunk: then nothing was killed, and the map starts over
