@@ -1,7 +1,8 @@
 #!/bin/sh
 # The CI steps after the README test command (for .ci/run to call):
 #   1. a brief libFuzzer run of every target (scripts/fuzz.sh, FUZZ_SECONDS each, default 30),
-#   2. the whole test suite under AddressSanitizer + UBSan (scripts/sanitize.sh asan).
+#   2. the test suite under AddressSanitizer + UBSan but its longest repeats
+#      (scripts/sanitize.sh asan says which and why).
 # Each step prints its wall time; the run fails if either step fails.
 # Set CI_EXTRA_SKIP="fuzz" or "asan" to leave a step out.
 set -eu

@@ -1,6 +1,7 @@
 #!/bin/sh
 # Builds the libFuzzer targets (tests/fuzz) with clang into a separate build
-# directory and runs each for SECONDS (default 30), one after the other.
+# directory and runs each for SECONDS (default 30), FUZZ_JOBS (default: the
+# number of cores) at a time.
 #
 #   sh scripts/fuzz.sh [SECONDS] [TARGET...]      TARGET: candump dbc scan image_header config
 #
@@ -37,21 +38,42 @@ cmake --build "$BUILD_DIR" -j "$(nproc)" --target $BUILD_TARGETS
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:allocator_may_return_null=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-halt_on_error=1:abort_on_error=1:print_stacktrace=1}
 
+# One target: its fuzzer for SECONDS_PER_TARGET, its exit status in logs/<target>.rc.
+run_one() {
+  t=$1
+  bin="$BUILD_DIR/fuzz/fuzz_$t"
+  rc=0
+  "$bin" -max_total_time="$SECONDS_PER_TARGET" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
+    -print_final_stats=1 -artifact_prefix="$BUILD_DIR/artifacts/$t/" "$BUILD_DIR/corpus/$t" "tests/fuzz/corpus/$t" \
+    >"$BUILD_DIR/logs/$t.log" 2>&1 || rc=$?
+  echo "$rc" >"$BUILD_DIR/logs/$t.rc"
+}
+
+# The targets run side by side, FUZZ_JOBS at a time (default: one per core);
+# each fuzzer is one process on one core.
+JOBS=${FUZZ_JOBS:-$(nproc)}
+running=0
+for t in $TARGETS; do
+  seeds="tests/fuzz/corpus/$t"
+  [ -d "$seeds" ] || { echo "fuzz.sh: no seed corpus $seeds" >&2; exit 1; }
+  rm -rf "$BUILD_DIR/artifacts/$t" "$BUILD_DIR/logs/$t.rc"  # findings of an earlier run were reported then
+  mkdir -p "$BUILD_DIR/corpus/$t" "$BUILD_DIR/artifacts/$t" "$BUILD_DIR/logs"
+  echo "== fuzz_$t for ${SECONDS_PER_TARGET}s (log: $BUILD_DIR/logs/$t.log)"
+  run_one "$t" &
+  running=$((running + 1))
+  if [ "$running" -ge "$JOBS" ]; then
+    wait
+    running=0
+  fi
+done
+wait
+
 status=0
 SUMMARY=""
 for t in $TARGETS; do
-  bin="$BUILD_DIR/fuzz/fuzz_$t"
-  seeds="tests/fuzz/corpus/$t"
-  work="$BUILD_DIR/corpus/$t"
-  artifacts="$BUILD_DIR/artifacts/$t"
   log="$BUILD_DIR/logs/$t.log"
-  rm -rf "$artifacts"  # findings of an earlier run were reported then
-  mkdir -p "$work" "$artifacts" "$(dirname "$log")"
-  [ -d "$seeds" ] || { echo "fuzz.sh: no seed corpus $seeds" >&2; exit 1; }
-  echo "== fuzz_$t for ${SECONDS_PER_TARGET}s (log: $log)"
-  rc=0
-  "$bin" -max_total_time="$SECONDS_PER_TARGET" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
-    -print_final_stats=1 -artifact_prefix="$artifacts/" "$work" "$seeds" >"$log" 2>&1 || rc=$?
+  artifacts="$BUILD_DIR/artifacts/$t"
+  rc=$(cat "$BUILD_DIR/logs/$t.rc" 2>/dev/null || echo 1)
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)
   covline=$(grep -E '^#[0-9]+' "$log" | grep 'cov:' | tail -n 1 || true)
   cov=$(echo "$covline" | sed -n 's/.*cov: \([0-9]*\).*/\1/p')
@@ -67,6 +89,6 @@ for t in $TARGETS; do
     find "$artifacts" -type f | sed 's/^/  artifact: /'
   fi
 done
-echo "== summary (${SECONDS_PER_TARGET}s per target)"
+echo "== summary (${SECONDS_PER_TARGET}s per target, $JOBS at a time)"
 printf '%s' "$SUMMARY"
 exit $status

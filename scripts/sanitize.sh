@@ -1,12 +1,13 @@
 #!/bin/sh
 # Sanitizer runs of the test suite; any sanitizer report fails the run.
 #
-#   sh scripts/sanitize.sh asan   # AddressSanitizer + UBSan (+ LeakSanitizer), the whole suite, in build-asan
+#   sh scripts/sanitize.sh asan   # AddressSanitizer + UBSan (+ LeakSanitizer), the suite but its longest repeats, in build-asan
 #   sh scripts/sanitize.sh tsan   # ThreadSanitizer: the daemon, diagnostics, mapping and end-to-end tests, in build-tsan
 #
 # Suppressions live in scripts/sanitizers/ and are kept to what a library
 # outside this repository needs (each entry says why).
-# Environment: BUILD_DIR (default build-asan / build-tsan), CTEST_ARGS (extra ctest arguments).
+# Environment: BUILD_DIR (default build-asan / build-tsan), CTEST_ARGS (extra ctest arguments),
+# ASAN_EXCLUDE (a ctest -E regex; "" for the whole suite).
 set -eu
 cd "$(dirname "$0")/.."
 KIND=${1:-asan}
@@ -15,8 +16,18 @@ case $KIND in
   asan)
     SANITIZE=address,undefined
     BUILD_DIR=${BUILD_DIR:-build-asan}
-    TARGETS=""  # everything: the whole suite
-    SELECT=""
+    TARGETS=""  # everything is built
+    # The whole suite but the tests whose cost is repetition or real-time
+    # waiting: each repeats under ASan what a shorter test already runs
+    # under it (the daemon's replay, fault and storage tests; the CLI's
+    # diagnose and map on sim-can, damaged and BeesBook pairs), at two to
+    # three times the normal run's wall time. CI keeps them in the normal
+    # run. ASAN_EXCLUDE="" runs everything.
+    #   DaemonSoak (50 scans), DaemonKill (20 power cuts), Alerts (a real
+    #   Prometheus evaluating for minutes), slurm.* (a Slurm cluster per
+    #   test), regression.beesbook-* (135-frame scans diagnosed and mapped).
+    EXCLUDE=${ASAN_EXCLUDE-'DaemonSoak\.|DaemonKill\.|\.Alerts\.|^slurm\.|^regression\.beesbook'}
+    SELECT=${EXCLUDE:+-E $EXCLUDE}
     ;;
   tsan)
     SANITIZE=thread

@@ -164,8 +164,9 @@ TEST(Daemon, SpeaksTheSystemdNotifyProtocol) {
   const pid_t pid = testing::Spawn(args, so);
   ASSERT_GT(pid, 0);
   ASSERT_TRUE((*listener)->WaitFor("READY", "1", 30s)) << testing::ReadFile(work / "combwatchd.log");
-  // Watchdog cadence: at least 3 pings in 4 s, none further apart than the timeout.
-  std::this_thread::sleep_for(4s);
+  // Watchdog cadence: three pings (one a second; 10 s is generous), none
+  // further apart than the timeout (checked below on every ping received).
+  for (int k = 0; k < 3; ++k) ASSERT_TRUE((*listener)->WaitFor("WATCHDOG", "1", 10s)) << "ping " << k;
   kill(pid, SIGHUP);
   ASSERT_TRUE((*listener)->WaitFor("RELOADING", "1", 10s));
   ASSERT_TRUE((*listener)->WaitFor("READY", "1", 10s));

@@ -91,6 +91,14 @@ std::optional<ProcessSample> SampleOnce(pid_t pid) {
   return s;
 }
 
+// Rows in the daemon's history (0 while it cannot be read).
+size_t HistoryRows(const fs::path& db_path) {
+  auto db = HistoryDb::Open(db_path, {.read_only = true});
+  if (!db.ok()) return 0;
+  auto rows = (*db)->Scans();
+  return rows.ok() ? rows->size() : 0;
+}
+
 // Three samples 20 ms apart: the fewest fds and threads (a scrape's socket or
 // a retention walk's directory fd may be open for a moment; a leak stays),
 // the last RSS.
@@ -169,7 +177,7 @@ TEST(DaemonSoak, FiftyScansBackToBackKeepMemoryFdsAndThreadsFlat) {
     };
     const auto ended = idle_after(exposition);
     if (!ended || *ended == 0 || *ended > total || samples[*ended]) continue;
-    std::this_thread::sleep_for(20ms);  // the finisher's history write
+    if (HistoryRows(state / "history.db") < *ended) continue;  // the finisher's history write is still to come
     auto sample = Sample(pid);
     auto confirm = testing::Scrape(port, 500);
     if (!sample || !confirm || idle_after(*confirm) != ended) continue;  // the next scan began: not idle
