@@ -14,46 +14,6 @@
 
 namespace combwatch {
 
-bool ParseHeatmapSource(const std::string& name, HeatmapSource* source) {
-  if (name == "auto") *source = HeatmapSource::kAuto;
-  else if (name == "scan") *source = HeatmapSource::kScan;
-  else if (name == "onnx") *source = HeatmapSource::kOnnx;
-  else if (name == "none") *source = HeatmapSource::kNone;
-  else return false;
-  return true;
-}
-
-const char* HeatmapSourceName(HeatmapSource source) {
-  switch (source) {
-    case HeatmapSource::kAuto: return "auto";
-    case HeatmapSource::kScan: return "scan";
-    case HeatmapSource::kOnnx: return "onnx";
-    case HeatmapSource::kNone: return "none";
-  }
-  return "?";
-}
-
-const char* ConsistencyName(Consistency c) {
-  switch (c) {
-    case Consistency::kUnchecked: return "unchecked";
-    case Consistency::kCorroborated: return "corroborated";
-    case Consistency::kContradicted: return "contradicted";
-    case Consistency::kUncorroborated: return "uncorroborated";
-  }
-  return "?";
-}
-
-bool ParseConsistency(const std::string& name, Consistency* c) {
-  for (Consistency v : {Consistency::kUnchecked, Consistency::kCorroborated, Consistency::kContradicted,
-                        Consistency::kUncorroborated}) {
-    if (name == ConsistencyName(v)) {
-      *c = v;
-      return true;
-    }
-  }
-  return false;
-}
-
 bool DiagnoseOptions::IsValid(std::string* error) const {
   std::string why;
   if (neighbours < 1 || neighbours > 8) { *error = "neighbours must be in 1..8"; return false; }

@@ -35,14 +35,25 @@
 #include "core/result.h"
 #include "core/scan/rows.h"
 #include "core/scan/scan.h"
+#include "core/enum_names.h"
 
 namespace combwatch {
 
 inline constexpr const char* kDiagnosticsFormat = "combwatch-diagnostics/1";
 
 enum class HeatmapSource { kAuto, kScan, kOnnx, kNone };
-bool ParseHeatmapSource(const std::string& name, HeatmapSource* source);
-const char* HeatmapSourceName(HeatmapSource source);
+
+inline constexpr EnumName<HeatmapSource> kHeatmapSourceNames[] = {
+    {HeatmapSource::kAuto, "auto"}, {HeatmapSource::kScan, "scan"}, {HeatmapSource::kOnnx, "onnx"},
+    {HeatmapSource::kNone, "none"}};
+constexpr std::span<const EnumName<HeatmapSource>> EnumNames(HeatmapSource) { return kHeatmapSourceNames; }
+inline const char* HeatmapSourceName(HeatmapSource v) { return NameOf(v); }
+inline bool ParseHeatmapSource(const std::string& name, HeatmapSource* out) {  // false on any other word (or no out)
+  const auto v = EnumFromName<HeatmapSource>(name);
+  if (!v || !out) return false;
+  *out = *v;
+  return true;
+}
 
 struct DiagnoseOptions {
   int neighbours = 2;  // N_r: pairs (k, k+1 .. k+N_r) within a row; >= 2 enables the triangle check
@@ -66,8 +77,17 @@ struct DiagnoseOptions {
 };
 
 enum class Consistency { kUnchecked, kCorroborated, kContradicted, kUncorroborated };
-const char* ConsistencyName(Consistency c);
-bool ParseConsistency(const std::string& name, Consistency* c);  // ConsistencyName's inverse
+inline constexpr EnumName<Consistency> kConsistencyNames[] = {
+    {Consistency::kUnchecked, "unchecked"}, {Consistency::kCorroborated, "corroborated"},
+    {Consistency::kContradicted, "contradicted"}, {Consistency::kUncorroborated, "uncorroborated"}};
+constexpr std::span<const EnumName<Consistency>> EnumNames(Consistency) { return kConsistencyNames; }
+inline const char* ConsistencyName(Consistency v) { return NameOf(v); }
+inline bool ParseConsistency(const std::string& name, Consistency* out) {  // false on any other word (or no out)
+  const auto v = EnumFromName<Consistency>(name);
+  if (!v || !out) return false;
+  *out = *v;
+  return true;
+}
 
 struct PairDiagnosis {
   int i = 0, j = 0;       // frame indices (frames.csv index)

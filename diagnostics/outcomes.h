@@ -5,15 +5,29 @@
 
 #include <string>
 
+#include "core/enum_names.h"
+
 namespace combwatch {
 
 // complete: stopped normally; interrupted: ended by SIGTERM / inactivity
 // timeout / a lost device and kept as .partial; failed: nothing usable.
 enum class ScanOutcome { kComplete, kInterrupted, kFailed };
-const char* ScanOutcomeName(ScanOutcome outcome);  // "complete", "interrupted", "failed"
-bool ParseScanOutcome(const std::string& name, ScanOutcome* outcome);
+inline constexpr EnumName<ScanOutcome> kScanOutcomeNames[] = {
+    {ScanOutcome::kComplete, "complete"}, {ScanOutcome::kInterrupted, "interrupted"},
+    {ScanOutcome::kFailed, "failed"}};
+constexpr std::span<const EnumName<ScanOutcome>> EnumNames(ScanOutcome) { return kScanOutcomeNames; }
+inline const char* ScanOutcomeName(ScanOutcome v) { return NameOf(v); }
+inline bool ParseScanOutcome(const std::string& name, ScanOutcome* out) {  // false on any other word (or no out)
+  const auto v = EnumFromName<ScanOutcome>(name);
+  if (!v || !out) return false;
+  *out = *v;
+  return true;
+}
 
 enum class MappingOutcome { kDone, kFailed };
-const char* MappingOutcomeName(MappingOutcome outcome);  // "done", "failed"
+inline constexpr EnumName<MappingOutcome> kMappingOutcomeNames[] = {
+    {MappingOutcome::kDone, "done"}, {MappingOutcome::kFailed, "failed"}};
+constexpr std::span<const EnumName<MappingOutcome>> EnumNames(MappingOutcome) { return kMappingOutcomeNames; }
+inline const char* MappingOutcomeName(MappingOutcome v) { return NameOf(v); }
 
 }  // namespace combwatch

@@ -6,23 +6,6 @@
 
 namespace combwatch {
 
-const char* ContrastMethodName(ContrastMethod m) {
-  switch (m) {
-    case ContrastMethod::kClahe: return "clahe";
-    case ContrastMethod::kLocal: return "local";
-    case ContrastMethod::kNone: return "none";
-  }
-  return "?";
-}
-
-bool ParseContrastMethod(const std::string& name, ContrastMethod* m) {
-  if (name == "clahe") *m = ContrastMethod::kClahe;
-  else if (name == "local") *m = ContrastMethod::kLocal;
-  else if (name == "none") *m = ContrastMethod::kNone;
-  else return false;
-  return true;
-}
-
 bool PreprocessOptions::IsValid(std::string* error) const {
   if (!(local_sigma_px >= 2 && local_sigma_px <= 500)) { *error = "local_sigma_px must be in 2..500"; return false; }
   if (clahe_clip_limit < 0) { *error = "clahe_clip_limit must be >= 0"; return false; }

@@ -16,6 +16,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/result.h"
+#include "core/enum_names.h"
 
 namespace combwatch {
 
@@ -30,8 +31,16 @@ enum class ContrastMethod {
   kLocal,
   kNone,
 };
-const char* ContrastMethodName(ContrastMethod m);
-bool ParseContrastMethod(const std::string& name, ContrastMethod* m);
+inline constexpr EnumName<ContrastMethod> kContrastMethodNames[] = {
+    {ContrastMethod::kClahe, "clahe"}, {ContrastMethod::kLocal, "local"}, {ContrastMethod::kNone, "none"}};
+constexpr std::span<const EnumName<ContrastMethod>> EnumNames(ContrastMethod) { return kContrastMethodNames; }
+inline const char* ContrastMethodName(ContrastMethod v) { return NameOf(v); }
+inline bool ParseContrastMethod(const std::string& name, ContrastMethod* out) {  // false on any other word (or no out)
+  const auto v = EnumFromName<ContrastMethod>(name);
+  if (!v || !out) return false;
+  *out = *v;
+  return true;
+}
 
 struct PreprocessOptions {
   ContrastMethod contrast = ContrastMethod::kLocal;

@@ -16,8 +16,6 @@
 
 namespace combwatch {
 
-const char* PairKindName(PairKind kind) { return kind == PairKind::kIntra ? "intra" : "inter"; }
-
 bool MappingOptions::IsValid(std::string* error) const {
   std::string why;
   if (intra_neighbours < 1 || intra_neighbours > 8) { *error = "intra_neighbours must be in 1..8"; return false; }

@@ -40,6 +40,7 @@
 #include "core/result.h"
 #include "core/scan/rows.h"
 #include "core/scan/scan.h"
+#include "core/enum_names.h"
 
 namespace combwatch {
 
@@ -89,7 +90,9 @@ struct MappingOptions {
 };
 
 enum class PairKind { kIntra, kInter };
-const char* PairKindName(PairKind kind);
+inline constexpr EnumName<PairKind> kPairKindNames[] = {{PairKind::kIntra, "intra"}, {PairKind::kInter, "inter"}};
+constexpr std::span<const EnumName<PairKind>> EnumNames(PairKind) { return kPairKindNames; }
+inline const char* PairKindName(PairKind v) { return NameOf(v); }
 
 struct MapPair {
   int i = 0, j = 0;            // frames.csv indices

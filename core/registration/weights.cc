@@ -30,26 +30,6 @@ std::string Describe(double value) {
 
 }  // namespace
 
-const char* WeightSchemeName(WeightScheme scheme) {
-  switch (scheme) {
-    case WeightScheme::kNone: return "none";
-    case WeightScheme::kBinary: return "binary";
-    case WeightScheme::kDistance: return "distance";
-  }
-  return "unknown";
-}
-
-bool ParseWeightScheme(const std::string& name, WeightScheme* scheme) {
-  if (scheme == nullptr) return false;
-  for (WeightScheme s : {WeightScheme::kNone, WeightScheme::kBinary, WeightScheme::kDistance}) {
-    if (name == WeightSchemeName(s)) {
-      *scheme = s;
-      return true;
-    }
-  }
-  return false;
-}
-
 bool WeightOptions::IsValid(std::string* error) const {
   std::string message;
   if (scheme != WeightScheme::kNone && scheme != WeightScheme::kBinary && scheme != WeightScheme::kDistance) {

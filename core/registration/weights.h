@@ -13,6 +13,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/affine.h"
+#include "core/enum_names.h"
 
 namespace combwatch {
 
@@ -22,8 +23,16 @@ enum class WeightScheme {
   kDistance,  // the clipped, normalised, squared distance transform
 };
 
-const char* WeightSchemeName(WeightScheme scheme);
-bool ParseWeightScheme(const std::string& name, WeightScheme* scheme);
+inline constexpr EnumName<WeightScheme> kWeightSchemeNames[] = {
+    {WeightScheme::kNone, "none"}, {WeightScheme::kBinary, "binary"}, {WeightScheme::kDistance, "distance"}};
+constexpr std::span<const EnumName<WeightScheme>> EnumNames(WeightScheme) { return kWeightSchemeNames; }
+inline const char* WeightSchemeName(WeightScheme v) { return NameOf(v); }
+inline bool ParseWeightScheme(const std::string& name, WeightScheme* out) {  // false on any other word (or no out)
+  const auto v = EnumFromName<WeightScheme>(name);
+  if (!v || !out) return false;
+  *out = *v;
+  return true;
+}
 
 struct WeightOptions {
   WeightScheme scheme = WeightScheme::kDistance;

@@ -18,59 +18,6 @@ namespace combwatch::daemon {
 
 // ---- enum names ---------------------------------------------------------------------------------
 
-namespace {
-
-template <typename E>
-struct EnumName {
-  E value;
-  const char* name;
-};
-
-constexpr EnumName<CameraDriver> kCameraDrivers[] = {
-    {CameraDriver::kAravis, "aravis"}, {CameraDriver::kV4l2, "v4l2"}, {CameraDriver::kReplay, "replay"}};
-constexpr EnumName<PixelFormat> kPixelFormats[] = {{PixelFormat::kMono8, "Mono8"}, {PixelFormat::kMono16, "Mono16"}};
-constexpr EnumName<TriggerMode> kTriggerModes[] = {
-    {TriggerMode::kFreeRun, "free-run"}, {TriggerMode::kSoftware, "software"}, {TriggerMode::kLine, "line"}};
-constexpr EnumName<PositionDriver> kPositionDrivers[] = {{PositionDriver::kSocketCan, "socketcan"},
-                                                         {PositionDriver::kReplay, "replay"}};
-constexpr EnumName<MappingBackend> kMappingBackends[] = {{MappingBackend::kLocal, "local"},
-                                                         {MappingBackend::kSlurm, "slurm"},
-                                                         {MappingBackend::kNone, "none"}};
-constexpr EnumName<LogLevel> kLogLevels[] = {
-    {LogLevel::kError, "error"}, {LogLevel::kWarn, "warn"}, {LogLevel::kInfo, "info"}, {LogLevel::kDebug, "debug"}};
-constexpr EnumName<HeatmapSource> kHeatmapSources[] = {{HeatmapSource::kAuto, "auto"},
-                                                       {HeatmapSource::kScan, "scan"},
-                                                       {HeatmapSource::kOnnx, "onnx"},
-                                                       {HeatmapSource::kNone, "none"}};
-constexpr EnumName<WeightScheme> kWeightSchemes[] = {
-    {WeightScheme::kNone, "none"}, {WeightScheme::kBinary, "binary"}, {WeightScheme::kDistance, "distance"}};
-
-template <typename E, size_t N>
-const char* NameOf(const EnumName<E> (&table)[N], E v) {
-  for (const auto& e : table) {
-    if (e.value == v) return e.name;
-  }
-  return "?";
-}
-
-template <typename E>
-struct EnumTable;
-template <> struct EnumTable<CameraDriver> { static constexpr const auto& kNames = kCameraDrivers; };
-template <> struct EnumTable<PixelFormat> { static constexpr const auto& kNames = kPixelFormats; };
-template <> struct EnumTable<TriggerMode> { static constexpr const auto& kNames = kTriggerModes; };
-template <> struct EnumTable<PositionDriver> { static constexpr const auto& kNames = kPositionDrivers; };
-template <> struct EnumTable<MappingBackend> { static constexpr const auto& kNames = kMappingBackends; };
-template <> struct EnumTable<LogLevel> { static constexpr const auto& kNames = kLogLevels; };
-template <> struct EnumTable<HeatmapSource> { static constexpr const auto& kNames = kHeatmapSources; };
-template <> struct EnumTable<WeightScheme> { static constexpr const auto& kNames = kWeightSchemes; };
-
-}  // namespace
-
-const char* CameraDriverName(CameraDriver v) { return NameOf(kCameraDrivers, v); }
-const char* PixelFormatName(PixelFormat v) { return NameOf(kPixelFormats, v); }
-const char* TriggerModeName(TriggerMode v) { return NameOf(kTriggerModes, v); }
-const char* PositionDriverName(PositionDriver v) { return NameOf(kPositionDrivers, v); }
-const char* MappingBackendName(MappingBackend v) { return NameOf(kMappingBackends, v); }
 
 // ---- value conversion: one reader and one printer per C++ type -------------------------------------
 
@@ -277,24 +224,22 @@ template <typename E>
 struct Value<E, std::enable_if_t<std::is_enum_v<E>>> {
   static std::string Choices() {
     std::string s;
-    for (const auto& e : EnumTable<E>::kNames) s += std::string(s.empty() ? "" : " | ") + e.name;
+    for (const auto& e : EnumNames(E{})) s += std::string(s.empty() ? "" : " | ") + e.name;
     return s;
   }
   static std::optional<std::string> Read(const toml::node& n, E* v) {
     if (!n.is_string()) return Expected(("one of " + Choices()).c_str(), n);
     const std::string s = n.as_string()->get();
-    for (const auto& e : EnumTable<E>::kNames) {
-      if (s == e.name) {
-        *v = e.value;
-        return std::nullopt;
-      }
+    if (const auto named = EnumFromName<E>(s)) {
+      *v = *named;
+      return std::nullopt;
     }
     if constexpr (std::is_same_v<E, LogLevel>) {
       if (ParseLogLevel(s, v)) return std::nullopt;  // "warning"
     }
     return "must be one of " + Choices() + " (got \"" + s + "\")";
   }
-  static std::optional<std::string> Show(const E& v) { return ShowString(NameOf(EnumTable<E>::kNames, v)); }
+  static std::optional<std::string> Show(const E& v) { return ShowString(NameOf(v)); }
 };
 
 // ---- the field table: every key of the file, once ------------------------------------------------
@@ -526,20 +471,22 @@ DiagnoseOptions DiagnosticsSection::ToDiagnoseOptions() const {
 }
 
 
-std::vector<ConfigProblem> DaemonConfig::Problems() const {
-  std::vector<ConfigProblem> p;
-  auto add = [&p](const std::string& key, const std::string& message) { p.push_back({key, message}); };
+namespace {
 
-  // daemon
-  if (daemon.state_dir.empty() || daemon.state_dir.front() != '/') {
-    add("daemon.state_dir", "must be an absolute path" + Got(daemon.state_dir));
+using AddProblem = std::function<void(const std::string& key, const std::string& message)>;
+
+// the state directory and the labels (they become Prometheus label values)
+void DaemonAndLabelProblems(const DaemonConfig& c, const AddProblem& add) {
+  if (c.daemon.state_dir.empty() || c.daemon.state_dir.front() != '/') {
+    add("daemon.state_dir", "must be an absolute path" + Got(c.daemon.state_dir));
   }
-  // labels: they become Prometheus label values
-  if (HasControlChars(labels.robot) || labels.robot.size() > 64) add("labels.robot", "must be one line of at most 64 characters");
-  if (HasControlChars(labels.side) || labels.side.size() > 64) add("labels.side", "must be one line of at most 64 characters");
+  if (HasControlChars(c.labels.robot) || c.labels.robot.size() > 64) add("labels.robot", "must be one line of at most 64 characters");
+  if (HasControlChars(c.labels.side) || c.labels.side.size() > 64) add("labels.side", "must be one line of at most 64 characters");
+}
 
-  // camera
-  const CameraSection& cam = camera;
+// [camera]
+void CameraProblems(const DaemonConfig& c, const AddProblem& add) {
+  const CameraSection& cam = c.camera;
   if (!(Finite(cam.exposure_us) && cam.exposure_us > 0 && cam.exposure_us <= 1e7)) {
     add("camera.exposure_us", "must be > 0 and <= 10000000 (10 s)" + Got(cam.exposure_us));
   }
@@ -575,130 +522,152 @@ std::vector<ConfigProblem> DaemonConfig::Problems() const {
   if (cam.driver == CameraDriver::kV4l2 && (cam.v4l2_device.empty() || cam.v4l2_device.front() != '/')) {
     add("camera.v4l2_device", "must be an absolute device path" + Got(cam.v4l2_device));
   }
+}
 
-  // positions
+// [positions], with the camera it must pair with
+void PositionProblems(const DaemonConfig& c, const AddProblem& add) {
+  const CameraSection& cam = c.camera;
   const bool camera_replay = cam.driver == CameraDriver::kReplay;
-  const bool positions_replay = positions.driver == PositionDriver::kReplay;
+  const bool positions_replay = c.positions.driver == PositionDriver::kReplay;
   if (camera_replay && !positions_replay) {
     add("positions.driver", std::string("a replayed camera needs the replayed positions: camera.driver is \"") +
                                 CameraDriverName(cam.driver) + "\", positions.driver is \"" +
-                                PositionDriverName(positions.driver) + "\"");
+                                PositionDriverName(c.positions.driver) + "\"");
   }
-  if (positions_replay && !camera_replay && replay.speed <= 0) {
+  if (positions_replay && !camera_replay && c.replay.speed <= 0) {
     // Recorded gantry motion for a live camera: the reports are re-timed onto the wall clock.
     add("replay.speed", "must be > 0 when a live camera (camera.driver \"" + std::string(CameraDriverName(cam.driver)) +
-                            "\") takes its positions from the replay" + Got(replay.speed));
+                            "\") takes its positions from the replay" + Got(c.replay.speed));
   }
-  if (positions.driver == PositionDriver::kSocketCan &&
-      (positions.interface.empty() || positions.interface.size() > 15 ||
-       positions.interface.find_first_of("/ \t") != std::string::npos)) {
-    add("positions.interface", "must be a network interface name of 1..15 characters" + Got(positions.interface));
+  if (c.positions.driver == PositionDriver::kSocketCan &&
+      (c.positions.interface.empty() || c.positions.interface.size() > 15 ||
+       c.positions.interface.find_first_of("/ \t") != std::string::npos)) {
+    add("positions.interface", "must be a network interface name of 1..15 characters" + Got(c.positions.interface));
   }
-  if (!positions.dbc_file.empty() && positions.dbc_file.front() != '/') {
-    add("positions.dbc_file", "must be an absolute path (or empty for the default 0x310 layout)" + Got(positions.dbc_file));
+  if (!c.positions.dbc_file.empty() && c.positions.dbc_file.front() != '/') {
+    add("positions.dbc_file", "must be an absolute path (or empty for the default 0x310 layout)" + Got(c.positions.dbc_file));
   }
-  if (positions.dbc_file.empty() && positions.position_id == positions.control_id) {
+  if (c.positions.dbc_file.empty() && c.positions.position_id == c.positions.control_id) {
     add("positions.control_id", "must differ from positions.position_id");
   }
-  if (!(Finite(positions.rate_hz) && positions.rate_hz > 0 && positions.rate_hz <= 10000)) {
-    add("positions.rate_hz", "must be > 0 and <= 10000" + Got(positions.rate_hz));
+  if (!(Finite(c.positions.rate_hz) && c.positions.rate_hz > 0 && c.positions.rate_hz <= 10000)) {
+    add("positions.rate_hz", "must be > 0 and <= 10000" + Got(c.positions.rate_hz));
   }
+}
 
-  // gpio
-  const bool any_line = gpio.scan_active_line.has_value() || gpio.fault_line.has_value();
-  if (gpio.scan_active_line && (*gpio.scan_active_line < 0 || *gpio.scan_active_line > 1023)) {
-    add("gpio.scan_active_line", "must be a line offset in 0..1023" + Got(*gpio.scan_active_line));
+// [gpio]
+void GpioProblems(const DaemonConfig& c, const AddProblem& add) {
+  const bool any_line = c.gpio.scan_active_line.has_value() || c.gpio.fault_line.has_value();
+  if (c.gpio.scan_active_line && (*c.gpio.scan_active_line < 0 || *c.gpio.scan_active_line > 1023)) {
+    add("gpio.scan_active_line", "must be a line offset in 0..1023" + Got(*c.gpio.scan_active_line));
   }
-  if (gpio.fault_line && (*gpio.fault_line < 0 || *gpio.fault_line > 1023)) {
-    add("gpio.fault_line", "must be a line offset in 0..1023" + Got(*gpio.fault_line));
+  if (c.gpio.fault_line && (*c.gpio.fault_line < 0 || *c.gpio.fault_line > 1023)) {
+    add("gpio.fault_line", "must be a line offset in 0..1023" + Got(*c.gpio.fault_line));
   }
-  if (gpio.scan_active_line && gpio.fault_line && *gpio.scan_active_line == *gpio.fault_line) {
+  if (c.gpio.scan_active_line && c.gpio.fault_line && *c.gpio.scan_active_line == *c.gpio.fault_line) {
     add("gpio.fault_line", "must differ from gpio.scan_active_line");
   }
-  if (any_line && gpio.chip.empty()) {
-    add(gpio.scan_active_line ? "gpio.scan_active_line" : "gpio.fault_line", "needs gpio.chip");
+  if (any_line && c.gpio.chip.empty()) {
+    add(c.gpio.scan_active_line ? "gpio.scan_active_line" : "gpio.fault_line", "needs gpio.chip");
   }
-  if (!gpio.chip.empty() && !any_line) add("gpio.chip", "is set but neither scan_active_line nor fault_line is");
+  if (!c.gpio.chip.empty() && !any_line) add("gpio.chip", "is set but neither scan_active_line nor fault_line is");
+}
 
-  // replay
-  if (!(Finite(replay.speed) && replay.speed >= 0 && replay.speed <= 1000)) {
-    add("replay.speed", "must be 0 (as fast as possible) or a factor up to 1000" + Got(replay.speed));
+// [replay]
+void ReplayProblems(const DaemonConfig& c, const AddProblem& add) {
+  const bool camera_replay = c.camera.driver == CameraDriver::kReplay;
+  if (!(Finite(c.replay.speed) && c.replay.speed >= 0 && c.replay.speed <= 1000)) {
+    add("replay.speed", "must be 0 (as fast as possible) or a factor up to 1000" + Got(c.replay.speed));
   }
-  if (camera_replay && replay.scans.empty()) add("replay.scans", "must name at least one scan directory with the replay driver");
-  for (const std::string& s : replay.scans) {
+  if (camera_replay && c.replay.scans.empty()) add("replay.scans", "must name at least one scan directory with the replay driver");
+  for (const std::string& s : c.replay.scans) {
     if (s.empty()) add("replay.scans", "has an empty entry");
   }
+}
 
-  // scan
-  if (!(Finite(scan.inactivity_timeout_s) && scan.inactivity_timeout_s >= 1 && scan.inactivity_timeout_s <= 3600)) {
-    add("scan.inactivity_timeout_s", "must be in [1, 3600]" + Got(scan.inactivity_timeout_s));
+// [scan]
+void ScanProblems(const DaemonConfig& c, const AddProblem& add) {
+  if (!(Finite(c.scan.inactivity_timeout_s) && c.scan.inactivity_timeout_s >= 1 && c.scan.inactivity_timeout_s <= 3600)) {
+    add("scan.inactivity_timeout_s", "must be in [1, 3600]" + Got(c.scan.inactivity_timeout_s));
   }
-  if (!(Finite(scan.clock_step_threshold_ms) &&
-        (scan.clock_step_threshold_ms == 0 ||
-         (scan.clock_step_threshold_ms >= 10 && scan.clock_step_threshold_ms <= 3600000)))) {
-    add("scan.clock_step_threshold_ms", "must be 0 (off) or in [10, 3600000]" + Got(scan.clock_step_threshold_ms));
+  if (!(Finite(c.scan.clock_step_threshold_ms) &&
+        (c.scan.clock_step_threshold_ms == 0 ||
+         (c.scan.clock_step_threshold_ms >= 10 && c.scan.clock_step_threshold_ms <= 3600000)))) {
+    add("scan.clock_step_threshold_ms", "must be 0 (off) or in [10, 3600000]" + Got(c.scan.clock_step_threshold_ms));
   }
-  if (!(Finite(scan.pixel_size_um) && scan.pixel_size_um > 0 && scan.pixel_size_um <= 10000)) {
-    add("scan.pixel_size_um", "must be > 0 and <= 10000" + Got(scan.pixel_size_um));
+  if (!(Finite(c.scan.pixel_size_um) && c.scan.pixel_size_um > 0 && c.scan.pixel_size_um <= 10000)) {
+    add("scan.pixel_size_um", "must be > 0 and <= 10000" + Got(c.scan.pixel_size_um));
   }
-  if (scan.mm_to_px) {
-    const auto& m = *scan.mm_to_px;
+  if (c.scan.mm_to_px) {
+    const auto& m = *c.scan.mm_to_px;
     if (!std::all_of(m.begin(), m.end(), Finite) || std::abs(m[0] * m[3] - m[1] * m[2]) < 1e-9) {
       add("scan.mm_to_px", "must be finite and invertible");
     }
   }
-  if (scan.image_width < 16 || scan.image_width > 65535 || scan.image_height < 16 || scan.image_height > 65535) {
+  if (c.scan.image_width < 16 || c.scan.image_width > 65535 || c.scan.image_height < 16 || c.scan.image_height > 65535) {
     add("scan.image_size", "width and height must be in 16..65535");
   }
+}
 
-  // diagnostics: the daemon-only knobs here, the registration ones through
-  // DiagnoseOptions::IsValid (the ranges `combwatch diagnose` enforces).
-  if (diagnostics.queue_frames < 2 || diagnostics.queue_frames > 100000) {
-    add("diagnostics.queue_frames", "must be in 2..100000" + Got(diagnostics.queue_frames));
+// [diagnostics]: the daemon-only knobs here, the registration ones through DiagnoseOptions::IsValid (the ranges `combwatch diagnose` enforces)
+void DiagnosticsProblems(const DaemonConfig& c, const AddProblem& add) {
+  if (c.diagnostics.queue_frames < 2 || c.diagnostics.queue_frames > 100000) {
+    add("diagnostics.queue_frames", "must be in 2..100000" + Got(c.diagnostics.queue_frames));
   }
-  if (diagnostics.heatmaps == HeatmapSource::kOnnx && diagnostics.onnx_model.empty()) {
+  if (c.diagnostics.heatmaps == HeatmapSource::kOnnx && c.diagnostics.onnx_model.empty()) {
     add("diagnostics.onnx_model", "must name an .onnx file when diagnostics.heatmaps = \"onnx\"");
   } else {
     std::string why;
-    if (!diagnostics.ToDiagnoseOptions().IsValid(&why)) add(DiagnosticsKeyFor(why), why);
+    if (!c.diagnostics.ToDiagnoseOptions().IsValid(&why)) add(DiagnosticsKeyFor(why), why);
   }
+}
 
-  // metrics
-  if (auto bind = ParseHostPort(metrics.bind); !bind.ok()) add("metrics.bind", bind.error().message);
-
-  // health: the rules' own checks, keyed by their field (= the key under [health])
-  for (const auto& [field, message] : health.Problems("health.")) add("health." + field, message);
-
-  // retention
-  if (retention.keep_scans < 0) add("retention.keep_scans", "must be >= 0 (0 = no count limit)" + Got(retention.keep_scans));
-  if (!(Finite(retention.max_gb) && retention.max_gb >= 0)) {
-    add("retention.max_gb", "must be >= 0 (0 = no size limit)" + Got(retention.max_gb));
+// [metrics], [health] (the rules' own checks, keyed by their field: the key under [health]) and [retention]
+void ServingProblems(const DaemonConfig& c, const AddProblem& add) {
+  if (auto bind = ParseHostPort(c.metrics.bind); !bind.ok()) add("metrics.bind", bind.error().message);
+  for (const auto& [field, message] : c.health.Problems("health.")) add("health." + field, message);
+  if (c.retention.keep_scans < 0) add("retention.keep_scans", "must be >= 0 (0 = no count limit)" + Got(c.retention.keep_scans));
+  if (!(Finite(c.retention.max_gb) && c.retention.max_gb >= 0)) {
+    add("retention.max_gb", "must be >= 0 (0 = no size limit)" + Got(c.retention.max_gb));
   }
+}
 
-  // mapping
-  if (!mapping.command.empty() && mapping.command.front() != '/') {
-    add("mapping.command", "must be an absolute path (or empty for the installed combwatch)" + Got(mapping.command));
+// [mapping]
+void MappingProblems(const DaemonConfig& c, const AddProblem& add) {
+  if (!c.mapping.command.empty() && c.mapping.command.front() != '/') {
+    add("mapping.command", "must be an absolute path (or empty for the installed combwatch)" + Got(c.mapping.command));
   }
-  if (mapping.nice < 0 || mapping.nice > 19) add("mapping.nice", "must be in 0..19" + Got(mapping.nice));
-  for (const std::string& a : mapping.extra_args) {
+  if (c.mapping.nice < 0 || c.mapping.nice > 19) add("mapping.nice", "must be in 0..19" + Got(c.mapping.nice));
+  for (const std::string& a : c.mapping.extra_args) {
     if (a.empty()) add("mapping.extra_args", "has an empty argument");
   }
-  if (mapping.partition.find_first_of(" \t\n'\"") != std::string::npos)
-    add("mapping.partition", "must not contain blanks or quotes" + Got(mapping.partition));
-  if (mapping.chunk < 1 || mapping.chunk > 1000000) add("mapping.chunk", "must be in 1..1000000" + Got(mapping.chunk));
-  if (mapping.cpus_per_task < 1 || mapping.cpus_per_task > 1024)
-    add("mapping.cpus_per_task", "must be in 1..1024" + Got(mapping.cpus_per_task));
-  for (const std::string& a : mapping.sbatch_args) {
+  if (c.mapping.partition.find_first_of(" \t\n'\"") != std::string::npos)
+    add("mapping.partition", "must not contain blanks or quotes" + Got(c.mapping.partition));
+  if (c.mapping.chunk < 1 || c.mapping.chunk > 1000000) add("mapping.chunk", "must be in 1..1000000" + Got(c.mapping.chunk));
+  if (c.mapping.cpus_per_task < 1 || c.mapping.cpus_per_task > 1024)
+    add("mapping.cpus_per_task", "must be in 1..1024" + Got(c.mapping.cpus_per_task));
+  for (const std::string& a : c.mapping.sbatch_args) {
     if (a.empty()) add("mapping.sbatch_args", "has an empty argument");
     else if (a.rfind("--array", 0) == 0 || a.rfind("--dependency", 0) == 0 || a.rfind("--output", 0) == 0 ||
              a.rfind("--parsable", 0) == 0)
       add("mapping.sbatch_args", "'" + a + "' is set by combwatch itself");
   }
-  if (!(Finite(mapping.poll_seconds) && mapping.poll_seconds >= 0.1 && mapping.poll_seconds <= 3600))
-    add("mapping.poll_seconds", "must be in 0.1..3600" + Got(mapping.poll_seconds));
-  if (!(Finite(mapping.submit_retry_seconds) && mapping.submit_retry_seconds >= 0.1 &&
-        mapping.submit_retry_seconds <= 86400))
-    add("mapping.submit_retry_seconds", "must be in 0.1..86400" + Got(mapping.submit_retry_seconds));
+  if (!(Finite(c.mapping.poll_seconds) && c.mapping.poll_seconds >= 0.1 && c.mapping.poll_seconds <= 3600))
+    add("mapping.poll_seconds", "must be in 0.1..3600" + Got(c.mapping.poll_seconds));
+  if (!(Finite(c.mapping.submit_retry_seconds) && c.mapping.submit_retry_seconds >= 0.1 &&
+        c.mapping.submit_retry_seconds <= 86400))
+    add("mapping.submit_retry_seconds", "must be in 0.1..86400" + Got(c.mapping.submit_retry_seconds));
+}
+
+}  // namespace
+
+std::vector<ConfigProblem> DaemonConfig::Problems() const {
+  std::vector<ConfigProblem> p;
+  const AddProblem add = [&p](const std::string& key, const std::string& message) { p.push_back({key, message}); };
+  for (auto* section : {DaemonAndLabelProblems, CameraProblems, PositionProblems, GpioProblems, ReplayProblems,
+                        ScanProblems, DiagnosticsProblems, ServingProblems, MappingProblems}) {
+    section(*this, add);
+  }
   return p;
 }
 

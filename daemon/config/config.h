@@ -22,11 +22,13 @@
 #include <array>
 #include <filesystem>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <utility>
 #include <vector>
 
+#include "core/enum_names.h"
 #include "core/host_port.h"
 #include "core/result.h"
 #include "daemon/log/log_level.h"
@@ -45,11 +47,26 @@ enum class PositionDriver { kSocketCan, kReplay };
 enum class MappingBackend { kLocal, kSlurm, kNone };
 
 // The names used in the file ("aravis", "Mono16", "free-run", ...).
-const char* CameraDriverName(CameraDriver v);
-const char* PixelFormatName(PixelFormat v);
-const char* TriggerModeName(TriggerMode v);
-const char* PositionDriverName(PositionDriver v);
-const char* MappingBackendName(MappingBackend v);
+inline constexpr EnumName<CameraDriver> kCameraDriverNames[] = {
+    {CameraDriver::kAravis, "aravis"}, {CameraDriver::kV4l2, "v4l2"}, {CameraDriver::kReplay, "replay"}};
+constexpr std::span<const EnumName<CameraDriver>> EnumNames(CameraDriver) { return kCameraDriverNames; }
+inline constexpr EnumName<PixelFormat> kPixelFormatNames[] = {{PixelFormat::kMono8, "Mono8"},
+                                                              {PixelFormat::kMono16, "Mono16"}};
+constexpr std::span<const EnumName<PixelFormat>> EnumNames(PixelFormat) { return kPixelFormatNames; }
+inline constexpr EnumName<TriggerMode> kTriggerModeNames[] = {
+    {TriggerMode::kFreeRun, "free-run"}, {TriggerMode::kSoftware, "software"}, {TriggerMode::kLine, "line"}};
+constexpr std::span<const EnumName<TriggerMode>> EnumNames(TriggerMode) { return kTriggerModeNames; }
+inline constexpr EnumName<PositionDriver> kPositionDriverNames[] = {{PositionDriver::kSocketCan, "socketcan"},
+                                                                    {PositionDriver::kReplay, "replay"}};
+constexpr std::span<const EnumName<PositionDriver>> EnumNames(PositionDriver) { return kPositionDriverNames; }
+inline constexpr EnumName<MappingBackend> kMappingBackendNames[] = {
+    {MappingBackend::kLocal, "local"}, {MappingBackend::kSlurm, "slurm"}, {MappingBackend::kNone, "none"}};
+constexpr std::span<const EnumName<MappingBackend>> EnumNames(MappingBackend) { return kMappingBackendNames; }
+inline const char* CameraDriverName(CameraDriver v) { return NameOf(v); }
+inline const char* PixelFormatName(PixelFormat v) { return NameOf(v); }
+inline const char* TriggerModeName(TriggerMode v) { return NameOf(v); }
+inline const char* PositionDriverName(PositionDriver v) { return NameOf(v); }
+inline const char* MappingBackendName(MappingBackend v) { return NameOf(v); }
 
 struct DaemonSection {
   std::string state_dir = "/var/lib/combwatch";  // StateDirectory=combwatch; scans/, history.db

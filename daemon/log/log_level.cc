@@ -11,14 +11,4 @@ bool ParseLogLevel(std::string_view name, LogLevel* level) {
   return true;
 }
 
-const char* LogLevelName(LogLevel level) {
-  switch (level) {
-    case LogLevel::kError: return "error";
-    case LogLevel::kWarn: return "warn";
-    case LogLevel::kInfo: return "info";
-    case LogLevel::kDebug: return "debug";
-  }
-  return "info";
-}
-
 }  // namespace combwatch::daemon

@@ -7,6 +7,8 @@
 
 #include <string_view>
 
+#include "core/enum_names.h"
+
 namespace combwatch::daemon {
 
 // Values are the syslog priorities journald stores in PRIORITY.
@@ -14,6 +16,9 @@ enum class LogLevel { kError = 3, kWarn = 4, kInfo = 6, kDebug = 7 };
 
 // "error", "warn" (also "warning"), "info", "debug"; false on anything else.
 bool ParseLogLevel(std::string_view name, LogLevel* level);
-const char* LogLevelName(LogLevel level);
+inline constexpr EnumName<LogLevel> kLogLevelNames[] = {
+    {LogLevel::kError, "error"}, {LogLevel::kWarn, "warn"}, {LogLevel::kInfo, "info"}, {LogLevel::kDebug, "debug"}};
+constexpr std::span<const EnumName<LogLevel>> EnumNames(LogLevel) { return kLogLevelNames; }
+inline const char* LogLevelName(LogLevel v) { return NameOf(v); }
 
 }  // namespace combwatch::daemon

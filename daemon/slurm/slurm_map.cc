@@ -247,17 +247,6 @@ bool SubmitOptions::IsValid(std::string* error) const {
   return true;
 }
 
-const char* TaskStateName(TaskState s) {
-  switch (s) {
-    case TaskState::kUnsubmitted: return "unsubmitted";
-    case TaskState::kPending: return "pending";
-    case TaskState::kRunning: return "running";
-    case TaskState::kDone: return "done";
-    case TaskState::kFailed: return "failed";
-  }
-  return "?";
-}
-
 nlohmann::json MapSpool::ToJson() const {
   nlohmann::json subs = nlohmann::json::array();
   for (const auto& s : submissions)

@@ -36,6 +36,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "core/enum_names.h"
 #include "core/result.h"
 
 namespace combwatch::slurm {
@@ -108,7 +109,11 @@ bool IsSubmitFailure(const Error& e);  // the error came from sbatch/squeue (try
 
 // The state of a submitted map, from the files and the queue.
 enum class TaskState { kUnsubmitted, kPending, kRunning, kDone, kFailed };
-const char* TaskStateName(TaskState s);  // "unsubmitted", "pending", "running", "done", "failed"
+inline constexpr EnumName<TaskState> kTaskStateNames[] = {
+    {TaskState::kUnsubmitted, "unsubmitted"}, {TaskState::kPending, "pending"}, {TaskState::kRunning, "running"},
+    {TaskState::kDone, "done"}, {TaskState::kFailed, "failed"}};
+constexpr std::span<const EnumName<TaskState>> EnumNames(TaskState) { return kTaskStateNames; }
+inline const char* TaskStateName(TaskState v) { return NameOf(v); }
 
 struct MapState {
   TaskState overall = TaskState::kUnsubmitted;  // done = DIR committed

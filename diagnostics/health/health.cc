@@ -77,60 +77,6 @@ std::optional<std::pair<double, std::string>> WorstDrift(const ScanSummary& s) {
 
 }  // namespace
 
-const char* ComponentStatusName(ComponentStatus status) {
-  switch (status) {
-    case ComponentStatus::kOk: return "OK";
-    case ComponentStatus::kWarn: return "WARN";
-    case ComponentStatus::kError: return "ERROR";
-    case ComponentStatus::kStale: return "STALE";
-  }
-  return "ERROR";
-}
-
-const char* ComponentName(Component component) {
-  switch (component) {
-    case Component::kRegistration: return "registration";
-    case Component::kOdometry: return "odometry";
-    case Component::kMount: return "mount";
-    case Component::kScanning: return "scanning";
-    case Component::kCamera: return "camera";
-    case Component::kPositions: return "positions";
-    case Component::kStorage: return "storage";
-    case Component::kMapping: return "mapping";
-  }
-  return "unknown";
-}
-
-bool ParseComponent(const std::string& name, Component* component) {
-  for (Component c : kAllComponents) {
-    if (name == ComponentName(c)) {
-      *component = c;
-      return true;
-    }
-  }
-  return false;
-}
-
-const char* HealthRuleName(HealthRule rule) {
-  switch (rule) {
-    case HealthRule::kRegistrationSuccess: return "registration_success";
-    case HealthRule::kRegistrationDrop: return "registration_drop";
-    case HealthRule::kOdometryDrift: return "odometry_drift";
-    case HealthRule::kOdometryCorrection: return "odometry_correction";
-    case HealthRule::kMountAffine: return "mount_affine";
-    case HealthRule::kScanAge: return "scan_age";
-    case HealthRule::kFirstScan: return "first_scan";
-    case HealthRule::kScanPairs: return "scan_pairs";
-    case HealthRule::kCamera: return "camera";
-    case HealthRule::kPositions: return "positions";
-    case HealthRule::kStorageFree: return "storage_free";
-    case HealthRule::kStorageWrite: return "storage_write";
-    case HealthRule::kMappingJob: return "mapping_job";
-    case HealthRule::kMappingQueue: return "mapping_queue";
-  }
-  return "unknown";
-}
-
 Component RuleComponent(HealthRule rule) {
   switch (rule) {
     case HealthRule::kRegistrationSuccess:
@@ -149,16 +95,6 @@ Component RuleComponent(HealthRule rule) {
     case HealthRule::kMappingQueue: return Component::kMapping;
   }
   return Component::kMapping;
-}
-
-bool ParseHealthRule(const std::string& name, HealthRule* rule) {
-  for (HealthRule r : kAllHealthRules) {
-    if (name == HealthRuleName(r)) {
-      *rule = r;
-      return true;
-    }
-  }
-  return false;
 }
 
 std::vector<RuleLevel> RuleLevels(const HealthThresholds& t) {

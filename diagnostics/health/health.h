@@ -52,19 +52,35 @@
 #include <vector>
 
 #include "diagnostics/diagnose.h"
+#include "core/enum_names.h"
 
 namespace combwatch {
 
 enum class ComponentStatus { kOk = 0, kWarn = 1, kError = 2, kStale = 3 };  // the exported gauge values
-const char* ComponentStatusName(ComponentStatus status);  // "OK", "WARN", "ERROR", "STALE"
+inline constexpr EnumName<ComponentStatus> kComponentStatusNames[] = {
+    {ComponentStatus::kOk, "OK"}, {ComponentStatus::kWarn, "WARN"}, {ComponentStatus::kError, "ERROR"},
+    {ComponentStatus::kStale, "STALE"}};
+constexpr std::span<const EnumName<ComponentStatus>> EnumNames(ComponentStatus) { return kComponentStatusNames; }
+inline const char* ComponentStatusName(ComponentStatus v) { return NameOf(v); }
 
 enum class Component { kRegistration, kOdometry, kMount, kScanning, kCamera, kPositions, kStorage, kMapping };
 inline constexpr int kComponentCount = 8;
 inline constexpr std::array<Component, kComponentCount> kAllComponents = {
     Component::kRegistration, Component::kOdometry, Component::kMount,   Component::kScanning,
     Component::kCamera,       Component::kPositions, Component::kStorage, Component::kMapping};
-const char* ComponentName(Component component);  // "registration", ..., the metric label value
-bool ParseComponent(const std::string& name, Component* component);
+inline constexpr EnumName<Component> kComponentNames[] = {
+    {Component::kRegistration, "registration"}, {Component::kOdometry, "odometry"}, {Component::kMount, "mount"},
+    {Component::kScanning, "scanning"}, {Component::kCamera, "camera"}, {Component::kPositions, "positions"},
+    {Component::kStorage, "storage"}, {Component::kMapping, "mapping"}};
+constexpr std::span<const EnumName<Component>> EnumNames(Component) { return kComponentNames; }
+static_assert(std::size(kComponentNames) == kComponentCount);
+inline const char* ComponentName(Component v) { return NameOf(v); }
+inline bool ParseComponent(const std::string& name, Component* out) {  // false on any other word (or no out)
+  const auto v = EnumFromName<Component>(name);
+  if (!v || !out) return false;
+  *out = *v;
+  return true;
+}
 
 // The levels of every rule. Ratios and free space are bad when *below* their
 // level, everything else when *above*; an error level is at least as far out
@@ -108,9 +124,25 @@ inline constexpr std::array<HealthRule, kHealthRuleCount> kAllHealthRules = {
     HealthRule::kFirstScan,           HealthRule::kScanPairs,        HealthRule::kCamera,
     HealthRule::kPositions,           HealthRule::kStorageFree,      HealthRule::kStorageWrite,
     HealthRule::kMappingJob,          HealthRule::kMappingQueue};
-const char* HealthRuleName(HealthRule rule);   // "registration_success", ..., the metric label value
+inline constexpr EnumName<HealthRule> kHealthRuleNames[] = {
+    {HealthRule::kRegistrationSuccess, "registration_success"}, {HealthRule::kRegistrationDrop, "registration_drop"},
+    {HealthRule::kOdometryDrift, "odometry_drift"}, {HealthRule::kOdometryCorrection, "odometry_correction"},
+    {HealthRule::kMountAffine, "mount_affine"}, {HealthRule::kScanAge, "scan_age"},
+    {HealthRule::kFirstScan, "first_scan"}, {HealthRule::kScanPairs, "scan_pairs"}, {HealthRule::kCamera, "camera"},
+    {HealthRule::kPositions, "positions"}, {HealthRule::kStorageFree, "storage_free"},
+    {HealthRule::kStorageWrite, "storage_write"}, {HealthRule::kMappingJob, "mapping_job"},
+    {HealthRule::kMappingQueue, "mapping_queue"}};
+constexpr std::span<const EnumName<HealthRule>> EnumNames(HealthRule) { return kHealthRuleNames; }
+static_assert(std::size(kHealthRuleNames) == kHealthRuleCount);
+inline const char* HealthRuleName(HealthRule v) { return NameOf(v); }
+inline bool ParseHealthRule(const std::string& name, HealthRule* out) {  // false on any other word (or no out)
+  const auto v = EnumFromName<HealthRule>(name);
+  if (!v || !out) return false;
+  *out = *v;
+  return true;
+}
 Component RuleComponent(HealthRule rule);      // the component the rule judges
-bool ParseHealthRule(const std::string& name, HealthRule* rule);
+
 
 // One level of one rule, as exported (combwatch_health_threshold{rule, level}).
 struct RuleLevel {

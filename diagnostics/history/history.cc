@@ -152,12 +152,7 @@ class Transaction {
   bool open_ = false;
 };
 
-JobState ParseJobState(const std::string& s) {
-  if (s == "running") return JobState::kRunning;
-  if (s == "done") return JobState::kDone;
-  if (s == "failed") return JobState::kFailed;
-  return JobState::kPending;
-}
+JobState ParseJobState(const std::string& s) { return EnumFromName<JobState>(s).value_or(JobState::kPending); }
 
 // A read-only handle on a version-1 file (an old daemon still runs) reads
 // the version-2 columns as their defaults.
@@ -191,16 +186,6 @@ constexpr const char* kScanColumns =
     "health, worst_health";
 
 }  // namespace
-
-const char* JobStateName(JobState state) {
-  switch (state) {
-    case JobState::kPending: return "pending";
-    case JobState::kRunning: return "running";
-    case JobState::kDone: return "done";
-    case JobState::kFailed: return "failed";
-  }
-  return "pending";
-}
 
 bool HistoryOptions::IsValid(std::string* error) const {
   if (busy_timeout_ms < 0 || busy_timeout_ms > 600000) { *error = "busy_timeout_ms must be in 0..600000"; return false; }
@@ -449,10 +434,12 @@ Result<std::vector<ScanRecord>> HistoryDb::Scans(const HistoryQuery& query) {
   // The newest `last`, then back to chronological order.
   std::string sql = std::string("SELECT * FROM (SELECT ") + kScanColumns +
                     " FROM scans WHERE (?1 = '' OR robot = ?1) AND (?2 = '' OR side = ?2)"
+                    " AND end_ns BETWEEN ?4 AND ?5 AND (?6 = 0 OR (outcome = 'complete' AND has_summary = 1))"
                     " ORDER BY end_ns DESC, scan_id DESC LIMIT ?3) ORDER BY end_ns ASC, scan_id ASC";
   Stmt q(db_, sql.c_str());
   if (!q.ok()) return Fail("preparing the scan list");
   q.Bind(1, query.robot).Bind(2, query.side).Bind(3, int64_t(query.last > 0 ? query.last : -1));
+  q.Bind(4, query.from_ns).Bind(5, query.to_ns).Bind(6, int64_t(query.complete_with_summary));
   std::vector<ScanRecord> out;
   while (q.Step()) {
     auto r = ScanFrom(q, path_);

@@ -28,6 +28,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -37,6 +38,7 @@
 #include "core/result.h"
 #include "diagnostics/diagnose.h"
 #include "diagnostics/outcomes.h"
+#include "core/enum_names.h"
 
 struct sqlite3;
 
@@ -73,7 +75,11 @@ struct ScanRecord {
 };
 
 enum class JobState { kPending, kRunning, kDone, kFailed };
-const char* JobStateName(JobState state);  // "pending", "running", "done", "failed"
+inline constexpr EnumName<JobState> kJobStateNames[] = {
+    {JobState::kPending, "pending"}, {JobState::kRunning, "running"}, {JobState::kDone, "done"},
+    {JobState::kFailed, "failed"}};
+constexpr std::span<const EnumName<JobState>> EnumNames(JobState) { return kJobStateNames; }
+inline const char* JobStateName(JobState v) { return NameOf(v); }
 
 struct MappingJob {
   int64_t id = 0;
@@ -100,9 +106,12 @@ struct JobSubmission {
 };
 
 struct HistoryQuery {
-  int last = 0;                // 0 = all; else the newest N (by end time)
+  int last = 0;                // 0 = all; else the newest N (by end time) of those selected
   std::string robot;           // "" = every robot
   std::string side;            // "" = every side
+  int64_t from_ns = std::numeric_limits<int64_t>::min();  // end_ns in [from_ns, to_ns]
+  int64_t to_ns = std::numeric_limits<int64_t>::max();
+  bool complete_with_summary = false;  // only complete scans that were diagnosed
 };
 
 // What spool retention needs to decide: oldest first.

@@ -245,10 +245,10 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
   impl->stalls->Add(impl->Device());
   impl->pairs_skipped->Add(impl->Device());
   for (const char* stream : {"frames", "positions", "can_log"}) impl->clock_steps->Add(impl->Device({{"stream", stream}}));
-  for (ScanOutcome o : {ScanOutcome::kComplete, ScanOutcome::kInterrupted, ScanOutcome::kFailed}) {
+  for (ScanOutcome o : AllOf<ScanOutcome>()) {
     impl->scans->Add(impl->Device({{"outcome", ScanOutcomeName(o)}}));
   }
-  for (MappingOutcome o : {MappingOutcome::kDone, MappingOutcome::kFailed}) {
+  for (MappingOutcome o : AllOf<MappingOutcome>()) {
     impl->mapping_jobs->Add(impl->Device({{"outcome", MappingOutcomeName(o)}}));
   }
   for (const char* reason : kFrameDropReasons) {

@@ -183,6 +183,42 @@ TEST(History, ScansFilterAndKeepTheNewestInOrder) {
   EXPECT_EQ(db->Scans({0, "", "B"})->size(), 0u);
 }
 
+// The success-drop rule reads a time window of diagnosed, complete scans:
+// the window and the filter are the query's, not a loop over the newest N.
+TEST(History, ScansSelectAnEndTimeWindowAndDiagnosedCompleteScans) {
+  const fs::path path = testing::TempDir("history-window") / "history.sqlite";
+  auto db = OpenDb(path);
+  ASSERT_TRUE(db);
+  for (int i = 0; i < 6; ++i) {
+    const std::string id = "w" + std::to_string(i);
+    const Diagnosis d = SampleDiagnosis(id, 0.9);
+    ScanRecord r = Record(id, 1000 + 100 * i);
+    if (i == 2) r.outcome = ScanOutcome::kInterrupted;
+    ASSERT_TRUE(db->RecordScan(r, i == 4 ? nullptr : &d).ok());  // w4: never diagnosed
+  }
+  HistoryQuery q;
+  q.from_ns = 1100 * kSecond;
+  q.to_ns = 1400 * kSecond;  // inclusive at both ends: w1..w4
+  auto window = db->Scans(q);
+  ASSERT_TRUE(window.ok());
+  ASSERT_EQ(window->size(), 4u);
+  EXPECT_EQ(window->front().scan_id, "w1");
+  EXPECT_EQ(window->back().scan_id, "w4");
+  q.complete_with_summary = true;  // w2 interrupted, w4 without a diagnosis
+  window = db->Scans(q);
+  ASSERT_TRUE(window.ok());
+  ASSERT_EQ(window->size(), 2u);
+  EXPECT_EQ((*window)[0].scan_id, "w1");
+  EXPECT_EQ((*window)[1].scan_id, "w3");
+  HistoryQuery newest;
+  newest.last = 1;
+  newest.complete_with_summary = true;
+  auto last = db->Scans(newest);
+  ASSERT_TRUE(last.ok());
+  ASSERT_EQ(last->size(), 1u);
+  EXPECT_EQ(last->front().scan_id, "w5");
+}
+
 TEST(History, JobQueueClaimsOldestFirstAndNeverTwice) {
   const fs::path path = testing::TempDir("history-jobs") / "history.sqlite";
   auto db = OpenDb(path);
