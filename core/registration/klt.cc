@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <optional>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -408,6 +409,64 @@ double PredictedError(const Eigen::Matrix<double, 6, 6>& H, double sigma2, doubl
   return 2.0 * std::sqrt(worst);
 }
 
+// Why the inputs cannot be registered ("" when they can).
+std::string InputProblem(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& T_init,
+                         const KltOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) return "invalid options: " + why;
+  if (int(fi.levels.size()) < options.levels || int(fj.levels.size()) < options.levels)
+    return "frames prepared with fewer pyramid levels than the KLT uses";
+  if (std::abs(T_init.Determinant()) < 1e-6) return "singular initial transform";
+  return "";
+}
+
+// Photometric gain/bias for the next iteration: observed = gain' t + bias'
+// in the current normalisation, composed with the previous one. The gain is
+// the ratio of standard deviations, not the regression slope: the slope is
+// attenuated towards 0 while the frames are still misaligned (0.67 on a sim
+// pair 3 px off), and its slow recovery held the geometry back for 35
+// iterations.
+void UpdatePhotometric(const WeightedSums& sums, double* gain, double* bias) {
+  const double sw = sums.w;
+  if (!(sw > 0)) return;
+  const double mt = sums.t / sw, mr = sums.r / sw;
+  const double vt = sums.tt / sw - mt * mt, vr = sums.rr / sw - mr * mr;
+  if (vt > 1e-8 && vr > 1e-8) {
+    const double g_rel = std::clamp(std::sqrt(vr / vt), 0.5, 2.0);
+    const double b_rel = mr - g_rel * mt;
+    *bias = *bias + *gain * b_rel;
+    *gain = std::clamp(*gain * g_rel, 0.25, 4.0);
+  }
+}
+
+// The warp increment of one Gauss-Newton step on H dp = g; nullopt when the
+// normal equations are degenerate or the step is not a usable warp.
+std::optional<Affine2> GaussNewtonStep(const Eigen::Matrix<double, 6, 6>& H, const Eigen::Matrix<double, 6, 1>& g,
+                                       double cx, double cy) {
+  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
+  if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) return std::nullopt;
+  const Eigen::Matrix<double, 6, 1> dp = ldlt.solve(g);
+  if (!dp.allFinite()) return std::nullopt;
+  const Affine2 dw = UpdateWarp(dp, cx, cy);
+  if (std::abs(dw.Determinant()) < 1e-6) return std::nullopt;
+  return dw;
+}
+
+// The acceptance rule on a finished estimate: "" = success, else the first
+// test it fails.
+std::string Verdict(const KltResult& r, const KltOptions& options) {
+  if (!r.converged)
+    return r.iterations >= options.max_iterations ? "no convergence within the iteration budget"
+                                                  : "diverged (degenerate normal equations or left the overlap)";
+  if (r.iterations >= options.max_iterations) return "needed the whole iteration budget";
+  if (!(r.e_grad < options.max_e_grad)) return "gradient error above threshold";
+  if (r.inlier_share < options.min_inlier_share) return "too little of the overlap agrees (bees or a wrong match)";
+  if (1.0 - r.changed_share < options.min_unchanged_share) return "too little unchanged comb in the overlap (bees)";
+  if (!(r.predicted_error_px <= options.max_predicted_error_px))
+    return "poorly determined (usable pixels too few or in one place)";
+  return "";
+}
+
 }  // namespace
 
 double GradientError(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& T_ij) {
@@ -419,17 +478,8 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
                        const KltOptions& options) {
   KltResult result;
   result.T = T_init;
-  std::string why;
-  if (!options.IsValid(&why)) {
-    result.failure = "invalid options: " + why;
-    return result;
-  }
-  if (int(fi.levels.size()) < options.levels || int(fj.levels.size()) < options.levels) {
-    result.failure = "frames prepared with fewer pyramid levels than the KLT uses";
-    return result;
-  }
-  if (std::abs(T_init.Determinant()) < 1e-6) {
-    result.failure = "singular initial transform";
+  if (std::string why = InputProblem(fi, fj, T_init, options); !why.empty()) {
+    result.failure = why;
     return result;
   }
 
@@ -487,45 +537,24 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
         Eigen::Matrix<double, 6, 1> g;
         WeightedSums sums;
         Accumulate(s, &H, &g, &sums);
-        // Photometric gain/bias for the next iteration: observed = gain' t + bias'
-        // in the current normalisation, composed with the previous one. The gain
-        // is the ratio of standard deviations, not the regression slope: the
-        // slope is attenuated towards 0 while the frames are still misaligned
-        // (0.67 on a sim pair 3 px off), and its slow recovery held the geometry
-        // back for 35 iterations.
-        const double sw = sums.w;
-        if (sw > 0) {
-          const double mt = sums.t / sw, mr = sums.r / sw;
-          const double vt = sums.tt / sw - mt * mt, vr = sums.rr / sw - mr * mr;
-          if (vt > 1e-8 && vr > 1e-8) {
-            const double g_rel = std::clamp(std::sqrt(vr / vt), 0.5, 2.0);
-            const double b_rel = mr - g_rel * mt;
-            bias = bias + gain * b_rel;
-            gain = gain * g_rel;
-            gain = std::clamp(gain, 0.25, 4.0);
-          }
-        }
+        UpdatePhotometric(sums, &gain, &bias);
         if (level == 0) {
           // Weighted residual variance of this iterate, for the uncertainty below.
-          final_sigma2 = sw > 0 ? sums.ee / sw : 0;
+          final_sigma2 = sums.w > 0 ? sums.ee / sums.w : 0;
           final_H = H;
           final_cx = s.cx;
           final_cy = s.cy;
         }
-        Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
-        if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) break;
-        const Eigen::Matrix<double, 6, 1> dp = ldlt.solve(g);
-        if (!dp.allFinite()) break;
-        const Affine2 dw = UpdateWarp(dp, s.cx, s.cy);
-        if (std::abs(dw.Determinant()) < 1e-6) break;
-        tl = tl * dw.Inverse();
+        const std::optional<Affine2> dw = GaussNewtonStep(H, g, s.cx, s.cy);
+        if (!dw) break;
+        tl = tl * dw->Inverse();
         // The Huber stage only has to bring the estimate into Tukey's basin:
         // with bee residuals down-weighted but not zero it is a large-residual
         // problem where Gauss-Newton converges linearly, so it hands over at a
         // half pixel; Tukey (bees at weight 0) then converges fast.
         const bool handover = stage == Stage::kHuber && stages.back() == Stage::kTukey;
         const double stage_tolerance = handover ? std::max(tolerance, 0.5) : tolerance;
-        if (CornerMotion(dw, lj.image.cols, lj.image.rows) < stage_tolerance) {
+        if (CornerMotion(*dw, lj.image.cols, lj.image.rows) < stage_tolerance) {
           if (refresh || stage == Stage::kLeastSquares) {
             level_converged = true;
             break;
@@ -550,22 +579,8 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
   result.e_grad = ge.den > 0 ? ge.num / ge.den : 1.0;
   result.overlap_share = ge.pixels / std::max(1.0, std::ceil(fj.width() / 2.0) * std::ceil(fj.height() / 2.0));
 
-  if (!converged_final) {
-    result.failure = iterations >= options.max_iterations ? "no convergence within the iteration budget"
-                                                          : "diverged (degenerate normal equations or left the overlap)";
-  } else if (iterations >= options.max_iterations) {
-    result.failure = "needed the whole iteration budget";
-  } else if (!(result.e_grad < options.max_e_grad)) {
-    result.failure = "gradient error above threshold";
-  } else if (result.inlier_share < options.min_inlier_share) {
-    result.failure = "too little of the overlap agrees (bees or a wrong match)";
-  } else if (1.0 - result.changed_share < options.min_unchanged_share) {
-    result.failure = "too little unchanged comb in the overlap (bees)";
-  } else if (!(result.predicted_error_px <= options.max_predicted_error_px)) {
-    result.failure = "poorly determined (usable pixels too few or in one place)";
-  } else {
-    result.success = true;
-  }
+  result.failure = Verdict(result, options);
+  result.success = result.failure.empty();
   return result;
 }
 
