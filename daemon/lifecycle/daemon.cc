@@ -117,8 +117,8 @@ HealthReport Daemon::EvaluateNow() {
     in.camera = camera_state_;
     in.positions = positions_state_;
     PositionsFault(in.now_ns, &in.positions);
-    in.storage_write_failed = storage_write_failed_;
-    in.storage_error = storage_error_;
+    in.storage_write_failed = storage_write_failed_ || !history_write_error_.empty();
+    in.storage_error = storage_write_failed_ ? storage_error_ : history_write_error_;
   }
   struct statvfs vfs;
   if (statvfs(state_dir_.c_str(), &vfs) == 0) in.storage_free_bytes = double(vfs.f_bavail) * double(vfs.f_frsize);

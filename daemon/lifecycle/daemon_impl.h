@@ -220,6 +220,7 @@ class Daemon {
   };
   std::deque<PendingRecord> pending_records_;  // under history_mutex_
   bool history_retrying_ = false;
+  std::string history_write_error_;  // under state_mutex_: the failing history write, "" when none
   std::unique_ptr<MappingQueueWorker> mapping_;
   std::shared_ptr<const OnnxHeatmapProvider> onnx_;
   Notifier notifier_;

@@ -132,11 +132,12 @@ std::optional<double> Daemon::RecentBestSuccess(int64_t end_ns, const std::strin
     std::lock_guard<std::mutex> lock(thresholds_mutex_);
     window_h = thresholds_.success_drop_window_hours;
   }
-  const int64_t from_ns = end_ns - int64_t(window_h * 3600e9);
   HistoryQuery q;
   q.robot = meta.robot;
   q.side = meta.side;
-  q.last = 5000;  // a scan every minute for three days and a half
+  q.from_ns = end_ns - int64_t(window_h * 3600e9);
+  q.to_ns = end_ns;
+  q.complete_with_summary = true;
   std::lock_guard<std::mutex> lock(history_mutex_);
   auto scans = history_->Scans(q);
   if (!scans.ok()) {
@@ -145,8 +146,7 @@ std::optional<double> Daemon::RecentBestSuccess(int64_t end_ns, const std::strin
   }
   std::optional<double> best;
   for (const ScanRecord& r : *scans) {
-    if (r.scan_id == except_scan_id || !r.has_summary || r.outcome != ScanOutcome::kComplete) continue;
-    if (r.end_ns < from_ns || r.end_ns > end_ns) continue;
+    if (r.scan_id == except_scan_id) continue;
     const ScanSummary& s = r.summary;
     const double ratio = s.visible_pairs > 0 ? s.success_ratio_visible : s.success_ratio;
     if (s.pairs == 0 || !std::isfinite(ratio)) continue;
@@ -160,7 +160,8 @@ void Daemon::RestoreLastScan() {
   HistoryQuery q;
   q.robot = config_.labels.robot;  // empty: any
   q.side = config_.labels.side;
-  q.last = 200;
+  q.last = 1;
+  q.complete_with_summary = true;
   std::optional<ScanRecord> last;
   {
     std::lock_guard<std::mutex> lock(history_mutex_);
@@ -169,9 +170,7 @@ void Daemon::RestoreLastScan() {
       log_.Warn("history", "cannot read the last scan back: " + scans.error().message);
       return;
     }
-    for (auto it = scans->rbegin(); it != scans->rend() && !last; ++it) {
-      if (it->has_summary && it->outcome == ScanOutcome::kComplete) last = *it;
-    }
+    if (!scans->empty()) last = scans->back();
   }
   if (!last) return;
   // The row keeps the recording's end, not the diagnosis' (seconds later);
@@ -195,9 +194,10 @@ void Daemon::RestoreLastScan() {
 void Daemon::FlushHistory() {
   if (!history_) return;
   bool queued = false;
+  std::optional<std::string> failing;  // set: the write failed with this; empty optional: all written
   {
     std::lock_guard<std::mutex> lock(history_mutex_);
-    while (!pending_records_.empty()) {
+    while (!pending_records_.empty() && !failing) {
       PendingRecord& p = pending_records_.front();
       // The scan's row and its mapping job commit together: a kill between
       // two transactions would lose the job for good.
@@ -207,13 +207,20 @@ void Daemon::FlushHistory() {
       if (!st) {
         if (!history_retrying_) log_.Error("history", st.error().message + "; will retry", p.record.scan_id);
         history_retrying_ = true;
-        return;
+        failing = "history: " + st.error().message;
+        break;
       }
       if (history_retrying_) log_.Info("history", "history write succeeded after retrying", p.record.scan_id);
       history_retrying_ = false;
       queued = queued || p.queue_job;
       pending_records_.pop_front();
     }
+  }
+  {
+    // A history that refuses writes is a storage write fault (storage_write)
+    // while it lasts; the rows wait in memory meanwhile.
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    history_write_error_ = failing.value_or("");
   }
   if (queued && mapping_) mapping_->Wake();
 }

@@ -233,6 +233,7 @@ TEST(DaemonFaults, LockedHistoryIsRetriedAndNothingIsLost) {
   fs::remove(work / "combwatchd.log");
   // Once the daemon is up (it has opened the history), lock the database
   // while the paced scan ends, until the daemon's write has timed out.
+  bool storage_error_seen = false;
   std::thread release([&] {
     const auto deadline = std::chrono::steady_clock::now() + 60s;
     while (testing::ReadFile(work / "combwatchd.log").find("ready") == std::string::npos &&
@@ -248,6 +249,18 @@ TEST(DaemonFaults, LockedHistoryIsRetriedAndNothingIsLost) {
       while (testing::ReadFile(work / "combwatchd.log").find("will retry") == std::string::npos &&
              std::chrono::steady_clock::now() < held_until)
         std::this_thread::sleep_for(50ms);
+      // Still held until /metrics rates storage_write ERROR: a history that
+      // refuses writes is a storage fault while it lasts.
+      const std::string log = testing::ReadFile(work / "combwatchd.log");
+      const std::string marker = "serving /metrics on 127.0.0.1:";
+      const size_t at = log.find(marker);
+      const int port = at == std::string::npos ? 0 : std::atoi(log.c_str() + at + marker.size());
+      while (port > 0 && !storage_error_seen && std::chrono::steady_clock::now() < held_until) {
+        if (auto m = testing::Scrape(port, 500))
+          storage_error_seen =
+              testing::MetricSum(*m, "combwatch_health_rule_status", "rule=\"storage_write\"") == std::optional(2.0);
+        if (!storage_error_seen) std::this_thread::sleep_for(100ms);
+      }
       sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr);
     }
     sqlite3_close(db);
@@ -256,6 +269,9 @@ TEST(DaemonFaults, LockedHistoryIsRetriedAndNothingIsLost) {
   release.join();
   ASSERT_EQ(r.exit_code, 0) << r.log;
   EXPECT_NE(r.log.find("will retry"), std::string::npos) << r.log;
+  EXPECT_TRUE(storage_error_seen) << "storage_write was never ERROR while the history was locked";
+  EXPECT_EQ(MetricSum(r.exposition, "combwatch_health_rule_status", "rule=\"storage_write\""), 0.0)
+      << "and OK again once the row was written";
   auto h = HistoryDb::Open(r.state / "history.db", {.read_only = true});
   ASSERT_TRUE(h.ok());
   auto rows = (*h)->Scans();
