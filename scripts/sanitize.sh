@@ -16,7 +16,10 @@ case $KIND in
   asan)
     SANITIZE=address,undefined
     BUILD_DIR=${BUILD_DIR:-build-asan}
-    TARGETS=""  # everything is built
+    # What the suite runs: the test executables, the two binaries they
+    # start, the fuzz corpus replayers and the web libraries; not the
+    # benchmarks (register3d_bench alone compiles PCL for minutes).
+    TARGETS="ALL_TESTS combwatch combwatchd combwatch_web replay_candump replay_config replay_dbc replay_image_header replay_scan"
     # The whole suite but the tests whose cost is repetition or real-time
     # waiting: each repeats under ASan what a shorter test already runs
     # under it (the daemon's replay, fault and storage tests; the CLI's
@@ -48,10 +51,15 @@ esac
 sh scripts/setup.sh
 cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOMBWATCH_SANITIZE=$SANITIZE >/dev/null
 if [ -n "$TARGETS" ]; then
-  # Test executables of the selected areas that exist in this checkout.
+  # The named targets that exist in this checkout; ALL_TESTS: every *_tests executable.
+  HELP=$(cmake --build "$BUILD_DIR" --target help)
   EXISTING=""
   for t in $TARGETS; do
-    if cmake --build "$BUILD_DIR" --target help | grep -q "^\.\.\. $t\$"; then EXISTING="$EXISTING $t"; fi
+    if [ "$t" = ALL_TESTS ]; then
+      EXISTING="$EXISTING $(echo "$HELP" | sed -n 's/^\.\.\. \(combwatch_[a-z0-9_]*_tests\)$/\1/p' | tr '\n' ' ')"
+    elif echo "$HELP" | grep -q "^\.\.\. $t\$"; then
+      EXISTING="$EXISTING $t"
+    fi
   done
   # shellcheck disable=SC2086 # one word per target
   cmake --build "$BUILD_DIR" -j "$(nproc)" --target $EXISTING

@@ -12,11 +12,18 @@ scans/; beesbook-2016 and beesbook-2015 are cut at run time from
 and skip (exit 77) without it.
 
 Compared: every field of diagnostics.json, of the map's report.json, and every
-cell of poses.csv and edges.csv. Strings, booleans, integers and list lengths
-exactly; real numbers within 1e-4 absolute plus 1e-4 relative (a pose's
-translation of 160 px within 0.016 px, an affine element within 1.1e-4): room
-for another libm or compiler, none for a changed result. Left out: wall times
-(keys with "seconds") and the thread count, which vary from run to run.
+cell of poses.csv and edges.csv.
+  - Strings, booleans, integers and list lengths exactly: which pairs are
+    accepted, why the others are not, every count.
+  - Real numbers within 5e-3 absolute plus 1e-4 relative (a pose translation
+    of 160 px within 0.021 px), iteration counts
+    within 2. The same sources built at -O1 (the sanitizer build) and -O3
+    round differently: a KLT then stops one iteration earlier or later, within
+    its convergence tolerance (measured: 1.6e-4 on an affine element, 1e-3 px
+    on a residual, 1.1e-3 um on a two-pair spread).
+  - A pair that failed in both runs is compared by its flags and its failure
+    reason only: the numbers of an estimate that diverged mean nothing.
+  - Left out: wall times (keys with "seconds") and the thread count.
 """
 import argparse
 import csv
@@ -30,8 +37,9 @@ import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.normpath(os.path.join(HERE, "../.."))
-ABS_TOL = 1e-4
+ABS_TOL = 5e-3
 REL_TOL = 1e-4
+ITERATION_TOL = 2
 SKIP = 77
 
 
@@ -69,14 +77,25 @@ def close(a, b):
     return abs(a - b) <= ABS_TOL + REL_TOL * abs(b)
 
 
+def failed_in_both(got, want):
+    return isinstance(got, dict) and got.get("success") is False and want.get("success") is False
+
+
 def compare(got, want, where, diffs):
     """Appends 'where: got X, expected Y' for every difference."""
     if isinstance(want, dict):
         if not isinstance(got, dict):
             diffs.append("%s: got %r, expected an object" % (where, got))
             return
+        skip_numbers = failed_in_both(got, want)
         for k in sorted(set(want) | set(got)):
             if ignored(k):
+                continue
+            if skip_numbers and k not in ("i", "j", "kind", "success", "failure", "row", "step", "direction"):
+                continue
+            if k == "iterations" and isinstance(got.get(k), int) and isinstance(want.get(k), int):
+                if abs(got[k] - want[k]) > ITERATION_TOL:
+                    diffs.append("%s.%s: got %d, expected %d" % (where, k, got[k], want[k]))
                 continue
             if k not in got:
                 diffs.append("%s.%s: missing" % (where, k))
@@ -142,6 +161,31 @@ def produce(name, case, combwatch, work):
     return out
 
 
+def compare_csv(got_rows, want_rows, where, diffs):
+    """Row by row under the header's names, with the rules of compare()."""
+    if not got_rows or not want_rows or got_rows[0] != want_rows[0]:
+        diffs.append("%s: header %r, expected %r" % (where, got_rows[:1], want_rows[:1]))
+        return
+    header = want_rows[0]
+    if len(got_rows) != len(want_rows):
+        diffs.append("%s: got %d rows, expected %d" % (where, len(got_rows) - 1, len(want_rows) - 1))
+        return
+    def record(row):
+        out = {}
+        for name, cell in zip(header, row):
+            if name == "success":
+                out[name] = cell == "1"
+            elif cell.lstrip("-").isdigit():
+                out[name] = int(cell)
+            elif is_number(cell):
+                out[name] = float(cell)
+            else:
+                out[name] = cell
+        return out
+    for k in range(1, len(want_rows)):
+        compare(record(got_rows[k]), record(want_rows[k]), "%s[%d]" % (where, k), diffs)
+
+
 def strip(j):
     if isinstance(j, dict):
         return {k: strip(v) for k, v in j.items() if not ignored(k)}
@@ -171,8 +215,7 @@ def check_case(name, combwatch, update):
             else:
                 got_rows = [r for r in csv.reader(content.splitlines())]
                 want_rows = [r for r in csv.reader(want_text.splitlines())]
-                conv = lambda rows: [[float(c) if is_number(c) else c for c in r] for r in rows]
-                compare(conv(got_rows), conv(want_rows), rel, diffs)
+                compare_csv(got_rows, want_rows, rel, diffs)
         for d in diffs[:60]:
             print("%s: %s" % (name, d))
         if len(diffs) > 60:
