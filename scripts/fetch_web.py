@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Fetches the map page's front-end library (OpenSeadragon) from the npm registry.
+"""Fetches a front-end library of the pages from the npm registry: OpenSeadragon
+(the map page's viewer) or uPlot (the scan report's plots).
 
 The version and its sha512 integrity are pinned in web/package-lock.json; the
 tarball is downloaded with Python's standard library (no npm or Node.js is
@@ -8,7 +9,7 @@ is unpacked, and its minified build, button images and licence are copied to OUT
 tarball already in CACHE_DIR is re-checked and reused, so an offline build
 works once the cache holds it (or when --cache points at a folder that does).
 
-usage: fetch_web.py LOCK_FILE OUT_DIR CACHE_DIR
+usage: fetch_web.py LOCK_FILE OUT_DIR CACHE_DIR [PACKAGE]   (PACKAGE: openseadragon, the default, or uplot)
 Exit status 0 done, 1 failed (one-line message on stderr).
 """
 import base64
@@ -22,9 +23,25 @@ import tarfile
 import tempfile
 import urllib.request
 
+# Per package: where its build sits in the tarball, its licence, which files
+# are copied (nothing else is ever served) and the one that must be there.
+SPECS = {
+    "openseadragon": {
+        "prefix": "package/build/openseadragon/",
+        "license": "package/LICENSE.txt",
+        # The minified build, its button images and the licence.
+        "keep": lambda rel, parts: rel in ("openseadragon.min.js", "LICENSE.txt") or
+                                   (parts[0] == "images" and rel.endswith(".png")),
+        "required": "openseadragon.min.js",
+    },
+    "uplot": {
+        "prefix": "package/dist/",
+        "license": "package/LICENSE",
+        "keep": lambda rel, parts: rel in ("uPlot.iife.min.js", "uPlot.min.css", "LICENSE.txt"),
+        "required": "uPlot.iife.min.js",
+    },
+}
 PACKAGE = "openseadragon"
-BUILD_PREFIX = "package/build/openseadragon/"
-LICENSE = "package/LICENSE.txt"
 MAX_TARBALL_BYTES = 64 << 20
 
 
@@ -65,31 +82,30 @@ def download(url):
 
 
 def unpack(data, out_dir):
+    spec = SPECS[PACKAGE]
     parent = os.path.dirname(os.path.abspath(out_dir))
     os.makedirs(parent, exist_ok=True)
-    staging = tempfile.mkdtemp(prefix=".openseadragon-", dir=parent)
+    staging = tempfile.mkdtemp(prefix=".%s-" % PACKAGE, dir=parent)
     try:
         with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tar:
             for member in tar.getmembers():
                 if not member.isfile():
                     continue
-                if member.name == LICENSE:
+                if member.name == spec["license"]:
                     relative = "LICENSE.txt"
-                elif member.name.startswith(BUILD_PREFIX):
-                    relative = member.name[len(BUILD_PREFIX):]
+                elif member.name.startswith(spec["prefix"]):
+                    relative = member.name[len(spec["prefix"]):]
                 else:
                     continue
                 parts = relative.split("/")
-                # The minified build, its button images and the licence: nothing else is served.
-                if ".." in parts or not (relative in ("openseadragon.min.js", "LICENSE.txt") or
-                                         (parts[0] == "images" and relative.endswith(".png"))):
+                if ".." in parts or not spec["keep"](relative, parts):
                     continue
                 target = os.path.join(staging, *parts)
                 os.makedirs(os.path.dirname(target), exist_ok=True)
                 with tar.extractfile(member) as src, open(target, "wb") as dst:
                     shutil.copyfileobj(src, dst)
-        if not os.path.isfile(os.path.join(staging, "openseadragon.min.js")):
-            fail("the tarball has no %sopenseadragon.min.js" % BUILD_PREFIX)
+        if not os.path.isfile(os.path.join(staging, spec["required"])):
+            fail("the tarball has no %s%s" % (spec["prefix"], spec["required"]))
         shutil.rmtree(out_dir, ignore_errors=True)
         os.rename(staging, out_dir)
     finally:
@@ -97,9 +113,12 @@ def unpack(data, out_dir):
 
 
 def main():
-    if len(sys.argv) != 4:
-        fail("usage: fetch_web.py LOCK_FILE OUT_DIR CACHE_DIR")
-    lock_path, out_dir, cache_dir = sys.argv[1:]
+    global PACKAGE
+    if len(sys.argv) not in (4, 5) or (len(sys.argv) == 5 and sys.argv[4] not in SPECS):
+        fail("usage: fetch_web.py LOCK_FILE OUT_DIR CACHE_DIR [%s]" % "|".join(sorted(SPECS)))
+    lock_path, out_dir, cache_dir = sys.argv[1:4]
+    if len(sys.argv) == 5:
+        PACKAGE = sys.argv[4]
     version, digest, url = pinned(lock_path)
     cached = os.path.join(cache_dir, "%s-%s.tgz" % (PACKAGE, version))
     data = None

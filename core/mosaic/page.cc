@@ -2,36 +2,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include "core/io/html.h"
+
 namespace combwatch {
 namespace {
-
-std::string EscapeHtml(const std::string& text) {
-  std::string out;
-  for (const char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
-// JSON inside <script type="application/json">: "</" would end the element.
-std::string ScriptSafeJson(const nlohmann::json& j) {
-  std::string out;
-  for (const char c : j.dump(-1, ' ', /*ensure_ascii=*/true)) {
-    if (c == '<') {
-      out += "\\u003c";
-    } else {
-      out += c;
-    }
-  }
-  return out;
-}
 
 // The page. @TITLE@ and @CONFIG@ are replaced; everything else is static.
 constexpr const char* kPage = R"html(<!DOCTYPE html>
@@ -182,28 +156,6 @@ document.addEventListener("DOMContentLoaded", function () { window.combwatchShow
 
 // Fills the template's placeholders in one pass over the template, so text
 // from data that happens to contain a placeholder is left as it is.
-std::string Fill(const std::string& page, const std::string& title, const std::string& config) {
-  std::string out;
-  size_t pos = 0;
-  while (true) {
-    const size_t at = page.find('@', pos);
-    if (at == std::string::npos) break;
-    out.append(page, pos, at - pos);
-    if (page.compare(at, 7, "@TITLE@") == 0) {
-      out += title;
-      pos = at + 7;
-    } else if (page.compare(at, 8, "@CONFIG@") == 0) {
-      out += config;
-      pos = at + 8;
-    } else {
-      out += '@';
-      pos = at + 1;
-    }
-  }
-  out.append(page, pos, std::string::npos);
-  return out;
-}
-
 }  // namespace
 
 std::string MosaicPageHtml(const PageOptions& options, const std::vector<PageLayer>& layers) {
@@ -217,7 +169,7 @@ std::string MosaicPageHtml(const PageOptions& options, const std::vector<PageLay
   for (const auto& l : layers)
     config["layers"].push_back(
         {{"name", l.name}, {"label", l.label}, {"width", l.width}, {"height", l.height}, {"frames", l.frames}});
-  return Fill(kPage, EscapeHtml(options.title), ScriptSafeJson(config));
+  return FillTemplate(kPage, {{"@TITLE@", EscapeHtml(options.title)}, {"@CONFIG@", ScriptSafeJson(config)}});
 }
 
 }  // namespace combwatch

@@ -35,7 +35,11 @@ int HardwareThreads();
 // The OpenSeadragon build the map page copies: $COMBWATCH_WEB_DIR/openseadragon,
 // else web/openseadragon beside the binary (build tree), else
 // ../share/combwatch/web/openseadragon (installed). An error lists where it looked.
-Result<std::filesystem::path> FindViewerDir();
+// A front-end library fetched by the combwatch_web target (web/<name>/ next to
+// the binary, share/combwatch/web/<name>/ when installed, or
+// $COMBWATCH_WEB_DIR/<name>), checked by one file it must hold.
+Result<std::filesystem::path> FindWebLibrary(const std::string& name, const std::string& required_file);
+Result<std::filesystem::path> FindViewerDir();  // OpenSeadragon
 
 // Writes through a temporary file and a rename: readers never see half a file.
 Status WriteText(const std::filesystem::path& path, const std::string& text);
@@ -80,6 +84,7 @@ void AddDiagnoseCommand(CLI::App& app, Subcommands& out);
 void AddEvaluateCommand(CLI::App& app, Subcommands& out);
 void AddBenchCommands(CLI::App& app, Subcommands& out);
 void AddHistoryCommand(CLI::App& app, Subcommands& out);
+void AddReportCommand(CLI::App& app, Subcommands& out);
 void AddMapCommand(CLI::App& app, Subcommands& out);   // also map-chunk, map-merge
 void AddJobsCommand(CLI::App& app, Subcommands& out);  // in cmd_map.cc
 void AddMosaicCommands(CLI::App& app, Subcommands& out);
