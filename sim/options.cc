@@ -155,6 +155,8 @@ bool SimOptions::IsValid(std::string* error) const {
   c.NonNegative("lighting.noise_sigma", lighting.noise_sigma);
   c.Closed("lighting.blur_sigma_px", lighting.blur_sigma_px, 0, 10);
   c.Closed("lighting.frame_gain_sigma", lighting.frame_gain_sigma, 0, 0.5);
+  c.Closed("lighting.dirty_blur_sigma_px", lighting.dirty_blur_sigma_px, 0.1, 50);
+  c.Closed("lighting.dirty_contrast", lighting.dirty_contrast, 0.01, 1);
 
   c.Closed("gantry.rows", gantry.rows, 1, 100000);
   c.Closed("gantry.cols", gantry.cols, 1, 100000);

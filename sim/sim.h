@@ -34,6 +34,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -76,6 +77,13 @@ struct LightingOptions {
   double noise_sigma = 2.0;       // sensor noise (8-bit levels)
   double blur_sigma_px = 0.6;     // optics
   double frame_gain_sigma = 0.01; // per-frame exposure flicker (multiplicative)
+  // A dirty or fogged patch of the glass: frames taken with the gantry inside
+  // [x0, y0, x1, y1] (mm, the positions' coordinates) are blurred by
+  // dirty_blur_sigma_px on top of the optics and lose contrast to
+  // dirty_contrast (a haze), so their pairs fail to register.
+  std::optional<std::array<double, 4>> dirty_patch_mm;
+  double dirty_blur_sigma_px = 8.0;
+  double dirty_contrast = 0.2;
 };
 
 struct GantryOptions {
@@ -156,6 +164,8 @@ class SimScan {
   // Thread-safe. Returns CV_8UC1 (or CV_16UC1 with sixteen_bit); heatmap, if
   // given, receives the bee confidence (CV_8UC1, 255 = bee).
   cv::Mat RenderFrame(size_t k, cv::Mat* heatmap = nullptr) const;
+  // Whether frame k was taken inside the lighting's dirty patch (blurred).
+  bool InDirtyPatch(size_t k) const;
 
   const SimOptions& options() const;
   int col_of(size_t k) const;  // column on the comb (0 = leftmost), not the order within the row
@@ -167,7 +177,8 @@ class SimScan {
   // Thread-safe. The view of an arbitrary pose (image pixels to world pixels)
   // with bees as they are at time_s, the lighting of frame lighting_frame's row
   // and that frame's sensor noise. RenderFrame(k) is
-  // RenderView(true_pose(k), frame_time_s(k), k, heatmap). For registration
+  // RenderView(true_pose(k), frame_time_s(k), k, heatmap), blurred inside the
+  // dirty patch. For registration
   // tests and benchmarks that need pairs with a chosen relative transform.
   cv::Mat RenderView(const Affine2& pose, double time_s, size_t lighting_frame, cv::Mat* heatmap = nullptr) const;
   // Number of simulated bees on the whole comb.

@@ -10,6 +10,8 @@
 #include <cmath>
 #include <numbers>
 
+#include <opencv2/imgproc.hpp>
+
 #include "sim/bees.h"
 #include "sim/comb.h"
 #include "sim/gantry.h"
@@ -159,7 +161,30 @@ std::array<double, 2> SimScan::true_position_mm(size_t k) const {
 std::array<double, 2> SimScan::true_position_at(double time_s) const { return impl_->gantry.TruePosition(time_s); }
 
 cv::Mat SimScan::RenderFrame(size_t k, cv::Mat* heatmap) const {
-  return RenderView(true_pose(k), frame_time_s(k), k, heatmap);
+  cv::Mat image = RenderView(true_pose(k), frame_time_s(k), k, heatmap);
+  if (InDirtyPatch(k)) {
+    const LightingOptions& l = impl_->options.lighting;
+    cv::GaussianBlur(image, image, cv::Size(0, 0), l.dirty_blur_sigma_px, l.dirty_blur_sigma_px, cv::BORDER_REFLECT);
+    const double mean = cv::mean(image)[0];
+    image.convertTo(image, image.type(), l.dirty_contrast, (1.0 - l.dirty_contrast) * mean);  // haze
+    // The sensor's noise comes after the glass: the blur must not remove it.
+    cv::Mat noise(image.size(), CV_32F);
+    cv::RNG rng(detail::Hash(impl_->options.seed, detail::kStreamRowLight, 0xD127ull + k));
+    const double levels = image.depth() == CV_16U ? 257.0 : 1.0;
+    rng.fill(noise, cv::RNG::NORMAL, 0.0, l.noise_sigma * levels);
+    cv::Mat noisy;
+    image.convertTo(noisy, CV_32F);
+    noisy += noise;
+    noisy.convertTo(image, image.type());
+  }
+  return image;
+}
+
+bool SimScan::InDirtyPatch(size_t k) const {
+  const auto& patch = impl_->options.lighting.dirty_patch_mm;
+  if (!patch) return false;
+  const auto p = true_position_mm(k);
+  return p[0] >= (*patch)[0] && p[0] <= (*patch)[2] && p[1] >= (*patch)[1] && p[1] <= (*patch)[3];
 }
 
 cv::Mat SimScan::RenderView(const Affine2& pose, double time_s, size_t lighting_frame, cv::Mat* heatmap) const {

@@ -15,6 +15,7 @@ struct SimArgs {
   int rows = 0, cols = 0, width = 0, height = 0;
   double coverage = -1;
   double overlap_x = -1, blur = -1, noise = -1;
+  std::vector<double> dirty_patch;
   std::optional<double> scale_error_x, scale_error_y;
   std::string robot, side;
   int threads = 0;
@@ -37,6 +38,10 @@ void Bind(CLI::App& c, SimArgs& a) {
   c.add_option("--scale-error-y", a.scale_error_y, "The same along y");
   c.add_option("--blur", a.blur, "Optical blur sigma, px (focus loss: registration fails; the preset's is 0.6)");
   c.add_option("--noise", a.noise, "Sensor noise sigma, 8-bit levels");
+  c.add_option("--dirty-patch", a.dirty_patch,
+               "X0,Y0,X1,Y1: frames taken with the gantry inside this rectangle (mm) are blurred, as through dirty glass")
+      ->delimiter(',')
+      ->expected(4);
   c.add_option("--scan-id", a.scan_id, "scan_id written to scan.json");
   c.add_option("--robot", a.robot, "robot written to scan.json");
   c.add_option("--side", a.side, "side written to scan.json");
@@ -61,6 +66,11 @@ int Run(const SimArgs& a) {
   if (a.scale_error_y) o.odometry.scale_error_y = *a.scale_error_y;
   if (a.blur >= 0) o.lighting.blur_sigma_px = a.blur;
   if (a.noise >= 0) o.lighting.noise_sigma = a.noise;
+  if (!a.dirty_patch.empty()) {
+    const auto& d = a.dirty_patch;
+    o.lighting.dirty_patch_mm = std::array<double, 4>{std::min(d[0], d[2]), std::min(d[1], d[3]), std::max(d[0], d[2]),
+                                                     std::max(d[1], d[3])};
+  }
   if (!a.scan_id.empty()) o.scan_id = a.scan_id;
   if (!a.robot.empty()) o.robot = a.robot;
   if (!a.side.empty()) o.side = a.side;
