@@ -129,8 +129,16 @@ endif()
 file(GLOB MOSAIC_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/mosaic/*_test.cc)
 if(MOSAIC_TESTS)
   combwatch_add_test(combwatch_mosaic_tests SOURCES ${MOSAIC_TESTS} tests_common.cc
-                     LIBS combwatch_core combwatch_http)
+                     LIBS combwatch_core combwatch_http combwatch_test_support)
   add_dependencies(combwatch_mosaic_tests combwatch)  # the page test runs the binary (and its viewer)
+endif()
+
+# tests/report: the scan report's fits, and its page in headless Chromium.
+file(GLOB REPORT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/report/*_test.cc)
+if(REPORT_TESTS)
+  combwatch_add_test(combwatch_report_tests SOURCES ${REPORT_TESTS} tests_common.cc
+                     LIBS combwatch_diagnostics combwatch_history combwatch_sim combwatch_http combwatch_test_support)
+  add_dependencies(combwatch_report_tests combwatch)  # the page test runs the binary (and its uPlot)
 endif()
 
 file(GLOB HTTP_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/http/*_test.cc)

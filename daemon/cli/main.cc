@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   AddEvaluateCommand(app, commands);
   AddBenchCommands(app, commands);
   AddHistoryCommand(app, commands);
+  AddReportCommand(app, commands);
   AddMapCommand(app, commands);
   AddJobsCommand(app, commands);
   AddMosaicCommands(app, commands);

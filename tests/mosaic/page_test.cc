@@ -23,6 +23,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "daemon/http/static_server.h"
+#include "tests/support/headless_chromium.h"
 #include "tests/tests_common.h"
 
 namespace combwatch {
@@ -40,12 +41,6 @@ std::string ReadAll(const fs::path& p) {
   return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
-std::optional<fs::path> Chromium() {
-  for (const char* p : {"/usr/bin/chromium", "/usr/bin/chromium-browser"})
-    if (fs::exists(p)) return fs::path(p);
-  return std::nullopt;
-}
-
 // A map folder of the small simulated scan: truth poses and odometry.
 fs::path SmallMap(const fs::path& dir) {
   EXPECT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
@@ -55,46 +50,12 @@ fs::path SmallMap(const fs::path& dir) {
   return dir / "map";
 }
 
-struct Browser {
-  fs::path chromium, profile, log;
-  // Headless Chromium as root needs --no-sandbox; no GPU, no first-run noise.
-  // Console messages go to stderr (--enable-logging=stderr --v=0) as
-  // "...:INFO:CONSOLE(line)] "message", source: url". The virtual time budget
-  // lets the page's tile loading finish before the DOM or the picture is taken.
-  int Run(const std::string& what, const std::string& url, const fs::path& stdout_file) const {
-    const std::string cmd = "timeout 120 " + chromium.string() +
-                            " --headless --no-sandbox --disable-gpu --no-first-run --no-default-browser-check"
-                            " --disable-extensions --disable-background-networking --disable-component-update"
-                            " --disable-sync --mute-audio --user-data-dir=" + profile.string() +
-                            " --enable-logging=stderr --v=0 --virtual-time-budget=8000 " + what + " '" + url +
-                            "' >" + stdout_file.string() + " 2>>" + log.string();
-    const int rc = std::system(cmd.c_str());
-    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-  }
-};
-
-// The value of attribute `name` of the element with id="status" in a dumped DOM.
 std::optional<std::string> StatusAttribute(const std::string& dom, const std::string& name) {
-  const size_t at = dom.find("id=\"status\"");
-  if (at == std::string::npos) return std::nullopt;
-  const size_t open = dom.rfind('<', at), close = dom.find('>', at);
-  const std::string tag = dom.substr(open, close - open);
-  std::smatch m;
-  if (!std::regex_search(tag, m, std::regex(name + "=\"([^\"]*)\""))) return std::nullopt;
-  return m[1].str();
-}
-
-std::vector<std::string> ConsoleLines(const fs::path& log) {
-  std::vector<std::string> out;
-  std::istringstream in(ReadAll(log));
-  std::string line;
-  while (std::getline(in, line))
-    if (line.find(":CONSOLE") != std::string::npos || line.find("Uncaught") != std::string::npos) out.push_back(line);
-  return out;
+  return testing::ElementAttribute(dom, "status", name);
 }
 
 TEST(MosaicPage, LoadsTilesWithoutErrorsInHeadlessChromium) {
-  const auto chromium = Chromium();
+  const auto chromium = testing::Chromium();
   if (!chromium) GTEST_SKIP() << "chromium is not installed (apt-get install chromium)";
   const auto dir = testing::TempDir("mosaic-page");
   const fs::path map = SmallMap(dir);
@@ -111,7 +72,7 @@ TEST(MosaicPage, LoadsTilesWithoutErrorsInHeadlessChromium) {
   const std::string url = (*server)->url() + "index.html";
   const fs::path artifacts = fs::path(COMBWATCH_BINARY_DIR) / "test-artifacts";
   fs::create_directories(artifacts);
-  Browser browser{*chromium, dir / "profile", artifacts / "mosaic-page-chromium.log"};
+  testing::HeadlessChromium browser{*chromium, dir / "profile", artifacts / "mosaic-page-chromium.log"};
   fs::remove(browser.log);
 
   // 1. The DOM after loading, the second layer picked through the URL as an
@@ -152,7 +113,7 @@ TEST(MosaicPage, LoadsTilesWithoutErrorsInHeadlessChromium) {
   EXPECT_GT(odometry_tiles, 0u);
 
   // 4. No console message at all: the page logs nothing when it works.
-  const auto console = ConsoleLines(browser.log);
+  const auto console = testing::ConsoleLines(browser.log);
   EXPECT_TRUE(console.empty()) << console.size() << " console lines, first: " << console.front();
 }
 

@@ -1,0 +1,112 @@
+// combwatch report: the operator's page of one scan (diagnostics/report).
+#include <cstdio>
+#include <fstream>
+
+#include "daemon/cli/cli_common.h"
+#include "diagnostics/diagnose.h"
+#include "diagnostics/history/history.h"
+#include "diagnostics/report/report.h"
+
+namespace fs = std::filesystem;
+
+namespace combwatch::cli {
+namespace {
+
+struct ReportArgs {
+  std::string scan, diag_dir, map_dir, history, out;
+  int trend = 30;
+};
+
+void Bind(CLI::App& c, ReportArgs& a) {
+  c.add_option("scan", a.scan, "Scan directory")->required();
+  c.add_option("diag_dir", a.diag_dir, "Directory holding the scan's diagnostics.json (combwatch diagnose)")->required();
+  c.add_option("--map", a.map_dir, "Map directory (combwatch map): footprints from its poses.csv, a link to its mosaic");
+  c.add_option("--history", a.history, "combwatchd's history.db: the trend of this robot and side, the recorded verdict");
+  c.add_option("--trend", a.trend, "Scans in the trend")->capture_default_str()->check(CLI::Range(1, 10000));
+  c.add_option("--out", a.out, "Output directory (index.html, uplot/, diagnostics.json)")->required();
+}
+
+TrendPoint PointOf(const ScanRecord& r) {
+  TrendPoint p;
+  p.scan_id = r.scan_id;
+  p.end_ns = r.end_ns;
+  const ScanSummary& s = r.summary;
+  p.success_ratio = s.visible_pairs > 0 ? s.success_ratio_visible : s.success_ratio;
+  p.correction_median_px = s.correction_norm.median;
+  p.drift_forward_px = s.forward.drift_px_per_step;
+  p.drift_reverse_px = s.reverse.drift_px_per_step;
+  p.affine_deviation_median = s.affine_deviation.median;
+  p.worst_health = r.worst_health;
+  return p;
+}
+
+int Run(const ReportArgs& a) {
+  auto scan = LoadScan(a.scan);
+  if (!scan.ok()) return Fail(scan.error().message);
+  const fs::path diag_path = fs::path(a.diag_dir) / "diagnostics.json";
+  std::ifstream in(diag_path);
+  if (!in) return Fail(diag_path.string() + ": cannot read");
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::exception& e) {
+    return Fail(diag_path.string() + ": " + e.what());
+  }
+  auto diagnosis = DiagnosisFromJson(j);
+  if (!diagnosis.ok()) return Fail(diag_path.string() + ": " + diagnosis.error().message);
+  if (diagnosis->scan_id != scan->meta.scan_id)
+    return Fail(diag_path.string() + ": the diagnosis of scan " + diagnosis->scan_id + ", not of " + scan->meta.scan_id);
+
+  ReportInputs inputs;
+  inputs.row_change_fraction = DiagnoseOptions{}.row_change_fraction;
+  inputs.scan = &*scan;
+  inputs.diagnosis = &*diagnosis;
+  bool defects = false;
+  if (!a.map_dir.empty()) {
+    const fs::path poses = fs::path(a.map_dir) / "poses.csv";
+    auto table = ReadPoseCsv(poses);
+    if (!table.ok()) return Fail(table.error().message);
+    for (const auto& issue : table->issues) std::fprintf(stderr, "combwatch: %s: left out\n", issue.ToString().c_str());
+    defects = !table->issues.empty();
+    inputs.map_poses = table->poses;
+    inputs.map_label = "the map's poses.csv";
+    if (fs::exists(fs::path(a.map_dir) / "index.html"))
+      inputs.mosaic_href = fs::relative(fs::absolute(a.map_dir) / "index.html", fs::absolute(a.out)).string();
+  }
+  if (!a.history.empty()) {
+    auto db = HistoryDb::Open(a.history, {.read_only = true});
+    if (!db.ok()) return Fail(db.error().message);
+    HistoryQuery q;
+    q.robot = scan->meta.robot;
+    q.side = scan->meta.side;
+    q.last = a.trend;
+    q.complete_with_summary = true;
+    // The trend up to this scan: a report made later does not show the future.
+    auto own = (*db)->FindScan(scan->meta.scan_id);
+    if (!own.ok()) return Fail(own.error().message);
+    if (*own) {
+      q.to_ns = (*own)->end_ns;
+      if (!(*own)->health.empty()) inputs.recorded_health = (*own)->health;
+    }
+    auto rows = (*db)->Scans(q);
+    if (!rows.ok()) return Fail(rows.error().message);
+    for (const ScanRecord& r : *rows) inputs.trend.push_back(PointOf(r));
+  }
+  auto plots = FindWebLibrary("uplot", "uPlot.iife.min.js");
+  if (!plots.ok()) return Fail(plots.error().message);
+  if (Status st = WriteReport(inputs, a.out, *plots); !st) return Fail(st.error().message);
+  // The page links diagnostics.json beside it: the copy that was drawn.
+  std::ostringstream text;
+  text << j.dump(1) << "\n";
+  if (Status st = WriteText(fs::path(a.out) / "diagnostics.json", text.str()); !st) return Fail(st.error().message);
+  std::printf("%s\n", (fs::path(a.out) / "index.html").string().c_str());
+  return defects ? kExitInputDefects : 0;
+}
+
+}  // namespace
+
+void AddReportCommand(CLI::App& app, Subcommands& out) {
+  Register<ReportArgs>(app, out, "report", "Write the operator's page of a scan: its measurements on the comb, drift, affine, distributions, verdict, trend", Bind, Run);
+}
+
+}  // namespace combwatch::cli

@@ -1,0 +1,320 @@
+// The scan report (diagnostics/report): its odometry fits on data with known
+// errors, and its page as an operator opens it, in Debian's headless
+// Chromium: no console message, no failed request, a picture that is not
+// blank, and the numbers in its tables equal diagnostics.json (read back from
+// the DOM, not from the generator). Skips the page test without chromium.
+#include "diagnostics/report/report.h"
+
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <mutex>
+#include <regex>
+#include <set>
+
+#include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "daemon/http/static_server.h"
+#include "diagnostics/history/history.h"
+#include "sim/sim.h"
+#include "tests/support/headless_chromium.h"
+#include "tests/tests_common.h"
+
+namespace combwatch {
+namespace {
+namespace fs = std::filesystem;
+
+int RunCli(const std::string& args) {
+  const std::string cmd = testing::BinaryPath("combwatch").string() + " " + args + " >/dev/null 2>&1";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+std::string ReadAll(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+PairDiagnosis Pair(int i, int direction, double step, double correction_x, double correction_y, bool success = true) {
+  PairDiagnosis p;
+  p.i = i;
+  p.j = i + 1;
+  p.direction = direction;
+  p.T_odometry = Affine2::Translation(step, 0.3 * ((i % 3) - 1));
+  p.correction_px = {correction_x, correction_y};
+  p.success = success;
+  return p;
+}
+
+// A gantry whose reported x step is 0.5 % long forwards and 0.3 % long in
+// reverse: the fit gives each direction and their mean, and cannot tell y.
+TEST(ReportFit, ScaleErrorPerDirectionFromTheCorrections) {
+  Diagnosis d;
+  for (int k = 0; k < 20; ++k) {
+    const bool fwd = k < 12;
+    const double step = fwd ? 160.0 + (k % 3) : -(158.0 + (k % 2));
+    const double e = fwd ? 0.005 : 0.003;
+    const double noise = 0.02 * std::sin(7.0 * k);
+    d.pairs.push_back(Pair(k, fwd ? 1 : -1, step, step * (1.0 / (1.0 + e) - 1.0) + noise, noise));
+  }
+  d.pairs.push_back(Pair(30, 1, 160, 25.0, 0, /*success=*/false));  // declined: left out
+  const auto fit = FitDrift(d, {32.0, 18.0});
+  EXPECT_EQ(fit[0].pairs, 20u);
+  EXPECT_NEAR(fit[0].forward, 0.005, 2e-4);
+  EXPECT_NEAR(fit[0].reverse, 0.003, 2e-4);
+  EXPECT_GT(fit[0].scale_error, 0.003);
+  EXPECT_LT(fit[0].scale_error, 0.005);
+  EXPECT_LT(fit[0].scale_error_sd, 5e-4);
+  EXPECT_TRUE(std::isnan(fit[1].scale_error)) << "a row's y step is noise: no scale error can be told";
+  EXPECT_EQ(fit[1].pairs, 20u);
+}
+
+// Backlash from a map: the simulator's gantry lags by its backlash between
+// forward and reverse rows; with the truth as the map the fit finds it.
+TEST(ReportFit, BacklashBetweenRowsFromAMap) {
+  const fs::path dir = testing::TempDir("report-backlash") / "scan";
+  auto o = sim::SimOptions::Preset("small");
+  ASSERT_TRUE(o.ok());
+  ASSERT_TRUE(sim::WriteSimScan(*o, dir, 2).ok());
+  auto scan = LoadScan(dir);
+  ASSERT_TRUE(scan.ok());
+  ASSERT_TRUE(scan->has_truth);
+  std::vector<std::optional<Affine2>> truth(scan->truth.begin(), scan->truth.end());
+  const BacklashFit b = FitBacklash(*scan, truth, 0.3);
+  ASSERT_TRUE(b.measured);
+  const double expected_px = o->odometry.backlash_mm * scan->meta.mm_to_px[0];
+  EXPECT_NEAR(std::abs(b.backlash_px), expected_px, std::max(0.3, 3 * b.backlash_sd_px))
+      << "backlash " << b.backlash_px << " +- " << b.backlash_sd_px << " px, simulated " << expected_px;
+  EXPECT_FALSE(FitBacklash(*scan, {}, 0.3).measured) << "no map, no backlash";
+}
+
+// Every <tr> of table `id` in a dumped DOM, each as its attributes and its
+// cells' data-v values (or text where a cell has none).
+struct Row {
+  std::map<std::string, std::string> attrs;
+  std::vector<std::string> cells;
+};
+std::vector<Row> TableRows(const std::string& dom, const std::string& id) {
+  std::vector<Row> rows;
+  const size_t start = dom.find("<table id=\"" + id + "\"");
+  if (start == std::string::npos) return rows;
+  const size_t end = dom.find("</table>", start);
+  const size_t tbody = dom.find("<tbody>", start);
+  if (tbody == std::string::npos || tbody > end) return rows;
+  const std::string body = dom.substr(tbody, end - tbody);
+  static const std::regex tr("<tr([^>]*)>(.*?)</tr>"), attr("([a-z-]+)=\"([^\"]*)\""),
+      td("<td([^>]*)>(.*?)</td>"), datav("data-v=\"([^\"]*)\"");
+  for (auto m = std::sregex_iterator(body.begin(), body.end(), tr); m != std::sregex_iterator(); ++m) {
+    Row r;
+    const std::string a = (*m)[1].str(), inner = (*m)[2].str();
+    for (auto x = std::sregex_iterator(a.begin(), a.end(), attr); x != std::sregex_iterator(); ++x)
+      r.attrs[(*x)[1].str()] = (*x)[2].str();
+    for (auto c = std::sregex_iterator(inner.begin(), inner.end(), td); c != std::sregex_iterator(); ++c) {
+      std::smatch v;
+      const std::string cell_attrs = (*c)[1].str();
+      r.cells.push_back(std::regex_search(cell_attrs, v, datav) ? v[1].str() : (*c)[2].str());
+    }
+    rows.push_back(std::move(r));
+  }
+  return rows;
+}
+
+TEST(ReportPage, ShowsTheDiagnosisInHeadlessChromium) {
+  const auto chromium = testing::Chromium();
+  if (!chromium) GTEST_SKIP() << "chromium is not installed (apt-get install chromium)";
+  const fs::path dir = testing::TempDir("report-page");
+  const fs::path scan_dir = dir / "scan", diag = dir / "diag", out = dir / "report";
+  ASSERT_EQ(RunCli("sim --preset small --seed 5 --quiet --scan-id page --out " + scan_dir.string()), 0);
+  ASSERT_EQ(RunCli("diagnose " + scan_dir.string() + " --out " + diag.string() + " --quiet"), 0);
+  const nlohmann::json diagnosis = nlohmann::json::parse(ReadAll(diag / "diagnostics.json"));
+
+  // A history with two earlier scans of the same robot and side, one of
+  // another robot, and this one with the daemon's verdict.
+  auto scan = LoadScan(scan_dir);
+  ASSERT_TRUE(scan.ok());
+  auto parsed = DiagnosisFromJson(diagnosis);
+  ASSERT_TRUE(parsed.ok());
+  {
+    auto db = HistoryDb::Open(dir / "history.db", {});
+    ASSERT_TRUE(db.ok()) << db.error().message;
+    const int64_t end_ns = scan->frames.back().timestamp_ns;
+    for (int k = 0; k < 4; ++k) {
+      ScanRecord r;
+      r.scan_id = k == 3 ? "page" : "earlier-" + std::to_string(k);
+      r.robot = k == 2 ? "other-robot" : scan->meta.robot;
+      r.side = scan->meta.side;
+      r.end_ns = end_ns - int64_t(3 - k) * 3600'000'000'000;
+      r.start_ns = r.end_ns - 600'000'000'000;
+      r.frames = 24;
+      r.health = k == 3 ? "registration=OK odometry=WARN(drift)" : "";
+      r.worst_health = k == 3 ? "WARN" : "OK";
+      Diagnosis d = *parsed;
+      d.scan_id = r.scan_id;
+      d.summary.success_ratio = 0.5 + 0.1 * k;
+      d.summary.visible_pairs = 0;
+      ASSERT_TRUE((*db)->RecordScan(r, &d).ok());
+    }
+  }
+  ASSERT_EQ(RunCli("report " + scan_dir.string() + " " + diag.string() + " --history " + (dir / "history.db").string() +
+                   " --out " + out.string()),
+            0);
+  ASSERT_TRUE(fs::exists(out / "index.html"));
+  ASSERT_TRUE(fs::exists(out / "uplot" / "uPlot.iife.min.js"));
+  EXPECT_EQ(nlohmann::json::parse(ReadAll(out / "diagnostics.json")), diagnosis) << "the linked copy is the one drawn";
+
+  std::mutex m;
+  std::vector<http::AccessLogEntry> requests;
+  auto server = http::StaticFileServer::Start(out, http::StaticServerOptions{"127.0.0.1:0"},
+                                              [&](const http::AccessLogEntry& e) {
+                                                std::lock_guard<std::mutex> lock(m);
+                                                requests.push_back(e);
+                                              });
+  ASSERT_TRUE(server.ok()) << server.error().message;
+  const std::string url = (*server)->url() + "index.html";
+  const fs::path artifacts = fs::path(COMBWATCH_BINARY_DIR) / "test-artifacts";
+  fs::create_directories(artifacts);
+  testing::HeadlessChromium browser{*chromium, dir / "profile", artifacts / "report-page-chromium.log"};
+  fs::remove(browser.log);
+  ASSERT_EQ(browser.Run("--dump-dom", url, dir / "dom.html"), 0) << ReadAll(browser.log);
+  const std::string dom = ReadAll(dir / "dom.html");
+
+  // The script ran to its end without an error and drew every plot.
+  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-ready"), "1") << dom.substr(0, 2000);
+  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-errors"), "0");
+  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-plots"), "7") << "2 drift, 2 affine, 2 histograms, the trend";
+
+  // Every adjacent pair of diagnostics.json, in order, with its figures.
+  std::vector<nlohmann::json> adjacent;
+  for (const auto& p : diagnosis["pairs"])
+    if (p["kind"] == "intra" && p["step"] == 1) adjacent.push_back(p);
+  const auto pairs = TableRows(dom, "pairs");
+  ASSERT_EQ(pairs.size(), adjacent.size());
+  ASSERT_GT(pairs.size(), 10u);
+  size_t failures = 0;
+  for (size_t k = 0; k < pairs.size(); ++k) {
+    const nlohmann::json& p = adjacent[k];
+    const Row& r = pairs[k];
+    EXPECT_EQ(r.attrs.at("data-i"), std::to_string(p["i"].get<int>()));
+    EXPECT_EQ(r.attrs.at("data-j"), std::to_string(p["j"].get<int>()));
+    EXPECT_EQ(r.attrs.at("data-success"), p["success"].get<bool>() ? "1" : "0");
+    ASSERT_GE(r.cells.size(), 9u);
+    EXPECT_DOUBLE_EQ(std::stod(r.cells[5]), p["correction_px"][0].get<double>()) << k;
+    EXPECT_DOUBLE_EQ(std::stod(r.cells[6]), p["correction_px"][1].get<double>()) << k;
+    EXPECT_DOUBLE_EQ(std::stod(r.cells[8]), p["e_grad"].get<double>()) << k;
+    failures += !p["success"].get<bool>();
+  }
+  EXPECT_EQ(TableRows(dom, "failures").size(), failures);
+  // The summary figures and the direction drifts.
+  const auto summary = TableRows(dom, "summary");
+  ASSERT_FALSE(summary.empty());
+  EXPECT_DOUBLE_EQ(std::stod(summary[0].cells[1]), diagnosis["summary"]["correction_px"]["norm"]["median"].get<double>());
+  const auto directions = TableRows(dom, "directions");
+  ASSERT_EQ(directions.size(), 2u);
+  EXPECT_DOUBLE_EQ(std::stod(directions[0].cells[3]),
+                   diagnosis["summary"]["by_direction"]["forward"]["drift_px_per_step"][0].get<double>());
+  // The scale error the fit found: the simulated 0.4 % within its spread.
+  const auto fit = TableRows(dom, "drift-fit");
+  ASSERT_EQ(fit.size(), 2u);
+  EXPECT_NEAR(std::stod(fit[0].cells[1]), 0.4, 0.2) << "percent";
+  // The verdict, and the history's: the trend holds this robot's three scans, this one marked.
+  const auto health = TableRows(dom, "health");
+  ASSERT_EQ(health.size(), 5u);
+  std::set<std::string> rules;
+  for (const Row& r : health) rules.insert(r.attrs.at("data-rule"));
+  EXPECT_EQ(rules, (std::set<std::string>{"registration_success", "odometry_drift", "odometry_correction", "mount_affine",
+                                           "scan_pairs"}));
+  EXPECT_NE(dom.find("the daemon recorded: registration=OK odometry=WARN(drift)"), std::string::npos);
+  const auto trend = TableRows(dom, "trend");
+  ASSERT_EQ(trend.size(), 3u);
+  EXPECT_EQ(trend[2].attrs.at("data-scan"), "page");
+  EXPECT_EQ(trend[2].attrs.at("data-this"), "1");
+  EXPECT_DOUBLE_EQ(std::stod(trend[0].cells[2]), 0.5);
+
+  // A screenshot: the comb is drawn, not a blank canvas.
+  const fs::path shot = artifacts / "report-page.png";
+  fs::remove(shot);
+  ASSERT_EQ(browser.Run("--window-size=1280,1400 --screenshot=" + shot.string(), url, dir / "shot.txt"), 0);
+  const cv::Mat image = cv::imread(shot.string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(image.empty()) << shot;
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(image(cv::Rect(40, 450, 1000, 400)), mean, stddev);
+  EXPECT_GT(stddev[0], 10.0) << shot << " looks blank";
+  (*server)->Stop();
+
+  // Only the page and its two uPlot files were asked for, all found; the
+  // browser logged nothing.
+  std::set<std::string> targets;
+  for (const auto& e : requests) {
+    if (e.target == "/favicon.ico") continue;
+    EXPECT_EQ(e.status, 200) << e.method << " " << e.target;
+    targets.insert(e.target);
+  }
+  EXPECT_EQ(targets, (std::set<std::string>{"/index.html", "/uplot/uPlot.iife.min.js", "/uplot/uPlot.min.css"}));
+  const auto console = testing::ConsoleLines(browser.log);
+  EXPECT_TRUE(console.empty()) << console.size() << " console lines, first: " << console.front();
+}
+
+// A dirty patch of glass over part of two rows: the pairs the page marks as
+// not accepted are the pairs of the blurred frames, clustered there.
+TEST(ReportPage, ADirtyPatchShowsAsItsFailedPairs) {
+  const auto chromium = testing::Chromium();
+  if (!chromium) GTEST_SKIP() << "chromium is not installed (apt-get install chromium)";
+  const fs::path dir = testing::TempDir("report-dirty");
+  auto o = sim::SimOptions::Preset("small");
+  ASSERT_TRUE(o.ok());
+  o->seed = 9;
+  o->scan_id = "dirty";
+  o->lighting.dirty_patch_mm = std::array<double, 4>{20, -5, 60, 20};
+  ASSERT_TRUE(sim::WriteSimScan(*o, dir / "scan", 2).ok());
+  const sim::SimScan sim(*o);
+  std::set<int> blurred;
+  for (size_t k = 0; k < sim.frame_count(); ++k)
+    if (sim.InDirtyPatch(k)) blurred.insert(int(k));
+  ASSERT_GE(blurred.size(), 6u);
+  ASSERT_LE(blurred.size(), 12u);
+  ASSERT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --out " + (dir / "diag").string() + " --quiet"), 0);
+  ASSERT_EQ(RunCli("report " + (dir / "scan").string() + " " + (dir / "diag").string() + " --out " +
+                   (dir / "report").string()),
+            0);
+  testing::HeadlessChromium browser{*chromium, dir / "profile", dir / "chromium.log"};
+  ASSERT_EQ(browser.Run("--dump-dom", "file://" + (dir / "report" / "index.html").string(), dir / "dom.html"), 0);
+  const std::string dom = ReadAll(dir / "dom.html");
+  ASSERT_EQ(testing::ElementAttribute(dom, "status", "data-errors"), "0");
+  std::set<std::pair<int, int>> marked, both_blurred;
+  for (const Row& r : TableRows(dom, "failures")) marked.insert({std::stoi(r.attrs.at("data-i")), std::stoi(r.attrs.at("data-j"))});
+  for (const Row& r : TableRows(dom, "pairs")) {
+    const int i = std::stoi(r.attrs.at("data-i")), j = std::stoi(r.attrs.at("data-j"));
+    if (blurred.count(i) && blurred.count(j)) both_blurred.insert({i, j});
+  }
+  ASSERT_FALSE(marked.empty());
+  for (const auto& [i, j] : marked)
+    EXPECT_TRUE(blurred.count(i) || blurred.count(j)) << "pair " << i << "-" << j << " failed outside the dirty patch";
+  size_t caught = 0;
+  for (const auto& p : both_blurred) caught += marked.count(p);
+  EXPECT_GE(4 * caught, 3 * both_blurred.size()) << caught << " of " << both_blurred.size()
+                                                   << " pairs inside the patch marked";
+}
+
+TEST(ReportCommand, RefusesAnotherScansDiagnosisAndMissingInput) {
+  const fs::path dir = testing::TempDir("report-cli");
+  ASSERT_EQ(RunCli("sim --preset small --quiet --rows 2 --cols 4 --scan-id one --out " + (dir / "one").string()), 0);
+  ASSERT_EQ(RunCli("sim --preset small --quiet --rows 2 --cols 4 --scan-id two --out " + (dir / "two").string()), 0);
+  ASSERT_EQ(RunCli("diagnose " + (dir / "one").string() + " --out " + (dir / "d1").string() + " --quiet"), 0);
+  EXPECT_EQ(RunCli("report " + (dir / "two").string() + " " + (dir / "d1").string() + " --out " + (dir / "r").string()), 1);
+  EXPECT_FALSE(fs::exists(dir / "r" / "index.html"));
+  EXPECT_EQ(RunCli("report " + (dir / "one").string() + " " + (dir / "missing").string() + " --out " +
+                   (dir / "r").string()),
+            1);
+  EXPECT_EQ(RunCli("report " + (dir / "one").string() + " " + (dir / "d1").string() + " --history " +
+                   (dir / "no.db").string() + " --out " + (dir / "r").string()),
+            1);
+  EXPECT_EQ(RunCli("report " + (dir / "one").string() + " " + (dir / "d1").string() + " --out " + (dir / "r").string()), 0);
+  EXPECT_TRUE(fs::exists(dir / "r" / "index.html"));
+}
+
+}  // namespace
+}  // namespace combwatch
