@@ -25,24 +25,6 @@ void PrintIssues(const std::vector<ScanIssue>& issues) {
 
 int HardwareThreads() { return int(std::max(1u, std::thread::hardware_concurrency())); }
 
-Result<fs::path> FindWebLibrary(const std::string& name, const std::string& required_file) {
-  std::vector<fs::path> candidates;
-  if (const char* env = std::getenv("COMBWATCH_WEB_DIR")) candidates.push_back(fs::path(env) / name);
-  std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
-    candidates.push_back(exe.parent_path() / "web" / name);
-    candidates.push_back(exe.parent_path().parent_path() / "share" / "combwatch" / "web" / name);
-  }
-  std::string looked;
-  for (const auto& c : candidates) {
-    if (fs::is_regular_file(c / required_file, ec)) return c;
-    looked += (looked.empty() ? "" : ", ") + c.string();
-  }
-  return Error{"the " + name + " web library is not installed (looked in " + looked +
-               "); build the combwatch_web target or set COMBWATCH_WEB_DIR"};
-}
-
 Result<fs::path> FindViewerDir() { return FindWebLibrary("openseadragon", "openseadragon.min.js"); }
 
 Status WriteText(const fs::path& path, const std::string& text) { return WriteFileAtomically(path, text); }

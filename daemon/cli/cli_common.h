@@ -14,6 +14,7 @@
 
 #include "core/result.h"
 #include "core/scan/scan.h"
+#include "daemon/process/web_library.h"
 
 namespace combwatch::cli {
 
@@ -35,10 +36,6 @@ int HardwareThreads();
 // The OpenSeadragon build the map page copies: $COMBWATCH_WEB_DIR/openseadragon,
 // else web/openseadragon beside the binary (build tree), else
 // ../share/combwatch/web/openseadragon (installed). An error lists where it looked.
-// A front-end library fetched by the combwatch_web target (web/<name>/ next to
-// the binary, share/combwatch/web/<name>/ when installed, or
-// $COMBWATCH_WEB_DIR/<name>), checked by one file it must hold.
-Result<std::filesystem::path> FindWebLibrary(const std::string& name, const std::string& required_file);
 Result<std::filesystem::path> FindViewerDir();  // OpenSeadragon
 
 // Writes through a temporary file and a rename: readers never see half a file.

@@ -26,20 +26,6 @@ void Bind(CLI::App& c, ReportArgs& a) {
   c.add_option("--out", a.out, "Output directory (index.html, uplot/, diagnostics.json)")->required();
 }
 
-TrendPoint PointOf(const ScanRecord& r) {
-  TrendPoint p;
-  p.scan_id = r.scan_id;
-  p.end_ns = r.end_ns;
-  const ScanSummary& s = r.summary;
-  p.success_ratio = s.visible_pairs > 0 ? s.success_ratio_visible : s.success_ratio;
-  p.correction_median_px = s.correction_norm.median;
-  p.drift_forward_px = s.forward.drift_px_per_step;
-  p.drift_reverse_px = s.reverse.drift_px_per_step;
-  p.affine_deviation_median = s.affine_deviation.median;
-  p.worst_health = r.worst_health;
-  return p;
-}
-
 int Run(const ReportArgs& a) {
   auto scan = LoadScan(a.scan);
   if (!scan.ok()) return Fail(scan.error().message);
@@ -90,7 +76,7 @@ int Run(const ReportArgs& a) {
     }
     auto rows = (*db)->Scans(q);
     if (!rows.ok()) return Fail(rows.error().message);
-    for (const ScanRecord& r : *rows) inputs.trend.push_back(PointOf(r));
+    for (const ScanRecord& r : *rows) inputs.trend.push_back(TrendPointOf(r.scan_id, r.end_ns, r.summary, r.worst_health));
   }
   auto plots = FindWebLibrary("uplot", "uPlot.iife.min.js");
   if (!plots.ok()) return Fail(plots.error().message);

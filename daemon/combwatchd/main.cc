@@ -16,6 +16,7 @@
 #include "daemon/lifecycle/daemon.h"
 #include "daemon/log/logger.h"
 #include "daemon/process/memory.h"
+#include "daemon/process/web_library.h"
 
 namespace fs = std::filesystem;
 using namespace combwatch;
@@ -118,6 +119,11 @@ int main(int argc, char** argv) {
   options.wait_for_mapping = wait_mapping;
   options.replay_gap_ms = replay_gap_ms;
   options.version = kVersion;
+  if (auto plots = FindWebLibrary("uplot", "uPlot.iife.min.js"); plots.ok()) {
+    options.report_plots_dir = *plots;
+  } else {
+    log.Warn("daemon", "no scan reports: " + plots.error().message);
+  }
   if (!replay_faults.empty()) {
     auto faults = drivers::LoadReplayFaults(replay_faults);
     if (!faults.ok()) {

@@ -38,6 +38,8 @@ struct DaemonOptions {
   std::string version = kVersion;
   drivers::ReplayFaults replay_faults;   // fault injection for the reliability tests (--replay-faults)
   int replay_gap_ms = 0;                 // replay: idle time between scans (--replay-gap-ms; the soak samples there)
+  // uPlot for the scan reports (FindWebLibrary); empty: no report is written.
+  std::filesystem::path report_plots_dir;
 };
 
 // Runs until SIGTERM/SIGINT (or the end of a replay with exit_after_replay).

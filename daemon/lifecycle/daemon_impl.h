@@ -43,6 +43,7 @@
 #include "diagnostics/health/health.h"
 #include "diagnostics/history/history.h"
 #include "diagnostics/metrics/metrics.h"
+#include "diagnostics/report/report.h"
 #include "drivers/aravis/aravis_camera.h"
 #include "drivers/gpio/gpio_lines.h"
 #include "drivers/replay/replay.h"
@@ -172,6 +173,7 @@ class Daemon {
 
   // Finisher helpers.
   void Conclude(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason);
+  void WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record);
   void ApplyRetention();
   void RecoverPartialScans();
   void FlushHistory();

@@ -105,6 +105,7 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
   if (metrics_) metrics_->PublishHealth(verdict);
   rec.health = verdict.Summary();
   rec.worst_health = ComponentStatusName(verdict.Worst());
+  if (o.diagnosis) WriteScanReport(*o.diagnosis, rec);
 
   if (metrics_ && o.counters.frames_rejected)
     metrics_->AddFramesDropped("wrong_format", o.counters.frames_rejected);
@@ -122,6 +123,45 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
   }
   FlushHistory();
   ApplyRetention();
+}
+
+// The operator's page of the scan (docs/report.md) beside its
+// diagnostics.json: the verdict just recorded, the history's trend of this
+// robot and side with this scan last. A page that cannot be written is
+// logged; the scan and its figures are not affected.
+void Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record) {
+  if (options_.report_plots_dir.empty()) return;
+  auto scan = LoadScan(record.spool_dir);
+  if (!scan.ok()) {
+    log_.Warn("report", "no report: " + scan.error().message, record.scan_id);
+    return;
+  }
+  ReportInputs in;
+  in.scan = &*scan;
+  in.diagnosis = &diagnosis;
+  in.recorded_health = record.health;
+  in.row_change_fraction = config_.diagnostics.row_change_fraction;
+  {
+    std::lock_guard<std::mutex> lock(thresholds_mutex_);
+    in.thresholds = thresholds_;
+  }
+  if (history_) {
+    HistoryQuery q;
+    q.robot = record.robot;
+    q.side = record.side;
+    q.last = 29;
+    q.complete_with_summary = true;
+    q.to_ns = record.end_ns;
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    if (auto rows = history_->Scans(q); rows.ok()) {
+      for (const ScanRecord& r : *rows) {
+        if (r.scan_id != record.scan_id) in.trend.push_back(TrendPointOf(r.scan_id, r.end_ns, r.summary, r.worst_health));
+      }
+    }
+  }
+  in.trend.push_back(TrendPointOf(record.scan_id, record.end_ns, diagnosis.summary, record.worst_health));
+  if (Status st = WriteReport(in, diagnostics_dir_ / record.scan_id, options_.report_plots_dir); !st)
+    log_.Warn("report", "no report: " + st.error().message, record.scan_id);
 }
 
 std::optional<double> Daemon::RecentBestSuccess(int64_t end_ns, const std::string& except_scan_id,

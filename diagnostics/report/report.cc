@@ -139,6 +139,20 @@ nlohmann::json Trend(const ReportInputs& in) {
 
 }  // namespace
 
+TrendPoint TrendPointOf(const std::string& scan_id, int64_t end_ns, const ScanSummary& s,
+                        const std::string& worst_health) {
+  TrendPoint p;
+  p.scan_id = scan_id;
+  p.end_ns = end_ns;
+  p.success_ratio = s.visible_pairs > 0 ? s.success_ratio_visible : s.success_ratio;
+  p.correction_median_px = s.correction_norm.median;
+  p.drift_forward_px = s.forward.drift_px_per_step;
+  p.drift_reverse_px = s.reverse.drift_px_per_step;
+  p.affine_deviation_median = s.affine_deviation.median;
+  p.worst_health = worst_health;
+  return p;
+}
+
 std::array<AxisDrift, 2> FitDrift(const Diagnosis& diagnosis, const std::array<double, 2>& min_step_rms_px) {
   std::array<AxisDrift, 2> fits;
   for (int axis = 0; axis < 2; ++axis) {

@@ -37,6 +37,10 @@ struct TrendPoint {
   std::string worst_health;         // as recorded by the daemon ("" when not recorded)
 };
 
+// A scan's point of the trend from its summary (the history's row).
+TrendPoint TrendPointOf(const std::string& scan_id, int64_t end_ns, const ScanSummary& summary,
+                        const std::string& worst_health);
+
 // The gantry's odometry errors, as far as one scan shows them (docs/report.md).
 //
 // Scale: the reported step is (1 + scale_error) times the visual one, so an

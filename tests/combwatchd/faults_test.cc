@@ -133,6 +133,19 @@ TEST(DaemonFaults, DroppedAndWrongSizeFramesAreCountedAndTheRestRecorded) {
   ASSERT_TRUE(d);
   EXPECT_EQ(d->summary.frames, 22u);
   EXPECT_GT(d->summary.successes, 0u);
+  // The operator's page beside diagnostics.json, with the verdict the
+  // history row holds (docs/report.md).
+  const std::string page = testing::ReadFile(r.state / "diagnostics/frames/index.html");
+  EXPECT_NE(page.find("\"scan_id\":\"frames\""), std::string::npos);
+  EXPECT_NE(page.find("\"source\":\"history\""), std::string::npos);
+  EXPECT_TRUE(fs::exists(r.state / "diagnostics/frames/uplot/uPlot.iife.min.js"));
+  auto h = HistoryDb::Open(r.state / "history.db", {.read_only = true});
+  ASSERT_TRUE(h.ok());
+  auto row = (*h)->FindScan("frames");
+  ASSERT_TRUE(row.ok() && *row);
+  EXPECT_FALSE((*row)->health.empty());
+  EXPECT_NE(page.find("\"recorded\":" + nlohmann::json((*row)->health).dump()), std::string::npos)
+      << "the page quotes the history's verdict";
 }
 
 // camera.frame_timeout_ms: frames 1..5 of the first row never come (1.5 s
