@@ -46,6 +46,16 @@ constexpr std::optional<E> EnumFromName(std::string_view name) {
   return std::nullopt;
 }
 
+// *out = the value named `name`; false (and *out untouched) for any other
+// word or a null out. The body of every ParseX of the tree.
+template <typename E>
+constexpr bool ParseEnum(std::string_view name, E* out) {
+  const std::optional<E> v = EnumFromName<E>(name);
+  if (!v || !out) return false;
+  *out = *v;
+  return true;
+}
+
 // "none, binary or distance": for error messages and --help.
 template <typename E>
 std::string EnumNameList(std::string_view last_separator = " or ") {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <fstream>
 #include <map>
 #include <mutex>
 #include <numeric>
@@ -359,6 +360,20 @@ nlohmann::json ToJson(const Diagnosis& d) {
   for (const ScanIssue& i : d.issues) issues.push_back(i.ToString());
   return {{"format", kDiagnosticsFormat}, {"scan_id", d.scan_id}, {"robot", d.robot},   {"side", d.side},
           {"heatmaps", d.heatmap_source}, {"pairs", pairs},       {"summary", summary}, {"issues", issues}};
+}
+
+Result<Diagnosis> ReadDiagnosisFile(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) return Error{path.string() + ": cannot read"};
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::exception& e) {
+    return Error{path.string() + ": " + e.what()};
+  }
+  auto d = DiagnosisFromJson(j);
+  if (!d.ok()) return Error{path.string() + ": " + d.error().message};
+  return d;
 }
 
 Result<Diagnosis> DiagnosisFromJson(const nlohmann::json& j) {

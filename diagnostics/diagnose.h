@@ -48,12 +48,7 @@ inline constexpr EnumName<HeatmapSource> kHeatmapSourceNames[] = {
     {HeatmapSource::kNone, "none"}};
 constexpr std::span<const EnumName<HeatmapSource>> EnumNames(HeatmapSource) { return kHeatmapSourceNames; }
 inline const char* HeatmapSourceName(HeatmapSource v) { return NameOf(v); }
-inline bool ParseHeatmapSource(const std::string& name, HeatmapSource* out) {  // false on any other word (or no out)
-  const auto v = EnumFromName<HeatmapSource>(name);
-  if (!v || !out) return false;
-  *out = *v;
-  return true;
-}
+inline bool ParseHeatmapSource(const std::string& name, HeatmapSource* out) { return ParseEnum(name, out); }
 
 struct DiagnoseOptions {
   int neighbours = 2;  // N_r: pairs (k, k+1 .. k+N_r) within a row; >= 2 enables the triangle check
@@ -82,12 +77,7 @@ inline constexpr EnumName<Consistency> kConsistencyNames[] = {
     {Consistency::kContradicted, "contradicted"}, {Consistency::kUncorroborated, "uncorroborated"}};
 constexpr std::span<const EnumName<Consistency>> EnumNames(Consistency) { return kConsistencyNames; }
 inline const char* ConsistencyName(Consistency v) { return NameOf(v); }
-inline bool ParseConsistency(const std::string& name, Consistency* out) {  // false on any other word (or no out)
-  const auto v = EnumFromName<Consistency>(name);
-  if (!v || !out) return false;
-  *out = *v;
-  return true;
-}
+inline bool ParseConsistency(const std::string& name, Consistency* out) { return ParseEnum(name, out); }
 
 struct PairDiagnosis {
   int i = 0, j = 0;       // frame indices (frames.csv index)
@@ -176,6 +166,8 @@ ScanSummary Summarise(const Scan& scan, const RowAssignment& rows, const std::ve
 // diagnostics.json (combwatch-diagnostics/1) and its reader.
 nlohmann::json ToJson(const Diagnosis& diagnosis);
 Result<Diagnosis> DiagnosisFromJson(const nlohmann::json& json);
+// Reads a diagnostics.json; errors name the file.
+Result<Diagnosis> ReadDiagnosisFile(const std::filesystem::path& path);
 
 // The short human summary `combwatch diagnose` prints.
 std::string FormatSummary(const Diagnosis& diagnosis);

@@ -17,12 +17,7 @@ inline constexpr EnumName<ScanOutcome> kScanOutcomeNames[] = {
     {ScanOutcome::kFailed, "failed"}};
 constexpr std::span<const EnumName<ScanOutcome>> EnumNames(ScanOutcome) { return kScanOutcomeNames; }
 inline const char* ScanOutcomeName(ScanOutcome v) { return NameOf(v); }
-inline bool ParseScanOutcome(const std::string& name, ScanOutcome* out) {  // false on any other word (or no out)
-  const auto v = EnumFromName<ScanOutcome>(name);
-  if (!v || !out) return false;
-  *out = *v;
-  return true;
-}
+inline bool ParseScanOutcome(const std::string& name, ScanOutcome* out) { return ParseEnum(name, out); }
 
 enum class MappingOutcome { kDone, kFailed };
 inline constexpr EnumName<MappingOutcome> kMappingOutcomeNames[] = {

@@ -3,6 +3,7 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 
 #include <cstdlib>
 #include <fstream>
@@ -15,6 +16,12 @@
 
 namespace combwatch::testing {
 namespace fs = std::filesystem;
+
+int RunCombwatch(const std::string& args) {
+  const std::string cmd = BinaryPath("combwatch").string() + " " + args + " >/dev/null 2>&1";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
 
 size_t SmallPresetMapCandidates() {
   const fs::path report = fs::path(COMBWATCH_SOURCE_DIR) / "tests/regression/expected/sim-can/map/report.json";

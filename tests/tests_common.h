@@ -27,6 +27,10 @@ std::string RawHttp(int port, const std::string& request);
 // count chunks or pairs of a small scan follow one checked-in figure.
 size_t SmallPresetMapCandidates();
 
+// Runs the built combwatch with `args` (one shell word string, output
+// discarded); its exit status, -1 when it did not exit normally.
+int RunCombwatch(const std::string& args);
+
 // Path of a built binary (e.g. "combwatch") in the build tree.
 std::filesystem::path BinaryPath(const std::string& name);
 

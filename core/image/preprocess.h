@@ -35,12 +35,7 @@ inline constexpr EnumName<ContrastMethod> kContrastMethodNames[] = {
     {ContrastMethod::kClahe, "clahe"}, {ContrastMethod::kLocal, "local"}, {ContrastMethod::kNone, "none"}};
 constexpr std::span<const EnumName<ContrastMethod>> EnumNames(ContrastMethod) { return kContrastMethodNames; }
 inline const char* ContrastMethodName(ContrastMethod v) { return NameOf(v); }
-inline bool ParseContrastMethod(const std::string& name, ContrastMethod* out) {  // false on any other word (or no out)
-  const auto v = EnumFromName<ContrastMethod>(name);
-  if (!v || !out) return false;
-  *out = *v;
-  return true;
-}
+inline bool ParseContrastMethod(const std::string& name, ContrastMethod* out) { return ParseEnum(name, out); }
 
 struct PreprocessOptions {
   ContrastMethod contrast = ContrastMethod::kLocal;

@@ -7,6 +7,8 @@
 #include <atomic>
 #include <cerrno>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 
 namespace combwatch {
 
@@ -16,6 +18,15 @@ Error WriteError(const fs::path& path, const std::string& what, int err) {
   std::string message = what + ": " + std::strerror(err);
   if (const char* name = ::strerrorname_np(err)) message += std::string(" (") + name + ")";
   return Error::At(path.string(), 0, message);
+}
+
+Status CopyFileAtomically(const fs::path& from, const fs::path& to, const AtomicWriteOptions& options) {
+  std::ifstream in(from, std::ios::binary);
+  if (!in) return Error{from.string() + ": cannot read"};
+  std::ostringstream bytes;
+  bytes << in.rdbuf();
+  if (in.bad()) return Error{from.string() + ": read failed"};
+  return WriteFileAtomically(to, bytes.str(), options);
 }
 
 Status SyncDirectory(const fs::path& dir) {

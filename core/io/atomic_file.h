@@ -34,6 +34,11 @@ struct AtomicWriteOptions {
 Status WriteFileAtomically(const std::filesystem::path& path, std::string_view bytes,
                            const AtomicWriteOptions& options = {});
 
+// The bytes of `from`, written to `to` as WriteFileAtomically does; an error
+// names `from` when it cannot be read.
+Status CopyFileAtomically(const std::filesystem::path& from, const std::filesystem::path& to,
+                          const AtomicWriteOptions& options = {});
+
 // fsync of a directory: makes the renames and creations inside it durable.
 Status SyncDirectory(const std::filesystem::path& dir);
 

@@ -27,12 +27,7 @@ inline constexpr EnumName<WeightScheme> kWeightSchemeNames[] = {
     {WeightScheme::kNone, "none"}, {WeightScheme::kBinary, "binary"}, {WeightScheme::kDistance, "distance"}};
 constexpr std::span<const EnumName<WeightScheme>> EnumNames(WeightScheme) { return kWeightSchemeNames; }
 inline const char* WeightSchemeName(WeightScheme v) { return NameOf(v); }
-inline bool ParseWeightScheme(const std::string& name, WeightScheme* out) {  // false on any other word (or no out)
-  const auto v = EnumFromName<WeightScheme>(name);
-  if (!v || !out) return false;
-  *out = *v;
-  return true;
-}
+inline bool ParseWeightScheme(const std::string& name, WeightScheme* out) { return ParseEnum(name, out); }
 
 struct WeightOptions {
   WeightScheme scheme = WeightScheme::kDistance;

@@ -1,6 +1,5 @@
 // combwatch evaluate: compare outputs with the scan's truth.csv.
 #include <cstdio>
-#include <fstream>
 
 #include "core/mapping/map_job.h"
 #include "daemon/cli/cli_common.h"
@@ -25,16 +24,8 @@ void Bind(CLI::App& c, EvaluateArgs& a) {
 }
 
 int EvaluateDiagnosis(const Scan& scan, const fs::path& path, double wrong_px) {
-  std::ifstream in(path);
-  if (!in) return Fail(path.string() + ": cannot read");
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const nlohmann::json::exception& e) {
-    return Fail(path.string() + ": " + e.what());
-  }
-  auto d = DiagnosisFromJson(j);
-  if (!d.ok()) return Fail(path.string() + ": " + d.error().message);
+  auto d = ReadDiagnosisFile(path);
+  if (!d.ok()) return Fail(d.error().message);
   auto ev = Evaluate(scan, *d, wrong_px);
   if (!ev.ok()) return Fail(ev.error().message);
   std::printf("%s", ev->ToText().c_str());

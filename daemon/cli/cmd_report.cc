@@ -1,7 +1,7 @@
 // combwatch report: the operator's page of one scan (diagnostics/report).
 #include <cstdio>
-#include <fstream>
 
+#include "core/io/atomic_file.h"
 #include "daemon/cli/cli_common.h"
 #include "diagnostics/diagnose.h"
 #include "diagnostics/history/history.h"
@@ -30,16 +30,8 @@ int Run(const ReportArgs& a) {
   auto scan = LoadScan(a.scan);
   if (!scan.ok()) return Fail(scan.error().message);
   const fs::path diag_path = fs::path(a.diag_dir) / "diagnostics.json";
-  std::ifstream in(diag_path);
-  if (!in) return Fail(diag_path.string() + ": cannot read");
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const nlohmann::json::exception& e) {
-    return Fail(diag_path.string() + ": " + e.what());
-  }
-  auto diagnosis = DiagnosisFromJson(j);
-  if (!diagnosis.ok()) return Fail(diag_path.string() + ": " + diagnosis.error().message);
+  auto diagnosis = ReadDiagnosisFile(diag_path);
+  if (!diagnosis.ok()) return Fail(diagnosis.error().message);
   if (diagnosis->scan_id != scan->meta.scan_id)
     return Fail(diag_path.string() + ": the diagnosis of scan " + diagnosis->scan_id + ", not of " + scan->meta.scan_id);
 
@@ -81,10 +73,9 @@ int Run(const ReportArgs& a) {
   auto plots = FindWebLibrary("uplot", "uPlot.iife.min.js");
   if (!plots.ok()) return Fail(plots.error().message);
   if (Status st = WriteReport(inputs, a.out, *plots); !st) return Fail(st.error().message);
-  // The page links diagnostics.json beside it: the copy that was drawn.
-  std::ostringstream text;
-  text << j.dump(1) << "\n";
-  if (Status st = WriteText(fs::path(a.out) / "diagnostics.json", text.str()); !st) return Fail(st.error().message);
+  // The page links diagnostics.json beside it: the file that was drawn.
+  if (Status st = CopyFileAtomically(diag_path, fs::path(a.out) / "diagnostics.json"); !st)
+    return Fail(st.error().message);
   std::printf("%s\n", (fs::path(a.out) / "index.html").string().c_str());
   return defects ? kExitInputDefects : 0;
 }

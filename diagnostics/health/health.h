@@ -75,12 +75,7 @@ inline constexpr EnumName<Component> kComponentNames[] = {
 constexpr std::span<const EnumName<Component>> EnumNames(Component) { return kComponentNames; }
 static_assert(std::size(kComponentNames) == kComponentCount);
 inline const char* ComponentName(Component v) { return NameOf(v); }
-inline bool ParseComponent(const std::string& name, Component* out) {  // false on any other word (or no out)
-  const auto v = EnumFromName<Component>(name);
-  if (!v || !out) return false;
-  *out = *v;
-  return true;
-}
+inline bool ParseComponent(const std::string& name, Component* out) { return ParseEnum(name, out); }
 
 // The levels of every rule. Ratios and free space are bad when *below* their
 // level, everything else when *above*; an error level is at least as far out
@@ -135,12 +130,7 @@ inline constexpr EnumName<HealthRule> kHealthRuleNames[] = {
 constexpr std::span<const EnumName<HealthRule>> EnumNames(HealthRule) { return kHealthRuleNames; }
 static_assert(std::size(kHealthRuleNames) == kHealthRuleCount);
 inline const char* HealthRuleName(HealthRule v) { return NameOf(v); }
-inline bool ParseHealthRule(const std::string& name, HealthRule* out) {  // false on any other word (or no out)
-  const auto v = EnumFromName<HealthRule>(name);
-  if (!v || !out) return false;
-  *out = *v;
-  return true;
-}
+inline bool ParseHealthRule(const std::string& name, HealthRule* out) { return ParseEnum(name, out); }
 Component RuleComponent(HealthRule rule);      // the component the rule judges
 
 

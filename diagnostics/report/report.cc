@@ -1,8 +1,6 @@
 #include "diagnostics/report/report.h"
 
 #include <cmath>
-#include <fstream>
-#include <sstream>
 
 #include <Eigen/Dense>
 
@@ -29,7 +27,6 @@ nlohmann::json AxisJson(const AxisDrift& f) {
 // t = mm_to_px * position). Unplaced frames are null.
 nlohmann::json Frames(const ReportInputs& in, std::string* source) {
   const Scan& scan = *in.scan;
-  const auto& m = scan.meta.mm_to_px;
   nlohmann::json frames = nlohmann::json::array();
   const bool use_map = !in.map_poses.empty();
   *source = use_map ? (in.map_label.empty() ? std::string("map") : in.map_label) : "odometry";
@@ -38,11 +35,11 @@ nlohmann::json Frames(const ReportInputs& in, std::string* source) {
     std::optional<Affine2> pose;
     if (use_map) {
       if (index >= 0 && size_t(index) < in.map_poses.size()) pose = in.map_poses[size_t(index)];
-    } else if (k < scan.frame_position_mm.size() && scan.frame_position_mm[k]) {
-      const auto& p = *scan.frame_position_mm[k];
-      pose = Affine2::Translation(m[0] * p[0] + m[1] * p[1], m[2] * p[0] + m[3] * p[1]);
+    } else if (const auto t = scan.OdometryPx(k)) {
+      pose = Affine2::Translation((*t)[0], (*t)[1]);
     }
-    nlohmann::json f = {{"index", index}, {"t_s", double(scan.frames[k].timestamp_ns - scan.frames.front().timestamp_ns) * 1e-9}};
+    const double t_s = double(scan.frames[k].timestamp_ns - scan.frames.front().timestamp_ns) * 1e-9;
+    nlohmann::json f = {{"index", index}, {"t_s", t_s}};
     f["pose"] = pose ? nlohmann::json(pose->ToArray()) : nlohmann::json(nullptr);
     frames.push_back(std::move(f));
   }
@@ -196,22 +193,20 @@ BacklashFit FitBacklash(const Scan& scan, const std::vector<std::optional<Affine
   BacklashFit f;
   if (map_poses.empty()) return f;
   const RowAssignment rows = AssignRows(scan, row_change_fraction);
-  const auto& m = scan.meta.mm_to_px;
   std::vector<std::array<double, 4>> samples;  // 1, x, reverse, d
-  bool both = false, saw_fwd = false, saw_rev = false;
+  bool saw_fwd = false, saw_rev = false;
   for (size_t k = 0; k < scan.frames.size(); ++k) {
     const int index = scan.frames[k].index, row = rows.row_of[k];
     if (row < 0 || index < 0 || size_t(index) >= map_poses.size() || !map_poses[size_t(index)]) continue;
-    if (k >= scan.frame_position_mm.size() || !scan.frame_position_mm[k]) continue;
-    const auto& p = *scan.frame_position_mm[k];
-    const double x = m[0] * p[0] + m[1] * p[1];
+    const auto odometry = scan.OdometryPx(k);
+    if (!odometry) continue;
+    const double x = (*odometry)[0];
     const bool reverse = rows.row_direction[size_t(row)] < 0;
     (reverse ? saw_rev : saw_fwd) = true;
     samples.push_back({1.0, x, reverse ? 1.0 : 0.0, map_poses[size_t(index)]->tx - x});
   }
-  both = saw_fwd && saw_rev;
   f.frames = samples.size();
-  if (!both || samples.size() < 6) return f;
+  if (!saw_fwd || !saw_rev || samples.size() < 6) return f;
   Eigen::MatrixXd A(samples.size(), 3);
   Eigen::VectorXd b(samples.size());
   for (size_t r = 0; r < samples.size(); ++r) {
@@ -268,11 +263,8 @@ Status WriteReport(const ReportInputs& in, const fs::path& out_dir, const fs::pa
   fs::create_directories(out_dir / "uplot", ec);
   if (ec) return Error{"cannot create " + (out_dir / "uplot").string() + ": " + ec.message()};
   for (const char* name : {"uPlot.iife.min.js", "uPlot.min.css", "LICENSE.txt"}) {
-    std::ifstream src(plots_dir / name, std::ios::binary);
-    if (!src) return Error{(plots_dir / name).string() + ": cannot read (the uPlot build of the combwatch_web target)"};
-    std::ostringstream bytes;
-    bytes << src.rdbuf();
-    if (Status st = WriteFileAtomically(out_dir / "uplot" / name, bytes.str()); !st) return st;
+    if (Status st = CopyFileAtomically(plots_dir / name, out_dir / "uplot" / name); !st)
+      return Error{st.error().message + " (the uPlot build of the combwatch_web target)"};
   }
   const std::string title = "combwatch report: " + in.scan->meta.scan_id;
   return WriteFileAtomically(out_dir / "index.html", ReportPageHtml(EscapeHtml(title), ScriptSafeJson(ReportData(in))));

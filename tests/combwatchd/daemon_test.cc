@@ -44,11 +44,8 @@ Diagnosis DiagnoseWithCli(const fs::path& scan, const std::string& name) {
   const fs::path out = testing::TempDir("daemon_diag_" + name);
   const pid_t pid = testing::Spawn({Bin("combwatch"), "diagnose", scan.string(), "--out", out.string(), "-q"});
   EXPECT_EQ(testing::WaitExit(pid, 120s), std::optional<int>(0));
-  std::ifstream in(out / "diagnostics.json");
-  nlohmann::json j;
-  in >> j;
-  auto d = DiagnosisFromJson(j);
-  EXPECT_TRUE(d.ok());
+  auto d = ReadDiagnosisFile(out / "diagnostics.json");
+  EXPECT_TRUE(d.ok()) << d.error().message;
   return d.ok() ? *d : Diagnosis{};
 }
 

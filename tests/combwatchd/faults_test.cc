@@ -96,12 +96,15 @@ DaemonRun Replay(const fs::path& work, const std::vector<fs::path>& scans, const
   return r;
 }
 
+// DIR/combwatchd.toml holding `toml` (DIR created); its path, for --config.
+fs::path ConfigFile(const fs::path& dir, const std::string& toml) {
+  fs::create_directories(dir);
+  std::ofstream(dir / "combwatchd.toml") << toml;
+  return dir / "combwatchd.toml";
+}
+
 std::optional<Diagnosis> DiagnosisOf(const DaemonRun& r, const std::string& scan_id) {
-  std::ifstream in(r.state / "diagnostics" / scan_id / "diagnostics.json");
-  if (!in) return std::nullopt;
-  nlohmann::json j;
-  in >> j;
-  auto d = DiagnosisFromJson(j);
+  auto d = ReadDiagnosisFile(r.state / "diagnostics" / scan_id / "diagnostics.json");
   if (!d.ok()) return std::nullopt;
   return *d;
 }
@@ -159,10 +162,8 @@ TEST(DaemonFaults, CameraSilentAlongARowIsAStallAndARowChangeIsNot) {
   const fs::path scan = SmallScan(work / "scan", "stall", 66);
   const std::string faults = R"({"drop_frames": [1, 2, 3, 4, 5]})";
   const fs::path fast = work / "fast";
-  fs::create_directories(fast);
-  std::ofstream(fast / "combwatchd.toml") << "[camera]\nframe_timeout_ms = 600\n";
-  const DaemonRun r =
-      Replay(fast, {scan}, faults, {"--replay-speed", "2", "--config", (fast / "combwatchd.toml").string()});
+  const fs::path config = ConfigFile(fast, "[camera]\nframe_timeout_ms = 600\n");
+  const DaemonRun r = Replay(fast, {scan}, faults, {"--replay-speed", "2", "--config", config.string()});
   ASSERT_EQ(r.exit_code, 0) << r.log;
   EXPECT_EQ(MetricSum(r.exposition, "combwatch_camera_stalls_total"), 1.0) << r.log;
   EXPECT_GE(MetricSum(r.exposition, "combwatch_camera_reconnects_total"), 1.0) << r.exposition;
@@ -340,10 +341,8 @@ TEST(DaemonFaults, HostClockStepsLoseNoFrameAndKeepOneTimeline) {
 
   // The same faults without the filter: the frames after the backward step are lost.
   const fs::path off = work / "off";
-  fs::create_directories(off);
-  std::ofstream(off / "combwatchd.toml") << "[scan]\nclock_step_threshold_ms = 0\n";
-  const DaemonRun unfiltered =
-      Replay(off, {scan}, faults, {"--replay-speed", "2", "--config", (off / "combwatchd.toml").string()});
+  const fs::path config = ConfigFile(off, "[scan]\nclock_step_threshold_ms = 0\n");
+  const DaemonRun unfiltered = Replay(off, {scan}, faults, {"--replay-speed", "2", "--config", config.string()});
   ASSERT_EQ(unfiltered.exit_code, 0) << unfiltered.log;
   EXPECT_LT(RecordedFrames(unfiltered.state / "scans/clock"), 24u);
   EXPECT_EQ(MetricSum(unfiltered.exposition, "combwatch_clock_steps_total"), 0.0);
@@ -408,11 +407,11 @@ TEST(DaemonFaults, GigECameraKilledMidScanIsReopenedAndTheScanCompletes) {
   ASSERT_TRUE(fake->started());
   const auto until = std::chrono::steady_clock::now() + 10s;
   while (!testing::FakeGvCameraListening() && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(20ms);
-  std::ofstream(work / "combwatchd.toml") << "[camera]\ndriver = \"aravis\"\ndevice_id = \"127.0.0.1\"\n"
-                                             "region = [0, 0, 256, 128]\nexposure_us = 2000.0\npacket_size = 1400\n"
-                                             "[positions]\ndriver = \"replay\"\n"
-                                             "[replay]\nscans = [\"" + scan.string() + "\"]\nspeed = 0.5\n"
-                                             "[scan]\nimage_size = [256, 128]\n";
+  const fs::path config = ConfigFile(work, "[camera]\ndriver = \"aravis\"\ndevice_id = \"127.0.0.1\"\n"
+                                          "region = [0, 0, 256, 128]\nexposure_us = 2000.0\npacket_size = 1400\n"
+                                          "[positions]\ndriver = \"replay\"\n"
+                                          "[replay]\nscans = [\"" + scan.string() + "\"]\nspeed = 0.5\n"
+                                          "[scan]\nimage_size = [256, 128]\n");
   // Kill the camera once the scan (of 22 s) has recorded ten of its frames
   // (at least five on each side of the outage are checked below), start it
   // again a second later.
@@ -425,7 +424,7 @@ TEST(DaemonFaults, GigECameraKilledMidScanIsReopenedAndTheScanCompletes) {
     std::this_thread::sleep_for(1s);
     fake = std::make_unique<testing::FakeGvCamera>("127.0.0.1");
   });
-  const DaemonRun r = Replay(work, {}, "", {"--config", (work / "combwatchd.toml").string()});
+  const DaemonRun r = Replay(work, {}, "", {"--config", config.string()});
   chaos.join();
   ASSERT_EQ(r.exit_code, 0) << r.log;
   EXPECT_GE(MetricSum(r.exposition, "combwatch_camera_reconnects_total"), 1.0) << r.exposition;

@@ -16,39 +16,35 @@
 
 namespace combwatch {
 namespace {
-
-int RunCli(const std::string& args) {
-  const std::string cmd = testing::BinaryPath("combwatch").string() + " " + args + " >/dev/null 2>&1";
-  const int rc = std::system(cmd.c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-}
+using testing::RunCombwatch;
 
 TEST(Cli, SimDiagnoseEvaluate) {
   const auto dir = testing::TempDir("cli");
-  ASSERT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
-  ASSERT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "out").string()), 0);
+  ASSERT_EQ(RunCombwatch("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  ASSERT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "out").string()), 0);
   std::ifstream in(dir / "out" / "diagnostics.json");
   nlohmann::json j;
   in >> j;
   EXPECT_EQ(j["format"], "combwatch-diagnostics/1");
   EXPECT_GE(j["summary"]["success_ratio"].get<double>(), 0.95);
-  EXPECT_EQ(RunCli("evaluate " + (dir / "scan").string() + " " + (dir / "out").string()), 0);
+  EXPECT_EQ(RunCombwatch("evaluate " + (dir / "scan").string() + " " + (dir / "out").string()), 0);
 }
 
 TEST(Cli, BadInputGivesOneLineErrorsAndExitCodes) {
   const auto dir = testing::TempDir("cli-bad");
-  EXPECT_EQ(RunCli("diagnose " + (dir / "missing").string() + " --out " + (dir / "o").string()), 1);
-  EXPECT_EQ(RunCli("diagnose"), 2);
-  EXPECT_EQ(RunCli("sim --preset nosuch --out " + (dir / "x").string()), 1);
-  EXPECT_EQ(RunCli("bench --sizes 12x"), 1);
-  EXPECT_EQ(RunCli("diagnose " + (dir / "missing").string() + " --contrast sharp --out " + (dir / "o").string()), 1);
+  EXPECT_EQ(RunCombwatch("diagnose " + (dir / "missing").string() + " --out " + (dir / "o").string()), 1);
+  EXPECT_EQ(RunCombwatch("diagnose"), 2);
+  EXPECT_EQ(RunCombwatch("sim --preset nosuch --out " + (dir / "x").string()), 1);
+  EXPECT_EQ(RunCombwatch("bench --sizes 12x"), 1);
+  EXPECT_EQ(RunCombwatch("diagnose " + (dir / "missing").string() + " --contrast sharp --out " + (dir / "o").string()),
+            1);
   // A scan with a damaged frame is still diagnosed, and the status says so.
-  ASSERT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  ASSERT_EQ(RunCombwatch("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
   std::ofstream(dir / "scan" / "frames" / "frame_000004.png", std::ios::trunc) << "not a png";
-  EXPECT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "out").string()), 3);
+  EXPECT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "out").string()), 3);
   EXPECT_TRUE(std::filesystem::exists(dir / "out" / "diagnostics.json"));
   for (const char* sub : {"sim", "diagnose", "evaluate", "bench", "beesbook-scan"})
-    EXPECT_EQ(RunCli(std::string(sub) + " --help"), 0) << sub;
+    EXPECT_EQ(RunCombwatch(std::string(sub) + " --help"), 0) << sub;
 }
 
 // Real comb, real moving bees, the whole diagnose path without heatmaps: a
@@ -97,9 +93,9 @@ namespace {
 
 TEST(Cli, OnnxHeatmapsAndSixteenBitFramesGoThroughDiagnose) {
   const auto dir = testing::TempDir("cli-onnx");
-  ASSERT_EQ(RunCli("sim --preset small --16bit --no-heatmaps --quiet --out " + (dir / "scan").string()), 0);
+  ASSERT_EQ(RunCombwatch("sim --preset small --16bit --no-heatmaps --quiet --out " + (dir / "scan").string()), 0);
   // 16-bit frames, no heatmaps: model-free weighting, occlusion from the KLT.
-  ASSERT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "plain").string()), 0);
+  ASSERT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "plain").string()), 0);
   auto scan = LoadScan(dir / "scan");
   ASSERT_TRUE(scan.ok());
   {
@@ -119,7 +115,7 @@ TEST(Cli, OnnxHeatmapsAndSixteenBitFramesGoThroughDiagnose) {
   const std::string make = "/usr/bin/python3 " + std::string(COMBWATCH_SOURCE_DIR) +
                            "/scripts/make_tiny_bee_model.py " + model + " >/dev/null 2>&1";
   if (std::system(make.c_str()) != 0) GTEST_SKIP() << "/usr/bin/python3 with onnx not available";
-  ASSERT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --onnx-model " + model + " --out " +
+  ASSERT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --quiet --onnx-model " + model + " --out " +
                    (dir / "onnx").string()),
             0);
   std::ifstream in(dir / "onnx" / "diagnostics.json");
@@ -130,8 +126,8 @@ TEST(Cli, OnnxHeatmapsAndSixteenBitFramesGoThroughDiagnose) {
   EXPECT_GT(j["summary"]["success_ratio"].get<double>(), 0.5);
   // A model file that is not one: a clear error, nothing written.
   std::ofstream(dir / "bad.onnx") << "garbage";
-  EXPECT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --quiet --onnx-model " + (dir / "bad.onnx").string() +
-                   " --out " + (dir / "bad").string()),
+  EXPECT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --quiet --onnx-model " +
+                         (dir / "bad.onnx").string() + " --out " + (dir / "bad").string()),
             1);
   EXPECT_FALSE(std::filesystem::exists(dir / "bad" / "diagnostics.json"));
 }

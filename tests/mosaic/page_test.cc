@@ -24,27 +24,19 @@
 
 #include "daemon/http/static_server.h"
 #include "tests/support/headless_chromium.h"
+#include "tests/support/process.h"
 #include "tests/tests_common.h"
 
 namespace combwatch {
 namespace {
 namespace fs = std::filesystem;
-
-int RunCli(const std::string& args) {
-  const std::string cmd = testing::BinaryPath("combwatch").string() + " " + args + " >/dev/null 2>&1";
-  const int rc = std::system(cmd.c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-}
-
-std::string ReadAll(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
+using testing::RunCombwatch;
+using testing::ReadFile;
 
 // A map folder of the small simulated scan: truth poses and odometry.
 fs::path SmallMap(const fs::path& dir) {
-  EXPECT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
-  EXPECT_EQ(RunCli("mosaic " + (dir / "scan").string() + " --poses " + (dir / "scan" / "truth.csv").string() +
+  EXPECT_EQ(RunCombwatch("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  EXPECT_EQ(RunCombwatch("mosaic " + (dir / "scan").string() + " --poses " + (dir / "scan" / "truth.csv").string() +
                    " --label truth --odometry --quiet --out " + (dir / "map").string()),
             0);
   return dir / "map";
@@ -77,8 +69,8 @@ TEST(MosaicPage, LoadsTilesWithoutErrorsInHeadlessChromium) {
 
   // 1. The DOM after loading, the second layer picked through the URL as an
   // operator's link would: the page's own counters.
-  ASSERT_EQ(browser.Run("--dump-dom", url + "#layer=odometry", dir / "dom.html"), 0) << ReadAll(browser.log);
-  const std::string dom = ReadAll(dir / "dom.html");
+  ASSERT_EQ(browser.Run("--dump-dom", url + "#layer=odometry", dir / "dom.html"), 0) << ReadFile(browser.log);
+  const std::string dom = ReadFile(dir / "dom.html");
   ASSERT_TRUE(StatusAttribute(dom, "data-tiles-loaded")) << dom;
   EXPECT_GT(std::stoi(*StatusAttribute(dom, "data-tiles-loaded")), 0) << dom;
   EXPECT_EQ(StatusAttribute(dom, "data-tiles-failed"), "0") << dom;
@@ -152,32 +144,34 @@ TEST(ServeCommand, ServesAFolderUntilTerminated) {
   std::fclose(from);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
 
-  EXPECT_EQ(RunCli("serve " + dir.string() + " --bind 0.0.0.0:0"), 1);  // not loopback: refused
-  EXPECT_EQ(RunCli("serve " + (dir / "missing").string() + " --bind 127.0.0.1:0"), 1);
+  EXPECT_EQ(RunCombwatch("serve " + dir.string() + " --bind 0.0.0.0:0"), 1);  // not loopback: refused
+  EXPECT_EQ(RunCombwatch("serve " + (dir / "missing").string() + " --bind 127.0.0.1:0"), 1);
 }
 
 TEST(MosaicCommand, ExitCodesAndDamagedInput) {
   const auto dir = testing::TempDir("mosaic-cli");
-  ASSERT_EQ(RunCli("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  ASSERT_EQ(RunCombwatch("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
   const std::string scan = (dir / "scan").string();
-  EXPECT_EQ(RunCli("mosaic " + scan + " --out " + (dir / "a").string()), 2);  // no layer asked for
-  EXPECT_EQ(RunCli("mosaic " + scan + " --poses " + (dir / "nosuch.csv").string() + " --out " + (dir / "a").string()),
-            1);
+  EXPECT_EQ(RunCombwatch("mosaic " + scan + " --out " + (dir / "a").string()), 2);  // no layer asked for
+  EXPECT_EQ(
+      RunCombwatch("mosaic " + scan + " --poses " + (dir / "nosuch.csv").string() + " --out " + (dir / "a").string()),
+      1);
   EXPECT_FALSE(fs::exists(dir / "a" / "index.html"));
   // A damaged frame and a damaged pose row: reported (exit 3), the rest is drawn.
   std::ofstream(dir / "scan" / "frames" / "frame_000004.png", std::ios::trunc) << "not a png";
-  std::string truth = ReadAll(dir / "scan" / "truth.csv");
+  std::string truth = ReadFile(dir / "scan" / "truth.csv");
   const size_t row = truth.find("\n7,");
   ASSERT_NE(row, std::string::npos);
   truth.insert(row + 3, "x");
   std::ofstream(dir / "poses.csv") << truth;
-  EXPECT_EQ(RunCli("mosaic " + scan + " --poses " + (dir / "poses.csv").string() + " --quiet --out " +
+  EXPECT_EQ(RunCombwatch("mosaic " + scan + " --poses " + (dir / "poses.csv").string() + " --quiet --out " +
                    (dir / "b").string()),
             3);
   EXPECT_TRUE(fs::exists(dir / "b" / "mosaic.dzi"));
   EXPECT_TRUE(fs::exists(dir / "b" / "index.html"));
   EXPECT_TRUE(fs::exists(dir / "b" / "openseadragon" / "openseadragon.min.js"));
-  for (const char* sub : {"mosaic", "serve", "bench-mosaic"}) EXPECT_EQ(RunCli(std::string(sub) + " --help"), 0) << sub;
+  for (const char* sub : {"mosaic", "serve", "bench-mosaic"})
+    EXPECT_EQ(RunCombwatch(std::string(sub) + " --help"), 0) << sub;
 }
 
 }  // namespace

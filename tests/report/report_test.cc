@@ -22,22 +22,14 @@
 #include "diagnostics/history/history.h"
 #include "sim/sim.h"
 #include "tests/support/headless_chromium.h"
+#include "tests/support/process.h"
 #include "tests/tests_common.h"
 
 namespace combwatch {
 namespace {
 namespace fs = std::filesystem;
-
-int RunCli(const std::string& args) {
-  const std::string cmd = testing::BinaryPath("combwatch").string() + " " + args + " >/dev/null 2>&1";
-  const int rc = std::system(cmd.c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-}
-
-std::string ReadAll(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
+using testing::RunCombwatch;
+using testing::ReadFile;
 
 PairDiagnosis Pair(int i, int direction, double step, double correction_x, double correction_y, bool success = true) {
   PairDiagnosis p;
@@ -128,9 +120,9 @@ TEST(ReportPage, ShowsTheDiagnosisInHeadlessChromium) {
   if (!chromium) GTEST_SKIP() << "chromium is not installed (apt-get install chromium)";
   const fs::path dir = testing::TempDir("report-page");
   const fs::path scan_dir = dir / "scan", diag = dir / "diag", out = dir / "report";
-  ASSERT_EQ(RunCli("sim --preset small --seed 5 --quiet --scan-id page --out " + scan_dir.string()), 0);
-  ASSERT_EQ(RunCli("diagnose " + scan_dir.string() + " --out " + diag.string() + " --quiet"), 0);
-  const nlohmann::json diagnosis = nlohmann::json::parse(ReadAll(diag / "diagnostics.json"));
+  ASSERT_EQ(RunCombwatch("sim --preset small --seed 5 --quiet --scan-id page --out " + scan_dir.string()), 0);
+  ASSERT_EQ(RunCombwatch("diagnose " + scan_dir.string() + " --out " + diag.string() + " --quiet"), 0);
+  const nlohmann::json diagnosis = nlohmann::json::parse(ReadFile(diag / "diagnostics.json"));
 
   // A history with two earlier scans of the same robot and side, one of
   // another robot, and this one with the daemon's verdict.
@@ -159,12 +151,12 @@ TEST(ReportPage, ShowsTheDiagnosisInHeadlessChromium) {
       ASSERT_TRUE((*db)->RecordScan(r, &d).ok());
     }
   }
-  ASSERT_EQ(RunCli("report " + scan_dir.string() + " " + diag.string() + " --history " + (dir / "history.db").string() +
-                   " --out " + out.string()),
+  ASSERT_EQ(RunCombwatch("report " + scan_dir.string() + " " + diag.string() + " --history " +
+                         (dir / "history.db").string() + " --out " + out.string()),
             0);
   ASSERT_TRUE(fs::exists(out / "index.html"));
   ASSERT_TRUE(fs::exists(out / "uplot" / "uPlot.iife.min.js"));
-  EXPECT_EQ(nlohmann::json::parse(ReadAll(out / "diagnostics.json")), diagnosis) << "the linked copy is the one drawn";
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(out / "diagnostics.json")), diagnosis) << "the linked copy is the one drawn";
 
   std::mutex m;
   std::vector<http::AccessLogEntry> requests;
@@ -179,13 +171,14 @@ TEST(ReportPage, ShowsTheDiagnosisInHeadlessChromium) {
   fs::create_directories(artifacts);
   testing::HeadlessChromium browser{*chromium, dir / "profile", artifacts / "report-page-chromium.log"};
   fs::remove(browser.log);
-  ASSERT_EQ(browser.Run("--dump-dom", url, dir / "dom.html"), 0) << ReadAll(browser.log);
-  const std::string dom = ReadAll(dir / "dom.html");
+  ASSERT_EQ(browser.Run("--dump-dom", url, dir / "dom.html"), 0) << ReadFile(browser.log);
+  const std::string dom = ReadFile(dir / "dom.html");
 
   // The script ran to its end without an error and drew every plot.
   EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-ready"), "1") << dom.substr(0, 2000);
   EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-errors"), "0");
-  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-plots"), "7") << "2 drift, 2 affine, 2 histograms, the trend";
+  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-plots"), "7")
+      << "2 drift, 2 affine, 2 histograms, the trend";
 
   // Every adjacent pair of diagnostics.json, in order, with its figures.
   std::vector<nlohmann::json> adjacent;
@@ -211,7 +204,8 @@ TEST(ReportPage, ShowsTheDiagnosisInHeadlessChromium) {
   // The summary figures and the direction drifts.
   const auto summary = TableRows(dom, "summary");
   ASSERT_FALSE(summary.empty());
-  EXPECT_DOUBLE_EQ(std::stod(summary[0].cells[1]), diagnosis["summary"]["correction_px"]["norm"]["median"].get<double>());
+  EXPECT_DOUBLE_EQ(std::stod(summary[0].cells[1]),
+                   diagnosis["summary"]["correction_px"]["norm"]["median"].get<double>());
   const auto directions = TableRows(dom, "directions");
   ASSERT_EQ(directions.size(), 2u);
   EXPECT_DOUBLE_EQ(std::stod(directions[0].cells[3]),
@@ -225,8 +219,8 @@ TEST(ReportPage, ShowsTheDiagnosisInHeadlessChromium) {
   ASSERT_EQ(health.size(), 5u);
   std::set<std::string> rules;
   for (const Row& r : health) rules.insert(r.attrs.at("data-rule"));
-  EXPECT_EQ(rules, (std::set<std::string>{"registration_success", "odometry_drift", "odometry_correction", "mount_affine",
-                                           "scan_pairs"}));
+  EXPECT_EQ(rules, (std::set<std::string>{"registration_success", "odometry_drift", "odometry_correction",
+                                          "mount_affine", "scan_pairs"}));
   EXPECT_NE(dom.find("the daemon recorded: registration=OK odometry=WARN(drift)"), std::string::npos);
   const auto trend = TableRows(dom, "trend");
   ASSERT_EQ(trend.size(), 3u);
@@ -276,16 +270,17 @@ TEST(ReportPage, ADirtyPatchShowsAsItsFailedPairs) {
     if (sim.InDirtyPatch(k)) blurred.insert(int(k));
   ASSERT_GE(blurred.size(), 6u);
   ASSERT_LE(blurred.size(), 12u);
-  ASSERT_EQ(RunCli("diagnose " + (dir / "scan").string() + " --out " + (dir / "diag").string() + " --quiet"), 0);
-  ASSERT_EQ(RunCli("report " + (dir / "scan").string() + " " + (dir / "diag").string() + " --out " +
+  ASSERT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --out " + (dir / "diag").string() + " --quiet"), 0);
+  ASSERT_EQ(RunCombwatch("report " + (dir / "scan").string() + " " + (dir / "diag").string() + " --out " +
                    (dir / "report").string()),
             0);
   testing::HeadlessChromium browser{*chromium, dir / "profile", dir / "chromium.log"};
   ASSERT_EQ(browser.Run("--dump-dom", "file://" + (dir / "report" / "index.html").string(), dir / "dom.html"), 0);
-  const std::string dom = ReadAll(dir / "dom.html");
+  const std::string dom = ReadFile(dir / "dom.html");
   ASSERT_EQ(testing::ElementAttribute(dom, "status", "data-errors"), "0");
   std::set<std::pair<int, int>> marked, both_blurred;
-  for (const Row& r : TableRows(dom, "failures")) marked.insert({std::stoi(r.attrs.at("data-i")), std::stoi(r.attrs.at("data-j"))});
+  for (const Row& r : TableRows(dom, "failures"))
+    marked.insert({std::stoi(r.attrs.at("data-i")), std::stoi(r.attrs.at("data-j"))});
   for (const Row& r : TableRows(dom, "pairs")) {
     const int i = std::stoi(r.attrs.at("data-i")), j = std::stoi(r.attrs.at("data-j"));
     if (blurred.count(i) && blurred.count(j)) both_blurred.insert({i, j});
@@ -301,18 +296,24 @@ TEST(ReportPage, ADirtyPatchShowsAsItsFailedPairs) {
 
 TEST(ReportCommand, RefusesAnotherScansDiagnosisAndMissingInput) {
   const fs::path dir = testing::TempDir("report-cli");
-  ASSERT_EQ(RunCli("sim --preset small --quiet --rows 2 --cols 4 --scan-id one --out " + (dir / "one").string()), 0);
-  ASSERT_EQ(RunCli("sim --preset small --quiet --rows 2 --cols 4 --scan-id two --out " + (dir / "two").string()), 0);
-  ASSERT_EQ(RunCli("diagnose " + (dir / "one").string() + " --out " + (dir / "d1").string() + " --quiet"), 0);
-  EXPECT_EQ(RunCli("report " + (dir / "two").string() + " " + (dir / "d1").string() + " --out " + (dir / "r").string()), 1);
+  ASSERT_EQ(RunCombwatch("sim --preset small --quiet --rows 2 --cols 4 --scan-id one --out " + (dir / "one").string()),
+            0);
+  ASSERT_EQ(RunCombwatch("sim --preset small --quiet --rows 2 --cols 4 --scan-id two --out " + (dir / "two").string()),
+            0);
+  ASSERT_EQ(RunCombwatch("diagnose " + (dir / "one").string() + " --out " + (dir / "d1").string() + " --quiet"), 0);
+  EXPECT_EQ(
+      RunCombwatch("report " + (dir / "two").string() + " " + (dir / "d1").string() + " --out " + (dir / "r").string()),
+      1);
   EXPECT_FALSE(fs::exists(dir / "r" / "index.html"));
-  EXPECT_EQ(RunCli("report " + (dir / "one").string() + " " + (dir / "missing").string() + " --out " +
+  EXPECT_EQ(RunCombwatch("report " + (dir / "one").string() + " " + (dir / "missing").string() + " --out " +
                    (dir / "r").string()),
             1);
-  EXPECT_EQ(RunCli("report " + (dir / "one").string() + " " + (dir / "d1").string() + " --history " +
+  EXPECT_EQ(RunCombwatch("report " + (dir / "one").string() + " " + (dir / "d1").string() + " --history " +
                    (dir / "no.db").string() + " --out " + (dir / "r").string()),
             1);
-  EXPECT_EQ(RunCli("report " + (dir / "one").string() + " " + (dir / "d1").string() + " --out " + (dir / "r").string()), 0);
+  EXPECT_EQ(
+      RunCombwatch("report " + (dir / "one").string() + " " + (dir / "d1").string() + " --out " + (dir / "r").string()),
+      0);
   EXPECT_TRUE(fs::exists(dir / "r" / "index.html"));
 }
 
