@@ -5,13 +5,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <fstream>
 #include <map>
 #include <mutex>
 #include <numeric>
 #include <optional>
 #include <sstream>
 #include <thread>
+
+#include "core/io/json_file.h"
 
 namespace combwatch {
 
@@ -363,15 +364,9 @@ nlohmann::json ToJson(const Diagnosis& d) {
 }
 
 Result<Diagnosis> ReadDiagnosisFile(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) return Error{path.string() + ": cannot read"};
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const nlohmann::json::exception& e) {
-    return Error{path.string() + ": " + e.what()};
-  }
-  auto d = DiagnosisFromJson(j);
+  auto j = ReadJsonFile(path);
+  if (!j.ok()) return j.error();
+  auto d = DiagnosisFromJson(*j);
   if (!d.ok()) return Error{path.string() + ": " + d.error().message};
   return d;
 }

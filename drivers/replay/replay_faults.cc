@@ -2,24 +2,20 @@
 #include "drivers/replay/replay.h"
 
 #include <algorithm>
-#include <fstream>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "core/io/json_file.h"
+
 namespace combwatch::drivers {
 
 Result<ReplayFaults> LoadReplayFaults(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) return Error{path.string() + ": cannot read"};
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const nlohmann::json::exception& e) {
-    return Error{path.string() + ": " + e.what()};
-  }
+  auto read = ReadJsonFile(path);
+  if (!read.ok()) return read.error();
+  const nlohmann::json& j = *read;
   if (!j.is_object()) return Error{path.string() + ": expected a JSON object"};
   ReplayFaults f;
   auto ints = [&](const char* key, std::vector<int64_t>* out) -> Status {
