@@ -11,6 +11,8 @@
 #include <time.h>
 
 #include <cstdint>
+#include <ctime>
+#include <string>
 
 namespace combwatch {
 
@@ -24,6 +26,17 @@ inline int64_t MonotonicNowNs() {
   timespec ts{};
   ::clock_gettime(CLOCK_MONOTONIC, &ts);
   return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
+}
+
+// A Unix time in ns as UTC text, strftime's `format` ("%Y-%m-%d %H:%M"):
+// the one formatter of dates in names, tables and pages.
+inline std::string FormatUtc(int64_t unix_ns, const char* format) {
+  const std::time_t seconds = static_cast<std::time_t>(unix_ns / 1000000000);
+  std::tm utc{};
+  ::gmtime_r(&seconds, &utc);
+  char buf[64];
+  const size_t n = std::strftime(buf, sizeof buf, format, &utc);
+  return std::string(buf, n);
 }
 
 }  // namespace combwatch

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <ctime>
 
+#include "core/clock.h"
 #include "daemon/cli/cli_common.h"
 #include "diagnostics/history/history.h"
 
@@ -28,14 +29,7 @@ void Bind(CLI::App& c, HistoryArgs& a) {
   c.add_flag("--json", a.json, "One JSON array instead of the table");
 }
 
-std::string Date(int64_t ns) {
-  const std::time_t t = std::time_t(ns / 1'000'000'000);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M", &tm);
-  return buf;
-}
+std::string Date(int64_t ns) { return FormatUtc(ns, "%Y-%m-%d %H:%M"); }
 
 nlohmann::json RowJson(const ScanRecord& r, const std::string& mapping) {
   nlohmann::json j = {{"scan_id", r.scan_id},       {"robot", r.robot},     {"side", r.side},

@@ -120,7 +120,12 @@ std::string Peer(const sockaddr_storage& addr) {
     ::inet_ntop(AF_INET6, &a->sin6_addr, host, sizeof host);
     port = ntohs(a->sin6_port);
   }
-  return "[" + std::string(host) + "]:" + std::to_string(port);
+  // Appended piece by piece: GCC 12's -Wrestrict misreads "[" + host + ...
+  std::string peer = "[";
+  peer += host;
+  peer += "]:";
+  peer += std::to_string(port);
+  return peer;
 }
 
 bool IsLoopback(const sockaddr* addr) {
@@ -180,22 +185,33 @@ Result<RequestLine> ParseRequestLine(std::string_view head) {
   return r;
 }
 
+std::optional<std::string> PercentDecode(std::string_view text, bool plus_is_space) {
+  std::string out;
+  out.reserve(text.size());
+  for (size_t i = 0; i < text.size(); ++i) {
+    char c = text[i];
+    if (c == '%') {
+      const int hi = i + 2 < text.size() ? HexValue(text[i + 1]) : -1;
+      const int lo = hi >= 0 ? HexValue(text[i + 2]) : -1;
+      if (lo < 0) return std::nullopt;
+      c = char(hi * 16 + lo);
+      i += 2;
+    } else if (c == '+' && plus_is_space) {
+      c = ' ';
+    }
+    out += c;
+  }
+  return out;
+}
+
 Route ResolveTarget(const fs::path& root, std::string_view target) {
   if (target.empty() || target.front() != '/') return Refuse(400, "target is not an absolute path");
   const std::string_view raw_path = target.substr(0, target.find_first_of("?#"));
-  std::string path;
-  for (size_t i = 0; i < raw_path.size(); ++i) {
-    char c = raw_path[i];
-    if (c == '%') {
-      const int hi = i + 2 < raw_path.size() ? HexValue(raw_path[i + 1]) : -1;
-      const int lo = hi >= 0 ? HexValue(raw_path[i + 2]) : -1;
-      if (lo < 0) return Refuse(400, "bad percent escape");
-      c = char(hi * 16 + lo);
-      i += 2;
-    }
+  const std::optional<std::string> decoded = PercentDecode(raw_path);
+  if (!decoded) return Refuse(400, "bad percent escape");
+  const std::string& path = *decoded;
+  for (const char c : path)
     if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) return Refuse(400, "control byte in the path");
-    path += c;
-  }
   fs::path relative;
   size_t start = 1;
   while (start <= path.size()) {

@@ -24,6 +24,7 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -47,6 +48,10 @@ struct RequestLine {
 };
 // An error names what is wrong with the head (answered with 400).
 Result<RequestLine> ParseRequestLine(std::string_view head);
+
+// %XX escapes decoded (and '+' as a space when `plus_is_space`, as in a
+// query); nullopt on a malformed escape.
+std::optional<std::string> PercentDecode(std::string_view text, bool plus_is_space = false);
 
 // Where a request target leads under a root (see the file comment).
 struct Route {

@@ -13,6 +13,8 @@
 #define SD_JOURNAL_SUPPRESS_LOCATION  // we send CODE_FILE/LINE/FUNC ourselves
 #include <systemd/sd-journal.h>
 
+#include "core/clock.h"
+
 namespace combwatch::daemon {
 
 bool FdIsJournalStream(const char* journal_stream, int fd) {
@@ -121,14 +123,10 @@ std::vector<std::string> Logger::JournalFields(LogLevel level, std::string_view 
 
 std::string Logger::StderrLine(int64_t time_ns, LogLevel level, std::string_view component, std::string_view message,
                                std::string_view scan_id, const std::vector<LogField>& fields) {
-  const time_t seconds = static_cast<time_t>(time_ns / 1000000000);
   const int millis = static_cast<int>((time_ns % 1000000000) / 1000000);
-  struct tm utc {};
-  gmtime_r(&seconds, &utc);
-  char stamp[64];
-  std::snprintf(stamp, sizeof stamp, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", utc.tm_year + 1900, utc.tm_mon + 1,
-                utc.tm_mday, utc.tm_hour, utc.tm_min, utc.tm_sec, millis);
-  std::string line = stamp;
+  char ms[8];
+  std::snprintf(ms, sizeof ms, ".%03dZ", millis);
+  std::string line = FormatUtc(time_ns, "%Y-%m-%dT%H:%M:%S") + ms;
   line += ' ';
   line += LogLevelName(level);
   line += ' ';

@@ -97,7 +97,9 @@ TEST(MosaicPage, LoadsTilesWithoutErrorsInHeadlessChromium) {
   // (but the browser's own /favicon.ico probe, which the page does not make).
   size_t mosaic_tiles = 0, odometry_tiles = 0;
   for (const auto& e : requests) {
-    if (e.target != "/favicon.ico") EXPECT_EQ(e.status, 200) << e.method << " " << e.target;
+    if (e.target != "/favicon.ico") {
+      EXPECT_EQ(e.status, 200) << e.method << " " << e.target;
+    }
     mosaic_tiles += e.target.rfind("/mosaic_files/", 0) == 0;
     odometry_tiles += e.target.rfind("/odometry_files/", 0) == 0;
   }
