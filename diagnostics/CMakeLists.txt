@@ -10,14 +10,17 @@ endif()
 add_library(combwatch_diagnostics STATIC ${DIAG_SOURCES})
 target_link_libraries(combwatch_diagnostics PUBLIC combwatch_core)
 
-# combwatch_metrics: the Prometheus exporter (pull exposer).
+# combwatch_metrics: the Prometheus exporter: prometheus-cpp's registry and
+# text format, served by civetweb (the server of prometheus-cpp's pull
+# exposer) with one request router (metrics.cc) for /metrics and the pages
+# beside it.
 file(GLOB METRICS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/metrics/*.cc)
 if(METRICS_SOURCES)
   find_package(prometheus-cpp CONFIG REQUIRED)
-  find_package(civetweb CONFIG REQUIRED)  # the exposer's server: a request filter (metrics.cc)
+  find_package(civetweb CONFIG REQUIRED)
   add_library(combwatch_metrics STATIC ${METRICS_SOURCES})
   target_link_libraries(combwatch_metrics PUBLIC combwatch_diagnostics combwatch_version
-                        PRIVATE prometheus-cpp::pull civetweb::civetweb-cpp civetweb::civetweb)
+                        PRIVATE prometheus-cpp::core civetweb::civetweb-cpp civetweb::civetweb)
 endif()
 
 # combwatch_history: the SQLite history and mapping job queue.

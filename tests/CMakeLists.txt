@@ -71,7 +71,8 @@ endif()
 file(GLOB DAEMON_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/daemon/*_test.cc)
 if(DAEMON_TESTS)
   combwatch_add_test(combwatch_daemon_tests SOURCES ${DAEMON_TESTS} tests_common.cc
-                     LIBS combwatch_config combwatch_log combwatch_systemd combwatch_test_support LABELS daemon)
+                     LIBS combwatch_config combwatch_log combwatch_systemd combwatch_lifecycle combwatch_test_support
+                     LABELS daemon)
 endif()
 
 # tests/systemd: logger and sd_notify. Kept apart from the OpenCV-linked

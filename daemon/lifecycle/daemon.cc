@@ -1,6 +1,7 @@
 #include "daemon/lifecycle/daemon.h"
 
 #include "daemon/lifecycle/daemon_impl.h"
+#include "daemon/lifecycle/report_pages.h"
 
 namespace combwatch::daemon {
 namespace detail {
@@ -9,11 +10,7 @@ namespace detail {
 
 ScanMeta LiveScanMeta(const DaemonConfig& c, int64_t start_ns, int64_t scan_number) {
   ScanMeta m;
-  char stamp[32];
-  const time_t secs = time_t(start_ns / 1000000000);
-  struct tm tm_utc;
-  gmtime_r(&secs, &tm_utc);
-  std::strftime(stamp, sizeof stamp, "%Y%m%dT%H%M%SZ", &tm_utc);
+  const std::string stamp = FormatUtc(start_ns, "%Y%m%dT%H%M%SZ");
   const std::string robot = c.labels.robot.empty() ? "robot" : c.labels.robot;
   // robot[-side]-stamp[-number], appended piece by piece (GCC 12's
   // -Wrestrict misreads "-" + side inside a longer sum).
@@ -259,6 +256,16 @@ bool Daemon::ServeMetrics() {
   mo.build_version = options_.version;
   mo.robot = robot_;
   mo.side = side_;
+  // The reports beside /metrics, on the same bind (loopback by default).
+  mo.pages.push_back({kReportsPrefix, ReportPages(diagnostics_dir_, [this] {
+                        std::vector<ScanRecord> rows;
+                        HistoryQuery q;
+                        q.last = kReportIndexLimit;
+                        std::lock_guard<std::mutex> lock(history_mutex_);  // a server thread
+                        if (!history_) return rows;
+                        if (auto r = history_->Scans(q); r.ok()) rows = std::move(r).value();
+                        return rows;
+                      })});
   auto metrics = MetricsExporter::Create(mo);
   if (!metrics.ok()) {
     log_.Error("metrics", "cannot serve metrics on " + config_.metrics.bind + ": " + metrics.error().message);
@@ -266,8 +273,8 @@ bool Daemon::ServeMetrics() {
   }
   metrics_ = std::move(metrics).value();
   metrics_->PublishThresholds(thresholds_);
-  log_.Info("metrics", "serving /metrics on " + metrics_->address() + " as robot \"" + robot_ + "\" side \"" +
-                           side_ + "\"");
+  log_.Info("metrics", "serving /metrics on " + metrics_->address() + " (and the scan reports under /scans/)" +
+                           " as robot \"" + robot_ + "\" side \"" + side_ + "\"");
 
   return true;
 }
@@ -285,7 +292,10 @@ void Daemon::OpenHistory() {
     storage_write_failed_ = true;
     storage_error_ = history.error().message;
   } else {
-    history_ = std::move(history).value();
+    {
+      std::lock_guard<std::mutex> lock(history_mutex_);  // the /scans/ index reads it from a server thread
+      history_ = std::move(history).value();
+    }
     if (history_->recovered_jobs() > 0)
       log_.Warn("mapping", std::to_string(history_->recovered_jobs()) + " mapping job(s) left running by a previous run queued again");
   }

@@ -217,7 +217,7 @@ void Daemon::RestoreLastScan() {
   // one from "the future" (a clock set back since) counts as just ended.
   const int64_t completed_ns = std::min(last->end_ns, RealtimeNowNs());
   const double duration_s = double(last->end_ns - last->start_ns) * 1e-9;
-  if (metrics_) metrics_->RestoreScan(last->summary, duration_s, completed_ns);
+  if (metrics_) metrics_->RestoreScan(last->scan_id, last->summary, duration_s, completed_ns);
   ScanMeta meta;
   meta.robot = last->robot;
   meta.side = last->side;

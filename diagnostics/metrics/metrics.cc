@@ -3,15 +3,17 @@
 #include <CivetServer.h>
 #include <civetweb.h>
 #include <prometheus/counter.h>
-#include <prometheus/exposer.h>
 #include <prometheus/family.h>
 #include <prometheus/gauge.h>
 #include <prometheus/histogram.h>
 #include <prometheus/registry.h>
 #include <prometheus/text_serializer.h>
 
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <exception>
 #include <map>
 #include <mutex>
@@ -40,27 +42,73 @@ std::string Sanitize(const std::string& value) {
   return out.empty() ? "unknown" : out;
 }
 
-// civetweb matches handler URIs by prefix (/metrics would also answer
-// /metricsx and /metrics/anything) and answers methods a handler lacks with
-// 404 or 405 depending on the method. This runs before any handler: exactly
-// GET /metrics (any query string) goes on; every other path gets 404, every
-// other method on /metrics 405 with Allow: GET. Nothing here touches state.
-int StrictRequest(mg_connection* conn) {
-  const mg_request_info* ri = mg_get_request_info(conn);
-  const char* uri = ri && ri->local_uri ? ri->local_uri : "";
-  const char* method = ri && ri->request_method ? ri->request_method : "";
-  auto reply = [&](int status, const char* reason, const char* extra, const char* body) {
-    mg_printf(conn,
-              "HTTP/1.1 %d %s\r\n%sContent-Type: text/plain; charset=utf-8\r\nContent-Length: %zu\r\n"
-              "Connection: close\r\n\r\n%s",
-              status, reason, extra, std::strlen(body), body);
-    return status;
-  };
-  if (std::strcmp(uri, "/metrics") != 0) return reply(404, "Not Found", "", "only GET /metrics is served\n");
-  if (std::strcmp(method, "GET") != 0) {
-    return reply(405, "Method Not Allowed", "Allow: GET\r\n", "only GET /metrics is served\n");
+int Reply(mg_connection* conn, int status, const char* reason, const std::string& extra_headers,
+          const std::string& content_type, const std::string& body, bool send_body) {
+  mg_printf(conn,
+            "HTTP/1.1 %d %s\r\n%sContent-Type: %s\r\nContent-Length: %zu\r\nCache-Control: no-cache\r\n"
+            "X-Content-Type-Options: nosniff\r\nConnection: close\r\n\r\n",
+            status, reason, extra_headers.c_str(), content_type.c_str(), body.size());
+  if (send_body && !body.empty()) mg_write(conn, body.data(), body.size());
+  return status;
+}
+
+const char* ReasonPhrase(int status) {
+  switch (status) {
+    case 200: return "OK";
+    case 301: return "Moved Permanently";
+    case 302: return "Found";
+    case 400: return "Bad Request";
+    case 403: return "Forbidden";
+    case 404: return "Not Found";
+    case 405: return "Method Not Allowed";
+    case 500: return "Internal Server Error";
+    case 503: return "Service Unavailable";
+    default: return status < 400 ? "OK" : "Error";
   }
-  return 0;
+}
+
+// The target for a PageRoute handler. civetweb has percent-decoded the path
+// once in place (request_uri) and split off the query; '%', '?' and '#' that
+// the decoding produced are escaped again, so the handler can decode the path
+// exactly once more and get the bytes the client meant.
+std::string PageTarget(const mg_request_info* ri) {
+  std::string target;
+  for (const char* p = ri->request_uri ? ri->request_uri : ""; *p; ++p) {
+    switch (*p) {
+      case '%': target += "%25"; break;
+      case '?': target += "%3F"; break;
+      case '#': target += "%23"; break;
+      default: target += *p;
+    }
+  }
+  if (ri->query_string) target += std::string("?") + ri->query_string;
+  return target;
+}
+
+// A page from a PageRoute handler: its body, or its file streamed in chunks.
+int SendPage(mg_connection* conn, const HttpPage& page, bool send_body) {
+  std::string extra;
+  if (page.status >= 300 && page.status < 400) extra = "Location: " + page.location + "\r\n";
+  if (page.file.empty() || page.status != 200)
+    return Reply(conn, page.status, ReasonPhrase(page.status), extra, page.content_type, page.body, send_body);
+  std::FILE* f = std::fopen(page.file.c_str(), "rb");
+  if (!f) return Reply(conn, 404, "Not Found", "", "text/plain; charset=utf-8", "cannot open\n", send_body);
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(f, std::fclose);
+  struct stat st {};
+  if (::fstat(::fileno(f), &st) != 0 || !S_ISREG(st.st_mode))
+    return Reply(conn, 404, "Not Found", "", "text/plain; charset=utf-8", "not a file\n", send_body);
+  mg_printf(conn,
+            "HTTP/1.1 200 OK\r\nContent-Type: %s\r\nContent-Length: %lld\r\nCache-Control: no-cache\r\n"
+            "X-Content-Type-Options: nosniff\r\nConnection: close\r\n\r\n",
+            page.content_type.c_str(), static_cast<long long>(st.st_size));
+  if (send_body) {
+    std::vector<char> chunk(64 * 1024);
+    size_t n;
+    while ((n = std::fread(chunk.data(), 1, chunk.size(), f)) > 0) {
+      if (mg_write(conn, chunk.data(), n) <= 0) break;  // the client went away
+    }
+  }
+  return 200;
 }
 
 }  // namespace
@@ -73,6 +121,16 @@ bool MetricsOptions::IsValid(std::string* error) const {
   if (build_version.empty()) { *error = "build_version must not be empty"; return false; }
   if (robot.empty() || side.empty()) { *error = "robot and side (the fallback labels) must not be empty"; return false; }
   if (server_threads < 1 || server_threads > 64) { *error = "server_threads must be in 1..64"; return false; }
+  for (size_t i = 0; i < pages.size(); ++i) {
+    const std::string& p = pages[i].prefix;
+    if (p.size() < 2 || p.front() != '/' || p.back() == '/' || p == "/metrics" || p.rfind("/metrics/", 0) == 0) {
+      *error = "page prefix \"" + p + "\" must be /NAME, not end in '/' and not be /metrics";
+      return false;
+    }
+    if (!pages[i].handler) { *error = "page prefix " + p + " has no handler"; return false; }
+    for (size_t j = 0; j < i; ++j)
+      if (pages[j].prefix == p) { *error = "page prefix " + p + " given twice"; return false; }
+  }
   if (registration_buckets.empty()) { *error = "registration_buckets must not be empty"; return false; }
   for (size_t i = 0; i < registration_buckets.size(); ++i) {
     if (!std::isfinite(registration_buckets[i]) || registration_buckets[i] <= 0 ||
@@ -87,8 +145,8 @@ bool MetricsOptions::IsValid(std::string* error) const {
 struct MetricsExporter::Impl {
   MetricsOptions options;
   std::shared_ptr<prometheus::Registry> registry = std::make_shared<prometheus::Registry>();
-  CivetCallbacks callbacks;  // outlives the exposer (declared first)
-  std::unique_ptr<prometheus::Exposer> exposer;
+  CivetCallbacks callbacks;  // outlives the server (declared first)
+  std::unique_ptr<CivetServer> server;
   int port = 0;
 
   // Per last scan.
@@ -125,6 +183,8 @@ struct MetricsExporter::Impl {
   Family<Gauge>* in_progress = nullptr;
   Family<Gauge>* queue_depth = nullptr;
   Family<Gauge>* build_info = nullptr;
+  Family<Gauge>* scan_info = nullptr;
+  Gauge* scan_info_series = nullptr;  // the last scan's, under `mutex`
 
   std::mutex mutex;  // the bounded label sets below
   std::map<const void*, std::set<std::string>> seen_values;
@@ -139,8 +199,12 @@ struct MetricsExporter::Impl {
     extra["rule"] = HealthRuleName(rule);
     return Device(std::move(extra));
   }
+  // Every request, before civetweb's own routing (Create installs it).
+  int Route(mg_connection* conn);
   // The per-last-scan gauges (PublishScan, RestoreScan).
   void SetScanGauges(const ScanSummary& s, double scan_duration_seconds, int64_t completed_ns);
+  // combwatch_scan_info{scan_id}: one series, the last scan's (the old one goes).
+  void SetScanInfo(const std::string& scan_id);
   // A sanitised value, or "other" once the family has kMaxLabelValues of them.
   std::string Bounded(const void* family, const std::string& raw) {
     const std::string value = Sanitize(raw);
@@ -237,6 +301,8 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
 
   // Series that exist from the start, so rate() and absent() work before the first event.
   impl->build_info->Add(impl->Device({{"version", options.build_version}})).Set(1);
+  impl->scan_info = &Make(BuildGauge(), r, "combwatch_scan_info",
+                          "Always 1; the last completed scan's id as a label (its report: /scans/<scan_id>/)");
   impl->in_progress->Add(impl->Device()).Set(0);
   impl->queue_depth->Add(impl->Device()).Set(0);
   impl->frames_total->Add(impl->Device());
@@ -270,13 +336,20 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
   impl->registration_seconds->Add(impl->Device(), Histogram::BucketBoundaries(options.registration_buckets));
 
   try {
-    impl->callbacks.begin_request = StrictRequest;
-    impl->exposer = std::make_unique<prometheus::Exposer>(
+    // Every request is answered by Impl::Route in begin_request; civetweb's
+    // own routing (prefix matches, its method table) never runs.
+    impl->callbacks.begin_request = [](mg_connection* conn) {
+      const mg_request_info* ri = mg_get_request_info(conn);
+      auto* server = ri ? static_cast<CivetServer*>(ri->user_data) : nullptr;
+      auto* self = server ? static_cast<Impl*>(const_cast<void*>(server->getUserContext())) : nullptr;
+      if (!self) return 0;
+      return self->Route(conn);
+    };
+    impl->server = std::make_unique<CivetServer>(
         std::vector<std::string>{"listening_ports", options.bind, "num_threads", std::to_string(options.server_threads),
                                  "request_timeout_ms", "10000"},
-        &impl->callbacks);
-    impl->exposer->RegisterCollectable(impl->registry, "/metrics");
-    const std::vector<int> ports = impl->exposer->GetListeningPorts();
+        &impl->callbacks, impl.get());
+    const std::vector<int> ports = impl->server->getListeningPorts();
     if (ports.empty()) return Error{"metrics: bound " + options.bind + " but no listening port reported"};
     impl->port = ports.front();
   } catch (const std::exception& e) {
@@ -331,14 +404,27 @@ void MetricsExporter::Impl::SetScanGauges(const ScanSummary& s, double scan_dura
   completed->Add(L()).Set(double(completed_ns) * 1e-9);
 }
 
+void MetricsExporter::Impl::SetScanInfo(const std::string& scan_id) {
+  // The id verbatim (the report's URL needs it), cut to a sane length; one
+  // series at a time, so it adds no cardinality.
+  const std::string id = scan_id.empty() ? "unknown" : scan_id.substr(0, 200);
+  std::lock_guard<std::mutex> lock(mutex);
+  if (scan_info_series) scan_info->Remove(scan_info_series);
+  scan_info_series = &scan_info->Add(Device({{"scan_id", id}}));
+  scan_info_series->Set(1);
+}
+
 void MetricsExporter::PublishScan(const Diagnosis& d, double scan_duration_seconds, int64_t completed_ns,
                                   ScanOutcome outcome) {
   impl_->SetScanGauges(d.summary, scan_duration_seconds, completed_ns);
+  impl_->SetScanInfo(d.scan_id);
   CountScan(outcome);
 }
 
-void MetricsExporter::RestoreScan(const ScanSummary& summary, double scan_duration_seconds, int64_t completed_ns) {
+void MetricsExporter::RestoreScan(const std::string& scan_id, const ScanSummary& summary,
+                                  double scan_duration_seconds, int64_t completed_ns) {
   impl_->SetScanGauges(summary, scan_duration_seconds, completed_ns);
+  impl_->SetScanInfo(scan_id);
 }
 
 void MetricsExporter::CountScan(ScanOutcome outcome) {
@@ -426,6 +512,39 @@ void MetricsExporter::SetMappingQueueDepth(int64_t depth) {
   impl_->queue_depth->Add(impl_->Device()).Set(double(std::max<int64_t>(0, depth)));
 }
 
+// Exactly GET /metrics (any query string) is the exposition; a PageRoute
+// prefix goes to its handler (GET, HEAD); every other path is 404, every
+// other method 405. Nothing here touches the metrics.
+int MetricsExporter::Impl::Route(mg_connection* conn) {
+  const mg_request_info* ri = mg_get_request_info(conn);
+  const std::string path = ri->local_uri ? ri->local_uri : "";
+  const std::string method = ri->request_method ? ri->request_method : "";
+  const std::string text = "text/plain; charset=utf-8";
+  for (const PageRoute& route : options.pages) {
+    const std::string raw = ri->request_uri ? ri->request_uri : "";
+    if (raw != route.prefix && raw.rfind(route.prefix + "/", 0) != 0) continue;
+    if (method != "GET" && method != "HEAD")
+      return Reply(conn, 405, "Method Not Allowed", "Allow: GET, HEAD\r\n", text, "only GET and HEAD\n", true);
+    HttpPage page;
+    try {
+      page = route.handler(PageTarget(ri));
+    } catch (const std::exception& e) {
+      return Reply(conn, 500, "Internal Server Error", "", text, std::string(e.what()) + "\n", method == "GET");
+    }
+    return SendPage(conn, page, method == "GET");
+  }
+  if (path != "/metrics" || (ri->request_uri && std::string(ri->request_uri) != "/metrics"))
+    return Reply(conn, 404, "Not Found", "", text, "only GET /metrics is served here\n", true);
+  if (method != "GET") return Reply(conn, 405, "Method Not Allowed", "Allow: GET\r\n", text, "only GET /metrics\n", true);
+  std::string body;
+  try {
+    body = prometheus::TextSerializer().Serialize(registry->Collect());
+  } catch (const std::exception& e) {
+    return Reply(conn, 500, "Internal Server Error", "", text, std::string(e.what()) + "\n", true);
+  }
+  return Reply(conn, 200, "OK", "", "text/plain; version=0.0.4; charset=utf-8", body, true);
+}
+
 std::string MetricsExporter::Exposition() const {
   return prometheus::TextSerializer().Serialize(impl_->registry->Collect());
 }
@@ -461,7 +580,8 @@ std::vector<std::string> MetricsExporter::MetricNames() {
           "combwatch_driver_up",
           "combwatch_scan_in_progress",
           "combwatch_mapping_queue_depth",
-          "combwatch_build_info"};
+          "combwatch_build_info",
+          "combwatch_scan_info"};
 }
 
 }  // namespace combwatch

@@ -1,14 +1,15 @@
 // MetricsExporter: the daemon's Prometheus endpoint (prometheus-cpp, pull).
 //
-// Create() binds an HTTP server (civetweb inside prometheus-cpp) to
-// "HOST:PORT" (port 0 = an ephemeral port; port() tells which) and serves the
-// text exposition at GET /metrics only (a query string is ignored). A request
-// filter runs before civetweb's own routing, which would otherwise answer
-// /metricsx or /metrics/x too (prefix match) and 404 some methods: every other
-// path answers 404, every other method on /metrics (HEAD, POST, PUT, ...) 405
-// with Allow: GET. Nothing a client sends changes state. Bind failures come
-// back as an Error, never as an exception. Destruction takes up to ~2 s
-// (civetweb's master thread polls its sockets in 2 s quanta).
+// Create() binds an HTTP server (civetweb, the server prometheus-cpp's pull
+// exposer uses) to "HOST:PORT" (port 0 = an ephemeral port; port() tells
+// which) and serves the text exposition at GET /metrics (a query string is
+// ignored), plus the PageRoute prefixes of the options. One request filter
+// routes every request before civetweb's own routing, which would otherwise
+// answer /metricsx or /metrics/x too (prefix match) and 404 some methods:
+// every other path answers 404, every other method on /metrics (HEAD, POST,
+// PUT, ...) 405 with Allow: GET. Nothing a client sends changes state. Bind
+// failures come back as an Error, never as an exception. Destruction takes up
+// to ~2 s (civetweb's master thread polls its sockets in 2 s quanta).
 //
 // Every series carries the same labels `robot` and `side`:
 // MetricsOptions::robot / side, the daemon's (its [labels]). A scan whose
@@ -33,6 +34,9 @@
 //   combwatch_scan_rotation_radians, combwatch_scan_scale_deviation, combwatch_scan_shear  (medians)
 //   combwatch_scan_pairs{kind}  kind="intra": adjacent pairs, "intra_visible": visible ones
 //   combwatch_scan_frames, combwatch_scan_duration_seconds, combwatch_scan_completed_timestamp_seconds
+//   combwatch_scan_info{scan_id} (always 1, one series: the last scan's id, which
+//       names its report /scans/<scan_id>/; an info metric, so the id label
+//       churns one series per scan instead of every per-scan gauge)
 // Counters: combwatch_frames_total, combwatch_frames_dropped_total{reason},
 //   combwatch_can_frames_total, combwatch_can_errors_total{class},
 //   combwatch_camera_reconnects_total, combwatch_camera_stalls_total, combwatch_scans_total{outcome},
@@ -52,6 +56,8 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -69,6 +75,27 @@ inline constexpr size_t kMaxLabelValues = 16;
 inline constexpr const char* kFrameDropReasons[] = {"incomplete",       "wrong_format", "unreadable",
                                                     "recorder_backlog", "no_scan",      "device_gap"};
 
+// Pages served on the same endpoint beside /metrics (the daemon's per-scan
+// reports under /scans/, docs/report.md). A request whose path is `prefix` or
+// begins with `prefix` + "/" goes to the handler, GET and HEAD only (other
+// methods: 405 with Allow: GET, HEAD); the exporter writes what it returns
+// (HEAD without the body). The handler gets the target (path and query) with
+// the path percent-encoded so that decoding it once gives the bytes the
+// client meant ("/scans/%2e%2e" arrives as "/scans/.."), and runs on a server
+// thread, several at once: it must be thread-safe and must not block for long.
+struct HttpPage {
+  int status = 200;                                  // 200, a redirect (301, 302) or an error
+  std::string content_type = "text/plain; charset=utf-8";
+  std::string body;                                  // used when `file` is empty
+  std::filesystem::path file;                        // else streamed from this file
+  std::string location;                              // for a redirect
+};
+using PageHandler = std::function<HttpPage(const std::string& target)>;
+struct PageRoute {
+  std::string prefix;  // "/scans": no trailing slash
+  PageHandler handler;
+};
+
 struct MetricsOptions {
   std::string bind = "127.0.0.1:9464";  // HOST:PORT; port 0 = ephemeral
   std::string build_version = kVersion;  // combwatch_build_info{version}
@@ -77,6 +104,7 @@ struct MetricsOptions {
   int server_threads = 2;
   // combwatch_pair_registration_seconds bucket upper bounds, increasing.
   std::vector<double> registration_buckets = {0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5};
+  std::vector<PageRoute> pages;  // served beside /metrics; prefixes distinct, never "/metrics"
 
   bool IsValid(std::string* error) const;
 };
@@ -102,7 +130,8 @@ class MetricsExporter {
                    ScanOutcome outcome = ScanOutcome::kComplete);
   // The last scan's gauges restored at start (from the history): the same
   // gauges as PublishScan, without counting a scan.
-  void RestoreScan(const ScanSummary& summary, double scan_duration_seconds, int64_t completed_ns);
+  void RestoreScan(const std::string& scan_id, const ScanSummary& summary, double scan_duration_seconds,
+                   int64_t completed_ns);
   // A scan that produced no diagnosis (interrupted before any pair, failed):
   // counts scans_total{outcome} and leaves the last scan's gauges alone.
   void CountScan(ScanOutcome outcome);

@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <optional>
 #include <regex>
@@ -59,9 +60,10 @@ struct DaemonRun {
 };
 
 // Replays `scans` with the given faults file (optional) until the end, scraping
-// /metrics once during the final window.
+// /metrics once during the final window. `while_running(port)` is called at
+// every poll of the running daemon.
 DaemonRun Replay(const fs::path& work, const std::vector<fs::path>& scans, const std::string& faults_json = "",
-           std::vector<std::string> extra = {}) {
+                 std::vector<std::string> extra = {}, const std::function<void(int)>& while_running = nullptr) {
   DaemonRun r;
   r.state = work / "state";
   const int port = testing::FreeLoopbackPort();
@@ -91,6 +93,7 @@ DaemonRun Replay(const fs::path& work, const std::vector<fs::path>& scans, const
       r.exposition = m->body;
       r.expositions.push_back(m->body);
     }
+    if (while_running) while_running(port);
   }
   r.log = testing::ReadFile(work / "combwatchd.log");
   return r;
@@ -149,6 +152,85 @@ TEST(DaemonFaults, DroppedAndWrongSizeFramesAreCountedAndTheRestRecorded) {
   EXPECT_FALSE((*row)->health.empty());
   EXPECT_NE(page.find("\"recorded\":" + nlohmann::json((*row)->health).dump()), std::string::npos)
       << "the page quotes the history's verdict";
+}
+
+// The reports under /scans/ beside /metrics (docs/report.md): the index
+// lists the scan with the verdict its history row holds, /scans/ID/ is that
+// scan's report, HEAD answers without a body, and nothing outside the
+// reports folder can be reached: "..", encoded "%2e%2e" and "%2f", absolute
+// paths, hidden names and symlinks (a file and a folder leading out) are 404.
+TEST(DaemonFaults, ReportsAreServedBesideMetricsAndNothingElseIs) {
+  const fs::path work = testing::TempDir("faults_reports");
+  const fs::path scan = SmallScan(work / "scan", "reports", 63);
+  const fs::path diagnostics = work / "state/diagnostics";
+  fs::create_directories(diagnostics);
+  fs::create_directories(work / "outside");
+  { std::ofstream(work / "outside/index.html") << "outside"; }
+  fs::create_symlink("../history.db", diagnostics / "leak.db");
+  fs::create_symlink(work / "outside", diagnostics / "evil");
+  std::map<std::string, testing::HttpResponse> got;
+  const std::vector<std::string> refused = {
+      "/scans/../history.db",        "/scans/%2e%2e/history.db",         "/scans/%2E%2E/history.db",
+      "/scans/reports/../../history.db", "/scans/reports/%2e%2e/%2e%2e/history.db", "/scans/%2e%2e%2fhistory.db",
+      "/scans//etc/passwd",          "/scans/%2fetc%2fpasswd",           "/scans/" + work.string() + "/outside/",
+      "/scans/leak.db",              "/scans/evil/",                     "/scans/evil/index.html",
+      "/scans/nope/",                "/scans/reports/.hidden",
+      "/scans/%252e%252e/history.db"};
+  auto probe = [&](int port) {
+    if (!got.empty()) return;
+    auto index = testing::HttpRequest("127.0.0.1", port, "GET", "/scans/", "", 1000);
+    if (!index.ok() || index->body.find("data-scan=\"reports\"") == std::string::npos) return;
+    got["index"] = *index;
+    for (const std::string& t : refused)
+      if (auto r = testing::HttpRequest("127.0.0.1", port, "GET", t, "", 1000); r.ok()) got[t] = *r;
+    for (const char* t : {"/scans", "/scans/reports", "/scans/reports/", "/scans/reports/diagnostics.json",
+                          "/scans/reports/uplot/uPlot.iife.min.js"})
+      if (auto r = testing::HttpRequest("127.0.0.1", port, "GET", t, "", 1000); r.ok()) got[t] = *r;
+    if (auto r = testing::HttpRequest("127.0.0.1", port, "HEAD", "/scans/reports/", "", 1000); r.ok()) got["HEAD"] = *r;
+    if (auto r = testing::HttpRequest("127.0.0.1", port, "POST", "/scans/reports/", "x=1", 1000); r.ok()) got["POST"] = *r;
+  };
+  const DaemonRun r = Replay(work, {scan}, "", {}, probe);
+  ASSERT_EQ(r.exit_code, 0) << r.log;
+  ASSERT_FALSE(got.empty()) << "the index never listed the scan while the daemon ran\n" << r.log;
+  auto h = HistoryDb::Open(r.state / "history.db", {.read_only = true});
+  ASSERT_TRUE(h.ok());
+  auto row = (*h)->FindScan("reports");
+  ASSERT_TRUE(row.ok() && *row);
+  ASSERT_FALSE((*row)->worst_health.empty());
+
+  const std::string& index = got["index"].body;
+  EXPECT_EQ(got["index"].headers["content-type"], "text/html; charset=utf-8");
+  const size_t at = index.find("data-scan=\"reports\"");
+  const std::string row_html = index.substr(at, index.find("</tr>", at) - at);
+  EXPECT_NE(row_html.find("<a href=\"reports/\">reports</a>"), std::string::npos) << row_html;
+  EXPECT_NE(row_html.find(">" + (*row)->worst_health + "</td>"), std::string::npos)
+      << "the index shows the history's verdict\n" << row_html;
+  EXPECT_EQ(index.find("evil"), std::string::npos) << "a symlinked folder is not listed";
+
+  EXPECT_EQ(got["/scans"].status, 301);
+  EXPECT_EQ(got["/scans"].headers["location"], "/scans/");
+  EXPECT_EQ(got["/scans/reports"].status, 301);
+  EXPECT_EQ(got["/scans/reports"].headers["location"], "/scans/reports/");
+  const testing::HttpResponse& page = got["/scans/reports/"];
+  EXPECT_EQ(page.status, 200);
+  EXPECT_EQ(page.body, testing::ReadFile(r.state / "diagnostics/reports/index.html")) << "the report of that scan";
+  EXPECT_NE(page.body.find("\"scan_id\":\"reports\""), std::string::npos);
+  EXPECT_NE(page.body.find("\"recorded\":" + nlohmann::json((*row)->health).dump()), std::string::npos)
+      << "the page quotes the history's verdict";
+  EXPECT_EQ(got["/scans/reports/diagnostics.json"].status, 200);
+  EXPECT_EQ(got["/scans/reports/diagnostics.json"].headers["content-type"], "application/json");
+  EXPECT_EQ(got["/scans/reports/uplot/uPlot.iife.min.js"].status, 200);
+  EXPECT_EQ(got["HEAD"].status, 200);
+  EXPECT_EQ(got["HEAD"].headers["content-length"], std::to_string(page.body.size()));
+  EXPECT_TRUE(got["HEAD"].body.empty());
+  EXPECT_EQ(got["POST"].status, 405);
+  for (const std::string& t : refused) {
+    ASSERT_TRUE(got.count(t)) << t;
+    EXPECT_EQ(got[t].status, 404) << t << ": " << got[t].body.substr(0, 60);
+    EXPECT_EQ(got[t].body.find("SQLite"), std::string::npos) << t;
+    EXPECT_EQ(got[t].body.find("root:"), std::string::npos) << t;
+    EXPECT_EQ(got[t].body.find("outside"), std::string::npos) << t;
+  }
 }
 
 // camera.frame_timeout_ms: frames 1..5 of the first row never come (1.5 s

@@ -6,7 +6,10 @@
 #include <cstdio>
 #include <fstream>
 #include <iterator>
+#include <filesystem>
 #include <map>
+#include <mutex>
+#include <stdexcept>
 #include <set>
 #include <sstream>
 
@@ -18,6 +21,8 @@
 
 namespace combwatch {
 namespace {
+
+namespace fs = std::filesystem;
 
 using testing::HttpRequest;
 
@@ -320,6 +325,84 @@ TEST(MetricsExporter, OnlyGetMetricsAnswersAndNothingChangesState) {
   EXPECT_EQ(Exposition::Parse(Scrape(*e)).Combwatch(), before);
 }
 
+// Pages beside /metrics: exactly the prefix and what lies below it goes to
+// the handler, which sees the target as sent; GET and HEAD only; a file is
+// streamed (HEAD: its length, no body); a throwing handler is a 500, and
+// /metrics stays as it was.
+TEST(MetricsExporter, PagesBesideMetricsGoToTheirHandlerAndNothingElse) {
+  const fs::path dir = testing::TempDir("exporter_pages");
+  const std::string payload(200000, 'x');  // several 64 KiB chunks
+  { std::ofstream(dir / "big.txt") << payload; }
+  std::mutex seen_mutex;
+  std::vector<std::string> seen;
+  MetricsOptions o;
+  o.bind = "127.0.0.1:0";
+  o.pages.push_back({"/scans", [&](const std::string& target) {
+                       {
+                         std::lock_guard<std::mutex> lock(seen_mutex);
+                         seen.push_back(target);
+                       }
+                       HttpPage page;
+                       if (target == "/scans/big") {
+                         page.file = dir / "big.txt";
+                       } else if (target == "/scans/throw") {
+                         throw std::runtime_error("handler failed");
+                       } else if (target == "/scans") {
+                         page.status = 301;
+                         page.location = "/scans/";
+                       } else {
+                         page.body = "page " + target;
+                       }
+                       return page;
+                     }});
+  auto created = MetricsExporter::Create(o);
+  ASSERT_TRUE(created.ok()) << created.error().message;
+  auto& e = *created;
+  auto get = [&](const std::string& method, const std::string& target) {
+    auto r = HttpRequest("127.0.0.1", e->port(), method, target, method == "POST" ? "x=1" : "");
+    EXPECT_TRUE(r.ok()) << method << " " << target;
+    return r.ok() ? *r : testing::HttpResponse{};
+  };
+  auto a = get("GET", "/scans/a%2e%2e/b?x=1");
+  EXPECT_EQ(a.status, 200);
+  EXPECT_EQ(a.body, "page /scans/a../b?x=1") << "decoded once, the query as sent";
+  EXPECT_EQ(get("GET", "/scans/100%25%3f/x").body, "page /scans/100%25%3F/x") << "decodes once more to 100%?";
+  auto moved = get("GET", "/scans");
+  EXPECT_EQ(moved.status, 301);
+  EXPECT_EQ(moved.headers["location"], "/scans/");
+  auto big = get("GET", "/scans/big");
+  EXPECT_EQ(big.status, 200);
+  EXPECT_EQ(big.body, payload);
+  auto head = get("HEAD", "/scans/big");
+  EXPECT_EQ(head.status, 200);
+  EXPECT_EQ(head.headers["content-length"], std::to_string(payload.size()));
+  EXPECT_TRUE(head.body.empty());
+  EXPECT_EQ(get("GET", "/scans/throw").status, 500);
+  auto post = get("POST", "/scans/a");
+  EXPECT_EQ(post.status, 405);
+  EXPECT_EQ(post.headers["allow"], "GET, HEAD");
+  {
+    std::lock_guard<std::mutex> lock(seen_mutex);
+    seen.clear();
+  }
+  for (const char* other : {"/scansx", "/scan", "/", "/metrics/scans"}) EXPECT_EQ(get("GET", other).status, 404) << other;
+  {
+    std::lock_guard<std::mutex> lock(seen_mutex);
+    EXPECT_TRUE(seen.empty()) << "the handler saw " << seen.front();
+  }
+  EXPECT_EQ(get("GET", "/metrics").status, 200);
+  EXPECT_EQ(get("HEAD", "/metrics").status, 405);
+
+  MetricsOptions bad = o;
+  bad.pages.push_back(o.pages.front());
+  std::string why;
+  EXPECT_FALSE(bad.IsValid(&why));
+  bad.pages = {{"/metrics", o.pages.front().handler}};
+  EXPECT_FALSE(bad.IsValid(&why));
+  bad.pages = {{"/scans/", o.pages.front().handler}};
+  EXPECT_FALSE(bad.IsValid(&why));
+}
+
 TEST(MetricsExporter, BindErrorsComeBackAsValues) {
   auto first = Exporter();
   ASSERT_TRUE(first);
@@ -356,6 +439,31 @@ TEST(MetricsExporter, ExpositionPassesPromtoolCheckMetrics) {
   const std::string text((std::istreambuf_iterator<char>(out)), std::istreambuf_iterator<char>());
   EXPECT_EQ(rc, 0) << text;
   EXPECT_EQ(text, "") << "promtool lint findings";
+}
+
+// combwatch_scan_info: one series, the last scan's id verbatim (the report
+// URL needs it), replaced by the next scan and set again by a restore.
+TEST(MetricsExporter, ScanInfoNamesTheLastScanOnly) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  auto infos = [&] {
+    std::vector<std::string> ids;
+    for (const auto& s : Exposition::Parse(e->Exposition()).samples)
+      if (s.name == "combwatch_scan_info") {
+        EXPECT_EQ(s.value, 1.0);
+        ids.push_back(s.labels.at("scan_id"));
+      }
+    return ids;
+  };
+  EXPECT_TRUE(infos().empty()) << "no scan yet, no id";
+  Diagnosis d = Distinct();
+  e->PublishScan(d, 10, 5'000'000'000);
+  EXPECT_EQ(infos(), std::vector<std::string>{"scan-7"});
+  d.scan_id = "sim-A-20261218T101500Z-2";
+  e->PublishScan(d, 10, 6'000'000'000);
+  EXPECT_EQ(infos(), std::vector<std::string>{"sim-A-20261218T101500Z-2"}) << "verbatim, and the old one gone";
+  e->RestoreScan("restored-1", d.summary, 10, 7'000'000'000);
+  EXPECT_EQ(infos(), std::vector<std::string>{"restored-1"});
 }
 
 TEST(MetricsExporter, MetricNamesMatchTheExposition) {

@@ -1,0 +1,124 @@
+// ReportPages, the daemon's /scans/ tree, without a daemon: a reports folder
+// in a temporary directory and a history given as rows.
+#include "daemon/lifecycle/report_pages.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "tests/support/process.h"
+#include "tests/tests_common.h"
+
+namespace combwatch {
+namespace {
+
+namespace fs = std::filesystem;
+
+ScanRecord Row(const std::string& id, int64_t end_s, const std::string& worst, const std::string& robot = "r1") {
+  ScanRecord r;
+  r.scan_id = id;
+  r.robot = robot;
+  r.side = "A";
+  r.end_ns = end_s * 1'000'000'000;
+  r.frames = 24;
+  r.has_summary = true;
+  r.summary.success_ratio = 0.955;
+  r.summary.correction_norm.median = 0.83;
+  r.worst_health = worst;
+  r.health = "registration=" + worst;
+  return r;
+}
+
+struct Reports {
+  fs::path root;
+  std::vector<ScanRecord> rows;
+  ReportPages pages{root, [this] { return rows; }};
+  explicit Reports(const std::string& name) : root(testing::TempDir(name)) {}
+  void Add(const std::string& id) {
+    fs::create_directories(root / id);
+    std::ofstream(root / id / "index.html") << "report " << id;
+  }
+};
+
+TEST(ReportPages, IndexListsReportsNewestFirstWithTheHistorysVerdict) {
+  Reports r("report_pages_index");
+  r.Add("scan-b");
+  r.Add("scan-a");
+  r.Add("scan-c");
+  fs::create_directories(r.root / "no-report");  // a scan whose page was never written
+  fs::create_directories(r.root / ".staging");
+  std::ofstream(r.root / ".staging/index.html") << "x";
+  r.rows = {Row("scan-a", 1000, "OK"), Row("scan-b", 3000, "ERROR"), Row("scan-c", 2000, "WARN")};
+  const HttpPage page = r.pages("/scans/");
+  EXPECT_EQ(page.status, 200);
+  EXPECT_EQ(page.content_type, "text/html; charset=utf-8");
+  const std::string& html = page.body;
+  const size_t b = html.find("data-scan=\"scan-b\""), c = html.find("data-scan=\"scan-c\""),
+               a = html.find("data-scan=\"scan-a\"");
+  ASSERT_NE(a, std::string::npos);
+  ASSERT_NE(b, std::string::npos);
+  ASSERT_NE(c, std::string::npos);
+  EXPECT_LT(b, c);
+  EXPECT_LT(c, a);
+  EXPECT_EQ(html.find("no-report"), std::string::npos);
+  EXPECT_EQ(html.find("staging"), std::string::npos);
+  const std::string row_b = html.substr(b, html.find("</tr>", b) - b);
+  EXPECT_NE(row_b.find(">ERROR</td>"), std::string::npos) << row_b;
+  EXPECT_NE(row_b.find("95.5 %"), std::string::npos) << row_b;
+  EXPECT_NE(row_b.find("1970-01-01 00:50:00"), std::string::npos) << row_b;
+  EXPECT_NE(html.find("data-total=\"3\""), std::string::npos);
+}
+
+TEST(ReportPages, AReportTheHistoryDoesNotKnowIsListedByItsFileTime) {
+  Reports r("report_pages_nohistory");
+  r.Add("orphan");
+  const std::string html = r.pages("/scans/").body;
+  const size_t at = html.find("data-scan=\"orphan\"");
+  ASSERT_NE(at, std::string::npos);
+  EXPECT_NE(html.find(">not recorded</td>", at), std::string::npos);
+}
+
+TEST(ReportPages, AtRedirectsToTheScanADashboardShowedThen) {
+  Reports r("report_pages_at");
+  r.Add("first");
+  r.Add("second");
+  r.Add("other-robot");
+  r.rows = {Row("first", 1000, "OK"), Row("second", 2000, "OK"), Row("other-robot", 2500, "OK", "r2")};
+  auto at = [&](const std::string& query) { return r.pages("/scans/?" + query); };
+  EXPECT_EQ(at("at=1500000").location, "/scans/first/");
+  EXPECT_EQ(at("at=1500000").status, 302);
+  EXPECT_EQ(at("at=2000000").location, "/scans/second/") << "completed at that very moment";
+  EXPECT_EQ(at("at=2600000").location, "/scans/other-robot/");
+  EXPECT_EQ(at("at=2600000&robot=r1&side=A").location, "/scans/second/");
+  EXPECT_EQ(at("robot=r%31&at=2600000").location, "/scans/second/") << "decoded, in any order";
+  EXPECT_EQ(at("at=999999").status, 404) << "before the first scan";
+  EXPECT_EQ(at("at=soon").status, 400);
+  EXPECT_EQ(at("at=").status, 400);
+  EXPECT_EQ(at("x=1").status, 200) << "no at: the index";
+}
+
+TEST(ReportPages, FilesOfAReportAndNothingOutside) {
+  Reports r("report_pages_files");
+  r.Add("s1");
+  std::ofstream(r.root / "s1/diagnostics.json") << "{}";
+  std::ofstream(r.root / "../secret.txt") << "secret";
+  fs::create_symlink("../../secret.txt", r.root / "s1/link.txt");
+  ASSERT_EQ(testing::ReadFile(r.root / "s1/link.txt"), "secret");
+  EXPECT_EQ(r.pages("/scans").status, 301);
+  EXPECT_EQ(r.pages("/scans").location, "/scans/");
+  EXPECT_EQ(r.pages("/scans/s1").status, 301);
+  EXPECT_EQ(r.pages("/scans/s1").location, "/scans/s1/");
+  const HttpPage page = r.pages("/scans/s1/");
+  EXPECT_EQ(page.status, 200);
+  EXPECT_EQ(page.file, fs::canonical(r.root / "s1/index.html"));
+  EXPECT_EQ(r.pages("/scans/s1/diagnostics.json").content_type, "application/json");
+  for (const char* t : {"/scans/../secret.txt", "/scans/s1/../../secret.txt", "/scans/%2e%2e/secret.txt",
+                        "/scans/s1/link.txt", "/scans/s1/%zz", "/scans/none/", "/scans/s1/.hidden"}) {
+    const HttpPage refused = r.pages(t);
+    EXPECT_EQ(refused.status, 404) << t;
+    EXPECT_TRUE(refused.file.empty()) << t;
+  }
+}
+
+}  // namespace
+}  // namespace combwatch
