@@ -203,6 +203,27 @@ TEST(Alerts, ShippedRulesAgreeWithTheDaemonInARealPrometheus) {
     }
     EXPECT_TRUE(seen);
   }
+  // Every alert on a scan's figures links that scan's report, which the
+  // daemon that raised it serves (docs/report.md).
+  {
+    auto alerts = p.Alerts();
+    ASSERT_TRUE(alerts.ok());
+    size_t linked = 0;
+    for (const auto& a : *alerts) {
+      if (!a.annotations.count("report")) continue;
+      const std::string url = a.annotations.at("report");
+      const std::string prefix = "http://" + a.labels.at("instance") + "/scans/";
+      ASSERT_EQ(url.rfind(prefix, 0), 0u) << a.labels.at("alertname") << ": " << url;
+      const int port = std::atoi(a.labels.at("instance").substr(a.labels.at("instance").rfind(':') + 1).c_str());
+      auto page = testing::HttpRequest("127.0.0.1", port, "GET", url.substr(url.find("/scans/")), "", 5000);
+      ASSERT_TRUE(page.ok()) << url;
+      EXPECT_EQ(page->status, 200) << url;
+      const std::string id = url.substr(prefix.size(), url.size() - prefix.size() - 1);
+      EXPECT_NE(page->body.find("\"scan_id\":\"" + id + "\""), std::string::npos) << url;
+      ++linked;
+    }
+    EXPECT_EQ(linked, want.size()) << "every alert of `want` is on a scan figure";
+  }
 
   // The history of each daemon holds the same verdict.
   const std::map<std::string, std::string> worst = {

@@ -174,6 +174,43 @@ TEST(AlertRules, EveryRuleLevelHasItsAlert) {
   EXPECT_FALSE(std::regex_search(text, std::regex(R"(expr:.*[<>] *[0-9])"))) << "a threshold in an alert expression";
 }
 
+// Each per-scan panel links, at any point, to the report of the scan it
+// showed then (/scans/?at=, ReportPages); the last-scan panel joins the info
+// metric and links by scan id; both start from the `reports` variable.
+TEST(Dashboard, PerScanPanelsLinkToTheScansReport) {
+  const nlohmann::json dash = nlohmann::json::parse(ReadAll(kSource + "/diagnostics/dashboards/combwatch.json"));
+  bool variable = false;
+  for (const auto& v : dash["templating"]["list"])
+    if (v["name"] == "reports") variable = v["type"] == "textbox" && !v["query"].get<std::string>().empty();
+  EXPECT_TRUE(variable) << "a textbox variable `reports` with a default";
+  size_t per_scan = 0, last_scan = 0;
+  for (const auto& panel : dash["panels"]) {
+    std::vector<std::string> exprs;
+    CollectExprs(panel["targets"], exprs);
+    bool scan_figure = false, joins_info = false;
+    for (const std::string& e : exprs) {
+      scan_figure |= e.find("combwatch_scan_") != std::string::npos ||
+                     e.find("combwatch_health_rule_value") != std::string::npos;
+      joins_info |= e.find("group_left(scan_id) combwatch_scan_info") != std::string::npos;
+    }
+    if (!scan_figure) continue;
+    const nlohmann::json links = panel["fieldConfig"]["defaults"].value("links", nlohmann::json::array());
+    ASSERT_EQ(links.size(), 1u) << panel["title"] << ": a per-scan panel without its report link";
+    const std::string url = links[0]["url"];
+    EXPECT_EQ(url.rfind("${reports}/scans/", 0), 0u) << panel["title"] << ": " << url;
+    if (joins_info) {
+      EXPECT_EQ(url, "${reports}/scans/${__field.labels.scan_id}/") << panel["title"];
+      ++last_scan;
+    } else {
+      EXPECT_NE(url.find("?at=${__value.time}"), std::string::npos) << panel["title"] << ": " << url;
+      EXPECT_NE(url.find("robot=${__field.labels.robot}"), std::string::npos) << panel["title"];
+      ++per_scan;
+    }
+  }
+  EXPECT_GE(per_scan, 10u);
+  EXPECT_EQ(last_scan, 1u);
+}
+
 TEST(AlertRules, UseOnlyExportedMetrics) {
   const std::string text = ReadAll(kSource + "/diagnostics/alerts/combwatch.rules.yml");
   ASSERT_FALSE(text.empty());

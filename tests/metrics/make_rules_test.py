@@ -72,6 +72,25 @@ OTHER = [
 ]
 
 
+# The last scan's id, as combwatch_scan_info carries it, and the report URL
+# that the alerts on a scan's figures must then carry.
+SCAN_ID = "r1-A-20261218T101500Z-3"
+REPORT = f"http://127.0.0.1:9464/scans/{SCAN_ID}/"
+
+
+def with_report():
+    """names of the alerts whose annotations carry `report`."""
+    out, name = set(), None
+    with open(RULES) as f:
+        for line in f:
+            m = re.match(r"\s*- alert: (\w+)", line)
+            if m:
+                name = m.group(1)
+            if re.match(r"\s*report: ", line) and name:
+                out.add(name)
+    return out
+
+
 def descriptions():
     """alert name -> its description template, read from the rules file."""
     out, name = {}, None
@@ -89,6 +108,7 @@ def descriptions():
 def main():
     names = sorted({a[0] for a in ALERTS} | {o[0] for o in OTHER})
     described = descriptions()
+    reporting = with_report()
     missing = set(described) - set(names)
     if missing:
         raise SystemExit(f"alerts without a test: {sorted(missing)}")
@@ -116,6 +136,9 @@ def main():
             f"        values: '0x4 {status}x4 {other}x4 3x4'",
             f"      - series: 'combwatch_health_rule_value{{{labels}}}'",
             f"        values: '0x4 {value}x4 {value}x4 {value}x4'",
+            "      - series: 'combwatch_scan_info{robot=\"r1\",side=\"A\",scan_id=\"" + SCAN_ID +
+            "\",instance=\"127.0.0.1:9464\",job=\"combwatch\"}'",
+            "        values: '1x19'",
             "    alert_rule_test:",
         ]
         for minute in (2, 7, 12, 17):
@@ -131,6 +154,8 @@ def main():
                 if alert in described:
                     d = described[alert].replace("{{ $labels.rule }}", rule)
                     out.append(f'              description: "{d}"')
+                if alert in reporting:
+                    out.append(f'              report: "{REPORT}"')
             else:
                 out.append("        exp_alerts: []")
         for other_alert in names:

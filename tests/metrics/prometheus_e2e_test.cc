@@ -108,7 +108,7 @@ TEST(PrometheusEndToEnd, ScrapedGaugesEqualTheDiagnosisOfASimScan) {
   std::ifstream in(std::string(COMBWATCH_SOURCE_DIR) + "/diagnostics/dashboards/combwatch.json");
   const nlohmann::json dash = nlohmann::json::parse(in, nullptr, false);
   ASSERT_FALSE(dash.is_discarded());
-  size_t checked = 0;
+  size_t checked = 0, joined = 0;
   for (const auto& panel : dash["panels"]) {
     for (const auto& t : panel["targets"]) {
       std::string e = t["expr"].get<std::string>();
@@ -116,9 +116,17 @@ TEST(PrometheusEndToEnd, ScrapedGaugesEqualTheDiagnosisOfASimScan) {
       auto r = p.Query(e);
       EXPECT_TRUE(r.ok()) << panel["title"] << ": " << (r.ok() ? "" : r.error().message);
       ++checked;
+      // The last-scan panel's series names the scan its data link opens.
+      if (r.ok() && e.find("group_left(scan_id)") != std::string::npos) {
+        ASSERT_EQ(r->size(), 1u) << e;
+        EXPECT_EQ((*r)[0].labels.at("scan_id"), "e2e-small") << e;
+        EXPECT_NEAR((*r)[0].value, double(completed_ns) * 1e-6, 1.0) << "ms, for dateTimeAsIso";
+        ++joined;
+      }
     }
   }
   EXPECT_GT(checked, 10u);
+  EXPECT_EQ(joined, 1u) << "the last-scan panel";
 }
 
 }  // namespace
