@@ -2,6 +2,7 @@
 
 #include <cctype>
 #include <cerrno>
+#include <cmath>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -10,8 +11,11 @@
 #include <set>
 #include <system_error>
 
+#include <nlohmann/json.hpp>
 #include <vips/vips.h>
 
+#include "core/io/atomic_file.h"
+#include "core/io/json_file.h"
 #include "core/mosaic/page.h"
 #include "core/mosaic/render.h"
 
@@ -118,6 +122,20 @@ Status TileRaw(const fs::path& raw, const MosaicCanvas& canvas, const MosaicOpti
     VipsImagePtr thumbnail(small);
     if (vips_pngsave(thumbnail.get(), preview->c_str(), "compression", 6, nullptr) != 0)
       return Error{"mosaic: writing " + preview->string() + ": " + VipsErrorText()};
+    // Preview pixel p covers canvas pixels [p f, (p + 1) f): its centre is
+    // canvas pixel (p + 0.5) f - 0.5, world origin + that / scale.
+    const int pw = vips_image_get_width(thumbnail.get()), ph = vips_image_get_height(thumbnail.get());
+    const double fx = double(canvas.width) / pw, fy = double(canvas.height) / ph;
+    const nlohmann::json placement = {
+        {"format", "combwatch-preview/1"},
+        {"layer", stem.filename().string()},
+        {"width", pw},
+        {"height", ph},
+        {"origin", {canvas.origin_x + (0.5 * fx - 0.5) / canvas.scale, canvas.origin_y + (0.5 * fy - 0.5) / canvas.scale}},
+        {"pixel_size", {fx / canvas.scale, fy / canvas.scale}}};
+    fs::path sidecar = *preview;
+    sidecar.replace_extension(".json");
+    if (Status st = WriteFileAtomically(sidecar, placement.dump(1) + "\n"); !st.ok()) return st;
   }
   return Status::Ok();
 }
@@ -155,6 +173,34 @@ bool MosaicOptions::IsValid(std::string* error) const {
   if (max_canvas_pixels < 1) return fail("max_canvas_pixels must be positive");
   if (write_page && viewer_dir.empty()) return fail("write_page needs viewer_dir (the OpenSeadragon build)");
   return true;
+}
+
+Result<std::optional<MosaicPreview>> ReadMosaicPreview(const fs::path& dir) {
+  const fs::path png = dir / "preview.png", sidecar = dir / "preview.json";
+  std::error_code ec;
+  if (!fs::is_regular_file(png, ec) || !fs::is_regular_file(sidecar, ec)) return std::optional<MosaicPreview>();
+  auto j = ReadJsonFile(sidecar);
+  if (!j.ok()) return j.error();
+  auto bad = [&](const std::string& what) { return Error{sidecar.string() + ": " + what}; };
+  if (!j->is_object() || j->value("format", "") != "combwatch-preview/1") return bad("not a combwatch-preview/1 file");
+  MosaicPreview p;
+  p.png = png;
+  try {
+    p.layer = j->at("layer").get<std::string>();
+    p.width = j->at("width").get<int>();
+    p.height = j->at("height").get<int>();
+    for (int k = 0; k < 2; ++k) {
+      p.origin[k] = j->at("origin").at(k).get<double>();
+      p.pixel_size[k] = j->at("pixel_size").at(k).get<double>();
+    }
+  } catch (const nlohmann::json::exception& e) {
+    return bad(e.what());
+  }
+  if (p.width < 1 || p.height < 1) return bad("width and height must be positive");
+  for (int k = 0; k < 2; ++k)
+    if (!std::isfinite(p.origin[k]) || !std::isfinite(p.pixel_size[k]) || p.pixel_size[k] <= 0)
+      return bad("origin and pixel_size must be finite, pixel_size positive");
+  return std::optional<MosaicPreview>(std::move(p));
 }
 
 Result<MosaicReport> WriteMosaic(const Scan& scan, const std::vector<MosaicLayer>& layers,
@@ -214,6 +260,7 @@ Result<MosaicReport> WriteMosaic(const Scan& scan, const std::vector<MosaicLayer
     outputs.push_back(layer.name + "_files");
   }
   outputs.push_back("preview.png");
+  outputs.push_back("preview.json");
 
   if (options.write_page) {
     std::vector<PageLayer> page_layers;

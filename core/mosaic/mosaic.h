@@ -9,7 +9,12 @@
 // top of earlier ones (capture order = the order of scan.frames); uncovered
 // canvas is `background`. A layer is written as `<layer.name>.dzi` +
 // `<layer.name>_files/` (8-bit grey; 16-bit frames are shown as value / 257).
-// The first layer also gives `preview.png` (at most preview_max_px wide).
+// The first layer also gives `preview.png` (at most preview_max_px wide) and
+// its placement, `preview.json`: {"format": "combwatch-preview/1", "layer",
+// "width", "height", "origin": world px of the centre of preview pixel (0, 0),
+// "pixel_size": [world px per preview pixel in x, in y]}, so preview pixel
+// (i, j) is at world (origin + (i, j) * pixel_size), as the scan report draws
+// it under the footprints.
 // With write_page, `index.html` and a copy of the OpenSeadragon build in
 // `viewer_dir` (as `openseadragon/`) make out_dir a self-contained viewer of
 // all layers, switchable; it loads over HTTP (`combwatch serve DIR`).
@@ -26,11 +31,12 @@
 // Frames that cannot be read, and poses that are singular, become issues and
 // are left out. An error (nothing written but what was complete) when an
 // option is invalid, the canvas would exceed the size limits (a runaway pose)
-// or writing fails. Existing `<name>.dzi` / `<name>_files/` / preview.png /
+// or writing fails. Existing `<name>.dzi` / `<name>_files/` / preview.* /
 // index.html in out_dir are replaced only once the new one is complete.
 // Thread-safe: libvips is initialised once per process.
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <filesystem>
 #include <functional>
@@ -80,6 +86,18 @@ struct MosaicReport {
 
 // done/total count frame draws (a frame drawn into two bands counts twice).
 using MosaicProgress = std::function<void(size_t done, size_t total)>;
+
+// preview.png of a mosaic folder and where it lies (preview.json).
+struct MosaicPreview {
+  std::filesystem::path png;
+  std::string layer;
+  int width = 0, height = 0;                 // preview px
+  std::array<double, 2> origin{};            // world px of the centre of preview pixel (0, 0)
+  std::array<double, 2> pixel_size{1, 1};    // world px per preview px, x and y
+};
+// nullopt when `dir` has no preview.png + preview.json (an older map, or
+// none); an Error naming the file when preview.json is malformed.
+Result<std::optional<MosaicPreview>> ReadMosaicPreview(const std::filesystem::path& dir);
 
 Result<MosaicReport> WriteMosaic(const Scan& scan, const std::vector<MosaicLayer>& layers,
                                  const MosaicOptions& options, const std::filesystem::path& out_dir,

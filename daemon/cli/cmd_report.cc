@@ -50,6 +50,13 @@ int Run(const ReportArgs& a) {
     inputs.map_label = "the map's poses.csv";
     if (fs::exists(fs::path(a.map_dir) / "index.html"))
       inputs.mosaic_href = fs::relative(fs::absolute(a.map_dir) / "index.html", fs::absolute(a.out)).string();
+    auto preview = ReadMosaicPreview(a.map_dir);
+    if (!preview.ok()) {
+      std::fprintf(stderr, "combwatch: %s: the comb is drawn without the mosaic\n", preview.error().message.c_str());
+      defects = true;
+    } else {
+      inputs.preview = *preview;
+    }
   }
   if (!a.history.empty()) {
     auto db = HistoryDb::Open(a.history, {.read_only = true});

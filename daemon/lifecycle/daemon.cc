@@ -323,8 +323,9 @@ void Daemon::StartMappingWorker() {
     wo.nice = config_.mapping.nice;
     auto* hist = history_.get();
     auto* m = metrics_.get();
-    mapping_ = std::make_unique<MappingWorker>(wo, *hist, history_mutex_, log_, [m](bool ok) {
+    mapping_ = std::make_unique<MappingWorker>(wo, *hist, history_mutex_, log_, [this, m](const MappingJob& job, bool ok) {
       m->CountMappingJob(ok ? MappingOutcome::kDone : MappingOutcome::kFailed);
+      if (ok) RedrawReportOnMap(job);
     });
   } else if (history_ && config_.mapping.backend == MappingBackend::kSlurm) {
     SlurmMappingWorkerOptions so;
@@ -337,8 +338,10 @@ void Daemon::StartMappingWorker() {
     so.poll_seconds = config_.mapping.poll_seconds;
     so.submit_retry_seconds = config_.mapping.submit_retry_seconds;
     auto* m = metrics_.get();
-    mapping_ = std::make_unique<SlurmMappingWorker>(so, *history_, history_mutex_, log_, [m](bool ok) {
+    mapping_ = std::make_unique<SlurmMappingWorker>(so, *history_, history_mutex_, log_,
+                                                    [this, m](const MappingJob& job, bool ok) {
       m->CountMappingJob(ok ? MappingOutcome::kDone : MappingOutcome::kFailed);
+      if (ok) RedrawReportOnMap(job);
     });
   }
 

@@ -173,7 +173,11 @@ class Daemon {
 
   // Finisher helpers.
   void Conclude(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason);
-  void WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record);
+  // The scan's report; with `map_dir` (a finished mapping job) footprints
+  // from its poses over its mosaic preview.
+  void WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record, const fs::path& map_dir = {});
+  // After a mapping job: the scan's report again, on the map (worker thread).
+  void RedrawReportOnMap(const MappingJob& job);
   void ApplyRetention();
   void RecoverPartialScans();
   void FlushHistory();

@@ -129,7 +129,7 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
 // diagnostics.json: the verdict just recorded, the history's trend of this
 // robot and side with this scan last. A page that cannot be written is
 // logged; the scan and its figures are not affected.
-void Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record) {
+void Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record, const fs::path& map_dir) {
   if (options_.report_plots_dir.empty()) return;
   auto scan = LoadScan(record.spool_dir);
   if (!scan.ok()) {
@@ -139,6 +139,21 @@ void Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& recor
   ReportInputs in;
   in.scan = &*scan;
   in.diagnosis = &diagnosis;
+  if (!map_dir.empty()) {
+    // The map's folder is not served beside the reports: no link to its
+    // viewer, but its poses and its preview (copied into the report).
+    if (auto table = ReadPoseCsv(map_dir / "poses.csv"); table.ok()) {
+      in.map_poses = table->poses;
+      in.map_label = "the mapping job's poses.csv";
+    } else {
+      log_.Warn("report", "the report stays on odometry: " + table.error().message, record.scan_id);
+    }
+    if (auto preview = ReadMosaicPreview(map_dir); preview.ok()) {
+      in.preview = *preview;
+    } else {
+      log_.Warn("report", "the report has no mosaic: " + preview.error().message, record.scan_id);
+    }
+  }
   in.recorded_health = record.health;
   in.row_change_fraction = config_.diagnostics.row_change_fraction;
   {
@@ -162,6 +177,26 @@ void Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& recor
   in.trend.push_back(TrendPointOf(record.scan_id, record.end_ns, diagnosis.summary, record.worst_health));
   if (Status st = WriteReport(in, diagnostics_dir_ / record.scan_id, options_.report_plots_dir); !st)
     log_.Warn("report", "no report: " + st.error().message, record.scan_id);
+}
+
+void Daemon::RedrawReportOnMap(const MappingJob& job) {
+  if (options_.report_plots_dir.empty()) return;
+  std::optional<ScanRecord> record;
+  {
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    if (!history_) return;
+    auto found = history_->FindScan(job.scan_id);
+    if (!found.ok() || !*found) return;
+    record = **found;
+  }
+  auto diagnosis = ReadDiagnosisFile(diagnostics_dir_ / job.scan_id / "diagnostics.json");
+  if (!diagnosis.ok()) {
+    log_.Warn("report", "not redrawn on the map: " + diagnosis.error().message, job.scan_id);
+    return;
+  }
+  WriteScanReport(*diagnosis, *record, job.output_dir);
+  log_.Info("report", "report redrawn on the map: " + (diagnostics_dir_ / job.scan_id / "index.html").string(),
+            job.scan_id);
 }
 
 std::optional<double> Daemon::RecentBestSuccess(int64_t end_ns, const std::string& except_scan_id,

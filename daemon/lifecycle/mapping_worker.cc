@@ -29,7 +29,7 @@ std::string DefaultMappingCommand() {
 }
 
 MappingQueueWorker::MappingQueueWorker(HistoryDb& history, std::mutex& history_mutex, Logger& log,
-                                       std::function<void(bool)> on_finished)
+                                       MappingFinished on_finished)
     : history_(history), history_mutex_(history_mutex), log_(log), on_finished_(std::move(on_finished)) {}
 
 void MappingQueueWorker::Start() {
@@ -100,11 +100,11 @@ void MappingQueueWorker::RecordOutcome(const MappingJob& job, bool ok, const std
   }
   if (!ok) log_.Error("mapping", "mapping job failed: " + error, job.scan_id);
   else if (log_success) log_.Info("mapping", "map written to " + job.output_dir, job.scan_id);
-  if (on_finished_) on_finished_(ok);
+  if (on_finished_) on_finished_(job, ok);
 }
 
 MappingWorker::MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
-                             std::function<void(bool)> on_finished)
+                             MappingFinished on_finished)
     : MappingQueueWorker(history, history_mutex, log, std::move(on_finished)), options_(std::move(options)) {
   if (options_.command.empty()) options_.command = DefaultMappingCommand();
 }

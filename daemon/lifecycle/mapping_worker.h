@@ -24,6 +24,9 @@
 
 namespace combwatch::daemon {
 
+// Called after each job, on the worker's thread, with the history unlocked.
+using MappingFinished = std::function<void(const MappingJob& job, bool ok)>;
+
 // What the daemon needs of a mapping backend's worker, and the plumbing both
 // backends share: the worker thread, Stop/Wake, the queue depth and the last
 // outcome. A backend implements Loop(); its destructor must call Stop()
@@ -41,10 +44,10 @@ class MappingQueueWorker {
   bool LastFailed(std::string* error) const;
 
  protected:
-  // `history` and `history_mutex` outlive the worker; `on_finished(ok)` is
-  // called after each job (metrics).
+  // `history` and `history_mutex` outlive the worker; `on_finished(job, ok)`
+  // is called after each job (metrics, the scan's report redrawn on its map).
   MappingQueueWorker(HistoryDb& history, std::mutex& history_mutex, Logger& log,
-                     std::function<void(bool ok)> on_finished);
+                     MappingFinished on_finished);
 
   virtual void Loop() = 0;
 
@@ -63,7 +66,7 @@ class MappingQueueWorker {
   Logger& log_;
 
  private:
-  std::function<void(bool)> on_finished_;
+  MappingFinished on_finished_;
   std::thread thread_;
   mutable std::mutex mutex_;
   std::condition_variable cv_;
@@ -86,7 +89,7 @@ struct MappingWorkerOptions {
 class MappingWorker : public MappingQueueWorker {
  public:
   MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
-                std::function<void(bool ok)> on_finished);
+                MappingFinished on_finished);
   ~MappingWorker() override;
 
   // The argument vector of one job (exposed for tests).

@@ -28,7 +28,7 @@ std::string LastLine(const std::string& text) {
 }  // namespace
 
 SlurmMappingWorker::SlurmMappingWorker(SlurmMappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex,
-                                       Logger& log, std::function<void(bool)> on_finished)
+                                       Logger& log, MappingFinished on_finished)
     : MappingQueueWorker(history, history_mutex, log, std::move(on_finished)), options_(std::move(options)) {
   if (options_.command.empty()) options_.command = DefaultMappingCommand();
 }

@@ -45,7 +45,7 @@ struct SlurmMappingWorkerOptions {
 class SlurmMappingWorker : public MappingQueueWorker {
  public:
   SlurmMappingWorker(SlurmMappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
-                     std::function<void(bool ok)> on_finished);
+                     MappingFinished on_finished);
   ~SlurmMappingWorker() override;
 
   // The submission's argument vector (exposed for tests).

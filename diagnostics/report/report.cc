@@ -3,6 +3,8 @@
 #include <cmath>
 
 #include <Eigen/Dense>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "core/io/atomic_file.h"
 #include "core/io/html.h"
@@ -225,6 +227,39 @@ BacklashFit FitBacklash(const Scan& scan, const std::vector<std::optional<Affine
   return f;
 }
 
+constexpr const char* kPreviewFile = "mosaic-preview.jpg";  // beside index.html
+// The comb canvas is 1100 px wide: a preview of twice that stays sharp on a
+// HiDPI screen and weighs a few hundred KB, where the map's 4096 px PNG is MBs.
+constexpr int kPreviewMaxPx = 2200;
+constexpr int kPreviewJpegQuality = 85;
+
+// The map's preview as the report's JPEG, shrunk to kPreviewMaxPx wide when
+// larger (area averaging), and its placement for the shrunk pixels.
+Result<MosaicPreview> WritePreview(const MosaicPreview& preview, const fs::path& out) {
+  const cv::Mat image = cv::imread(preview.png.string(), cv::IMREAD_GRAYSCALE);
+  if (image.empty()) return Error{preview.png.string() + ": cannot read the mosaic preview"};
+  MosaicPreview placed = preview;
+  cv::Mat shown = image;
+  if (image.cols > kPreviewMaxPx) {
+    const int w = kPreviewMaxPx, h = std::max(1, int(std::lround(double(image.rows) * w / image.cols)));
+    cv::resize(image, shown, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+  }
+  // The preview's own pixels may not be preview.json's (an edited file):
+  // place by the image, scaled from the declared size.
+  const double fx = double(preview.width) / shown.cols, fy = double(preview.height) / shown.rows;
+  placed.width = shown.cols;
+  placed.height = shown.rows;
+  placed.origin = {preview.origin[0] + (0.5 * fx - 0.5) * preview.pixel_size[0],
+                   preview.origin[1] + (0.5 * fy - 0.5) * preview.pixel_size[1]};
+  placed.pixel_size = {fx * preview.pixel_size[0], fy * preview.pixel_size[1]};
+  std::vector<uchar> jpeg;
+  if (!cv::imencode(".jpg", shown, jpeg, {cv::IMWRITE_JPEG_QUALITY, kPreviewJpegQuality}))
+    return Error{"cannot encode the mosaic preview"};
+  if (Status st = WriteFileAtomically(out, std::string(jpeg.begin(), jpeg.end())); !st) return st.error();
+  placed.png = out;
+  return placed;
+}
+
 nlohmann::json ReportData(const ReportInputs& in) {
   const Scan& scan = *in.scan;
   std::string pose_source;
@@ -254,6 +289,11 @@ nlohmann::json ReportData(const ReportInputs& in) {
   data["max_e_grad"] = DiagnoseOptions{}.klt.max_e_grad;
   data["trend"] = Trend(in);
   data["links"] = {{"diagnostics", in.diagnostics_href}, {"mosaic", in.mosaic_href}};
+  if (in.preview) {
+    const MosaicPreview& p = *in.preview;
+    data["preview"] = {{"href", kPreviewFile}, {"layer", p.layer}, {"width", p.width}, {"height", p.height},
+                       {"origin", p.origin}, {"pixel_size", p.pixel_size}};
+  }
   return data;
 }
 
@@ -266,8 +306,17 @@ Status WriteReport(const ReportInputs& in, const fs::path& out_dir, const fs::pa
     if (Status st = CopyFileAtomically(plots_dir / name, out_dir / "uplot" / name); !st)
       return Error{st.error().message + " (the uPlot build of the combwatch_web target)"};
   }
+  ReportInputs drawn = in;
+  if (in.preview) {
+    auto placed = WritePreview(*in.preview, out_dir / kPreviewFile);
+    if (!placed.ok()) return placed.error();
+    drawn.preview = *placed;
+  } else {
+    fs::remove(out_dir / kPreviewFile, ec);  // not one of an earlier report
+  }
   const std::string title = "combwatch report: " + in.scan->meta.scan_id;
-  return WriteFileAtomically(out_dir / "index.html", ReportPageHtml(EscapeHtml(title), ScriptSafeJson(ReportData(in))));
+  return WriteFileAtomically(out_dir / "index.html",
+                             ReportPageHtml(EscapeHtml(title), ScriptSafeJson(ReportData(drawn))));
 }
 
 }  // namespace combwatch

@@ -19,6 +19,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/affine.h"
+#include "core/mosaic/mosaic.h"
 #include "core/result.h"
 #include "core/scan/scan.h"
 #include "diagnostics/diagnose.h"
@@ -87,12 +88,16 @@ struct ReportInputs {
   HealthThresholds thresholds;
   std::string diagnostics_href = "diagnostics.json";  // links on the page
   std::string mosaic_href;                // "" when there is no mosaic
+  // The map's mosaic preview, drawn under the footprints (beside the page as
+  // mosaic-preview.jpg, at most 2200 px wide); nullopt: footprints on white.
+  std::optional<MosaicPreview> preview;
 };
 
 // The JSON the page draws (its schema: docs/report.md).
 nlohmann::json ReportData(const ReportInputs& inputs);
 
-// Writes out_dir/index.html with the data embedded, and copies uPlot's
+// Writes out_dir/index.html with the data embedded (and the preview as
+// out_dir/mosaic-preview.jpg when there is one), and copies uPlot's
 // uPlot.iife.min.js, uPlot.min.css and LICENSE.txt from plots_dir into
 // out_dir/uplot/. Existing files of those names are replaced; nothing else
 // in out_dir is touched.

@@ -41,7 +41,9 @@ td.t, th.t { text-align: left; }
 details { margin: 0.4em 0; }
 .plots { display: flex; flex-wrap: wrap; gap: 1em; }
 #status.bad { color: #c62828; }
-canvas#comb { border: 1px solid #ccc; max-width: 100%; }
+#comb-wrap { position: relative; display: inline-block; max-width: 100%; border: 1px solid #ccc; overflow: hidden; line-height: 0; }
+canvas#comb { position: relative; z-index: 1; display: block; max-width: 100%; }
+img#comb-preview { position: absolute; z-index: 0; opacity: 0.85; }
 </style>
 </head>
 <body>
@@ -57,10 +59,11 @@ canvas#comb { border: 1px solid #ccc; max-width: 100%; }
 
 <h2>The comb</h2>
 <div class="sub" id="comb-caption"></div>
-<canvas id="comb" width="1100" height="500"></canvas>
+<div id="comb-wrap"><img id="comb-preview" alt="" hidden><canvas id="comb" width="1100" height="500"></canvas></div>
 <div class="legend" id="comb-legend"></div>
 <h3>Pairs not accepted</h3>
 <table id="failures"><thead><tr><th>i</th><th>j</th><th>row</th><th class="t">reason</th><th>e_grad</th><th>occlusion</th></tr></thead><tbody></tbody></table>
+<div class="sub" id="failures-more"></div>
 
 <h2>Drift per step</h2>
 <div class="sub" id="drift-model"></div>
@@ -167,10 +170,18 @@ function pairRows() {
 // would double the time the page takes to open.
 if (adjacent.length <= 2000) pairRows();
 else document.getElementById("every-pair").addEventListener("toggle", pairRows);
-adjacent.forEach(function (p) {
-  if (!p.success) row(body("failures"), [num(p.i, 0), num(p.j, 0), num(p.row, 0), txt(p.failure || "declined"),
+// The first 500 failures as rows (thousands of rows would double the time
+// the page takes to open); the rest are in the pairs table and diagnostics.json.
+var failed = adjacent.filter(function (p) { return !p.success; }), kFailureRows = 500;
+failed.slice(0, kFailureRows).forEach(function (p) {
+  row(body("failures"), [num(p.i, 0), num(p.j, 0), num(p.row, 0), txt(p.failure || "declined"),
     num(p.e_grad, 4), num(p.occlusion, 2)], {"data-i": p.i, "data-j": p.j});
 });
+if (failed.length > kFailureRows) {
+  var more = document.getElementById("failures-more");
+  more.setAttribute("data-more", String(failed.length - kFailureRows));
+  more.textContent = "and " + (failed.length - kFailureRows) + " more: every pair is in the table of adjacent pairs below and in diagnostics.json";
+}
 
 // ---- the comb ----
 (function drawComb() {
@@ -188,6 +199,30 @@ adjacent.forEach(function (p) {
   var pad = 20, scale = (canvas.width - 2 * pad) / Math.max(1, x1 - x0);
   canvas.height = Math.ceil((y1 - y0) * scale + 2 * pad);
   function toCanvas(p) { return [pad + (p[0] - x0) * scale, pad + (p[1] - y0) * scale]; }
+  // The map's mosaic preview under the footprints, placed by its world
+  // coordinates (preview.json): an <img> behind the canvas, sized in percent
+  // of the canvas so that both scale together.
+  if (D.preview) {
+    var pv = D.preview, img = document.getElementById("comb-preview");
+    var tl = toCanvas([pv.origin[0] - 0.5 * pv.pixel_size[0], pv.origin[1] - 0.5 * pv.pixel_size[1]]);
+    var box = [tl[0], tl[1], pv.width * pv.pixel_size[0] * scale, pv.height * pv.pixel_size[1] * scale];
+    status.setAttribute("data-preview", "loading");
+    status.setAttribute("data-preview-box", box.map(function (v) { return v.toFixed(1); }).join(","));
+    img.style.left = (100 * box[0] / canvas.width) + "%";
+    img.style.top = (100 * box[1] / canvas.height) + "%";
+    img.style.width = (100 * box[2] / canvas.width) + "%";
+    img.style.height = (100 * box[3] / canvas.height) + "%";
+    img.onload = function () { status.setAttribute("data-preview", "drawn"); };
+    img.onerror = function () {
+      window.reportErrors.push("the mosaic preview " + pv.href + " did not load");
+      status.setAttribute("data-preview", "failed");
+      status.setAttribute("data-errors", String(window.reportErrors.length));
+    };
+    img.hidden = false;
+    img.src = pv.href;
+  } else {
+    status.setAttribute("data-preview", "none");
+  }
   // Occlusion: the mean bee share of the pairs a frame is in.
   var occ = {};
   adjacent.forEach(function (p) { [p.i, p.j].forEach(function (k) { (occ[k] = occ[k] || []).push(p.occlusion); }); });
@@ -197,7 +232,9 @@ adjacent.forEach(function (p) {
     ctx.beginPath();
     [[0, 0], [w, 0], [w, h], [0, h]].forEach(function (q, k) { var c = toCanvas(apply(f.pose, q[0], q[1])); if (k) ctx.lineTo(c[0], c[1]); else ctx.moveTo(c[0], c[1]); });
     ctx.closePath();
-    ctx.fillStyle = "rgba(230, 140, 20, " + (0.55 * o).toFixed(3) + ")";
+    // Over the mosaic the shading is lighter: footprints overlap about four
+    // deep along a row, and the comb must stay visible through them.
+    ctx.fillStyle = "rgba(230, 140, 20, " + ((D.preview ? 0.15 : 0.55) * o).toFixed(3) + ")";
     ctx.fill();
     ctx.strokeStyle = "rgba(0, 0, 0, 0.25)";
     ctx.stroke();
@@ -233,6 +270,7 @@ adjacent.forEach(function (p) {
     }
   });
   document.getElementById("comb-caption").textContent = "frame footprints from " + D.pose_source +
+    (D.preview ? " over the map's mosaic (layer " + D.preview.layer + ")" : "") +
     "; each accepted adjacent pair's odometry correction is an arrow from the pair's midpoint, " + (gain).toFixed(1) +
     " canvas px per image px; shading: bee occlusion of the frame's pairs";
   var legend = document.getElementById("comb-legend");

@@ -299,6 +299,32 @@ TEST(Daemon, MappingJobSurvivesAKilledDaemonAndRunsToTheEndOnce) {
   for (const auto& j : *jobs) EXPECT_EQ(j.state, JobState::kDone) << j.scan_id;
 }
 
+// After the mapping job (the real `combwatch map`), the scan's report is
+// drawn again on the map: footprints from its poses over its mosaic preview,
+// copied into the report folder that /scans/ serves.
+TEST(Daemon, TheReportIsRedrawnOnTheMapAfterTheMappingJob) {
+  const fs::path scan = SimScan("redraw", 44);
+  const fs::path work = testing::TempDir("daemon_redraw");
+  const fs::path state = work / "state";
+  std::ofstream(work / "combwatchd.toml") << "[mapping]\nbackend = \"local\"\n";
+  auto args = DaemonArgs({scan}, state, testing::FreeLoopbackPort());
+  args.insert(args.begin() + 1, {"--config", (work / "combwatchd.toml").string()});
+  for (const char* a : {"--exit-after-replay", "--wait-for-mapping", "--final-scrape-seconds", "0"}) args.push_back(a);
+  testing::SpawnOptions so;
+  so.output = work / "combwatchd.log";
+  const pid_t pid = testing::Spawn(args, so);
+  ASSERT_EQ(testing::WaitExit(pid, 180s), std::optional<int>(0)) << testing::ReadFile(so.output);
+  const std::string log = testing::ReadFile(so.output);
+  EXPECT_NE(log.find("report redrawn on the map"), std::string::npos) << log;
+  const fs::path report = state / "diagnostics/redraw";
+  ASSERT_TRUE(fs::exists(state / "maps/redraw/preview.png")) << log;
+  EXPECT_TRUE(fs::exists(report / "mosaic-preview.jpg"));
+  const std::string page = testing::ReadFile(report / "index.html");
+  EXPECT_NE(page.find("\"pose_source\":\"the mapping job's poses.csv\""), std::string::npos);
+  EXPECT_NE(page.find("\"preview\":{\"height\":"), std::string::npos);
+  EXPECT_NE(page.find("\"source\":\"history\""), std::string::npos) << "still quotes the recorded verdict";
+}
+
 TEST(Daemon, BadConfigurationExitsWithExConfigNamingTheKey) {
   const fs::path work = testing::TempDir("daemon_badconfig");
   std::ofstream(work / "bad.toml") << "[camera]\nexposure_us = -5\n";

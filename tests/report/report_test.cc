@@ -294,6 +294,153 @@ TEST(ReportPage, ADirtyPatchShowsAsItsFailedPairs) {
                                                    << " pairs inside the patch marked";
 }
 
+// With a map, the comb is drawn over the map's mosaic preview: the preview
+// is copied beside the page and loads (the only request beyond the page and
+// uPlot), and its placement (preview.json) covers every footprint of the
+// map's poses in the same world frame, to within a preview pixel.
+TEST(ReportPage, TheMapsMosaicLiesUnderTheFootprints) {
+  const auto chromium = testing::Chromium();
+  if (!chromium) GTEST_SKIP() << "chromium is not installed (apt-get install chromium)";
+  const fs::path dir = testing::TempDir("report-mosaic");
+  const fs::path scan_dir = dir / "scan", diag = dir / "diag", map = dir / "map", out = dir / "report";
+  ASSERT_EQ(RunCombwatch("sim --preset small --seed 6 --quiet --scan-id mosaic --out " + scan_dir.string()), 0);
+  ASSERT_EQ(RunCombwatch("diagnose " + scan_dir.string() + " --out " + diag.string() + " --quiet"), 0);
+  ASSERT_EQ(RunCombwatch("map " + scan_dir.string() + " --out " + map.string() + " --quiet"), 0);
+  auto preview = ReadMosaicPreview(map);
+  ASSERT_TRUE(preview.ok()) << preview.error().message;
+  ASSERT_TRUE(*preview) << "the map wrote no preview.json";
+  const MosaicPreview& pv = **preview;
+  auto scan = LoadScan(scan_dir);
+  ASSERT_TRUE(scan.ok());
+  auto poses = ReadPoseCsv(map / "poses.csv");
+  ASSERT_TRUE(poses.ok());
+  const double w = scan->meta.width, h = scan->meta.height;
+  size_t footprints = 0;
+  for (const auto& pose : poses->poses) {
+    if (!pose) continue;
+    ++footprints;
+    for (const auto& [u, v] : {std::pair{-0.5, -0.5}, {w - 0.5, -0.5}, {w - 0.5, h - 0.5}, {-0.5, h - 0.5}}) {
+      const double x = pose->a * u + pose->b * v + pose->tx, y = pose->c * u + pose->d * v + pose->ty;
+      EXPECT_GE(x, pv.origin[0] - pv.pixel_size[0]);
+      EXPECT_GE(y, pv.origin[1] - pv.pixel_size[1]);
+      EXPECT_LE(x, pv.origin[0] + pv.width * pv.pixel_size[0]);
+      EXPECT_LE(y, pv.origin[1] + pv.height * pv.pixel_size[1]);
+    }
+  }
+  ASSERT_EQ(footprints, scan->frames.size());
+
+  ASSERT_EQ(RunCombwatch("report " + scan_dir.string() + " " + diag.string() + " --map " + map.string() + " --out " +
+                         out.string()),
+            0);
+  // The page's copy: a JPEG at most 2200 px wide covering the same world
+  // extent as the map's preview.
+  const cv::Mat shown = cv::imread((out / "mosaic-preview.jpg").string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(shown.empty());
+  EXPECT_LE(shown.cols, 2200);
+  const std::string html = ReadFile(out / "index.html");
+  const std::string open_tag = "<script type=\"application/json\" id=\"report-data\">";
+  const size_t begin = html.find(open_tag) + open_tag.size();
+  const nlohmann::json data = nlohmann::json::parse(html.substr(begin, html.find("</script>", begin) - begin));
+  const nlohmann::json& placed = data.at("preview");
+  EXPECT_EQ(placed.at("href"), "mosaic-preview.jpg");
+  EXPECT_EQ(placed.at("width").get<int>(), shown.cols);
+  EXPECT_EQ(placed.at("height").get<int>(), shown.rows);
+  for (int k = 0; k < 2; ++k) {
+    const double ps = placed["pixel_size"][k].get<double>(), o = placed["origin"][k].get<double>();
+    const int n = placed[k == 0 ? "width" : "height"].get<int>();
+    const int n_map = k == 0 ? pv.width : pv.height;
+    EXPECT_NEAR(o - 0.5 * ps, pv.origin[k] - 0.5 * pv.pixel_size[k], 1e-6) << "axis " << k;
+    EXPECT_NEAR(o + (n - 0.5) * ps, pv.origin[k] + (n_map - 0.5) * pv.pixel_size[k], 1e-6) << "axis " << k;
+  }
+  std::mutex m;
+  std::set<std::string> targets;
+  auto server = http::StaticFileServer::Start(out, http::StaticServerOptions{"127.0.0.1:0"},
+                                              [&](const http::AccessLogEntry& e) {
+                                                std::lock_guard<std::mutex> lock(m);
+                                                if (e.target != "/favicon.ico") targets.insert(e.target + " " + std::to_string(e.status));
+                                              });
+  ASSERT_TRUE(server.ok()) << server.error().message;
+  testing::HeadlessChromium browser{*chromium, dir / "profile", dir / "chromium.log"};
+  ASSERT_EQ(browser.Run("--dump-dom", (*server)->url() + "index.html", dir / "dom.html"), 0) << ReadFile(browser.log);
+  (*server)->Stop();
+  const std::string dom = ReadFile(dir / "dom.html");
+  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-errors"), "0");
+  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-preview"), "drawn");
+  EXPECT_EQ(targets, (std::set<std::string>{"/index.html 200", "/uplot/uPlot.iife.min.js 200",
+                                            "/uplot/uPlot.min.css 200", "/mosaic-preview.jpg 200"}));
+  // Without the map, no preview and no stale copy of one.
+  ASSERT_EQ(RunCombwatch("report " + scan_dir.string() + " " + diag.string() + " --out " + out.string()), 0);
+  EXPECT_FALSE(fs::exists(out / "mosaic-preview.jpg"));
+}
+
+// A BeesBook scan (real comb, moving bees), diagnosed, mapped and reported:
+// the page opens with no error, no console line and no failed request; its
+// pairs are the diagnosis' pairs; the map's 4096 px preview is shrunk to the
+// page's 2200 px and drawn. Skips without ../shared.
+TEST(ReportPage, ABeesBookScansReportOpensCleanOverItsMosaic) {
+  const auto chromium = testing::Chromium();
+  if (!chromium) GTEST_SKIP() << "chromium is not installed (apt-get install chromium)";
+  const auto data = testing::BeesbookDir();
+  if (!data) GTEST_SKIP() << "../shared/data/beesbook absent";
+  const fs::path dir = testing::TempDir("report-beesbook");
+  const fs::path scan_dir = dir / "scan", diag = dir / "diag", map = dir / "map", out = dir / "report";
+  ASSERT_EQ(RunCombwatch("beesbook-scan " + data->string() + " --hive 2016 --seed 3 --out " + scan_dir.string()), 0);
+  ASSERT_EQ(RunCombwatch("diagnose " + scan_dir.string() + " --out " + diag.string() + " --quiet"), 0);
+  ASSERT_EQ(RunCombwatch("map " + scan_dir.string() + " --out " + map.string() + " --quiet"), 0);
+  ASSERT_EQ(RunCombwatch("report " + scan_dir.string() + " " + diag.string() + " --map " + map.string() + " --out " +
+                         out.string()),
+            0);
+  const nlohmann::json diagnosis = nlohmann::json::parse(ReadFile(diag / "diagnostics.json"));
+  const cv::Mat map_preview = cv::imread((map / "preview.png").string(), cv::IMREAD_GRAYSCALE);
+  const cv::Mat shown = cv::imread((out / "mosaic-preview.jpg").string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(map_preview.empty());
+  ASSERT_FALSE(shown.empty());
+  EXPECT_EQ(shown.cols, std::min(map_preview.cols, 2200));
+
+  std::mutex m;
+  std::vector<http::AccessLogEntry> requests;
+  auto server = http::StaticFileServer::Start(out, http::StaticServerOptions{"127.0.0.1:0"},
+                                              [&](const http::AccessLogEntry& e) {
+                                                std::lock_guard<std::mutex> lock(m);
+                                                requests.push_back(e);
+                                              });
+  ASSERT_TRUE(server.ok()) << server.error().message;
+  testing::HeadlessChromium browser{*chromium, dir / "profile", dir / "chromium.log"};
+  const std::string url = (*server)->url() + "index.html";
+  ASSERT_EQ(browser.Run("--dump-dom", url, dir / "dom.html"), 0) << ReadFile(browser.log);
+  const std::string dom = ReadFile(dir / "dom.html");
+  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-ready"), "1");
+  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-errors"), "0");
+  EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-preview"), "drawn");
+  std::vector<nlohmann::json> adjacent;
+  for (const auto& p : diagnosis["pairs"])
+    if (p["kind"] == "intra" && p["step"] == 1) adjacent.push_back(p);
+  const auto pairs = TableRows(dom, "pairs");
+  ASSERT_EQ(pairs.size(), adjacent.size());
+  for (size_t k = 0; k < pairs.size(); ++k) {
+    EXPECT_EQ(pairs[k].attrs.at("data-success"), adjacent[k]["success"].get<bool>() ? "1" : "0") << k;
+    EXPECT_DOUBLE_EQ(std::stod(pairs[k].cells[8]), adjacent[k]["e_grad"].get<double>()) << k;
+  }
+  const fs::path shot = dir / "shot.png";
+  ASSERT_EQ(browser.Run("--window-size=1280,1400 --screenshot=" + shot.string(), url, dir / "shot.txt"), 0);
+  const cv::Mat image = cv::imread(shot.string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(image.empty());
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(image(cv::Rect(40, 450, 1000, 400)), mean, stddev);
+  EXPECT_GT(stddev[0], 10.0) << "the comb looks blank";
+  (*server)->Stop();
+  std::set<std::string> targets;
+  for (const auto& e : requests) {
+    if (e.target == "/favicon.ico") continue;
+    EXPECT_EQ(e.status, 200) << e.method << " " << e.target;
+    targets.insert(e.target);
+  }
+  EXPECT_EQ(targets, (std::set<std::string>{"/index.html", "/uplot/uPlot.iife.min.js", "/uplot/uPlot.min.css",
+                                            "/mosaic-preview.jpg"}));
+  const auto console = testing::ConsoleLines(browser.log);
+  EXPECT_TRUE(console.empty()) << console.size() << " console lines, first: " << console.front();
+}
+
 TEST(ReportCommand, RefusesAnotherScansDiagnosisAndMissingInput) {
   const fs::path dir = testing::TempDir("report-cli");
   ASSERT_EQ(RunCombwatch("sim --preset small --quiet --rows 2 --cols 4 --scan-id one --out " + (dir / "one").string()),
