@@ -3,7 +3,7 @@
 # the health report, then compare it with the simulator's truth.
 set -eu
 cd "$(dirname "$0")/.."
-sh scripts/build.sh
+sh scripts/build.sh combwatch  # what the demo runs, not the test suite
 BUILD_DIR=${BUILD_DIR:-build}
 OUT=${OUT:-$BUILD_DIR/demo}
 rm -rf "$OUT"
