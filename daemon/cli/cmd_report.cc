@@ -79,7 +79,10 @@ int Run(const ReportArgs& a) {
   }
   auto plots = FindWebLibrary("uplot", "uPlot.iife.min.js");
   if (!plots.ok()) return Fail(plots.error().message);
-  if (Status st = WriteReport(inputs, a.out, *plots); !st) return Fail(st.error().message);
+  std::vector<std::string> warnings;
+  if (Status st = WriteReport(inputs, a.out, *plots, &warnings); !st) return Fail(st.error().message);
+  for (const std::string& w : warnings) std::fprintf(stderr, "combwatch: %s\n", w.c_str());
+  defects = defects || !warnings.empty();
   // The page links diagnostics.json beside it: the file that was drawn.
   if (Status st = CopyFileAtomically(diag_path, fs::path(a.out) / "diagnostics.json"); !st)
     return Fail(st.error().message);

@@ -257,15 +257,30 @@ bool Daemon::ServeMetrics() {
   mo.robot = robot_;
   mo.side = side_;
   // The reports beside /metrics, on the same bind (loopback by default).
-  mo.pages.push_back({kReportsPrefix, ReportPages(diagnostics_dir_, [this] {
-                        std::vector<ScanRecord> rows;
-                        HistoryQuery q;
-                        q.last = kReportIndexLimit;
-                        std::lock_guard<std::mutex> lock(history_mutex_);  // a server thread
-                        if (!history_) return rows;
-                        if (auto r = history_->Scans(q); r.ok()) rows = std::move(r).value();
-                        return rows;
+  // The index never waits for the history: while another thread holds it
+  // (retention removing a spool, a slow write), the rows of the last index
+  // serve, so a browser cannot hold up a scrape.
+  struct RowCache {
+    std::mutex mutex;
+    std::vector<ScanRecord> rows;
+  };
+  auto cache = std::make_shared<RowCache>();
+  mo.pages.push_back({kReportsPrefix, ReportPages(diagnostics_dir_, [this, cache] {
+                        std::unique_lock<std::mutex> history_lock(history_mutex_, std::try_to_lock);
+                        if (history_lock.owns_lock() && history_) {
+                          HistoryQuery q;
+                          q.last = kReportIndexLimit;
+                          auto rows = history_->Scans(q);
+                          history_lock.unlock();
+                          if (rows.ok()) {
+                            std::lock_guard<std::mutex> lock(cache->mutex);
+                            cache->rows = std::move(rows).value();
+                          }
+                        }
+                        std::lock_guard<std::mutex> lock(cache->mutex);
+                        return cache->rows;
                       })});
+  mo.server_threads = 4;  // scrapes and report downloads side by side
   auto metrics = MetricsExporter::Create(mo);
   if (!metrics.ok()) {
     log_.Error("metrics", "cannot serve metrics on " + config_.metrics.bind + ": " + metrics.error().message);

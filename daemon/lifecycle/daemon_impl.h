@@ -144,6 +144,10 @@ class Daemon {
     thresholds_ = config_.health;
   }
 
+  // The endpoint goes first: its server threads read the history (the
+  // /scans/ index), which is declared after it and would die before it.
+  ~Daemon() { metrics_.reset(); }
+
   int Run();
 
  private:
@@ -175,7 +179,8 @@ class Daemon {
   void Conclude(std::unique_ptr<ScanSession> session, bool interrupted, const std::string& reason);
   // The scan's report; with `map_dir` (a finished mapping job) footprints
   // from its poses over its mosaic preview.
-  void WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record, const fs::path& map_dir = {});
+  // True when the page was written (a failure is logged).
+  bool WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record, const fs::path& map_dir = {});
   // After a mapping job: the scan's report again, on the map (worker thread).
   void RedrawReportOnMap(const MappingJob& job);
   void ApplyRetention();

@@ -129,12 +129,12 @@ void Daemon::Conclude(std::unique_ptr<ScanSession> session, bool interrupted, co
 // diagnostics.json: the verdict just recorded, the history's trend of this
 // robot and side with this scan last. A page that cannot be written is
 // logged; the scan and its figures are not affected.
-void Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record, const fs::path& map_dir) {
-  if (options_.report_plots_dir.empty()) return;
+bool Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& record, const fs::path& map_dir) {
+  if (options_.report_plots_dir.empty()) return false;
   auto scan = LoadScan(record.spool_dir);
   if (!scan.ok()) {
     log_.Warn("report", "no report: " + scan.error().message, record.scan_id);
-    return;
+    return false;
   }
   ReportInputs in;
   in.scan = &*scan;
@@ -175,8 +175,14 @@ void Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& recor
     }
   }
   in.trend.push_back(TrendPointOf(record.scan_id, record.end_ns, diagnosis.summary, record.worst_health));
-  if (Status st = WriteReport(in, diagnostics_dir_ / record.scan_id, options_.report_plots_dir); !st)
+  std::vector<std::string> warnings;
+  const Status st = WriteReport(in, diagnostics_dir_ / record.scan_id, options_.report_plots_dir, &warnings);
+  for (const std::string& w : warnings) log_.Warn("report", w, record.scan_id);
+  if (!st) {
     log_.Warn("report", "no report: " + st.error().message, record.scan_id);
+    return false;
+  }
+  return true;
 }
 
 void Daemon::RedrawReportOnMap(const MappingJob& job) {
@@ -194,9 +200,9 @@ void Daemon::RedrawReportOnMap(const MappingJob& job) {
     log_.Warn("report", "not redrawn on the map: " + diagnosis.error().message, job.scan_id);
     return;
   }
-  WriteScanReport(*diagnosis, *record, job.output_dir);
-  log_.Info("report", "report redrawn on the map: " + (diagnostics_dir_ / job.scan_id / "index.html").string(),
-            job.scan_id);
+  if (WriteScanReport(*diagnosis, *record, job.output_dir))
+    log_.Info("report", "report redrawn on the map: " + (diagnostics_dir_ / job.scan_id / "index.html").string(),
+              job.scan_id);
 }
 
 std::optional<double> Daemon::RecentBestSuccess(int64_t end_ns, const std::string& except_scan_id,

@@ -92,8 +92,7 @@ HttpPage ReportPages::operator()(const std::string& target) const {
     const size_t q = rest.find('?');
     if (q != std::string::npos) {
       const std::string query = rest.substr(q + 1);
-      const std::optional<std::string> at = QueryValue(query, "at");
-      if (at) return ReportAt(*at, QueryValue(query, "robot").value_or(""), QueryValue(query, "side").value_or(""));
+      if (const std::optional<std::string> at = QueryValue(query, "at")) return ReportAt(*at);
     }
     HttpPage page;
     page.content_type = "text/html; charset=utf-8";
@@ -118,11 +117,13 @@ HttpPage ReportPages::operator()(const std::string& target) const {
   return page;
 }
 
-// /scans/?at=MS[&robot=R&side=S]: the report of the scan whose figures a
-// dashboard showed at Unix time MS (ms, Grafana's ${__value.time}): the
-// newest scan completed at or before it, of that robot and side when given
-// (rows the history does not know match any). 302 to it, or 404.
-HttpPage ReportPages::ReportAt(const std::string& at_text, const std::string& robot, const std::string& side) const {
+// /scans/?at=MS: the report of the scan whose figures the daemon exported at
+// Unix time MS (ms, Grafana's ${__value.time}): the newest one published at
+// or before it. A scan is published when its diagnostics.json is written
+// (the gauges change right after), so that file's time decides; the end of
+// the recording would name a scan whose figures were not out yet. One
+// daemon exports one robot and side, so no label narrows the choice.
+HttpPage ReportPages::ReportAt(const std::string& at_text) const {
   char* end = nullptr;
   const double at_ms = std::strtod(at_text.c_str(), &end);
   if (at_text.empty() || *end != '\0' || !std::isfinite(at_ms)) {
@@ -132,19 +133,19 @@ HttpPage ReportPages::ReportAt(const std::string& at_text, const std::string& ro
     return page;
   }
   const int64_t at_ns = int64_t(std::clamp(at_ms, -9e12, 9e12) * 1e6);
-  for (const Entry& e : Entries()) {  // newest first
-    if (e.time_ns > at_ns) continue;
-    if (e.record && ((!robot.empty() && e.record->robot != robot) || (!side.empty() && e.record->side != side)))
-      continue;
-    HttpPage page;
-    page.status = 302;
-    page.location = std::string(kReportsPrefix) + "/" + LinkSegment(e.id) + "/";
-    page.body = "see " + page.location + "\n";
+  const std::vector<Entry> entries = Entries();
+  const Entry* best = nullptr;
+  for (const Entry& e : entries)
+    if (e.published_ns <= at_ns && (!best || e.published_ns > best->published_ns)) best = &e;
+  HttpPage page;
+  if (!best) {
+    page.status = 404;
+    page.body = "no scan was published by then\n";
     return page;
   }
-  HttpPage page;
-  page.status = 404;
-  page.body = "no report of a scan completed by then\n";
+  page.status = 302;
+  page.location = std::string(kReportsPrefix) + "/" + LinkSegment(best->id) + "/";
+  page.body = "see " + page.location + "\n";
   return page;
 }
 
@@ -171,6 +172,8 @@ std::vector<ReportPages::Entry> ReportPages::Entries() const {
     } else {
       e.time_ns = FileTimeNs(it->path() / "index.html");
     }
+    e.published_ns = FileTimeNs(it->path() / "diagnostics.json");
+    if (e.published_ns == 0) e.published_ns = e.time_ns;
     entries.push_back(std::move(e));
   }
   std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {

@@ -5,11 +5,11 @@
 //   /scans/         an index of the reports, newest first: scan id (a link),
 //                   end time, frames, success, correction median and the
 //                   health verdict the history recorded for it
-//   /scans/?at=MS[&robot=R&side=S]
-//                   302 to the report of the newest scan completed at or
-//                   before Unix time MS (milliseconds): the scan whose figures
-//                   a dashboard panel showed at that moment (the Grafana data
-//                   links); 404 when there is none
+//   /scans/?at=MS   302 to the report of the scan whose figures the daemon
+//                   exported at Unix time MS (milliseconds): the newest one
+//                   published (diagnostics.json written) at or before it, the
+//                   scan a dashboard panel showed at that moment (the Grafana
+//                   data links); 404 when there is none
 //   /scans/ID/...   the files of a report folder (index.html, uplot/,
 //                   diagnostics.json); a folder answers with its index.html
 //
@@ -52,10 +52,11 @@ class ReportPages {
   struct Entry {
     std::string id;
     int64_t time_ns = 0;               // the history's end time, else index.html's mtime
+    int64_t published_ns = 0;          // diagnostics.json's mtime, else time_ns
     std::optional<ScanRecord> record;  // the history's row, when it has one
   };
   std::vector<Entry> Entries() const;  // newest first
-  HttpPage ReportAt(const std::string& at_ms, const std::string& robot, const std::string& side) const;
+  HttpPage ReportAt(const std::string& at_ms) const;
 
   std::filesystem::path root_;
   HistoryRows history_;

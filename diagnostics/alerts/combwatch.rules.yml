@@ -18,8 +18,9 @@
 # CombwatchNoRecentScan say why.
 # The alerts on a scan's figures carry `report`: the URL of that scan's
 # report on the daemon's endpoint (docs/report.md), http://INSTANCE/scans/ID/,
-# with ID from combwatch_scan_info of the same robot and side (a query in the
-# annotation only; the alert itself joins nothing) and INSTANCE the address
+# with ID from combwatch_scan_info of the same instance, robot and side
+# (path-encoded; a query in the annotation only, the alert itself joins
+# nothing) and INSTANCE the address
 # Prometheus scrapes the daemon at. Behind a proxy, or where the operator's
 # browser reaches the daemon elsewhere, relabel `instance` or edit the URL.
 # Tested by tests/metrics/combwatch.rules.test.yml (promtool test rules) and,
@@ -34,7 +35,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: intra-row success {{ $value | humanizePercentage }}"
           description: "Fewer visible neighbouring frames register than health.success_ratio_warn: focus loss, vibration, motion blur, or propolis / dirt on the glass."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchRegistrationSuccessCritical
         expr: combwatch_health_rule_value{rule="registration_success"} and combwatch_health_rule_status{rule="registration_success"} == 2
         labels:
@@ -42,7 +43,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: intra-row success {{ $value | humanizePercentage }}"
           description: "Fewer visible neighbouring frames register than health.success_ratio_error: focus loss, vibration, motion blur, or propolis / dirt on the glass."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchRegistrationSuccessDropping
         expr: combwatch_health_rule_value{rule="registration_drop"} and combwatch_health_rule_status{rule="registration_drop"} == 1
         labels:
@@ -50,7 +51,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: intra-row success {{ $value | humanizePercentage }} below its recent best"
           description: "The last scan registers worse than this hive's best scan of the last health.success_drop_window_hours, by more than health.success_drop_warn, even if still above the absolute level: check focus, vibration and the glass (propolis)."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchOdometryDrift
         expr: combwatch_health_rule_value{rule="odometry_drift"} and combwatch_health_rule_status{rule="odometry_drift"} == 1
         labels:
@@ -58,7 +59,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: odometry drifts {{ $value | printf \"%.2f\" }} px/step"
           description: "The mean correction per gantry step is above health.drift_px_per_step_warn on some axis and direction (combwatch_scan_drift_pixels_per_step says which): the encoder, belt or mm_to_px calibration is off."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchOdometryDriftCritical
         expr: combwatch_health_rule_value{rule="odometry_drift"} and combwatch_health_rule_status{rule="odometry_drift"} == 2
         labels:
@@ -66,7 +67,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: odometry drifts {{ $value | printf \"%.2f\" }} px/step"
           description: "The mean correction per gantry step is above health.drift_px_per_step_error on some axis and direction (combwatch_scan_drift_pixels_per_step says which): the encoder, belt or mm_to_px calibration is off."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchOdometryCorrection
         expr: combwatch_health_rule_value{rule="odometry_correction"} and combwatch_health_rule_status{rule="odometry_correction"} == 1
         labels:
@@ -74,7 +75,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: median odometry correction {{ $value | printf \"%.2f\" }} px"
           description: "The gantry's reported steps are off from the measured ones by more than health.correction_px_warn (median): backlash, a slipping belt or a loose encoder."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchOdometryCorrectionCritical
         expr: combwatch_health_rule_value{rule="odometry_correction"} and combwatch_health_rule_status{rule="odometry_correction"} == 2
         labels:
@@ -82,7 +83,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: median odometry correction {{ $value | printf \"%.2f\" }} px"
           description: "The gantry's reported steps are off from the measured ones by more than health.correction_px_error (median): backlash, a slipping belt or a loose encoder."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchAffineDeviation
         expr: combwatch_health_rule_value{rule="mount_affine"} and combwatch_health_rule_status{rule="mount_affine"} == 1
         labels:
@@ -90,7 +91,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: median affine deviation {{ $value | printf \"%.4f\" }}"
           description: "Neighbouring frames are rotated, scaled or sheared against each other beyond health.affine_deviation_warn: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchAffineDeviationCritical
         expr: combwatch_health_rule_value{rule="mount_affine"} and combwatch_health_rule_status{rule="mount_affine"} == 2
         labels:
@@ -98,7 +99,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: median affine deviation {{ $value | printf \"%.4f\" }}"
           description: "Neighbouring frames are rotated, scaled or sheared against each other beyond health.affine_deviation_error: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchNoRecentScan
         expr: combwatch_health_rule_value{rule="scan_age"} and combwatch_health_rule_status{rule="scan_age"} == 1
         labels:
@@ -134,7 +135,7 @@ groups:
         annotations:
           summary: "{{ $labels.robot }} side {{ $labels.side }}: the last scan had {{ $value }} adjacent pairs, too few to judge"
           description: "Fewer than health.min_pairs adjacent pairs: the scan figures are STALE. Frames without bracketing position reports (CAN ids, DBC, interface) or a scan cut short; journalctl -u combwatchd COMPONENT=recorder says which."
-          report: '{{ with printf "combwatch_scan_info{robot=%q,side=%q}" $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery }}/{{ end }}'
+          report: '{{ with printf "combwatch_scan_info{instance=%q,robot=%q,side=%q}" $labels.instance $labels.robot $labels.side | query }}http://{{ $labels.instance }}/scans/{{ . | first | label "scan_id" | urlquery | reReplaceAll "\\+" "%20" }}/{{ end }}'
       - alert: CombwatchDriverDown
         # WARN (down or silent for less than health.driver_down_seconds) is a
         # reconnect in progress: no alert until it lasts.

@@ -102,10 +102,14 @@ int SendPage(mg_connection* conn, const HttpPage& page, bool send_body) {
             "X-Content-Type-Options: nosniff\r\nConnection: close\r\n\r\n",
             page.content_type.c_str(), static_cast<long long>(st.st_size));
   if (send_body) {
+    // Exactly the announced length, even if the file grows meanwhile.
     std::vector<char> chunk(64 * 1024);
-    size_t n;
-    while ((n = std::fread(chunk.data(), 1, chunk.size(), f)) > 0) {
+    long long left = static_cast<long long>(st.st_size);
+    while (left > 0) {
+      const size_t n = std::fread(chunk.data(), 1, size_t(std::min<long long>(left, (long long)chunk.size())), f);
+      if (n == 0) break;  // shrunk or unreadable: the client sees a short body
       if (mg_write(conn, chunk.data(), n) <= 0) break;  // the client went away
+      left -= static_cast<long long>(n);
     }
   }
   return 200;
@@ -343,7 +347,12 @@ Result<std::unique_ptr<MetricsExporter>> MetricsExporter::Create(const MetricsOp
       auto* server = ri ? static_cast<CivetServer*>(ri->user_data) : nullptr;
       auto* self = server ? static_cast<Impl*>(const_cast<void*>(server->getUserContext())) : nullptr;
       if (!self) return 0;
-      return self->Route(conn);
+      try {
+        return self->Route(conn);
+      } catch (...) {  // nothing may unwind into civetweb's C frames
+        mg_printf(conn, "HTTP/1.1 500 Internal Server Error\r\nContent-Length: 0\r\nConnection: close\r\n\r\n");
+        return 500;
+      }
     };
     impl->server = std::make_unique<CivetServer>(
         std::vector<std::string>{"listening_ports", options.bind, "num_threads", std::to_string(options.server_threads),
@@ -405,13 +414,21 @@ void MetricsExporter::Impl::SetScanGauges(const ScanSummary& s, double scan_dura
 }
 
 void MetricsExporter::Impl::SetScanInfo(const std::string& scan_id) {
-  // The id verbatim (the report's URL needs it), cut to a sane length; one
-  // series at a time, so it adds no cardinality.
-  const std::string id = scan_id.empty() ? "unknown" : scan_id.substr(0, 200);
+  // The id verbatim (the report's URL needs it), cut to a sane length on a
+  // UTF-8 character boundary (an invalid label value fails the whole
+  // scrape); one series at a time, so it adds no cardinality. The new
+  // series exists before the old one goes: no scrape sees none.
+  std::string id = scan_id.empty() ? "unknown" : scan_id;
+  if (id.size() > 200) {
+    size_t cut = 200;
+    while (cut > 0 && (static_cast<unsigned char>(id[cut]) & 0xC0) == 0x80) --cut;
+    id.resize(cut);
+  }
   std::lock_guard<std::mutex> lock(mutex);
-  if (scan_info_series) scan_info->Remove(scan_info_series);
-  scan_info_series = &scan_info->Add(Device({{"scan_id", id}}));
-  scan_info_series->Set(1);
+  Gauge* next = &scan_info->Add(Device({{"scan_id", id}}));
+  next->Set(1);
+  if (scan_info_series && scan_info_series != next) scan_info->Remove(scan_info_series);
+  scan_info_series = next;
 }
 
 void MetricsExporter::PublishScan(const Diagnosis& d, double scan_duration_seconds, int64_t completed_ns,
@@ -528,8 +545,8 @@ int MetricsExporter::Impl::Route(mg_connection* conn) {
     HttpPage page;
     try {
       page = route.handler(PageTarget(ri));
-    } catch (const std::exception& e) {
-      return Reply(conn, 500, "Internal Server Error", "", text, std::string(e.what()) + "\n", method == "GET");
+    } catch (...) {  // a body that says nothing about the tree
+      return Reply(conn, 500, "Internal Server Error", "", text, "internal error\n", method == "GET");
     }
     return SendPage(conn, page, method == "GET");
   }

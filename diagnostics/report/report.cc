@@ -297,7 +297,8 @@ nlohmann::json ReportData(const ReportInputs& in) {
   return data;
 }
 
-Status WriteReport(const ReportInputs& in, const fs::path& out_dir, const fs::path& plots_dir) {
+Status WriteReport(const ReportInputs& in, const fs::path& out_dir, const fs::path& plots_dir,
+                   std::vector<std::string>* warnings) {
   if (!in.scan || !in.diagnosis) return Error{"report: a scan and its diagnosis are needed"};
   std::error_code ec;
   fs::create_directories(out_dir / "uplot", ec);
@@ -307,13 +308,15 @@ Status WriteReport(const ReportInputs& in, const fs::path& out_dir, const fs::pa
       return Error{st.error().message + " (the uPlot build of the combwatch_web target)"};
   }
   ReportInputs drawn = in;
+  drawn.preview.reset();
   if (in.preview) {
-    auto placed = WritePreview(*in.preview, out_dir / kPreviewFile);
-    if (!placed.ok()) return placed.error();
-    drawn.preview = *placed;
-  } else {
-    fs::remove(out_dir / kPreviewFile, ec);  // not one of an earlier report
+    if (auto placed = WritePreview(*in.preview, out_dir / kPreviewFile); placed.ok()) {
+      drawn.preview = *placed;
+    } else if (warnings) {
+      warnings->push_back("the comb is drawn without the mosaic: " + placed.error().message);
+    }
   }
+  if (!drawn.preview) fs::remove(out_dir / kPreviewFile, ec);  // not one of an earlier report
   const std::string title = "combwatch report: " + in.scan->meta.scan_id;
   return WriteFileAtomically(out_dir / "index.html",
                              ReportPageHtml(EscapeHtml(title), ScriptSafeJson(ReportData(drawn))));

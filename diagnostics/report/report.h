@@ -100,8 +100,9 @@ nlohmann::json ReportData(const ReportInputs& inputs);
 // out_dir/mosaic-preview.jpg when there is one), and copies uPlot's
 // uPlot.iife.min.js, uPlot.min.css and LICENSE.txt from plots_dir into
 // out_dir/uplot/. Existing files of those names are replaced; nothing else
-// in out_dir is touched.
+// in out_dir is touched. A preview that cannot be read or written leaves the
+// page without it, with a line in `warnings` (when given), not an error.
 Status WriteReport(const ReportInputs& inputs, const std::filesystem::path& out_dir,
-                   const std::filesystem::path& plots_dir);
+                   const std::filesystem::path& plots_dir, std::vector<std::string>* warnings = nullptr);
 
 }  // namespace combwatch

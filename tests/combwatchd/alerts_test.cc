@@ -49,7 +49,7 @@ struct Scenario {
   std::string config;                  // the TOML beside [daemon]
   int port = 0;
   pid_t pid = -1;
-  fs::path dir;
+  fs::path dir = {};
 };
 
 bool Sim(const fs::path& out, const std::vector<std::string>& extra) {
@@ -122,6 +122,7 @@ TEST(Alerts, ShippedRulesAgreeWithTheDaemonInARealPrometheus) {
   for (Scenario& s : scenarios) {
     s.dir = work / s.name;
     fs::create_directories(s.dir);
+    s.sim_args.insert(s.sim_args.end(), {"--scan-id", "scan-" + s.name});  // told apart by the report links
     ASSERT_TRUE(Sim(s.dir / "scan", s.sim_args));
     s.port = testing::FreeLoopbackPort();
     std::ofstream(s.dir / "combwatchd.toml") << s.config;
@@ -220,6 +221,15 @@ TEST(Alerts, ShippedRulesAgreeWithTheDaemonInARealPrometheus) {
       EXPECT_EQ(page->status, 200) << url;
       const std::string id = url.substr(prefix.size(), url.size() - prefix.size() - 1);
       EXPECT_NE(page->body.find("\"scan_id\":\"" + id + "\""), std::string::npos) << url;
+      // ... and the scan is the one that daemon recorded, not another's.
+      for (const Scenario& s : scenarios) {
+        if (s.port != port) continue;
+        auto db = HistoryDb::Open(s.dir / "state/history.db", {.read_only = true});
+        ASSERT_TRUE(db.ok()) << db.error().message;
+        auto rows = (*db)->Scans();
+        ASSERT_TRUE(rows.ok() && rows->size() == 1u) << s.name;
+        EXPECT_EQ((*rows)[0].scan_id, id) << a.labels.at("alertname") << " of " << s.name;
+      }
       ++linked;
     }
     EXPECT_EQ(linked, want.size()) << "every alert of `want` is on a scan figure";

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <fstream>
 
 #include "tests/support/process.h"
@@ -78,19 +79,28 @@ TEST(ReportPages, AReportTheHistoryDoesNotKnowIsListedByItsFileTime) {
   EXPECT_NE(html.find(">not recorded</td>", at), std::string::npos);
 }
 
+// The scan a dashboard showed at a moment is the newest one published
+// (diagnostics.json written, the gauges set) by then, not the newest one
+// recorded: "second" ended at 1990 s but was published at 2000 s.
 TEST(ReportPages, AtRedirectsToTheScanADashboardShowedThen) {
   Reports r("report_pages_at");
-  r.Add("first");
-  r.Add("second");
-  r.Add("other-robot");
-  r.rows = {Row("first", 1000, "OK"), Row("second", 2000, "OK"), Row("other-robot", 2500, "OK", "r2")};
+  auto publish = [&](const std::string& id, int64_t at_s) {
+    r.Add(id);
+    const fs::path file = r.root / id / "diagnostics.json";
+    std::ofstream(file) << "{}";
+    fs::last_write_time(file, std::chrono::file_clock::from_sys(std::chrono::sys_seconds(std::chrono::seconds(at_s))));
+  };
+  publish("first", 1000);
+  publish("second", 2000);
+  publish("other-robot", 2500);  // one daemon, one robot: a replayed scan of another counts
+  r.rows = {Row("first", 990, "OK"), Row("second", 1990, "OK"), Row("other-robot", 2490, "OK", "r2")};
   auto at = [&](const std::string& query) { return r.pages("/scans/?" + query); };
-  EXPECT_EQ(at("at=1500000").location, "/scans/first/");
   EXPECT_EQ(at("at=1500000").status, 302);
-  EXPECT_EQ(at("at=2000000").location, "/scans/second/") << "completed at that very moment";
+  EXPECT_EQ(at("at=1500000").location, "/scans/first/");
+  EXPECT_EQ(at("at=1995000").location, "/scans/first/") << "recorded, not yet published";
+  EXPECT_EQ(at("at=2000000").location, "/scans/second/") << "published at that very moment";
   EXPECT_EQ(at("at=2600000").location, "/scans/other-robot/");
-  EXPECT_EQ(at("at=2600000&robot=r1&side=A").location, "/scans/second/");
-  EXPECT_EQ(at("robot=r%31&at=2600000").location, "/scans/second/") << "decoded, in any order";
+  EXPECT_EQ(at("x=1&at=2600000").location, "/scans/other-robot/") << "in any order";
   EXPECT_EQ(at("at=999999").status, 404) << "before the first scan";
   EXPECT_EQ(at("at=soon").status, 400);
   EXPECT_EQ(at("at=").status, 400);

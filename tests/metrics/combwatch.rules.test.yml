@@ -14,7 +14,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="registration",rule="registration_success",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 0.7x4 0.7x4 0.7x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -27,7 +27,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: intra-row success 70%"
               description: "Fewer visible neighbouring frames register than health.success_ratio_warn: focus loss, vibration, motion blur, or propolis / dirt on the glass."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchRegistrationSuccessLow
         exp_alerts: []
@@ -101,7 +101,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="registration",rule="registration_success",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 0.4x4 0.4x4 0.4x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -114,7 +114,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: intra-row success 40%"
               description: "Fewer visible neighbouring frames register than health.success_ratio_error: focus loss, vibration, motion blur, or propolis / dirt on the glass."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchRegistrationSuccessCritical
         exp_alerts: []
@@ -188,7 +188,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="registration",rule="registration_drop",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 0.2x4 0.2x4 0.2x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -201,7 +201,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: intra-row success 20% below its recent best"
               description: "The last scan registers worse than this hive's best scan of the last health.success_drop_window_hours, by more than health.success_drop_warn, even if still above the absolute level: check focus, vibration and the glass (propolis)."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchRegistrationSuccessDropping
         exp_alerts: []
@@ -275,7 +275,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="odometry",rule="odometry_drift",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 0.92x4 0.92x4 0.92x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -288,7 +288,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: odometry drifts 0.92 px/step"
               description: "The mean correction per gantry step is above health.drift_px_per_step_warn on some axis and direction (combwatch_scan_drift_pixels_per_step says which): the encoder, belt or mm_to_px calibration is off."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchOdometryDrift
         exp_alerts: []
@@ -362,7 +362,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="odometry",rule="odometry_drift",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 1.92x4 1.92x4 1.92x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -375,7 +375,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: odometry drifts 1.92 px/step"
               description: "The mean correction per gantry step is above health.drift_px_per_step_error on some axis and direction (combwatch_scan_drift_pixels_per_step says which): the encoder, belt or mm_to_px calibration is off."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchOdometryDriftCritical
         exp_alerts: []
@@ -449,7 +449,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="odometry",rule="odometry_correction",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 2.5x4 2.5x4 2.5x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -462,7 +462,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: median odometry correction 2.50 px"
               description: "The gantry's reported steps are off from the measured ones by more than health.correction_px_warn (median): backlash, a slipping belt or a loose encoder."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchOdometryCorrection
         exp_alerts: []
@@ -536,7 +536,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="odometry",rule="odometry_correction",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 6x4 6x4 6x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -549,7 +549,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: median odometry correction 6.00 px"
               description: "The gantry's reported steps are off from the measured ones by more than health.correction_px_error (median): backlash, a slipping belt or a loose encoder."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchOdometryCorrectionCritical
         exp_alerts: []
@@ -623,7 +623,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="mount",rule="mount_affine",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 0.015x4 0.015x4 0.015x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -636,7 +636,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: median affine deviation 0.0150"
               description: "Neighbouring frames are rotated, scaled or sheared against each other beyond health.affine_deviation_warn: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchAffineDeviation
         exp_alerts: []
@@ -710,7 +710,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="mount",rule="mount_affine",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 0.04x4 0.04x4 0.04x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -723,7 +723,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: median affine deviation 0.0400"
               description: "Neighbouring frames are rotated, scaled or sheared against each other beyond health.affine_deviation_error: a loose mount or a tilted camera. See combwatch_scan_rotation_radians, _scale_deviation, _shear."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchAffineDeviationCritical
         exp_alerts: []
@@ -797,7 +797,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="scan_age",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 30000x4 30000x4 30000x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -883,7 +883,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="scan_age",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 90000x4 90000x4 90000x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -969,7 +969,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="first_scan",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 30000x4 30000x4 30000x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -1055,7 +1055,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="first_scan",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 90000x4 90000x4 90000x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -1141,7 +1141,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="scanning",rule="scan_pairs",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 3x4 3x4 3x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -1154,7 +1154,7 @@ tests:
             exp_annotations:
               summary: "r1 side A: the last scan had 3 adjacent pairs, too few to judge"
               description: "Fewer than health.min_pairs adjacent pairs: the scan figures are STALE. Frames without bracketing position reports (CAN ids, DBC, interface) or a scan cut short; journalctl -u combwatchd COMPONENT=recorder says which."
-              report: "http://127.0.0.1:9464/scans/r1-A-20261218T101500Z-3/"
+              report: "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
       - eval_time: 12m
         alertname: CombwatchScanTooSmall
         exp_alerts: []
@@ -1228,7 +1228,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="camera",rule="camera",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 45x4 45x4 45x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -1314,7 +1314,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="positions",rule="positions",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 120x4 120x4 120x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -1400,7 +1400,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="storage",rule="storage_free",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 12.5x4 12.5x4 12.5x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -1486,7 +1486,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="storage",rule="storage_free",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 2.25x4 2.25x4 2.25x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -1572,7 +1572,7 @@ tests:
         values: '0x4 2x4 1x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="storage",rule="storage_write",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 1x4 1x4 1x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -1658,7 +1658,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="mapping",rule="mapping_job",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 1x4 1x4 1x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m
@@ -1744,7 +1744,7 @@ tests:
         values: '0x4 1x4 2x4 3x4'
       - series: 'combwatch_health_rule_value{robot="r1",side="A",component="mapping",rule="mapping_queue",instance="127.0.0.1:9464",job="combwatch"}'
         values: '0x4 7x4 7x4 7x4'
-      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
+      - series: 'combwatch_scan_info{robot="r1",side="A",scan_id="hive r1-A-20261218T101500Z-3",instance="127.0.0.1:9464",job="combwatch"}'
         values: '1x19'
     alert_rule_test:
       - eval_time: 2m

@@ -197,13 +197,13 @@ TEST(Dashboard, PerScanPanelsLinkToTheScansReport) {
     const nlohmann::json links = panel["fieldConfig"]["defaults"].value("links", nlohmann::json::array());
     ASSERT_EQ(links.size(), 1u) << panel["title"] << ": a per-scan panel without its report link";
     const std::string url = links[0]["url"];
-    EXPECT_EQ(url.rfind("${reports}/scans/", 0), 0u) << panel["title"] << ": " << url;
+    // Grafana percent-encodes variables in data links: the base URL raw.
+    EXPECT_EQ(url.rfind("${reports:raw}/scans/", 0), 0u) << panel["title"] << ": " << url;
     if (joins_info) {
-      EXPECT_EQ(url, "${reports}/scans/${__field.labels.scan_id}/") << panel["title"];
+      EXPECT_EQ(url, "${reports:raw}/scans/${__field.labels.scan_id}/") << panel["title"];
       ++last_scan;
     } else {
-      EXPECT_NE(url.find("?at=${__value.time}"), std::string::npos) << panel["title"] << ": " << url;
-      EXPECT_NE(url.find("robot=${__field.labels.robot}"), std::string::npos) << panel["title"];
+      EXPECT_EQ(url, "${reports:raw}/scans/?at=${__value.time}") << panel["title"];
       ++per_scan;
     }
   }

@@ -72,10 +72,11 @@ OTHER = [
 ]
 
 
-# The last scan's id, as combwatch_scan_info carries it, and the report URL
-# that the alerts on a scan's figures must then carry.
-SCAN_ID = "r1-A-20261218T101500Z-3"
-REPORT = f"http://127.0.0.1:9464/scans/{SCAN_ID}/"
+# The last scan's id, as combwatch_scan_info carries it (a robot name with a
+# space, as [labels] allows), and the report URL that the alerts on a scan's
+# figures must then carry: the id path-encoded.
+SCAN_ID = "hive r1-A-20261218T101500Z-3"
+REPORT = "http://127.0.0.1:9464/scans/hive%20r1-A-20261218T101500Z-3/"
 
 
 def with_report():

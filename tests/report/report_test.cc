@@ -441,6 +441,64 @@ TEST(ReportPage, ABeesBookScansReportOpensCleanOverItsMosaic) {
   EXPECT_TRUE(console.empty()) << console.size() << " console lines, first: " << console.front();
 }
 
+// The page's copy of a preview wider than 2200 px is shrunk by an exact
+// factor (4 here) and placed so that it covers the same world extent; a
+// preview that cannot be read leaves the page without it, with a warning.
+TEST(ReportData, AShrunkPreviewKeepsItsWorldExtent) {
+  const fs::path dir = testing::TempDir("report-shrink");
+  ASSERT_EQ(RunCombwatch("sim --preset small --quiet --rows 2 --cols 4 --scan-id shrink --out " + (dir / "scan").string()),
+            0);
+  ASSERT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --out " + (dir / "diag").string() + " --quiet"), 0);
+  auto scan = LoadScan(dir / "scan");
+  ASSERT_TRUE(scan.ok());
+  auto diagnosis = ReadDiagnosisFile(dir / "diag" / "diagnostics.json");
+  ASSERT_TRUE(diagnosis.ok());
+  fs::create_directories(dir / "plots");
+  for (const char* name : {"uPlot.iife.min.js", "uPlot.min.css", "LICENSE.txt"}) std::ofstream(dir / "plots" / name) << "x";
+  cv::Mat wide(440, 8800, CV_8UC1);
+  for (int y = 0; y < wide.rows; ++y)
+    for (int x = 0; x < wide.cols; ++x) wide.at<uchar>(y, x) = uchar((x / 4 + y / 4) % 256);
+  ASSERT_TRUE(cv::imwrite((dir / "preview.png").string(), wide));
+  MosaicPreview pv;
+  pv.png = dir / "preview.png";
+  pv.layer = "mosaic";
+  pv.width = wide.cols;
+  pv.height = wide.rows;
+  pv.origin = {10.25, -3.5};
+  pv.pixel_size = {2.0, 3.0};
+  ReportInputs in;
+  in.scan = &*scan;
+  in.diagnosis = &*diagnosis;
+  in.preview = pv;
+  std::vector<std::string> warnings;
+  ASSERT_TRUE(WriteReport(in, dir / "out", dir / "plots", &warnings).ok());
+  EXPECT_TRUE(warnings.empty());
+  const cv::Mat shown = cv::imread((dir / "out" / "mosaic-preview.jpg").string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_EQ(shown.cols, 2200);
+  ASSERT_EQ(shown.rows, 110);
+  const std::string html = ReadFile(dir / "out" / "index.html");
+  const std::string open_tag = "<script type=\"application/json\" id=\"report-data\">";
+  const size_t begin = html.find(open_tag) + open_tag.size();
+  const nlohmann::json placed = nlohmann::json::parse(html.substr(begin, html.find("</script>", begin) - begin))["preview"];
+  // Factor 4: the shrunk pixel (0, 0) averages source pixels 0..3, centred at 1.5.
+  EXPECT_DOUBLE_EQ(placed["pixel_size"][0].get<double>(), 8.0);
+  EXPECT_DOUBLE_EQ(placed["pixel_size"][1].get<double>(), 12.0);
+  EXPECT_DOUBLE_EQ(placed["origin"][0].get<double>(), 10.25 + 1.5 * 2.0);
+  EXPECT_DOUBLE_EQ(placed["origin"][1].get<double>(), -3.5 + 1.5 * 3.0);
+  // The bright column at source x = 4k..4k+3 lands on shrunk column k.
+  EXPECT_NEAR(shown.at<uchar>(50, 100), wide.at<uchar>(200, 401), 3.0);
+
+  // An unreadable preview: the page without it, and a warning.
+  std::ofstream(dir / "broken.png") << "not a png";
+  in.preview->png = dir / "broken.png";
+  warnings.clear();
+  ASSERT_TRUE(WriteReport(in, dir / "out", dir / "plots", &warnings).ok());
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_NE(warnings[0].find("without the mosaic"), std::string::npos) << warnings[0];
+  EXPECT_FALSE(fs::exists(dir / "out" / "mosaic-preview.jpg"));
+  EXPECT_EQ(ReadFile(dir / "out" / "index.html").find("\"preview\":{"), std::string::npos);
+}
+
 TEST(ReportCommand, RefusesAnotherScansDiagnosisAndMissingInput) {
   const fs::path dir = testing::TempDir("report-cli");
   ASSERT_EQ(RunCombwatch("sim --preset small --quiet --rows 2 --cols 4 --scan-id one --out " + (dir / "one").string()),
