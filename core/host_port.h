@@ -26,7 +26,9 @@ struct HostPort {
 };
 
 inline Result<HostPort> ParseHostPort(std::string_view text) {
-  const std::string quoted = "\"" + std::string(text) + "\"";
+  std::string quoted = "\"";  // appended: GCC 12's -Wrestrict misreads "\"" + text
+  quoted += text;
+  quoted += '"';
   HostPort out;
   std::string_view port;
   if (!text.empty() && text.front() == '[') {

@@ -228,6 +228,10 @@ Route ResolveTarget(const fs::path& root, std::string_view target) {
   const fs::file_status st = fs::status(file, ec);
   if (ec || !fs::exists(st)) return Refuse(404, "no such file");
   if (fs::is_directory(st)) {
+    // A folder that a link leads out of is refused before the redirect,
+    // which would tell that it exists.
+    if (const fs::path dir = fs::canonical(file, ec); ec || !Inside(root, dir))
+      return Refuse(403, "a link leads out of the served folder");
     if (path.back() != '/') {
       Route r;
       r.status = 301;

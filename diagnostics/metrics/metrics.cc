@@ -537,11 +537,12 @@ int MetricsExporter::Impl::Route(mg_connection* conn) {
   const std::string path = ri->local_uri ? ri->local_uri : "";
   const std::string method = ri->request_method ? ri->request_method : "";
   const std::string text = "text/plain; charset=utf-8";
+  const bool body_allowed = method != "HEAD";  // a reply to HEAD has no body, whatever its status
   for (const PageRoute& route : options.pages) {
     const std::string raw = ri->request_uri ? ri->request_uri : "";
     if (raw != route.prefix && raw.rfind(route.prefix + "/", 0) != 0) continue;
     if (method != "GET" && method != "HEAD")
-      return Reply(conn, 405, "Method Not Allowed", "Allow: GET, HEAD\r\n", text, "only GET and HEAD\n", true);
+      return Reply(conn, 405, "Method Not Allowed", "Allow: GET, HEAD\r\n", text, "only GET and HEAD\n", body_allowed);
     HttpPage page;
     try {
       page = route.handler(PageTarget(ri));
@@ -551,8 +552,9 @@ int MetricsExporter::Impl::Route(mg_connection* conn) {
     return SendPage(conn, page, method == "GET");
   }
   if (path != "/metrics" || (ri->request_uri && std::string(ri->request_uri) != "/metrics"))
-    return Reply(conn, 404, "Not Found", "", text, "only GET /metrics is served here\n", true);
-  if (method != "GET") return Reply(conn, 405, "Method Not Allowed", "Allow: GET\r\n", text, "only GET /metrics\n", true);
+    return Reply(conn, 404, "Not Found", "", text, "only GET /metrics is served here\n", body_allowed);
+  if (method != "GET")
+    return Reply(conn, 405, "Method Not Allowed", "Allow: GET\r\n", text, "only GET /metrics\n", body_allowed);
   std::string body;
   try {
     body = prometheus::TextSerializer().Serialize(registry->Collect());

@@ -174,6 +174,7 @@ TEST(DaemonFaults, ReportsAreServedBesideMetricsAndNothingElseIs) {
       "/scans/reports/../../history.db", "/scans/reports/%2e%2e/%2e%2e/history.db", "/scans/%2e%2e%2fhistory.db",
       "/scans//etc/passwd",          "/scans/%2fetc%2fpasswd",           "/scans/" + work.string() + "/outside/",
       "/scans/leak.db",              "/scans/evil/",                     "/scans/evil/index.html",
+      "/scans/evil",
       "/scans/nope/",                "/scans/reports/.hidden",
       "/scans/%252e%252e/history.db"};
   auto probe = [&](int port) {

@@ -122,7 +122,10 @@ TEST(ReportPages, FilesOfAReportAndNothingOutside) {
   EXPECT_EQ(page.status, 200);
   EXPECT_EQ(page.file, fs::canonical(r.root / "s1/index.html"));
   EXPECT_EQ(r.pages("/scans/s1/diagnostics.json").content_type, "application/json");
-  for (const char* t : {"/scans/../secret.txt", "/scans/s1/../../secret.txt", "/scans/%2e%2e/secret.txt",
+  fs::create_directories(r.root / "../outside");
+  std::ofstream(r.root / "../outside/index.html") << "outside";
+  fs::create_symlink(fs::absolute(r.root / "../outside"), r.root / "away");
+  for (const char* t : {"/scans/away", "/scans/away/", "/scans/../secret.txt", "/scans/s1/../../secret.txt", "/scans/%2e%2e/secret.txt",
                         "/scans/s1/link.txt", "/scans/s1/%zz", "/scans/none/", "/scans/s1/.hidden"}) {
     const HttpPage refused = r.pages(t);
     EXPECT_EQ(refused.status, 404) << t;

@@ -391,7 +391,12 @@ TEST(MetricsExporter, PagesBesideMetricsGoToTheirHandlerAndNothingElse) {
     EXPECT_TRUE(seen.empty()) << "the handler saw " << seen.front();
   }
   EXPECT_EQ(get("GET", "/metrics").status, 200);
-  EXPECT_EQ(get("HEAD", "/metrics").status, 405);
+  auto head_metrics = get("HEAD", "/metrics");
+  EXPECT_EQ(head_metrics.status, 405);
+  EXPECT_TRUE(head_metrics.body.empty()) << "a reply to HEAD has no body";
+  auto head_unknown = get("HEAD", "/nothing");
+  EXPECT_EQ(head_unknown.status, 404);
+  EXPECT_TRUE(head_unknown.body.empty());
 
   MetricsOptions bad = o;
   bad.pages.push_back(o.pages.front());
