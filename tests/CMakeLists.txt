@@ -34,7 +34,7 @@ endif()
 file(GLOB SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cc)
 if(SUPPORT_SOURCES AND COMBWATCH_BUILD_TESTS)
   add_library(combwatch_test_support STATIC ${SUPPORT_SOURCES})
-  target_link_libraries(combwatch_test_support PUBLIC combwatch_core nlohmann_json::nlohmann_json)
+  target_link_libraries(combwatch_test_support PUBLIC combwatch_core combwatch_http nlohmann_json::nlohmann_json)
 endif()
 
 file(GLOB METRICS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/metrics/*_test.cc)

@@ -11,7 +11,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
-#include <mutex>
 #include <optional>
 #include <regex>
 #include <sstream>
@@ -22,8 +21,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "daemon/http/static_server.h"
 #include "tests/support/headless_chromium.h"
+#include "tests/support/page_server.h"
 #include "tests/support/process.h"
 #include "tests/tests_common.h"
 
@@ -53,13 +52,7 @@ TEST(MosaicPage, LoadsTilesWithoutErrorsInHeadlessChromium) {
   const fs::path map = SmallMap(dir);
   ASSERT_TRUE(fs::exists(map / "index.html"));
 
-  std::mutex m;
-  std::vector<http::AccessLogEntry> requests;
-  auto server = http::StaticFileServer::Start(map, http::StaticServerOptions{"127.0.0.1:0"},
-                                              [&](const http::AccessLogEntry& e) {
-                                                std::lock_guard<std::mutex> lock(m);
-                                                requests.push_back(e);
-                                              });
+  auto server = testing::PageServer::Start(map);
   ASSERT_TRUE(server.ok()) << server.error().message;
   const std::string url = (*server)->url() + "index.html";
   const fs::path artifacts = fs::path(COMBWATCH_BINARY_DIR) / "test-artifacts";
@@ -96,7 +89,7 @@ TEST(MosaicPage, LoadsTilesWithoutErrorsInHeadlessChromium) {
   // 3. The server saw the tiles of both layers and nothing that failed
   // (but the browser's own /favicon.ico probe, which the page does not make).
   size_t mosaic_tiles = 0, odometry_tiles = 0;
-  for (const auto& e : requests) {
+  for (const auto& e : (*server)->Requests()) {
     if (e.target != "/favicon.ico") {
       EXPECT_EQ(e.status, 200) << e.method << " " << e.target;
     }

@@ -10,7 +10,6 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
-#include <mutex>
 #include <regex>
 #include <set>
 
@@ -18,10 +17,10 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "daemon/http/static_server.h"
 #include "diagnostics/history/history.h"
 #include "sim/sim.h"
 #include "tests/support/headless_chromium.h"
+#include "tests/support/page_server.h"
 #include "tests/support/process.h"
 #include "tests/tests_common.h"
 
@@ -158,13 +157,7 @@ TEST(ReportPage, ShowsTheDiagnosisInHeadlessChromium) {
   ASSERT_TRUE(fs::exists(out / "uplot" / "uPlot.iife.min.js"));
   EXPECT_EQ(nlohmann::json::parse(ReadFile(out / "diagnostics.json")), diagnosis) << "the linked copy is the one drawn";
 
-  std::mutex m;
-  std::vector<http::AccessLogEntry> requests;
-  auto server = http::StaticFileServer::Start(out, http::StaticServerOptions{"127.0.0.1:0"},
-                                              [&](const http::AccessLogEntry& e) {
-                                                std::lock_guard<std::mutex> lock(m);
-                                                requests.push_back(e);
-                                              });
+  auto server = testing::PageServer::Start(out);
   ASSERT_TRUE(server.ok()) << server.error().message;
   const std::string url = (*server)->url() + "index.html";
   const fs::path artifacts = fs::path(COMBWATCH_BINARY_DIR) / "test-artifacts";
@@ -241,13 +234,8 @@ TEST(ReportPage, ShowsTheDiagnosisInHeadlessChromium) {
 
   // Only the page and its two uPlot files were asked for, all found; the
   // browser logged nothing.
-  std::set<std::string> targets;
-  for (const auto& e : requests) {
-    if (e.target == "/favicon.ico") continue;
-    EXPECT_EQ(e.status, 200) << e.method << " " << e.target;
-    targets.insert(e.target);
-  }
-  EXPECT_EQ(targets, (std::set<std::string>{"/index.html", "/uplot/uPlot.iife.min.js", "/uplot/uPlot.min.css"}));
+  EXPECT_EQ((*server)->TargetsWithStatus(),
+            (std::set<std::string>{"/index.html 200", "/uplot/uPlot.iife.min.js 200", "/uplot/uPlot.min.css 200"}));
   const auto console = testing::ConsoleLines(browser.log);
   EXPECT_TRUE(console.empty()) << console.size() << " console lines, first: " << console.front();
 }
@@ -352,13 +340,7 @@ TEST(ReportPage, TheMapsMosaicLiesUnderTheFootprints) {
     EXPECT_NEAR(o - 0.5 * ps, pv.origin[k] - 0.5 * pv.pixel_size[k], 1e-6) << "axis " << k;
     EXPECT_NEAR(o + (n - 0.5) * ps, pv.origin[k] + (n_map - 0.5) * pv.pixel_size[k], 1e-6) << "axis " << k;
   }
-  std::mutex m;
-  std::set<std::string> targets;
-  auto server = http::StaticFileServer::Start(out, http::StaticServerOptions{"127.0.0.1:0"},
-                                              [&](const http::AccessLogEntry& e) {
-                                                std::lock_guard<std::mutex> lock(m);
-                                                if (e.target != "/favicon.ico") targets.insert(e.target + " " + std::to_string(e.status));
-                                              });
+  auto server = testing::PageServer::Start(out);
   ASSERT_TRUE(server.ok()) << server.error().message;
   testing::HeadlessChromium browser{*chromium, dir / "profile", dir / "chromium.log"};
   ASSERT_EQ(browser.Run("--dump-dom", (*server)->url() + "index.html", dir / "dom.html"), 0) << ReadFile(browser.log);
@@ -366,8 +348,8 @@ TEST(ReportPage, TheMapsMosaicLiesUnderTheFootprints) {
   const std::string dom = ReadFile(dir / "dom.html");
   EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-errors"), "0");
   EXPECT_EQ(testing::ElementAttribute(dom, "status", "data-preview"), "drawn");
-  EXPECT_EQ(targets, (std::set<std::string>{"/index.html 200", "/uplot/uPlot.iife.min.js 200",
-                                            "/uplot/uPlot.min.css 200", "/mosaic-preview.jpg 200"}));
+  EXPECT_EQ((*server)->TargetsWithStatus(), (std::set<std::string>{"/index.html 200", "/uplot/uPlot.iife.min.js 200",
+                                                                   "/uplot/uPlot.min.css 200", "/mosaic-preview.jpg 200"}));
   // Without the map, no preview and no stale copy of one.
   ASSERT_EQ(RunCombwatch("report " + scan_dir.string() + " " + diag.string() + " --out " + out.string()), 0);
   EXPECT_FALSE(fs::exists(out / "mosaic-preview.jpg"));
@@ -397,13 +379,7 @@ TEST(ReportPage, ABeesBookScansReportOpensCleanOverItsMosaic) {
   ASSERT_FALSE(shown.empty());
   EXPECT_EQ(shown.cols, std::min(map_preview.cols, 2200));
 
-  std::mutex m;
-  std::vector<http::AccessLogEntry> requests;
-  auto server = http::StaticFileServer::Start(out, http::StaticServerOptions{"127.0.0.1:0"},
-                                              [&](const http::AccessLogEntry& e) {
-                                                std::lock_guard<std::mutex> lock(m);
-                                                requests.push_back(e);
-                                              });
+  auto server = testing::PageServer::Start(out);
   ASSERT_TRUE(server.ok()) << server.error().message;
   testing::HeadlessChromium browser{*chromium, dir / "profile", dir / "chromium.log"};
   const std::string url = (*server)->url() + "index.html";
@@ -429,14 +405,8 @@ TEST(ReportPage, ABeesBookScansReportOpensCleanOverItsMosaic) {
   cv::meanStdDev(image(cv::Rect(40, 450, 1000, 400)), mean, stddev);
   EXPECT_GT(stddev[0], 10.0) << "the comb looks blank";
   (*server)->Stop();
-  std::set<std::string> targets;
-  for (const auto& e : requests) {
-    if (e.target == "/favicon.ico") continue;
-    EXPECT_EQ(e.status, 200) << e.method << " " << e.target;
-    targets.insert(e.target);
-  }
-  EXPECT_EQ(targets, (std::set<std::string>{"/index.html", "/uplot/uPlot.iife.min.js", "/uplot/uPlot.min.css",
-                                            "/mosaic-preview.jpg"}));
+  EXPECT_EQ((*server)->TargetsWithStatus(), (std::set<std::string>{"/index.html 200", "/uplot/uPlot.iife.min.js 200",
+                                                                   "/uplot/uPlot.min.css 200", "/mosaic-preview.jpg 200"}));
   const auto console = testing::ConsoleLines(browser.log);
   EXPECT_TRUE(console.empty()) << console.size() << " console lines, first: " << console.front();
 }
