@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "core/host_port.h"
+#include "core/io/http_status.h"
 
 namespace combwatch::http {
 namespace fs = std::filesystem;
@@ -56,22 +57,6 @@ bool Inside(const fs::path& root, const fs::path& path) {
   return true;
 }
 
-const char* StatusText(int status) {
-  switch (status) {
-    case 200: return "OK";
-    case 301: return "Moved Permanently";
-    case 400: return "Bad Request";
-    case 403: return "Forbidden";
-    case 404: return "Not Found";
-    case 405: return "Method Not Allowed";
-    case 408: return "Request Timeout";
-    case 431: return "Request Header Fields Too Large";
-    case 500: return "Internal Server Error";
-    case 503: return "Service Unavailable";
-    default: return "Error";
-  }
-}
-
 struct FdCloser {
   int fd = -1;
   explicit FdCloser(int f) : fd(f) {}
@@ -94,7 +79,7 @@ bool SendAll(int fd, const char* data, size_t n) {
 }
 
 std::string Head(int status, std::string_view content_type, uint64_t length, const std::string& extra = "") {
-  std::string h = "HTTP/1.1 " + std::to_string(status) + " " + StatusText(status) + "\r\n";
+  std::string h = "HTTP/1.1 " + std::to_string(status) + " " + HttpReasonPhrase(status) + "\r\n";
   h += "Content-Type: " + std::string(content_type) + "\r\n";
   h += "Content-Length: " + std::to_string(length) + "\r\n";
   // A map folder is rewritten by the next run: never serve a stale pyramid.

@@ -21,6 +21,7 @@
 #include <set>
 
 #include "core/host_port.h"
+#include "core/io/http_status.h"
 #include "core/scan/can.h"
 
 namespace combwatch {
@@ -42,29 +43,20 @@ std::string Sanitize(const std::string& value) {
   return out.empty() ? "unknown" : out;
 }
 
-int Reply(mg_connection* conn, int status, const char* reason, const std::string& extra_headers,
-          const std::string& content_type, const std::string& body, bool send_body) {
+// The status line and headers of every answer: one request per connection.
+void WriteHead(mg_connection* conn, int status, const std::string& extra_headers, const std::string& content_type,
+               long long content_length) {
   mg_printf(conn,
-            "HTTP/1.1 %d %s\r\n%sContent-Type: %s\r\nContent-Length: %zu\r\nCache-Control: no-cache\r\n"
+            "HTTP/1.1 %d %s\r\n%sContent-Type: %s\r\nContent-Length: %lld\r\nCache-Control: no-cache\r\n"
             "X-Content-Type-Options: nosniff\r\nConnection: close\r\n\r\n",
-            status, reason, extra_headers.c_str(), content_type.c_str(), body.size());
-  if (send_body && !body.empty()) mg_write(conn, body.data(), body.size());
-  return status;
+            status, HttpReasonPhrase(status), extra_headers.c_str(), content_type.c_str(), content_length);
 }
 
-const char* ReasonPhrase(int status) {
-  switch (status) {
-    case 200: return "OK";
-    case 301: return "Moved Permanently";
-    case 302: return "Found";
-    case 400: return "Bad Request";
-    case 403: return "Forbidden";
-    case 404: return "Not Found";
-    case 405: return "Method Not Allowed";
-    case 500: return "Internal Server Error";
-    case 503: return "Service Unavailable";
-    default: return status < 400 ? "OK" : "Error";
-  }
+int Reply(mg_connection* conn, int status, const std::string& extra_headers,
+          const std::string& content_type, const std::string& body, bool send_body) {
+  WriteHead(conn, status, extra_headers, content_type, static_cast<long long>(body.size()));
+  if (send_body && !body.empty()) mg_write(conn, body.data(), body.size());
+  return status;
 }
 
 // The target for a PageRoute handler. civetweb has percent-decoded the path
@@ -90,17 +82,14 @@ int SendPage(mg_connection* conn, const HttpPage& page, bool send_body) {
   std::string extra;
   if (page.status >= 300 && page.status < 400) extra = "Location: " + page.location + "\r\n";
   if (page.file.empty() || page.status != 200)
-    return Reply(conn, page.status, ReasonPhrase(page.status), extra, page.content_type, page.body, send_body);
+    return Reply(conn, page.status, extra, page.content_type, page.body, send_body);
   std::FILE* f = std::fopen(page.file.c_str(), "rb");
-  if (!f) return Reply(conn, 404, "Not Found", "", "text/plain; charset=utf-8", "cannot open\n", send_body);
+  if (!f) return Reply(conn, 404, "", "text/plain; charset=utf-8", "cannot open\n", send_body);
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(f, std::fclose);
   struct stat st {};
   if (::fstat(::fileno(f), &st) != 0 || !S_ISREG(st.st_mode))
-    return Reply(conn, 404, "Not Found", "", "text/plain; charset=utf-8", "not a file\n", send_body);
-  mg_printf(conn,
-            "HTTP/1.1 200 OK\r\nContent-Type: %s\r\nContent-Length: %lld\r\nCache-Control: no-cache\r\n"
-            "X-Content-Type-Options: nosniff\r\nConnection: close\r\n\r\n",
-            page.content_type.c_str(), static_cast<long long>(st.st_size));
+    return Reply(conn, 404, "", "text/plain; charset=utf-8", "not a file\n", send_body);
+  WriteHead(conn, 200, "", page.content_type, static_cast<long long>(st.st_size));
   if (send_body) {
     // Exactly the announced length, even if the file grows meanwhile.
     std::vector<char> chunk(64 * 1024);
@@ -542,26 +531,26 @@ int MetricsExporter::Impl::Route(mg_connection* conn) {
     const std::string raw = ri->request_uri ? ri->request_uri : "";
     if (raw != route.prefix && raw.rfind(route.prefix + "/", 0) != 0) continue;
     if (method != "GET" && method != "HEAD")
-      return Reply(conn, 405, "Method Not Allowed", "Allow: GET, HEAD\r\n", text, "only GET and HEAD\n", body_allowed);
+      return Reply(conn, 405, "Allow: GET, HEAD\r\n", text, "only GET and HEAD\n", body_allowed);
     HttpPage page;
     try {
       page = route.handler(PageTarget(ri));
     } catch (...) {  // a body that says nothing about the tree
-      return Reply(conn, 500, "Internal Server Error", "", text, "internal error\n", method == "GET");
+      return Reply(conn, 500, "", text, "internal error\n", method == "GET");
     }
     return SendPage(conn, page, method == "GET");
   }
   if (path != "/metrics" || (ri->request_uri && std::string(ri->request_uri) != "/metrics"))
-    return Reply(conn, 404, "Not Found", "", text, "only GET /metrics is served here\n", body_allowed);
+    return Reply(conn, 404, "", text, "only GET /metrics is served here\n", body_allowed);
   if (method != "GET")
-    return Reply(conn, 405, "Method Not Allowed", "Allow: GET\r\n", text, "only GET /metrics\n", body_allowed);
+    return Reply(conn, 405, "Allow: GET\r\n", text, "only GET /metrics\n", body_allowed);
   std::string body;
   try {
     body = prometheus::TextSerializer().Serialize(registry->Collect());
   } catch (const std::exception& e) {
-    return Reply(conn, 500, "Internal Server Error", "", text, std::string(e.what()) + "\n", true);
+    return Reply(conn, 500, "", text, std::string(e.what()) + "\n", true);
   }
-  return Reply(conn, 200, "OK", "", "text/plain; version=0.0.4; charset=utf-8", body, true);
+  return Reply(conn, 200, "", "text/plain; version=0.0.4; charset=utf-8", body, true);
 }
 
 std::string MetricsExporter::Exposition() const {
