@@ -69,6 +69,50 @@ struct Scorer {
   }
 };
 
+// The planar point-to-plane information of the scene points moved by T that
+// pair with a model point within `reach`: the sum of J J^T, J = [(c x n)_y /
+// r, n_x, n_z], c about the pairs' centroid, r their RMS radius in x-z (so
+// the rotation is measured in the points' displacement, like the
+// translations).
+struct PlanarInfo {
+  Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  double radius = 0;
+  size_t pairs = 0;
+};
+
+PlanarInfo PlanarInformation(const ModelIndex& index, const std::vector<Eigen::Vector3f>& model_normals,
+                             const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& T, double reach) {
+  PlanarInfo out;
+  const Eigen::Matrix3f R = T.topLeftCorner<3, 3>().cast<float>();
+  const Eigen::Vector3f t = T.topRightCorner<3, 1>().cast<float>();
+  const double reach2 = reach * reach;
+  std::vector<Eigen::Vector3d> paired, normals;
+  for (const auto& p : scene) {
+    const Eigen::Vector3f q = R * p + t;
+    size_t i;
+    float d2;
+    if (index.Nearest(q, &i, &d2) && d2 <= reach2 && model_normals[i].allFinite()) {
+      paired.push_back(q.cast<double>());
+      normals.push_back(model_normals[i].cast<double>());
+    }
+  }
+  out.pairs = paired.size();
+  if (paired.empty()) return out;
+  for (const auto& q : paired) out.mean += q;
+  out.mean /= paired.size();
+  double r2 = 0;
+  for (const auto& q : paired) r2 += (q - out.mean).x() * (q - out.mean).x() + (q - out.mean).z() * (q - out.mean).z();
+  out.radius = std::sqrt(r2 / paired.size());
+  if (!(out.radius > 0)) return out;
+  for (size_t i = 0; i < paired.size(); ++i) {
+    const Eigen::Vector3d c = paired[i] - out.mean, n = normals[i];
+    const Eigen::Vector3d J(c.cross(n).y() / out.radius, n.x(), n.z());
+    out.info += J * J.transpose();
+  }
+  return out;
+}
+
 // Restarts along the weakest directions of a fitted pose's planar
 // point-to-plane information (Register3dOptions::weak_restarts), from `start`
 // scoring start_score: the best-scoring pose reached.
@@ -82,34 +126,12 @@ RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector
                            double start_score, const Register3dOptions& o) {
   RestartResult out{start, start_score};
   Eigen::Matrix4d& best = out.best;
-  const double reach2 = scorer.icp.min_correspondence_distance * scorer.icp.min_correspondence_distance;
   for (int round = 0; o.weak_restarts > 0 && round < o.weak_rounds; ++round) {
-    const Eigen::Matrix3f Rb = best.topLeftCorner<3, 3>().cast<float>();
-    const Eigen::Vector3f tb = best.topRightCorner<3, 1>().cast<float>();
-    std::vector<Eigen::Vector3d> paired, normals;
-    for (const auto& p : sub) {
-      const Eigen::Vector3f q = Rb * p + tb;
-      size_t i;
-      float d2;
-      if (scorer.index.Nearest(q, &i, &d2) && d2 <= reach2 && scorer.model_normals[i].allFinite()) {
-        paired.push_back(q.cast<double>());
-        normals.push_back(scorer.model_normals[i].cast<double>());
-      }
-    }
-    if (paired.size() < 10) break;
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (const auto& q : paired) mean += q;
-    mean /= paired.size();
-    double r2 = 0;
-    for (const auto& q : paired) r2 += (q - mean).x() * (q - mean).x() + (q - mean).z() * (q - mean).z();
-    const double radius = std::sqrt(r2 / paired.size());
-    if (!(radius > 0)) break;
-    Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
-    for (size_t i = 0; i < paired.size(); ++i) {
-      const Eigen::Vector3d c = paired[i] - mean, n = normals[i];
-      const Eigen::Vector3d J(c.cross(n).y() / radius, n.x(), n.z());
-      info += J * J.transpose();
-    }
+    const PlanarInfo pi = PlanarInformation(scorer.index, scorer.model_normals, sub, best, scorer.icp.min_correspondence_distance);
+    if (pi.pairs < 10 || !(pi.radius > 0)) break;
+    const Eigen::Vector3d mean = pi.mean;
+    const double radius = pi.radius;
+    const Eigen::Matrix3d& info = pi.info;
     const Eigen::Matrix3d axes = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(info).eigenvectors();
     const double step = (o.weak_step_cells > 0 ? o.weak_step_cells : o.truncation_cells) * scorer.cell;
     bool improved = false;
@@ -125,7 +147,9 @@ RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector
         off.topRightCorner<3, 1>() = mean - Ry * mean + Eigen::Vector3d(s * v(1), 0, s * v(2));
         const auto [fitted, c] = scorer.Fit(sub, off * best);
         ++out.tried;
-        if (c.score < out.score) {
+        // A pose where the scene meets no model surface scores 0, better than
+        // a contradicted one: never a winner.
+        if (c.score < out.score && c.supported >= o.reliability.min_supported) {
           out.score = c.score;
           round_best = fitted;
           improved = true;
@@ -179,8 +203,20 @@ bool Register3dOptions::IsValid(std::string* error) const {
   if (!(verify_inlier_sigmas >= 0 && verify_floor_cells > 0)) return fail("verify_inlier_sigmas must be >= 0 and verify_floor_cells > 0");
   if (!(icp_trim_lambda >= 0)) return fail("icp_trim_lambda must be >= 0");
   std::string why;
+  if (!reliability.IsValid(&why)) return fail(why);
   if (method == Method::kAbc && !abc.IsValid(&why)) return fail(why);
   if (method == Method::kGa && !ga.IsValid(&why)) return fail(why);
+  return true;
+}
+
+bool ReliabilityLimits::IsValid(std::string* error) const {
+  if (!(min_overlap_share >= 0 && min_overlap_share <= 1)) { *error = "reliability: min_overlap_share must be in [0, 1]"; return false; }
+  if (!(max_residual_ratio > 0)) { *error = "reliability: max_residual_ratio must be > 0"; return false; }
+  if (!(max_ambiguity >= 0)) { *error = "reliability: max_ambiguity must be >= 0"; return false; }
+  if (!(distinct_cells > 0)) { *error = "reliability: distinct_cells must be > 0"; return false; }
+  if (!(min_condition >= 0 && min_condition <= 1)) { *error = "reliability: min_condition must be in [0, 1]"; return false; }
+  if (!(max_slide_support > 0 && slide_cells > 0)) { *error = "reliability: max_slide_support and slide_cells must be > 0"; return false; }
+  if (!(verdict_sigmas > 0)) { *error = "reliability: verdict_sigmas must be > 0"; return false; }
   return true;
 }
 
@@ -280,6 +316,7 @@ Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model_cloud, const 
     });
     if (in) out.scene.push_back(scene[i]);
   }
+  out.scene_in_box = out.scene.size();
   Subsample(&out.model, o.max_sifted_points, rng);
   Subsample(&out.scene, o.max_sifted_points, rng);
   if (out.model.size() < 10 || out.scene.size() < 10)
@@ -384,6 +421,16 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
       });
       if (distinct) picked.push_back(f);
     }
+    // The prediction itself is a candidate too: the fine ICP from it (what
+    // --method icp does) can be right where the search's population is not,
+    // and the verification's score decides between them.
+    FoodSource predicted_source;
+    predicted_source.x = seed;
+    cost.Evaluate(&predicted_source);
+    const bool prediction_distinct = std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
+      return std::abs(seed[6] - g.x[6]) * radius > rep.cell_size || std::hypot(seed[7] - g.x[7], seed[8] - g.x[8]) > rep.cell_size;
+    });
+    if (prediction_distinct && o.verify_candidates > 1) picked.push_back(predicted_source);
     starts.clear();
     for (const FoodSource& f : picked) starts.push_back(PlanarPose(f.x[6], f.x[7], f.x[8]).matrix());
   }
@@ -395,8 +442,14 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   if (o.method == Method::kIcp) io.max_correspondence_distance = range_t;
   Eigen::Matrix4d Rinv = Eigen::Matrix4d::Identity();
   Rinv.topLeftCorner<3, 3>() = R.transpose();
-  std::vector<Eigen::Vector3f> model_normals;
-  if (io.point_to_plane || starts.size() > 1) model_normals = EstimateNormals(index, index.points(), o.normal_neighbours);
+  // Normals serve the point-to-plane ICP, the verification and the verdict.
+  const std::vector<Eigen::Vector3f> model_normals = EstimateNormals(index, index.points(), o.normal_neighbours);
+  const Scorer scorer{index, model_normals, sifted_scene, io, rep.verify_inlier_distance, rep.cell_size,
+                      o.truncation_cells * rep.cell_size};
+  std::vector<Eigen::Vector3f> sub;  // an even subsample of the sifted scene
+  const size_t stride = (sifted_scene.size() + o.verify_points - 1) / o.verify_points;
+  for (size_t i = 0; i < sifted_scene.size(); i += stride) sub.push_back(sifted_scene[i]);
+  std::vector<std::pair<double, Eigen::Matrix4d>> fits;  // every verified candidate's (score, pose), rectified frames
   IcpResult icp;
   Eigen::Matrix4d start = starts.front();
   if (starts.size() == 1) {
@@ -404,18 +457,15 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   } else {
     // Each candidate's fine ICP on an even subsample of the sifted scene, its
     // score on all of it; the winner's ICP then runs on all of it.
-    const Scorer scorer{index, model_normals, sifted_scene, io, rep.verify_inlier_distance, rep.cell_size,
-                        o.truncation_cells * rep.cell_size};
-    std::vector<Eigen::Vector3f> sub;
-    const size_t stride = (sifted_scene.size() + o.verify_points - 1) / o.verify_points;
-    for (size_t i = 0; i < sifted_scene.size(); i += stride) sub.push_back(sifted_scene[i]);
     Eigen::Matrix4d best = start;
-    std::vector<std::pair<double, Eigen::Matrix4d>> fits;
     for (size_t k = 0; k < starts.size(); ++k) {
       const auto [fitted, c] = scorer.Fit(sub, starts[k]);
       rep.candidates.push_back({Rinv * starts[k] * Rh, Rinv * fitted * Rh, picked[k].cost, c.supported, c.contradicted, c.score});
-      fits.push_back({c.score, fitted});
-      if (k == 0 || c.score < rep.verified_score) {
+      // A fit that meets no model surface scores 0, better than a
+      // contradicted one; it ranks below every fit with support.
+      const double rank_score = c.supported >= o.reliability.min_supported ? c.score : 2;
+      fits.push_back({rank_score, fitted});
+      if (k == 0 || rank_score < fits[rep.verified_rank].first) {
         rep.verified_score = c.score;
         rep.verified_rank = static_cast<int>(k);
         start = starts[k];
@@ -441,6 +491,114 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
       ClosestPointStats(index, sifted_scene, best, io.min_correspondence_distance, &icp.pairs, &icp.rms);
     }
   }
+  // The verdict, in the rectified frames.
+  {
+    const ReliabilityLimits& L = o.reliability;
+    Reliability& v = rep.reliability;
+    const double sigma = std::max(std::sqrt(2.0) * rep.roughness, o.verify_floor_cells * rep.cell_size);
+    const Scorer judge{index, model_normals, sifted_scene, io, L.verdict_sigmas * sigma, rep.cell_size,
+                       o.truncation_cells * rep.cell_size};
+    const ConsensusCount c = judge.Score(icp.transform);
+    v.supported = c.supported;
+    v.contradicted = c.contradicted;
+    if (c.supported < L.min_supported) {
+      const ConsensusCount at_prediction = judge.Score(P);
+      return Error{"register3d: no overlap found: at the best pose only " + std::to_string(c.supported) + " of " +
+                   std::to_string(sifted_scene.size()) + " sifted scene points lie on the model's surface (at the prediction " +
+                   std::to_string(at_prediction.supported) + "); check the predicted motion and that the scans share surface"};
+    }
+    v.overlap_share = static_cast<double>(c.supported) / sifted_scene.size() * sp.scene_in_box / std::max<size_t>(1, sp.scene_points);
+    // Residuals of the final pairs along the model's normals.
+    {
+      const Eigen::Matrix3f Rf = icp.transform.topLeftCorner<3, 3>().cast<float>();
+      const Eigen::Vector3f tf = icp.transform.topRightCorner<3, 1>().cast<float>();
+      const float reach2 = static_cast<float>(io.min_correspondence_distance * io.min_correspondence_distance);
+      std::vector<float> along;
+      for (const auto& p : sifted_scene) {
+        const Eigen::Vector3f q = Rf * p + tf;
+        size_t i;
+        float d2;
+        if (index.Nearest(q, &i, &d2) && d2 <= reach2 && model_normals[i].squaredNorm() > 0)
+          along.push_back(std::abs(model_normals[i].dot(q - index.points()[i])));
+      }
+      v.residual_ratio = along.empty() ? std::numeric_limits<double>::infinity() : Quantile(along, 0.5) / (0.6745 * sigma);
+    }
+    // The information's weakest direction.
+    const PlanarInfo pi = PlanarInformation(index, model_normals, sifted_scene, icp.transform, io.min_correspondence_distance);
+    v.pairs = pi.pairs;
+    const double net = -c.score;  // (supported - contradicted) / N at the result, verdict_sigmas
+    // Slides and alternatives are weighed by the verification's own net
+    // support (1 residual sigma), which a misfit of a fraction of a cell
+    // changes; where noise makes it negative at the result (noise alone
+    // contradicts 32% of true pairs at 1 sigma), by the verdict's.
+    const double fine_net = -scorer.Score(icp.transform).score;
+    const Scorer& weigher = fine_net > 0 ? scorer : judge;
+    const double weigher_net = fine_net > 0 ? fine_net : net;
+    if (pi.pairs >= 3 && pi.radius > 0) {
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(pi.info);
+      const double hi = eig.eigenvalues()(2), lo = std::max(0.0, eig.eigenvalues()(0));
+      v.condition = hi > 0 ? std::sqrt(lo / hi) : 0;
+      // Slides along each eigenvector, about the pairs' centroid.
+      const double step = L.slide_cells * rep.cell_size;
+      for (int a = 0; a < 3; ++a) {
+        const Eigen::Vector3d e = eig.eigenvectors().col(a);
+        for (double sign : {-1.0, 1.0}) {
+          const Eigen::Matrix3d Ry = Eigen::AngleAxisd(sign * step * e(0) / pi.radius, Eigen::Vector3d::UnitY()).toRotationMatrix();
+          Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
+          off.topLeftCorner<3, 3>() = Ry;
+          off.topRightCorner<3, 1>() = pi.mean - Ry * pi.mean + sign * step * Eigen::Vector3d(e(1), 0, e(2));
+          const double kept = weigher_net > 0 ? -weigher.Score(off * icp.transform).score / weigher_net : 1;
+          if ((a == 0 && sign < 0) || kept > v.slide_support) {
+            v.slide_support = kept;
+            for (int k = 0; k < 3; ++k) v.weakest_direction[k] = e(k);
+          }
+        }
+      }
+    } else {
+      v.slide_support = 1;
+    }
+    // The best distinct alternative among the verified candidates.
+    const Eigen::Matrix3f Rf = icp.transform.topLeftCorner<3, 3>().cast<float>();
+    const Eigen::Vector3f tf = icp.transform.topRightCorner<3, 1>().cast<float>();
+    for (const auto& fit : fits) {
+      const Eigen::Matrix4d& pose = fit.second;
+      const Eigen::Matrix3f Ra = pose.topLeftCorner<3, 3>().cast<float>();
+      const Eigen::Vector3f ta = pose.topRightCorner<3, 1>().cast<float>();
+      double moved2 = 0;
+      for (const auto& p : sub) moved2 += ((Rf * p + tf) - (Ra * p + ta)).squaredNorm();
+      if (std::sqrt(moved2 / std::max<size_t>(1, sub.size())) <= L.distinct_cells * rep.cell_size) continue;
+      if (weigher_net > 0) v.ambiguity = std::max(v.ambiguity, -weigher.Score(pose).score / weigher_net);
+    }
+    char buf[160];
+    std::string why;
+    auto add = [&](const std::string& m) { why += (why.empty() ? "" : "; ") + m; };
+    if (net <= 0) add("more of the overlap contradicts the result than supports it");
+    // A local fit has no alternative to weigh: it cannot tell its basin from the right one.
+    if (o.method == Method::kIcp) add("not searched: --method icp weighs no alternative pose");
+    if (v.overlap_share < L.min_overlap_share) {
+      std::snprintf(buf, sizeof buf, "only %.1f%% of the scene overlaps the model (limit %.1f%%)", 100 * v.overlap_share,
+                    100 * L.min_overlap_share);
+      add(buf);
+    }
+    if (!(v.residual_ratio <= L.max_residual_ratio)) {
+      std::snprintf(buf, sizeof buf, "residual %.2f x the sensor noise (limit %.2f)", v.residual_ratio, L.max_residual_ratio);
+      add(buf);
+    }
+    if (v.ambiguity > L.max_ambiguity) {
+      std::snprintf(buf, sizeof buf, "ambiguous: a distinct pose scores %.0f%% of the result (limit %.0f%%)", 100 * v.ambiguity,
+                    100 * L.max_ambiguity);
+      add(buf);
+    }
+    if (v.slide_support > L.max_slide_support || v.condition < L.min_condition) {
+      std::snprintf(buf, sizeof buf,
+                    "weakly constrained: a %.0f-cell slide keeps %.0f%% of the support (limit %.0f%%), condition %.3f (limit %.3f)",
+                    L.slide_cells, 100 * v.slide_support, 100 * L.max_slide_support, v.condition, L.min_condition);
+      add(buf);
+    }
+    v.reliable = why.empty();
+    v.reason = why;
+  }
+
   rep.verified = static_cast<int>(starts.size());
   rep.icp_iterations = icp.iterations;
   rep.icp_converged = icp.converged;

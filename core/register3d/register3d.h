@@ -9,7 +9,7 @@
 // rotation theta about the vertical y axis, then a translation [tx, 0, tz],
 // taking SCENE into MODEL's frame. Units are the clouds'.
 //
-// Rectification (RectifyMode::kShared, the default) estimates the sensor's
+// Rectification (RectifyMode::kShared; off by default) estimates the sensor's
 // tilt from the model's principal axes: the principal axis nearest y is taken
 // as the vertical when it is within max_tilt_deg of y, and the rotation that
 // levels it is applied to both clouds (the same mount took both). A cloud
@@ -40,10 +40,58 @@ struct PlanarMotion {
 enum class Method { kAbc, kGa, kIcp };
 enum class RectifyMode { kNone, kShared };
 
+// What a result must show to be called reliable (Reliability). Each limit is
+// on a quantity that is dimensionless by construction: none depends on the
+// clouds' units or extent.
+struct ReliabilityLimits {
+  // The share of the scene's finite points that the model supports at the
+  // result (FullConsensus at verdict_sigmas below); below this the overlap
+  // is too small to carry the pose.
+  double min_overlap_share = 0.05;
+  // The median along-normal residual of the final pairs over what the noise
+  // alone gives (0.6745 x sqrt(2) x roughness, the median of |N(0, 2 sigma^2)|):
+  // 1 at a fit at noise level.
+  double max_residual_ratio = 2.0;
+  // The best alternative (a verified candidate ending more than
+  // distinct_cells cells RMS from the result) over the result, in net
+  // support (supported - contradicted) at the verification's 1-sigma inlier
+  // distance (at verdict_sigmas where that is not positive at the result):
+  // near 1, two poses explain the data equally.
+  double max_ambiguity = 0.5;
+  double distinct_cells = 1;
+  // The most net support (as for the ambiguity) the result keeps when it is
+  // moved slide_cells cells RMS (no refit) either way along any eigenvector
+  // of its planar point-to-plane information, over its own: near 1, the
+  // overlap leaves that direction free (a wall, a corridor). Measured on the data, not from
+  // the eigenvalues alone: noisy normals lend a free direction information
+  // it does not have (a corridor's slide: condition 0.19 at 0.2% noise).
+  double max_slide_support = 0.5;
+  double slide_cells = 2;
+  // sqrt(weakest / strongest eigenvalue) of that information (rotation
+  // scaled by the pairs' RMS radius); below this, flagged as well.
+  double min_condition = 0.02;
+  // The verdict counts support with an inlier distance of verdict_sigmas
+  // residual sigmas (sqrt(2) x roughness): at 3, noise alone contradicts 0.3%
+  // of the true pairs, where the verification's 1 sigma contradicts 32% (a
+  // right result then showed more contradicted than supported points on 5
+  // of 72 corpus cases).
+  double verdict_sigmas = 3;
+  // Fewer supported scene points than this at the result: no overlap found,
+  // an error rather than a transform.
+  size_t min_supported = 10;
+
+  bool IsValid(std::string* error) const;
+};
+
 // Lengths given as fractions are of the model's extent (its bounding-box diagonal).
 struct Register3dOptions {
   Method method = Method::kAbc;
-  RectifyMode rectify = RectifyMode::kShared;
+  // --motion is about the sensor's own y: no levelling unless asked for. On
+  // the real-scan corpus the shared levelling rotated a z-up room and a
+  // bun0 cut about a principal axis it took for the vertical, and three
+  // results ended 2.7-4.7 deg off about the wrong axis with nothing in the
+  // fit to show it (docs/register3d.md, "The corpus").
+  RectifyMode rectify = RectifyMode::kNone;
   double max_tilt_deg = 10;
 
   // Prediction uncertainty: the search covers theta +- theta_range and t +- translation_range.
@@ -123,8 +171,19 @@ struct Register3dOptions {
   int restart_candidates = 3;
   int weak_axes = 2;  // the weakest weak_axes eigenvectors: 1 = the weakest only, 3 = all
   uint64_t seed = 1;  // subsampling; abc/ga keep their own seeds
+  ReliabilityLimits reliability;
 
   bool IsValid(std::string* error) const;
+};
+
+// How far a result can be trusted, and the evidence (Register3dReport::reliability).
+struct Reliability {
+  bool reliable = false;
+  std::string reason;  // one line naming every limit missed; empty when reliable
+  double overlap_share = 0, residual_ratio = 0, ambiguity = 0, condition = 0, slide_support = 0;
+  size_t supported = 0, contradicted = 0;  // FullConsensus of the sifted scene at the result (verdict_sigmas)
+  size_t pairs = 0;                        // pairs behind the residual and the condition
+  double weakest_direction[3] = {0, 0, 0};  // the eigenvector slide_support was kept along: (rotation x radius, x, z)
 };
 
 struct StageSeconds {
@@ -167,6 +226,7 @@ struct Register3dReport {
   int weak_tried = 0, weak_won = 0;
   double restart_score = 0;
   Eigen::Matrix3d rectification = Eigen::Matrix3d::Identity();
+  Reliability reliability;
   StageSeconds seconds;
 };
 
@@ -180,6 +240,7 @@ struct SiftedPair {
   Eigen::Matrix4d predicted = Eigen::Matrix4d::Identity();      // in the rectified frames
   Eigen::Vector3f box_lower = Eigen::Vector3f::Zero(), box_upper = Eigen::Vector3f::Zero();
   size_t model_points = 0, scene_points = 0;  // finite input points
+  size_t scene_in_box = 0;                     // scene points the cut kept, before the subsample
   double extent = 0;                           // the model's bounding-box diagonal
   double translation_range = 0;                // the prediction's, in units
 };
@@ -196,8 +257,11 @@ Eigen::Matrix3d LevellingRotation(const std::vector<Eigen::Vector3f>& points, do
 // icp_final_cells cells, the icp_* options.
 IcpOptions FineIcpOptions(const Register3dOptions& options, double cell);
 
-// Fails on invalid options, clouds with fewer than 10 finite points, or an
-// empty sifted overlap (the prediction puts the clouds apart).
+// Fails on invalid options, clouds with fewer than 10 finite points, an
+// empty sifted overlap (the prediction puts the clouds apart), or a result
+// that the model supports at fewer than reliability.min_supported scene
+// points (no overlap found). Otherwise the report's `reliability` says
+// whether the result can be trusted, and why not.
 Result<Register3dReport> Register3d(const pointcloud::PointCloud& model, const pointcloud::PointCloud& scene,
                                     const PlanarMotion& predicted, const Register3dOptions& options);
 

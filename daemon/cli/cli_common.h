@@ -21,6 +21,9 @@ namespace combwatch::cli {
 inline constexpr int kExitFailed = 1;
 inline constexpr int kExitUsage = 2;
 inline constexpr int kExitInputDefects = 3;
+// register3d: done, the files are written, but the result is not trustworthy
+// (the same status as kExitInputDefects: "done, but look at what was said").
+inline constexpr int kExitUnreliable = 3;
 // --backend slurm: sbatch or squeue failed (controller unreachable, ...): nothing
 // was lost, submitting again later is safe (the daemon retries on this status).
 inline constexpr int kExitSubmitFailed = 4;

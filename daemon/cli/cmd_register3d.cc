@@ -14,7 +14,7 @@ namespace combwatch::cli {
 namespace {
 
 struct Register3dArgs {
-  std::string model, scene, out, method = "abc", motion = "0,0,0", rectify = "shared";
+  std::string model, scene, out, method = "abc", motion = "0,0,0", rectify = "none";
   int population = 50, cycles = 25, generations = 100, verify = 8;
   double theta_range_deg = 25, translation_range = 0.15, cell_fraction = 1.0 / 64;
   uint64_t seed = 1;
@@ -27,7 +27,7 @@ void Bind(CLI::App& c, Register3dArgs& a) {
   c.add_option("--motion", a.motion, "Predicted motion THETA_DEG,TX,TZ taking SCENE into MODEL's frame (rotation about y)")->capture_default_str();
   c.add_option("--out", a.out, "Output directory (created if missing)")->required();
   c.add_option("--method", a.method, "abc | ga | icp")->capture_default_str();
-  c.add_option("--rectify", a.rectify, "shared | none (principal-axis levelling)")->capture_default_str();
+  c.add_option("--rectify", a.rectify, "none | shared (level both clouds by the model's principal axis nearest y, when within 10 deg: a sensor tilted on a robot turning about the true vertical)")->capture_default_str();
   c.add_option("--population", a.population, "Colony / GA population")->capture_default_str();
   c.add_option("--cycles", a.cycles, "ABC cycles")->capture_default_str();
   c.add_option("--generations", a.generations, "GA generations")->capture_default_str();
@@ -108,6 +108,25 @@ int Run(const Register3dArgs& a) {
   j["points"] = {{"model", rep->model_points}, {"scene", rep->scene_points}, {"sifted_model", rep->sifted_model},
                  {"sifted_scene", rep->sifted_scene}, {"quantised_model", rep->quantised_model},
                  {"quantised_scene", rep->quantised_scene}};
+  const register3d::Reliability& v = rep->reliability;
+  j["reliable"] = v.reliable;
+  j["reliability"] = {{"reason", v.reason},
+                      {"overlap_share", v.overlap_share},
+                      {"residual_ratio", v.residual_ratio},
+                      {"ambiguity", v.ambiguity},
+                      {"condition", v.condition},
+                      {"slide_support", v.slide_support},
+                      {"weakest_direction", {v.weakest_direction[0], v.weakest_direction[1], v.weakest_direction[2]}},
+                      {"supported", v.supported},
+                      {"contradicted", v.contradicted},
+                      {"pairs", v.pairs},
+                      {"limits",
+                       {{"min_overlap_share", o.reliability.min_overlap_share},
+                        {"max_residual_ratio", o.reliability.max_residual_ratio},
+                        {"max_ambiguity", o.reliability.max_ambiguity},
+                        {"max_slide_support", o.reliability.max_slide_support},
+                        {"slide_cells", o.reliability.slide_cells},
+                        {"min_condition", o.reliability.min_condition}}}};
   j["extent"] = rep->extent;
   j["cell_size"] = rep->cell_size;
   j["roughness"] = rep->roughness;
@@ -123,9 +142,14 @@ int Run(const Register3dArgs& a) {
       !s.ok())
     return Fail(s.error().message);
   if (!a.quiet) {
-    std::printf("register3d (%s): rms %.4g over %zu pairs, %d global iterations, %d icp iterations, %.2f s; wrote %s\n",
-                a.method.c_str(), rep->rms, rep->overlap, rep->global_iterations, rep->icp_iterations, rep->seconds.total,
-                a.out.c_str());
+    std::printf("register3d (%s): rms %.4g over %zu pairs, %.1f%% of the scene overlapping, %d global iterations, %d icp "
+                "iterations, %.2f s; %s; wrote %s\n",
+                a.method.c_str(), rep->rms, rep->overlap, 100 * v.overlap_share, rep->global_iterations, rep->icp_iterations,
+                rep->seconds.total, v.reliable ? "reliable" : "NOT reliable", a.out.c_str());
+  }
+  if (!v.reliable) {
+    std::fprintf(stderr, "combwatch: register3d: the result is not reliable: %s\n", v.reason.c_str());
+    return kExitUnreliable;
   }
   return 0;
 }
