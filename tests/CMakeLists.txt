@@ -167,11 +167,13 @@ if(NOT COMBWATCH_FUZZ)
   endforeach()
 endif()
 
-# Point clouds and the 3D registration. The real scans (the Stanford bunny and
-# PCL's stereo table scene) come from Debian's python3-pcl examples, fetched
-# once into the build tree at configure time; without them those tests skip.
+# Point clouds and the 3D registration. The real scans (the Stanford bunny,
+# PCL's stereo table scene, and for the corpus of register3d_bench the LMS400
+# laser table scene and a Kinect tabletop) come from Debian's python3-pcl
+# examples, fetched once into the build tree at configure time; without them
+# those tests skip.
 set(COMBWATCH_PCL_DATA ${CMAKE_BINARY_DIR}/testdata/pcl)
-if(NOT EXISTS ${COMBWATCH_PCL_DATA}/table_scene_mug_stereo_textured.pcd)
+if(NOT EXISTS ${COMBWATCH_PCL_DATA}/milk_cartoon_all_small_clorox.pcd)
   set(_fetch ${CMAKE_BINARY_DIR}/testdata/fetch)
   file(MAKE_DIRECTORY ${_fetch} ${COMBWATCH_PCL_DATA})
   execute_process(COMMAND apt-get download python3-pcl WORKING_DIRECTORY ${_fetch}
@@ -181,15 +183,17 @@ if(NOT EXISTS ${COMBWATCH_PCL_DATA}/table_scene_mug_stereo_textured.pcd)
     list(GET _deb 0 _deb)
     execute_process(COMMAND dpkg -x ${_deb} ${_fetch}/x RESULT_VARIABLE _rc OUTPUT_QUIET ERROR_QUIET)
     set(_ex ${_fetch}/x/usr/share/doc/python3-pcl/examples)
-    foreach(_f official/Surface/bun0.pcd pcldata/tutorials/table_scene_mug_stereo_textured.pcd)
+    foreach(_f official/Surface/bun0.pcd pcldata/tutorials/table_scene_mug_stereo_textured.pcd
+               pcldata/tutorials/table_scene_lms400.pcd
+               pcldata/tutorials/correspondence_grouping/milk_cartoon_all_small_clorox.pcd)
       if(EXISTS ${_ex}/${_f})
         file(COPY ${_ex}/${_f} DESTINATION ${COMBWATCH_PCL_DATA})
       endif()
     endforeach()
   endif()
   file(REMOVE_RECURSE ${_fetch})
-  if(EXISTS ${COMBWATCH_PCL_DATA}/table_scene_mug_stereo_textured.pcd)
-    message(STATUS "testdata: python3-pcl's bun0.pcd and table scene in ${COMBWATCH_PCL_DATA}")
+  if(EXISTS ${COMBWATCH_PCL_DATA}/milk_cartoon_all_small_clorox.pcd)
+    message(STATUS "testdata: python3-pcl's bun0.pcd and table scenes in ${COMBWATCH_PCL_DATA}")
   else()
     message(STATUS "testdata: could not fetch python3-pcl (offline?); the real-scan tests will skip")
   endif()
@@ -197,3 +201,4 @@ endif()
 file(GLOB POINTCLOUD_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/pointcloud/*_test.cc)
 combwatch_add_test(combwatch_pointcloud_tests SOURCES ${POINTCLOUD_TESTS} tests_common.cc
                    LIBS combwatch_register3d_cases)
+add_dependencies(combwatch_pointcloud_tests combwatch)  # the verdict test runs `combwatch register3d`

@@ -3,20 +3,25 @@
 // PCL, pcl::IterativeClosestPoint from the same starts on the same sifted sets.
 //
 //   register3d_bench --case bunny=PATH.pcd --case table=PATH.pcd [--starts 50] [--seed 1]
+//   register3d_bench --scan NAME:SENSOR=FILE ... [--cases 6] [--threads 2] [--tsv FILE]   (the corpus)
 //
 // Per case: one view pair (MakeViewPair, seed), `starts` predicted motions off
 // the truth (PerturbedMotion), each method run from every one of them. Success:
 // rotation error < 2 deg and translation error < 2% of the cloud's extent.
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <ctime>
+#include <filesystem>
 #include <map>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <CLI/CLI.hpp>
 
+#include "sim/fixtures/register3d_corpus.h"
 #include "sim/fixtures/register3d_views.h"
 #include "core/pointcloud/pointcloud.h"
 #include "core/register3d/register3d.h"
@@ -77,16 +82,221 @@ Result<Eigen::Matrix4d> PclIcp(const bench3d::ViewPair& pair, const register3d::
 }
 #endif
 
+
+// The knobs of the experiments in docs/register3d.md, one per option.
+struct Settings {
+  int ga_generations = 100, abc_cycles = 25;
+  register3d::Register3dOptions defaults;
+  int ga_restart_candidates = 0;
+  double inlier_start = 1;
+};
+
+register3d::Register3dOptions OptionsFor(const std::string& m, const Settings& st, uint64_t run_seed) {
+  register3d::Register3dOptions o = st.defaults;
+  o.method = m == "abc" ? register3d::Method::kAbc : m == "ga" ? register3d::Method::kGa : register3d::Method::kIcp;
+  if (m == "icp" || m == "pcl-icp") o.icp_trimmed = o.icp_point_to_plane = o.icp_planar = false;
+  o.abc.seed = o.ga.seed = run_seed;
+  o.ga.generations = st.ga_generations;
+  o.abc.cycles = st.abc_cycles;
+  o.abc.inlier_start_scale = o.ga.inlier_start_scale = st.inlier_start;
+  o.abc.theta_grid_share = o.ga.theta_grid_share = st.defaults.abc.theta_grid_share;
+  if (m == "ga" && st.ga_restart_candidates > 0) o.restart_candidates = st.ga_restart_candidates;
+  return o;
+}
+
+// One method from one start: the estimate (or the error), the verdict, the times.
+struct Outcome {
+  bool ran = false;
+  std::string error;
+  Eigen::Matrix4d estimate = Eigen::Matrix4d::Identity();
+  bool has_verdict = false;  // pcl-icp has none
+  register3d::Reliability verdict;
+  bool rectified = false;  // the levelling rotation was not the identity
+  double cpu_ms = 0, ms = 0, search_ms = -1;
+};
+
+Outcome RunMethod(const std::string& m, const bench3d::ViewPair& pair, const register3d::PlanarMotion& start,
+                  const register3d::Register3dOptions& o) {
+  Outcome out;
+  const auto t0 = std::chrono::steady_clock::now();
+  const double cpu0 = ThreadCpuMs();
+  if (m == "pcl-icp") {
+#ifdef COMBWATCH_HAVE_PCL
+    auto r = PclIcp(pair, start, o);
+    out.ran = r.ok();
+    if (out.ran) out.estimate = *r; else out.error = r.error().message;
+#endif
+  } else {
+    auto r = register3d::Register3d(pair.model, pair.scene, start, o);
+    out.ran = r.ok();
+    if (out.ran) {
+      out.estimate = r->transform;
+      out.has_verdict = true;
+      out.verdict = r->reliability;
+      out.rectified = !r->rectification.isIdentity();
+      if (o.method != register3d::Method::kIcp) out.search_ms = 1e3 * r->seconds.global;
+    } else {
+      out.error = r.error().message;
+    }
+  }
+  out.cpu_ms = ThreadCpuMs() - cpu0;
+  out.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+
+
+// The corpus mode (--scan): every case of every scan, one prediction each;
+// per case and per method whether the result is right, and whether it was
+// flagged (reliable: false, or an error: no transform given).
+struct CaseRow {
+  std::string scan, sensor;
+  bench3d::CorpusCase c;
+  std::map<std::string, Outcome> runs;
+};
+
+enum class Verdict { kSolved, kSolvedFlagged, kWrongFlagged, kWrongUnflagged };
+Verdict Classify(const Outcome& r, const bench3d::ViewPair& pair, double* rot, double* trans) {
+  *rot = *trans = -1;
+  if (!r.ran) return Verdict::kWrongFlagged;  // an error is a flag: no transform given
+  const bool right = bench3d::Succeeded(r.estimate, pair, rot, trans);
+  const bool flagged = r.has_verdict && !r.verdict.reliable;
+  return right ? (flagged ? Verdict::kSolvedFlagged : Verdict::kSolved) : (flagged ? Verdict::kWrongFlagged : Verdict::kWrongUnflagged);
+}
+
+int RunCorpus(const std::vector<std::string>& scans, const std::vector<std::string>& methods, const Settings& st,
+              const bench3d::CorpusOptions& co, int threads, const std::string& tsv_path, const std::string& only_case,
+              const std::string& dump_dir) {
+  std::vector<CaseRow> rows;
+  for (const auto& spec : scans) {
+    const auto colon = spec.find(':'), eq = spec.find('=');
+    if (colon == std::string::npos || eq == std::string::npos || colon > eq) {
+      std::fprintf(stderr, "register3d_bench: --scan wants NAME:SENSOR=FILE, got '%s'\n", spec.c_str());
+      return 2;
+    }
+    const std::string name = spec.substr(0, colon), sensor = spec.substr(colon + 1, eq - colon - 1), file = spec.substr(eq + 1);
+    auto cloud = pointcloud::ReadPointCloud(file);
+    if (!cloud.ok()) { std::fprintf(stderr, "register3d_bench: %s\n", cloud.error().message.c_str()); return 1; }
+    auto cases = bench3d::CutCorpusCases(*cloud, name, co);
+    if (!cases.ok()) { std::fprintf(stderr, "register3d_bench: %s\n", cases.error().message.c_str()); return 1; }
+    std::fprintf(stderr, "%s (%s): %zu finite points, %zu cases\n", name.c_str(), sensor.c_str(),
+                 pointcloud::RemoveNonFinite(*cloud).size(), cases->size());
+    for (auto& c : *cases)
+      if (only_case.empty() || c.name == only_case) rows.push_back({name, sensor, std::move(c), {}});
+  }
+  if (!dump_dir.empty()) {
+    // Each case as `combwatch register3d` takes it: DIR/SCAN-K/{model,scene}.ply and the command.
+    for (const CaseRow& row : rows) {
+      std::string id = row.c.name;
+      std::replace(id.begin(), id.end(), '/', '-');
+      const std::filesystem::path dir = std::filesystem::path(dump_dir) / id;
+      std::filesystem::create_directories(dir);
+      for (const auto& [file, cloud] : {std::pair{"model.ply", &row.c.pair.model}, std::pair{"scene.ply", &row.c.pair.scene}})
+        if (Status s = pointcloud::WritePly(dir / file, *cloud, pointcloud::PlyFormat::kBinaryLittleEndian); !s.ok()) {
+          std::fprintf(stderr, "register3d_bench: %s\n", s.error().message.c_str());
+          return 1;
+        }
+      FILE* f = std::fopen((dir / "command.txt").c_str(), "w");
+      if (!f) { std::fprintf(stderr, "register3d_bench: cannot write %s\n", (dir / "command.txt").c_str()); return 1; }
+      std::fprintf(f, "combwatch register3d model.ply scene.ply --motion %.9g,%.9g,%.9g --out out\n# truth: %.9g,%.9g,%.9g\n",
+                   row.c.start.theta_rad * kDegPerRad, row.c.start.tx, row.c.start.tz, row.c.pair.truth_motion.theta_rad * kDegPerRad,
+                   row.c.pair.truth_motion.tx, row.c.pair.truth_motion.tz);
+      std::fclose(f);
+    }
+  }
+  std::atomic<size_t> next{0}, done{0};
+  auto work = [&] {
+    for (size_t k; (k = next++) < rows.size();) {
+      CaseRow& row = rows[k];
+      for (const auto& m : methods) row.runs[m] = RunMethod(m, row.c.pair, row.c.start, OptionsFor(m, st, co.seed + row.c.index));
+      std::fprintf(stderr, "\r%zu/%zu cases", ++done, rows.size());
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < std::max(1, threads); ++t) pool.emplace_back(work);
+  for (auto& t : pool) t.join();
+  std::fprintf(stderr, "\n");
+
+  FILE* tsv = tsv_path.empty() ? nullptr : std::fopen(tsv_path.c_str(), "w");
+  if (!tsv_path.empty() && !tsv) { std::fprintf(stderr, "register3d_bench: cannot write %s\n", tsv_path.c_str()); return 1; }
+  if (tsv)
+    std::fprintf(tsv, "case\tsensor\toverlap\tcut\ttruth_deg\tpred_off_deg\tpred_off_pct\tmethod\trot_err_deg\ttrans_err_pct\tright\t"
+                      "reliable\toverlap_share\tresidual_ratio\tambiguity\tcondition\tslide_support\trectified\tcpu_ms\treason\n");
+  static const char* kVerdict[] = {"solved", "solved, flagged", "wrong, flagged", "WRONG, UNFLAGGED"};
+  std::printf("| case | sensor | overlap | cut | pred. off (deg, %% ext.) | method | rot err (deg) | trans err (%% ext.) | "
+              "outcome | overlap share | residual | ambiguity | condition | slide support | CPU ms |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  struct Tally { int cases = 0, counts[4] = {0, 0, 0, 0}; std::vector<double> cpu, search; };
+  std::map<std::string, std::map<std::string, Tally>> by;  // method -> sensor ("all" too)
+  for (const CaseRow& row : rows) {
+    const bench3d::ViewPair& pair = row.c.pair;
+    const double off_deg = (row.c.start.theta_rad - pair.truth_motion.theta_rad) * kDegPerRad;
+    const double off_pct = 100 * std::hypot(row.c.start.tx - pair.truth_motion.tx, row.c.start.tz - pair.truth_motion.tz) / pair.extent;
+    for (const auto& m : methods) {
+      const Outcome& r = row.runs.at(m);
+      double rot, trans;
+      const Verdict v = Classify(r, pair, &rot, &trans);
+      for (const std::string& key : {row.sensor, std::string("all")}) {
+        Tally& t = by[m][key];
+        ++t.cases;
+        ++t.counts[static_cast<int>(v)];
+        t.cpu.push_back(r.cpu_ms);
+        if (r.search_ms >= 0) t.search.push_back(r.search_ms);
+      }
+      const register3d::Reliability& e = r.verdict;
+      const std::string outcome = r.ran ? kVerdict[static_cast<int>(v)] : "error (flagged)";
+      if (r.ran && r.has_verdict)
+        std::printf("| %s | %s | %.0f%% | %s | %.1f, %.1f | %s | %.2f | %.2f | %s | %.3f | %.2f | %.2f | %.3f | %.2f | %.0f |\n",
+                    row.c.name.c_str(), row.sensor.c_str(), 100 * row.c.overlap, row.c.cut.c_str(), off_deg, off_pct, m.c_str(), rot,
+                    100 * trans / pair.extent, outcome.c_str(), e.overlap_share, e.residual_ratio, e.ambiguity, e.condition,
+                    e.slide_support, r.cpu_ms);
+      else
+        std::printf("| %s | %s | %.0f%% | %s | %.1f, %.1f | %s | %.2f | %.2f | %s | - | - | - | - | %.0f |\n", row.c.name.c_str(),
+                    row.sensor.c_str(), 100 * row.c.overlap, row.c.cut.c_str(), off_deg, off_pct, m.c_str(), rot,
+                    trans < 0 ? -1 : 100 * trans / pair.extent, outcome.c_str(), r.cpu_ms);
+      if (tsv)
+        std::fprintf(tsv, "%s\t%s\t%.3f\t%s\t%.2f\t%.2f\t%.2f\t%s\t%.3f\t%.3f\t%d\t%d\t%.4f\t%.3f\t%.3f\t%.4f\t%.3f\t%d\t%.1f\t%s\n", row.c.name.c_str(),
+                     row.sensor.c_str(), row.c.overlap, row.c.cut.c_str(), pair.truth_motion.theta_rad * kDegPerRad, off_deg, off_pct,
+                     m.c_str(), rot, trans < 0 ? -1 : 100 * trans / pair.extent,
+                     v == Verdict::kSolved || v == Verdict::kSolvedFlagged, r.ran && (!r.has_verdict || e.reliable), e.overlap_share,
+                     e.residual_ratio, e.ambiguity, e.condition, e.slide_support, r.rectified, r.cpu_ms,
+                     r.ran ? e.reason.c_str() : r.error.c_str());
+    }
+  }
+  if (tsv) std::fclose(tsv);
+  std::printf("\n| method | sensor | cases | solved | solved, unflagged | solved, flagged | wrong, flagged | wrong, unflagged | median CPU ms | median search ms |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  for (const auto& m : methods) {
+    for (const auto& [sensor, t] : by[m]) {
+      const int solved = t.counts[0] + t.counts[1];
+      char search[32] = "-";
+      if (!t.search.empty()) std::snprintf(search, sizeof search, "%.1f", Median(t.search));
+      std::printf("| %s | %s | %d | %d (%.0f%%) | %d | %d | %d | %d | %.0f | %s |\n", m.c_str(), sensor.c_str(), t.cases, solved,
+                  100.0 * solved / std::max(1, t.cases), t.counts[0], t.counts[1], t.counts[2], t.counts[3], Median(t.cpu), search);
+    }
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"register3d_bench: success and time of abc, ga, icp and PCL ICP over random starts"};
-  std::vector<std::string> cases;
-  int starts = 50;
+  CLI::App app{"register3d_bench: success and time of abc, ga, icp and PCL ICP over random starts, or over the real-scan corpus"};
+  std::vector<std::string> cases, scans;
+  int starts = 50, threads = 1;
   uint64_t seed = 1;
   double theta_error = 15, translation_error = 0.08, overlap = 0.2;
-  int ga_generations = 100, abc_cycles = 25, verify = register3d::Register3dOptions{}.verify_candidates;
-  app.add_option("--case", cases, "NAME=FILE (.pcd or .ply), repeatable")->required();
+  Settings st;
+  register3d::Register3dOptions& d = st.defaults;
+  app.add_option("--case", cases, "NAME=FILE (.pcd or .ply), repeatable: one cut, --starts predictions");
+  app.add_option("--scan", scans, "NAME:SENSOR=FILE, repeatable: the corpus mode, --cases cuts of each scan, one prediction each");
+  bench3d::CorpusOptions co;
+  app.add_option("--cases", co.cases, "Corpus cases per scan")->capture_default_str();
+  app.add_option("--threads", threads, "Corpus cases run in parallel (CPU times are per thread)")->capture_default_str();
+  std::string tsv, only_case, dump_dir;
+  app.add_option("--tsv", tsv, "Corpus mode: also write every run with its evidence as TSV");
+  app.add_option("--only", only_case, "Corpus mode: only this case (SCAN/K)");
+  app.add_option("--dump", dump_dir, "Corpus mode: write each case's clouds and its combwatch register3d command under this folder");
   app.add_option("--starts", starts, "Random predicted motions per case")->capture_default_str();
   app.add_option("--seed", seed, "Seed of the view pair and the starts")->capture_default_str();
   app.add_option("--theta-error-deg", theta_error, "Prediction error in theta, uniform +-")->capture_default_str();
@@ -95,38 +305,34 @@ int main(int argc, char** argv) {
   std::string overlap_measure = "surface";
   app.add_option("--overlap-measure", overlap_measure, "What --overlap counts: surface (occupied voxels) or points")
       ->check(CLI::IsMember({"surface", "points"}))->capture_default_str();
-  app.add_option("--ga-generations", ga_generations, "GA generations")->capture_default_str();
-  app.add_option("--abc-cycles", abc_cycles, "ABC cycles")->capture_default_str();
-  app.add_option("--verify", verify, "Candidates the fine ICP verifies (abc, ga)")->capture_default_str();
-  double verify_sigmas = register3d::Register3dOptions{}.verify_inlier_sigmas;
-  size_t verify_points = register3d::Register3dOptions{}.verify_points;
-  app.add_option("--verify-points", verify_points, "Scene points of each candidate's ICP")->capture_default_str();
-  const register3d::Register3dOptions defaults;
-  double inlier_cells = defaults.inlier_cells, inlier_sigmas = defaults.inlier_sigmas;
-  app.add_option("--inlier-cells", inlier_cells, "The search's inlier distance floor, cells")->capture_default_str();
-  app.add_option("--inlier-sigmas", inlier_sigmas, "The search's inlier distance, roughness multiples")->capture_default_str();
-  double grid_share = defaults.abc.theta_grid_share;
-  app.add_option("--theta-grid-share", grid_share, "Share of the initial colony / population on a theta grid")->capture_default_str();
-  double inlier_start = 1;
-  app.add_option("--inlier-start-scale", inlier_start, "Graduated inlier distance of the search: first-quarter scale")->capture_default_str();
-  int weak_restarts = register3d::Register3dOptions{}.weak_restarts, weak_rounds = register3d::Register3dOptions{}.weak_rounds;
-  double weak_step = register3d::Register3dOptions{}.weak_step_cells;
-  app.add_option("--weak-restarts", weak_restarts, "Weak-direction restarts per side (0 = off)")->capture_default_str();
-  int weak_axes = register3d::Register3dOptions{}.weak_axes;
-  app.add_option("--weak-axes", weak_axes, "Eigenvectors the restarts follow, weakest first")->capture_default_str();
-  app.add_option("--weak-rounds", weak_rounds, "Weak-direction restart rounds")->capture_default_str();
-  app.add_option("--weak-step-cells", weak_step, "Weak-direction restart step, cells (0 = truncation)")->capture_default_str();
-  app.add_option("--verify-sigmas", verify_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
-  int restart_candidates = register3d::Register3dOptions{}.restart_candidates;
-  app.add_option("--restart-candidates", restart_candidates, "Verified candidates the restarts run from")->capture_default_str();
-  int ga_restart_candidates = 0;
-  app.add_option("--ga-restart-candidates", ga_restart_candidates,
+  app.add_option("--ga-generations", st.ga_generations, "GA generations")->capture_default_str();
+  app.add_option("--abc-cycles", st.abc_cycles, "ABC cycles")->capture_default_str();
+  std::string rectify = "none";
+  app.add_option("--rectify", rectify, "none | shared (principal-axis levelling)")->check(CLI::IsMember({"shared", "none"}))->capture_default_str();
+  app.add_option("--verify", d.verify_candidates, "Candidates the fine ICP verifies (abc, ga)")->capture_default_str();
+  app.add_option("--verify-points", d.verify_points, "Scene points of each candidate's ICP")->capture_default_str();
+  app.add_option("--inlier-cells", d.inlier_cells, "The search's inlier distance floor, cells")->capture_default_str();
+  app.add_option("--inlier-sigmas", d.inlier_sigmas, "The search's inlier distance, roughness multiples")->capture_default_str();
+  app.add_option("--theta-grid-share", d.abc.theta_grid_share, "Share of the initial colony / population on a theta grid")->capture_default_str();
+  app.add_option("--inlier-start-scale", st.inlier_start, "Graduated inlier distance of the search: first-quarter scale")->capture_default_str();
+  app.add_option("--weak-restarts", d.weak_restarts, "Weak-direction restarts per side (0 = off)")->capture_default_str();
+  app.add_option("--weak-axes", d.weak_axes, "Eigenvectors the restarts follow, weakest first")->capture_default_str();
+  app.add_option("--weak-rounds", d.weak_rounds, "Weak-direction restart rounds")->capture_default_str();
+  app.add_option("--weak-step-cells", d.weak_step_cells, "Weak-direction restart step, cells (0 = truncation)")->capture_default_str();
+  app.add_option("--verify-sigmas", d.verify_inlier_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
+  app.add_option("--restart-candidates", d.restart_candidates, "Verified candidates the restarts run from")->capture_default_str();
+  app.add_option("--ga-restart-candidates", st.ga_restart_candidates,
                  "The GA's own --restart-candidates (0 = the same), to compare the methods at equal success");
   bool list_failures = false;
   app.add_flag("--list-failures", list_failures, "Print each failed start (method, start, errors) to stderr");
   std::vector<std::string> only;
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
+  d.rectify = rectify == "none" ? register3d::RectifyMode::kNone : register3d::RectifyMode::kShared;
+  if (cases.empty() == scans.empty()) {
+    std::fprintf(stderr, "register3d_bench: give --case (starts mode) or --scan (corpus mode), not both\n");
+    return 2;
+  }
 
   // icp: plain point-to-point ICP (the paper's baseline); icp-fine: our fine stage
   // (trimmed, planar, point-to-plane) alone, both from the prediction.
@@ -138,6 +344,10 @@ int main(int argc, char** argv) {
     methods.erase(std::remove_if(methods.begin(), methods.end(),
                                  [&](const std::string& m) { return std::find(only.begin(), only.end(), m) == only.end(); }),
                   methods.end());
+  if (!scans.empty()) {
+    co.seed = seed;
+    return RunCorpus(scans, methods, st, co, threads, tsv, only_case, dump_dir);
+  }
   std::map<std::string, std::map<std::string, Row>> table;
   std::vector<std::string> case_names;
   for (const auto& spec : cases) {
@@ -163,49 +373,15 @@ int main(int argc, char** argv) {
     for (int s = 0; s < starts; ++s) {
       const register3d::PlanarMotion start = bench3d::PerturbedMotion(*pair, so, rng);
       for (const auto& m : methods) {
-        register3d::Register3dOptions o;
-        o.method = m == "abc" ? register3d::Method::kAbc : m == "ga" ? register3d::Method::kGa : register3d::Method::kIcp;
-        if (m == "icp" || m == "pcl-icp") o.icp_trimmed = o.icp_point_to_plane = o.icp_planar = false;
-        o.abc.seed = o.ga.seed = seed + s;
-        o.ga.generations = ga_generations;
-        o.abc.cycles = abc_cycles;
-        o.verify_candidates = verify;
-        o.verify_inlier_sigmas = verify_sigmas;
-        o.verify_points = verify_points;
-        o.weak_restarts = weak_restarts;
-        o.weak_rounds = weak_rounds;
-        o.weak_axes = weak_axes;
-        o.weak_step_cells = weak_step;
-        o.inlier_cells = inlier_cells;
-        o.abc.inlier_start_scale = o.ga.inlier_start_scale = inlier_start;
-        o.abc.theta_grid_share = o.ga.theta_grid_share = grid_share;
-        o.inlier_sigmas = inlier_sigmas;
-        o.restart_candidates = m == "ga" && ga_restart_candidates > 0 ? ga_restart_candidates : restart_candidates;
-        const auto t0 = std::chrono::steady_clock::now();
-        const double cpu0 = ThreadCpuMs();
-        Eigen::Matrix4d estimate;
-        bool ran = true;
-        if (m == "pcl-icp") {
-#ifdef COMBWATCH_HAVE_PCL
-          auto r = PclIcp(*pair, start, o);
-          ran = r.ok();
-          if (ran) estimate = *r;
-#endif
-        } else {
-          auto r = register3d::Register3d(pair->model, pair->scene, start, o);
-          ran = r.ok();
-          if (ran) estimate = r->transform;
-          if (ran && o.method != register3d::Method::kIcp) table[name][m].search_ms.push_back(1e3 * r->seconds.global);
-        }
-        const double cpu_ms = ThreadCpuMs() - cpu0;
-        const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+        const Outcome r = RunMethod(m, *pair, start, OptionsFor(m, st, seed + s));
         Row& row = table[name][m];
         ++row.runs;
-        row.ms.push_back(ms);
-        row.cpu_ms.push_back(cpu_ms);
-        if (!ran) continue;
+        row.ms.push_back(r.ms);
+        row.cpu_ms.push_back(r.cpu_ms);
+        if (r.search_ms >= 0) row.search_ms.push_back(r.search_ms);
+        if (!r.ran) continue;
         double rot, trans;
-        const bool ok = bench3d::Succeeded(estimate, *pair, &rot, &trans);
+        const bool ok = bench3d::Succeeded(r.estimate, *pair, &rot, &trans);
         row.successes += ok;
         if (!ok && list_failures)
           std::fprintf(stderr, "\n%s %s start %d failed: %.2f deg, %.2f%% extent (prediction off %.2f deg, x %.2f%% z %.2f%%)\n",
