@@ -38,6 +38,7 @@ namespace {
 
 struct Row {
   int runs = 0, successes = 0;
+  int wrong_unflagged = 0, right_flagged = 0;  // against the verdict (pcl-icp: every wrong result is unflagged)
   std::vector<double> ms, cpu_ms, rot_err, trans_err_pct;
   std::vector<double> search_ms;  // abc, ga: the global search stage alone (wall)
 };
@@ -294,7 +295,7 @@ int main(int argc, char** argv) {
   app.add_option("--cases", co.cases, "Corpus cases per scan")->capture_default_str();
   app.add_option("--threads", threads, "Corpus cases run in parallel (CPU times are per thread)")->capture_default_str();
   std::string tsv, only_case, dump_dir;
-  app.add_option("--tsv", tsv, "Corpus mode: also write every run with its evidence as TSV");
+  app.add_option("--tsv", tsv, "Also write every run with its evidence as TSV");
   app.add_option("--only", only_case, "Corpus mode: only this case (SCAN/K)");
   app.add_option("--dump", dump_dir, "Corpus mode: write each case's clouds and its combwatch register3d command under this folder");
   app.add_option("--starts", starts, "Random predicted motions per case")->capture_default_str();
@@ -323,11 +324,18 @@ int main(int argc, char** argv) {
   app.add_option("--restart-candidates", d.restart_candidates, "Verified candidates the restarts run from")->capture_default_str();
   app.add_option("--ga-restart-candidates", st.ga_restart_candidates,
                  "The GA's own --restart-candidates (0 = the same), to compare the methods at equal success");
+  app.add_option("--distinct-cells", d.reliability.distinct_cells, "Verdict: an alternative counts when it ends this many cells RMS away")
+      ->capture_default_str();
+  app.add_option("--max-ambiguity", d.reliability.max_ambiguity, "Verdict: the ambiguity limit")->capture_default_str();
+  app.add_option("--max-slide-support", d.reliability.max_slide_support, "Verdict: the slide-support limit")->capture_default_str();
+  bool no_prediction_candidate = false;
+  app.add_flag("--no-prediction-candidate", no_prediction_candidate, "Leave the prediction out of the verified candidates");
   bool list_failures = false;
   app.add_flag("--list-failures", list_failures, "Print each failed start (method, start, errors) to stderr");
   std::vector<std::string> only;
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
+  d.verify_prediction = !no_prediction_candidate;
   d.rectify = rectify == "none" ? register3d::RectifyMode::kNone : register3d::RectifyMode::kShared;
   if (cases.empty() == scans.empty()) {
     std::fprintf(stderr, "register3d_bench: give --case (starts mode) or --scan (corpus mode), not both\n");
@@ -350,6 +358,11 @@ int main(int argc, char** argv) {
   }
   std::map<std::string, std::map<std::string, Row>> table;
   std::vector<std::string> case_names;
+  FILE* starts_tsv = tsv.empty() ? nullptr : std::fopen(tsv.c_str(), "w");
+  if (!tsv.empty() && !starts_tsv) { std::fprintf(stderr, "register3d_bench: cannot write %s\n", tsv.c_str()); return 1; }
+  if (starts_tsv)
+    std::fprintf(starts_tsv, "case\tstart\tmethod\trot_err_deg\ttrans_err_pct\tright\treliable\toverlap_share\tresidual_ratio\t"
+                             "ambiguity\tcondition\tslide_support\tcpu_ms\treason\n");
   for (const auto& spec : cases) {
     const auto eq = spec.find('=');
     if (eq == std::string::npos) { std::fprintf(stderr, "register3d_bench: --case wants NAME=FILE, got '%s'\n", spec.c_str()); return 2; }
@@ -382,7 +395,16 @@ int main(int argc, char** argv) {
         if (!r.ran) continue;
         double rot, trans;
         const bool ok = bench3d::Succeeded(r.estimate, *pair, &rot, &trans);
+        const bool flagged = r.has_verdict && !r.verdict.reliable;
         row.successes += ok;
+        row.wrong_unflagged += !ok && !flagged;
+        row.right_flagged += ok && flagged;
+        if (starts_tsv) {
+          const register3d::Reliability& e = r.verdict;
+          std::fprintf(starts_tsv, "%s\t%d\t%s\t%.3f\t%.3f\t%d\t%d\t%.4f\t%.3f\t%.3f\t%.4f\t%.3f\t%.1f\t%s\n", name.c_str(), s,
+                       m.c_str(), rot, 100 * trans / pair->extent, ok, !flagged, e.overlap_share, e.residual_ratio, e.ambiguity,
+                       e.condition, e.slide_support, r.cpu_ms, e.reason.c_str());
+        }
         if (!ok && list_failures)
           std::fprintf(stderr, "\n%s %s start %d failed: %.2f deg, %.2f%% extent (prediction off %.2f deg, x %.2f%% z %.2f%%)\n",
                        name.c_str(), m.c_str(), s, rot, 100 * trans / pair->extent,
@@ -395,8 +417,9 @@ int main(int argc, char** argv) {
     }
     std::fprintf(stderr, "\n");
   }
-  std::printf("| case | method | success | rate | median CPU ms | mean CPU ms | median wall ms | median search ms | median rot err (deg) | median trans err (%% extent) |\n");
-  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  if (starts_tsv) std::fclose(starts_tsv);
+  std::printf("| case | method | success | rate | right, flagged | wrong, unflagged | median CPU ms | mean CPU ms | median wall ms | median search ms | median rot err (deg) | median trans err (%% extent) |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
   for (const auto& c : case_names) {
     for (const auto& m : methods) {
       const Row& r = table[c][m];
@@ -405,8 +428,8 @@ int main(int argc, char** argv) {
       mean /= std::max<size_t>(1, r.cpu_ms.size());
       char search[32] = "-";
       if (!r.search_ms.empty()) std::snprintf(search, sizeof search, "%.1f", Median(r.search_ms));
-      std::printf("| %s | %s | %d/%d | %.0f%% | %.1f | %.1f | %.1f | %s | %.2f | %.2f |\n", c.c_str(), m.c_str(), r.successes,
-                  r.runs, 100.0 * r.successes / std::max(1, r.runs), Median(r.cpu_ms), mean, Median(r.ms), search,
+      std::printf("| %s | %s | %d/%d | %.0f%% | %d | %d | %.1f | %.1f | %.1f | %s | %.2f | %.2f |\n", c.c_str(), m.c_str(), r.successes,
+                  r.runs, 100.0 * r.successes / std::max(1, r.runs), r.right_flagged, r.wrong_unflagged, Median(r.cpu_ms), mean, Median(r.ms), search,
                   Median(r.rot_err), Median(r.trans_err_pct));
     }
   }

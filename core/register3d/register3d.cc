@@ -163,6 +163,129 @@ RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector
   return out;
 }
 
+// What the verdict weighs a pose T with (rectified frames).
+struct VerdictInputs {
+  const Scorer& scorer;  // the verification's: 1-sigma inlier distance, all sifted scene points
+  const std::vector<Eigen::Vector3f>& sub;  // the verification's subsample (distinctness)
+  const std::vector<Eigen::Matrix4d>& alternatives;  // the verified candidates' fits
+  const Eigen::Matrix4d& predicted;
+  double sigma;  // a true pair's along-normal residual sigma
+  size_t scene_in_box, scene_points;
+  bool local_only;  // --method icp: no alternative was searched
+  const ReliabilityLimits& limits;
+};
+
+// The verdict on T (Reliability), or the no-overlap error.
+Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T) {
+  const ModelIndex& index = in.scorer.index;
+  const std::vector<Eigen::Vector3f>& normals = in.scorer.model_normals;
+  const std::vector<Eigen::Vector3f>& scene = in.scorer.scene;
+  const ReliabilityLimits& L = in.limits;
+  Reliability v;
+  const double sigma = in.sigma;
+  const Scorer judge{in.scorer.index, in.scorer.model_normals, in.scorer.scene, in.scorer.icp, L.verdict_sigmas * sigma,
+                     in.scorer.cell, in.scorer.reach};
+  const ConsensusCount c = judge.Score(T);
+  v.supported = c.supported;
+  v.contradicted = c.contradicted;
+  if (c.supported < L.min_supported) {
+    const ConsensusCount at_prediction = judge.Score(in.predicted);
+    return Error{"register3d: no overlap found: at the best pose only " + std::to_string(c.supported) + " of " +
+                 std::to_string(scene.size()) + " sifted scene points lie on the model's surface (at the prediction " +
+                 std::to_string(at_prediction.supported) + "); check the predicted motion and that the scans share surface"};
+  }
+  v.overlap_share = static_cast<double>(c.supported) / scene.size() * in.scene_in_box / std::max<size_t>(1, in.scene_points);
+  // Residuals of the final pairs along the model's normals.
+  {
+    const Eigen::Matrix3f Rf = T.topLeftCorner<3, 3>().cast<float>();
+    const Eigen::Vector3f tf = T.topRightCorner<3, 1>().cast<float>();
+    const float reach2 = static_cast<float>(in.scorer.icp.min_correspondence_distance * in.scorer.icp.min_correspondence_distance);
+    std::vector<float> along;
+    for (const auto& p : scene) {
+      const Eigen::Vector3f q = Rf * p + tf;
+      size_t i;
+      float d2;
+      if (index.Nearest(q, &i, &d2) && d2 <= reach2 && normals[i].squaredNorm() > 0)
+        along.push_back(std::abs(normals[i].dot(q - index.points()[i])));
+    }
+    v.residual_ratio = along.empty() ? std::numeric_limits<double>::infinity() : Quantile(along, 0.5) / (0.6745 * sigma);
+  }
+  // The information's weakest direction.
+  const PlanarInfo pi = PlanarInformation(index, normals, scene, T, in.scorer.icp.min_correspondence_distance);
+  v.pairs = pi.pairs;
+  const double net = -c.score;  // (supported - contradicted) / N at the result, verdict_sigmas
+  // Slides and alternatives are weighed by the verification's own net
+  // support (1 residual sigma), which a misfit of a fraction of a cell
+  // changes; where noise makes it negative at the result (noise alone
+  // contradicts 32% of true pairs at 1 sigma), by the verdict's.
+  const double fine_net = -in.scorer.Score(T).score;
+  const Scorer& weigher = fine_net > 0 ? in.scorer : judge;
+  const double weigher_net = fine_net > 0 ? fine_net : net;
+  if (pi.pairs >= 3 && pi.radius > 0) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(pi.info);
+    const double hi = eig.eigenvalues()(2), lo = std::max(0.0, eig.eigenvalues()(0));
+    v.condition = hi > 0 ? std::sqrt(lo / hi) : 0;
+    // Slides along each eigenvector, about the pairs' centroid.
+    const double step = L.slide_cells * in.scorer.cell;
+    for (int a = 0; a < 3; ++a) {
+      const Eigen::Vector3d e = eig.eigenvectors().col(a);
+      for (double sign : {-1.0, 1.0}) {
+        const Eigen::Matrix3d Ry = Eigen::AngleAxisd(sign * step * e(0) / pi.radius, Eigen::Vector3d::UnitY()).toRotationMatrix();
+        Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
+        off.topLeftCorner<3, 3>() = Ry;
+        off.topRightCorner<3, 1>() = pi.mean - Ry * pi.mean + sign * step * Eigen::Vector3d(e(1), 0, e(2));
+        const double kept = weigher_net > 0 ? -weigher.Score(off * T).score / weigher_net : 1;
+        if ((a == 0 && sign < 0) || kept > v.slide_support) {
+          v.slide_support = kept;
+          for (int k = 0; k < 3; ++k) v.weakest_direction[k] = e(k);
+        }
+      }
+    }
+  } else {
+    v.slide_support = 1;
+  }
+  // The best distinct alternative among the verified candidates.
+  const Eigen::Matrix3f Rf = T.topLeftCorner<3, 3>().cast<float>();
+  const Eigen::Vector3f tf = T.topRightCorner<3, 1>().cast<float>();
+  for (const Eigen::Matrix4d& pose : in.alternatives) {
+    const Eigen::Matrix3f Ra = pose.topLeftCorner<3, 3>().cast<float>();
+    const Eigen::Vector3f ta = pose.topRightCorner<3, 1>().cast<float>();
+    double moved2 = 0;
+    for (const auto& p : in.sub) moved2 += ((Rf * p + tf) - (Ra * p + ta)).squaredNorm();
+    if (std::sqrt(moved2 / std::max<size_t>(1, in.sub.size())) <= L.distinct_cells * in.scorer.cell) continue;
+    if (weigher_net > 0) v.ambiguity = std::max(v.ambiguity, -weigher.Score(pose).score / weigher_net);
+  }
+  char buf[160];
+  std::string why;
+  auto add = [&](const std::string& m) { why += (why.empty() ? "" : "; ") + m; };
+  if (net <= 0) add("more of the overlap contradicts the result than supports it");
+  // A local fit has no alternative to weigh: it cannot tell its basin from the right one.
+  if (in.local_only) add("not searched: --method icp weighs no alternative pose");
+  if (v.overlap_share < L.min_overlap_share) {
+    std::snprintf(buf, sizeof buf, "only %.1f%% of the scene overlaps the model (limit %.1f%%)", 100 * v.overlap_share,
+                  100 * L.min_overlap_share);
+    add(buf);
+  }
+  if (!(v.residual_ratio <= L.max_residual_ratio)) {
+    std::snprintf(buf, sizeof buf, "residual %.2f x the sensor noise (limit %.2f)", v.residual_ratio, L.max_residual_ratio);
+    add(buf);
+  }
+  if (v.ambiguity > L.max_ambiguity) {
+    std::snprintf(buf, sizeof buf, "ambiguous: a distinct pose scores %.0f%% of the result (limit %.0f%%)", 100 * v.ambiguity,
+                  100 * L.max_ambiguity);
+    add(buf);
+  }
+  if (v.slide_support > L.max_slide_support || v.condition < L.min_condition) {
+    std::snprintf(buf, sizeof buf,
+                  "weakly constrained: a %.0f-cell slide keeps %.0f%% of the support (limit %.0f%%), condition %.3f (limit %.3f)",
+                  L.slide_cells, 100 * v.slide_support, 100 * L.max_slide_support, v.condition, L.min_condition);
+    add(buf);
+  }
+  v.reliable = why.empty();
+  v.reason = why;
+  return v;
+}
+
 }  // namespace
 
 IcpOptions FineIcpOptions(const Register3dOptions& o, double cell) {
@@ -430,7 +553,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
     const bool prediction_distinct = std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
       return std::abs(seed[6] - g.x[6]) * radius > rep.cell_size || std::hypot(seed[7] - g.x[7], seed[8] - g.x[8]) > rep.cell_size;
     });
-    if (prediction_distinct && o.verify_candidates > 1) picked.push_back(predicted_source);
+    if (o.verify_prediction && prediction_distinct && o.verify_candidates > 1) picked.push_back(predicted_source);
     starts.clear();
     for (const FoodSource& f : picked) starts.push_back(PlanarPose(f.x[6], f.x[7], f.x[8]).matrix());
   }
@@ -492,112 +615,14 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
     }
   }
   // The verdict, in the rectified frames.
-  {
-    const ReliabilityLimits& L = o.reliability;
-    Reliability& v = rep.reliability;
-    const double sigma = std::max(std::sqrt(2.0) * rep.roughness, o.verify_floor_cells * rep.cell_size);
-    const Scorer judge{index, model_normals, sifted_scene, io, L.verdict_sigmas * sigma, rep.cell_size,
-                       o.truncation_cells * rep.cell_size};
-    const ConsensusCount c = judge.Score(icp.transform);
-    v.supported = c.supported;
-    v.contradicted = c.contradicted;
-    if (c.supported < L.min_supported) {
-      const ConsensusCount at_prediction = judge.Score(P);
-      return Error{"register3d: no overlap found: at the best pose only " + std::to_string(c.supported) + " of " +
-                   std::to_string(sifted_scene.size()) + " sifted scene points lie on the model's surface (at the prediction " +
-                   std::to_string(at_prediction.supported) + "); check the predicted motion and that the scans share surface"};
-    }
-    v.overlap_share = static_cast<double>(c.supported) / sifted_scene.size() * sp.scene_in_box / std::max<size_t>(1, sp.scene_points);
-    // Residuals of the final pairs along the model's normals.
-    {
-      const Eigen::Matrix3f Rf = icp.transform.topLeftCorner<3, 3>().cast<float>();
-      const Eigen::Vector3f tf = icp.transform.topRightCorner<3, 1>().cast<float>();
-      const float reach2 = static_cast<float>(io.min_correspondence_distance * io.min_correspondence_distance);
-      std::vector<float> along;
-      for (const auto& p : sifted_scene) {
-        const Eigen::Vector3f q = Rf * p + tf;
-        size_t i;
-        float d2;
-        if (index.Nearest(q, &i, &d2) && d2 <= reach2 && model_normals[i].squaredNorm() > 0)
-          along.push_back(std::abs(model_normals[i].dot(q - index.points()[i])));
-      }
-      v.residual_ratio = along.empty() ? std::numeric_limits<double>::infinity() : Quantile(along, 0.5) / (0.6745 * sigma);
-    }
-    // The information's weakest direction.
-    const PlanarInfo pi = PlanarInformation(index, model_normals, sifted_scene, icp.transform, io.min_correspondence_distance);
-    v.pairs = pi.pairs;
-    const double net = -c.score;  // (supported - contradicted) / N at the result, verdict_sigmas
-    // Slides and alternatives are weighed by the verification's own net
-    // support (1 residual sigma), which a misfit of a fraction of a cell
-    // changes; where noise makes it negative at the result (noise alone
-    // contradicts 32% of true pairs at 1 sigma), by the verdict's.
-    const double fine_net = -scorer.Score(icp.transform).score;
-    const Scorer& weigher = fine_net > 0 ? scorer : judge;
-    const double weigher_net = fine_net > 0 ? fine_net : net;
-    if (pi.pairs >= 3 && pi.radius > 0) {
-      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(pi.info);
-      const double hi = eig.eigenvalues()(2), lo = std::max(0.0, eig.eigenvalues()(0));
-      v.condition = hi > 0 ? std::sqrt(lo / hi) : 0;
-      // Slides along each eigenvector, about the pairs' centroid.
-      const double step = L.slide_cells * rep.cell_size;
-      for (int a = 0; a < 3; ++a) {
-        const Eigen::Vector3d e = eig.eigenvectors().col(a);
-        for (double sign : {-1.0, 1.0}) {
-          const Eigen::Matrix3d Ry = Eigen::AngleAxisd(sign * step * e(0) / pi.radius, Eigen::Vector3d::UnitY()).toRotationMatrix();
-          Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
-          off.topLeftCorner<3, 3>() = Ry;
-          off.topRightCorner<3, 1>() = pi.mean - Ry * pi.mean + sign * step * Eigen::Vector3d(e(1), 0, e(2));
-          const double kept = weigher_net > 0 ? -weigher.Score(off * icp.transform).score / weigher_net : 1;
-          if ((a == 0 && sign < 0) || kept > v.slide_support) {
-            v.slide_support = kept;
-            for (int k = 0; k < 3; ++k) v.weakest_direction[k] = e(k);
-          }
-        }
-      }
-    } else {
-      v.slide_support = 1;
-    }
-    // The best distinct alternative among the verified candidates.
-    const Eigen::Matrix3f Rf = icp.transform.topLeftCorner<3, 3>().cast<float>();
-    const Eigen::Vector3f tf = icp.transform.topRightCorner<3, 1>().cast<float>();
-    for (const auto& fit : fits) {
-      const Eigen::Matrix4d& pose = fit.second;
-      const Eigen::Matrix3f Ra = pose.topLeftCorner<3, 3>().cast<float>();
-      const Eigen::Vector3f ta = pose.topRightCorner<3, 1>().cast<float>();
-      double moved2 = 0;
-      for (const auto& p : sub) moved2 += ((Rf * p + tf) - (Ra * p + ta)).squaredNorm();
-      if (std::sqrt(moved2 / std::max<size_t>(1, sub.size())) <= L.distinct_cells * rep.cell_size) continue;
-      if (weigher_net > 0) v.ambiguity = std::max(v.ambiguity, -weigher.Score(pose).score / weigher_net);
-    }
-    char buf[160];
-    std::string why;
-    auto add = [&](const std::string& m) { why += (why.empty() ? "" : "; ") + m; };
-    if (net <= 0) add("more of the overlap contradicts the result than supports it");
-    // A local fit has no alternative to weigh: it cannot tell its basin from the right one.
-    if (o.method == Method::kIcp) add("not searched: --method icp weighs no alternative pose");
-    if (v.overlap_share < L.min_overlap_share) {
-      std::snprintf(buf, sizeof buf, "only %.1f%% of the scene overlaps the model (limit %.1f%%)", 100 * v.overlap_share,
-                    100 * L.min_overlap_share);
-      add(buf);
-    }
-    if (!(v.residual_ratio <= L.max_residual_ratio)) {
-      std::snprintf(buf, sizeof buf, "residual %.2f x the sensor noise (limit %.2f)", v.residual_ratio, L.max_residual_ratio);
-      add(buf);
-    }
-    if (v.ambiguity > L.max_ambiguity) {
-      std::snprintf(buf, sizeof buf, "ambiguous: a distinct pose scores %.0f%% of the result (limit %.0f%%)", 100 * v.ambiguity,
-                    100 * L.max_ambiguity);
-      add(buf);
-    }
-    if (v.slide_support > L.max_slide_support || v.condition < L.min_condition) {
-      std::snprintf(buf, sizeof buf,
-                    "weakly constrained: a %.0f-cell slide keeps %.0f%% of the support (limit %.0f%%), condition %.3f (limit %.3f)",
-                    L.slide_cells, 100 * v.slide_support, 100 * L.max_slide_support, v.condition, L.min_condition);
-      add(buf);
-    }
-    v.reliable = why.empty();
-    v.reason = why;
-  }
+  std::vector<Eigen::Matrix4d> alternatives;
+  for (const auto& f : fits) alternatives.push_back(f.second);
+  const double sigma = std::max(std::sqrt(2.0) * rep.roughness, o.verify_floor_cells * rep.cell_size);
+  const VerdictInputs verdict_in{scorer, sub, alternatives, P, sigma, sp.scene_in_box, sp.scene_points,
+                                 o.method == Method::kIcp, o.reliability};
+  auto verdict = Verdict(verdict_in, icp.transform);
+  if (!verdict.ok()) return verdict.error();
+  rep.reliability = std::move(*verdict);
 
   rep.verified = static_cast<int>(starts.size());
   rep.icp_iterations = icp.iterations;

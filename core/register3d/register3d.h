@@ -141,6 +141,8 @@ struct Register3dOptions {
   // sifted scene points, the cost's inlier distance, reach and cell) wins. 1 =
   // only the best source, as before.
   int verify_candidates = 8;
+  // The prediction itself joins the verified candidates (when distinct from them).
+  bool verify_prediction = true;
   // The verification's inlier distance: verify_inlier_sigmas residual sigmas,
   // the residual of a true pair being the difference of two noisy samples
   // (sigma = sqrt(2) * roughness); a count of residuals below c changes fastest
