@@ -180,7 +180,13 @@ TEST(DaemonFaults, ReportsAreServedBesideMetricsAndNothingElseIs) {
   auto probe = [&](int port) {
     if (!got.empty()) return;
     auto index = testing::HttpRequest("127.0.0.1", port, "GET", "/scans/", "", 1000);
-    if (!index.ok() || index->body.find("data-scan=\"reports\"") == std::string::npos) return;
+    if (!index.ok()) return;
+    // Listed as soon as its report is written; its history row (the health
+    // cell) follows when the scan is recorded: wait for both (the daemon
+    // serves for --final-scrape-seconds after the scan).
+    const size_t listed = index->body.find("data-scan=\"reports\"");
+    if (listed == std::string::npos) return;
+    if (index->body.substr(listed, index->body.find("</tr>", listed) - listed).find("not recorded") != std::string::npos) return;
     got["index"] = *index;
     for (const std::string& t : refused)
       if (auto r = testing::HttpRequest("127.0.0.1", port, "GET", t, "", 1000); r.ok()) got[t] = *r;
