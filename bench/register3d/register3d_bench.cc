@@ -328,6 +328,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-ambiguity", d.reliability.max_ambiguity, "Verdict: the ambiguity limit")->capture_default_str();
   app.add_option("--max-slide-support", d.reliability.max_slide_support, "Verdict: the slide-support limit")->capture_default_str();
+  bool no_restart_alternatives = false;
+  app.add_flag("--no-restart-alternatives", no_restart_alternatives, "Verdict: weigh the verified candidates only, not the restarts' ends");
   bool no_prediction_candidate = false;
   app.add_flag("--no-prediction-candidate", no_prediction_candidate, "Leave the prediction out of the verified candidates");
   bool list_failures = false;
@@ -336,6 +338,7 @@ int main(int argc, char** argv) {
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
   d.verify_prediction = !no_prediction_candidate;
+  d.restart_alternatives = !no_restart_alternatives;
   d.rectify = rectify == "none" ? register3d::RectifyMode::kNone : register3d::RectifyMode::kShared;
   if (cases.empty() == scans.empty()) {
     std::fprintf(stderr, "register3d_bench: give --case (starts mode) or --scan (corpus mode), not both\n");

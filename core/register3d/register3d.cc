@@ -120,6 +120,7 @@ struct RestartResult {
   Eigen::Matrix4d best;
   double score;            // its FullConsensus score
   int tried = 0, won = 0;  // ICPs run, rounds that replaced the best
+  std::vector<Eigen::Matrix4d> reached;  // every restart's end that met the model (the verdict's alternatives)
 };
 
 RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector3f>& sub, const Eigen::Matrix4d& start,
@@ -147,6 +148,7 @@ RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector
         off.topRightCorner<3, 1>() = mean - Ry * mean + Eigen::Vector3d(s * v(1), 0, s * v(2));
         const auto [fitted, c] = scorer.Fit(sub, off * best);
         ++out.tried;
+        if (c.supported >= o.reliability.min_supported) out.reached.push_back(fitted);
         // A pose where the scene meets no model surface scores 0, better than
         // a contradicted one: never a winner.
         if (c.score < out.score && c.supported >= o.reliability.min_supported) {
@@ -573,6 +575,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   const size_t stride = (sifted_scene.size() + o.verify_points - 1) / o.verify_points;
   for (size_t i = 0; i < sifted_scene.size(); i += stride) sub.push_back(sifted_scene[i]);
   std::vector<std::pair<double, Eigen::Matrix4d>> fits;  // every verified candidate's (score, pose), rectified frames
+  std::vector<Eigen::Matrix4d> restart_ends;              // where the weak-axis restarts ended (rectified frames)
   IcpResult icp;
   Eigen::Matrix4d start = starts.front();
   if (starts.size() == 1) {
@@ -598,6 +601,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
     for (size_t k = 0; k < fits.size() && static_cast<int>(k) < o.restart_candidates; ++k) {
       const RestartResult r = WeakRestarts(scorer, sub, fits[k].second, fits[k].first, o);
       rep.weak_tried += r.tried;
+      if (o.restart_alternatives) restart_ends.insert(restart_ends.end(), r.reached.begin(), r.reached.end());
       if (k == 0 || r.score < rep.restart_score) {
         best = r.best;
         rep.weak_won = r.won;
@@ -617,6 +621,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   // The verdict, in the rectified frames.
   std::vector<Eigen::Matrix4d> alternatives;
   for (const auto& f : fits) alternatives.push_back(f.second);
+  alternatives.insert(alternatives.end(), restart_ends.begin(), restart_ends.end());
   const double sigma = std::max(std::sqrt(2.0) * rep.roughness, o.verify_floor_cells * rep.cell_size);
   const VerdictInputs verdict_in{scorer, sub, alternatives, P, sigma, sp.scene_in_box, sp.scene_points,
                                  o.method == Method::kIcp, o.reliability};

@@ -143,6 +143,9 @@ struct Register3dOptions {
   int verify_candidates = 8;
   // The prediction itself joins the verified candidates (when distinct from them).
   bool verify_prediction = true;
+  // The verdict's ambiguity weighs, besides the verified candidates, every
+  // end of the weak-axis restarts (the poses reached along the weakest directions).
+  bool restart_alternatives = true;
   // The verification's inlier distance: verify_inlier_sigmas residual sigmas,
   // the residual of a true pair being the difference of two noisy samples
   // (sigma = sqrt(2) * roughness); a count of residuals below c changes fastest
