@@ -345,6 +345,13 @@ bool ReliabilityLimits::IsValid(std::string* error) const {
   return true;
 }
 
+Eigen::Matrix3d UpRotation(UpAxis up) {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  if (up == UpAxis::kZ) R << 1, 0, 0, 0, 0, 1, 0, -1, 0;   // z -> y, y -> -z
+  if (up == UpAxis::kX) R << 0, -1, 0, 1, 0, 0, 0, 0, 1;   // x -> y, y -> -x
+  return R;
+}
+
 Eigen::Matrix3d LevellingRotation(const std::vector<Eigen::Vector3f>& points, double max_tilt_deg) {
   if (points.size() < 3) return Eigen::Matrix3d::Identity();
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
@@ -379,8 +386,12 @@ Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model_cloud, const 
                  ", scene " + std::to_string(scene.size()) + ")"};
   std::mt19937_64 rng(o.seed);
 
-  // 1. Rectification and the predicted pose in the rectified frames.
-  const Eigen::Matrix3d R = o.rectify == RectifyMode::kShared ? LevellingRotation(model, o.max_tilt_deg) : Eigen::Matrix3d::Identity();
+  // 1. The up axis onto y, rectification, and the predicted pose in the rectified frames.
+  const Eigen::Matrix3d U = UpRotation(o.up);
+  Eigen::Matrix4d Uh = Eigen::Matrix4d::Identity();
+  Uh.topLeftCorner<3, 3>() = U;
+  const Eigen::Matrix3d R = (o.rectify == RectifyMode::kShared ? LevellingRotation(Transformed(model, Uh), o.max_tilt_deg)
+                                                               : Eigen::Matrix3d::Identity()) * U;
   out.rectification = R;
   Eigen::Matrix4d Rh = Eigen::Matrix4d::Identity();
   Rh.topLeftCorner<3, 3>() = R;
@@ -388,7 +399,11 @@ Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model_cloud, const 
     model = Transformed(model, Rh);
     scene = Transformed(scene, Rh);
   }
-  const Eigen::Vector3d t_pred = R * Eigen::Vector3d(predicted.tx, 0, predicted.tz);
+  // The motion's translations lie along the two axes other than up, in order.
+  const Eigen::Vector3d t_input = o.up == UpAxis::kY   ? Eigen::Vector3d(predicted.tx, 0, predicted.tz)
+                                  : o.up == UpAxis::kZ ? Eigen::Vector3d(predicted.tx, predicted.tz, 0)
+                                                       : Eigen::Vector3d(0, predicted.tx, predicted.tz);
+  const Eigen::Vector3d t_pred = R * t_input;
   const Eigen::Matrix4d P = PlanarPose(predicted.theta_rad, t_pred.x(), t_pred.z()).matrix();
   out.predicted = P;
   Eigen::Vector3f mlo, mhi;

@@ -38,6 +38,10 @@ struct PlanarMotion {
 };
 
 enum class Method { kAbc, kGa, kIcp };
+// The axis the robot turns about, in the clouds' frame. The motion's two
+// translations are along the other two axes in order: (x, z) for y, (x, y)
+// for z, (y, z) for x; its rotation is right-handed about the up axis.
+enum class UpAxis { kX, kY, kZ };
 enum class RectifyMode { kNone, kShared };
 
 // What a result must show to be called reliable (Reliability). Each limit is
@@ -92,6 +96,7 @@ struct Register3dOptions {
   // results ended 2.7-4.7 deg off about the wrong axis with nothing in the
   // fit to show it (docs/register3d.md, "The corpus").
   RectifyMode rectify = RectifyMode::kNone;
+  UpAxis up = UpAxis::kY;  // z for a z-up scanner (a laser room scan), and so on
   double max_tilt_deg = 10;
 
   // Prediction uncertainty: the search covers theta +- theta_range and t +- translation_range.
@@ -251,6 +256,10 @@ struct SiftedPair {
 };
 Result<SiftedPair> SiftOverlap(const pointcloud::PointCloud& model, const pointcloud::PointCloud& scene,
                                const PlanarMotion& predicted, const Register3dOptions& options);
+
+// The rotation that takes the up axis onto y (identity for kY), keeping
+// the turn's sense: a rotation theta about `up` becomes one about y.
+Eigen::Matrix3d UpRotation(UpAxis up);
 
 // Rotation that levels the cloud: maps its principal axis nearest y onto y
 // (the smallest such rotation); identity when that axis is more than

@@ -14,7 +14,7 @@ namespace combwatch::cli {
 namespace {
 
 struct Register3dArgs {
-  std::string model, scene, out, method = "abc", motion = "0,0,0", rectify = "none";
+  std::string model, scene, out, method = "abc", motion = "0,0,0", rectify = "none", up = "y";
   int population = 50, cycles = 25, generations = 100, verify = 8;
   double theta_range_deg = 25, translation_range = 0.15, cell_fraction = 1.0 / 64;
   uint64_t seed = 1;
@@ -24,9 +24,11 @@ struct Register3dArgs {
 void Bind(CLI::App& c, Register3dArgs& a) {
   c.add_option("MODEL", a.model, "Model cloud (.ply or .pcd)")->required();
   c.add_option("SCENE", a.scene, "Scene cloud (.ply or .pcd), registered into MODEL's frame")->required();
-  c.add_option("--motion", a.motion, "Predicted motion THETA_DEG,TX,TZ taking SCENE into MODEL's frame (rotation about y)")->capture_default_str();
+  c.add_option("--motion", a.motion, "Predicted motion THETA_DEG,T1,T2 taking SCENE into MODEL's frame (rotation about --up, translations along the other two axes)")->capture_default_str();
   c.add_option("--out", a.out, "Output directory (created if missing)")->required();
   c.add_option("--method", a.method, "abc | ga | icp")->capture_default_str();
+  c.add_option("--up", a.up, "x | y | z: the axis the robot turns about; --motion's translations are along the other two, in order")
+      ->capture_default_str();
   c.add_option("--rectify", a.rectify, "none | shared (level both clouds by the model's principal axis nearest y, when within 10 deg: a sensor tilted on a robot turning about the true vertical)")->capture_default_str();
   c.add_option("--population", a.population, "Colony / GA population")->capture_default_str();
   c.add_option("--cycles", a.cycles, "ABC cycles")->capture_default_str();
@@ -63,6 +65,10 @@ int Run(const Register3dArgs& a) {
   else if (a.method == "ga") o.method = register3d::Method::kGa;
   else if (a.method == "icp") o.method = register3d::Method::kIcp;
   else return Fail("--method: want abc, ga or icp, got '" + a.method + "'");
+  if (a.up == "x") o.up = register3d::UpAxis::kX;
+  else if (a.up == "y") o.up = register3d::UpAxis::kY;
+  else if (a.up == "z") o.up = register3d::UpAxis::kZ;
+  else return Fail("--up: want x, y or z, got '" + a.up + "'");
   if (a.rectify == "shared") o.rectify = register3d::RectifyMode::kShared;
   else if (a.rectify == "none") o.rectify = register3d::RectifyMode::kNone;
   else return Fail("--rectify: want shared or none, got '" + a.rectify + "'");

@@ -174,6 +174,37 @@ TEST(Register3dVerdict, TheCommandExitsThreeOnAnUnreliableResult) {
   EXPECT_FALSE(std::filesystem::exists(dir / "shelf" / "transform.txt"));
 }
 
+// A z-up scan (the room stood on its z axis) turning about z: registered
+// with --up z, the same as the y-up original; the translations are along x, y.
+TEST(Register3dVerdict, AZUpScanRegistersAboutZ) {
+  auto pair = Cut(Room(1), 0.3, 45);
+  ASSERT_TRUE(pair.ok()) << pair.error().message;
+  const Eigen::Matrix3d U = UpRotation(UpAxis::kZ);  // z-up -> y-up
+  EXPECT_TRUE((U * Eigen::Vector3d::UnitZ()).isApprox(Eigen::Vector3d::UnitY()));
+  Eigen::Matrix4d Uh = Eigen::Matrix4d::Identity();
+  Uh.topLeftCorner<3, 3>() = U;
+  auto to_z_up = [&](const pointcloud::PointCloud& c) {
+    pointcloud::PointCloud out;
+    for (const auto& p : c.points) out.points.push_back((U.transpose() * p.cast<double>()).cast<float>());
+    return out;
+  };
+  const Eigen::Matrix4d truth = Uh.transpose() * pair->truth * Uh;
+  PlanarMotion start = Off(*pair, 6, 0.03);  // y-up: about y, along (x, z)
+  const Eigen::Vector3d t = U.transpose() * Eigen::Vector3d(start.tx, 0, start.tz);
+  EXPECT_NEAR(t.z(), 0, 1e-9);
+  start.tx = t.x();
+  start.tz = t.y();
+  Register3dOptions o;
+  o.up = UpAxis::kZ;
+  auto r = Register3d(to_z_up(pair->model), to_z_up(pair->scene), start, o);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  double rot, trans;
+  TransformError(r->transform, truth, &rot, &trans);
+  EXPECT_LT(rot, 2) << trans;
+  EXPECT_LT(trans, 0.02 * pair->extent);
+  EXPECT_TRUE(r->reliability.reliable) << r->reliability.reason;
+}
+
 TEST(Register3dVerdict, LimitsAreChecked) {
   Register3dOptions o;
   std::string why;
