@@ -81,8 +81,10 @@ struct PlanarInfo {
   size_t pairs = 0;
 };
 
+// With `along`, also the pairs' along-normal residuals (where the normal is not zero).
 PlanarInfo PlanarInformation(const ModelIndex& index, const std::vector<Eigen::Vector3f>& model_normals,
-                             const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& T, double reach) {
+                             const std::vector<Eigen::Vector3f>& scene, const Eigen::Matrix4d& T, double reach,
+                             std::vector<float>* along = nullptr) {
   PlanarInfo out;
   const Eigen::Matrix3f R = T.topLeftCorner<3, 3>().cast<float>();
   const Eigen::Vector3f t = T.topRightCorner<3, 1>().cast<float>();
@@ -95,6 +97,7 @@ PlanarInfo PlanarInformation(const ModelIndex& index, const std::vector<Eigen::V
     if (index.Nearest(q, &i, &d2) && d2 <= reach2 && model_normals[i].allFinite()) {
       paired.push_back(q.cast<double>());
       normals.push_back(model_normals[i].cast<double>());
+      if (along && model_normals[i].squaredNorm() > 0) along->push_back(std::abs(model_normals[i].dot(q - index.points()[i])));
     }
   }
   out.pairs = paired.size();
@@ -113,6 +116,17 @@ PlanarInfo PlanarInformation(const ModelIndex& index, const std::vector<Eigen::V
   return out;
 }
 
+// The offset that moves the pairs of `pi` by s along v, a direction in its
+// (rotation x radius, x, z) space: a turn about y through their centroid, then
+// a translation in x-z.
+Eigen::Matrix4d AlongInformationAxis(const PlanarInfo& pi, const Eigen::Vector3d& v, double s) {
+  const Eigen::Matrix3d Ry = Eigen::AngleAxisd(s * v(0) / pi.radius, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
+  off.topLeftCorner<3, 3>() = Ry;
+  off.topRightCorner<3, 1>() = pi.mean - Ry * pi.mean + Eigen::Vector3d(s * v(1), 0, s * v(2));
+  return off;
+}
+
 // Restarts along the weakest directions of a fitted pose's planar
 // point-to-plane information (Register3dOptions::weak_restarts), from `start`
 // scoring start_score: the best-scoring pose reached.
@@ -125,33 +139,25 @@ struct RestartResult {
 
 RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector3f>& sub, const Eigen::Matrix4d& start,
                            double start_score, const Register3dOptions& o) {
-  RestartResult out{start, start_score};
+  RestartResult out{start, start_score, 0, 0, {}};
   Eigen::Matrix4d& best = out.best;
   for (int round = 0; o.weak_restarts > 0 && round < o.weak_rounds; ++round) {
     const PlanarInfo pi = PlanarInformation(scorer.index, scorer.model_normals, sub, best, scorer.icp.min_correspondence_distance);
     if (pi.pairs < 10 || !(pi.radius > 0)) break;
-    const Eigen::Vector3d mean = pi.mean;
-    const double radius = pi.radius;
-    const Eigen::Matrix3d& info = pi.info;
-    const Eigen::Matrix3d axes = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(info).eigenvectors();
+    const Eigen::Matrix3d axes = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(pi.info).eigenvectors();
     const double step = (o.weak_step_cells > 0 ? o.weak_step_cells : o.truncation_cells) * scorer.cell;
     bool improved = false;
     Eigen::Matrix4d round_best = best;
     for (int a = 0; a < o.weak_axes; ++a) {
       for (int k = -o.weak_restarts; k <= o.weak_restarts; ++k) {
         if (k == 0) continue;
-        const Eigen::Vector3d v = axes.col(a);
-        const double s = k * step;
-        const Eigen::Matrix3d Ry = Eigen::AngleAxisd(s * v(0) / radius, Eigen::Vector3d::UnitY()).toRotationMatrix();
-        Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
-        off.topLeftCorner<3, 3>() = Ry;
-        off.topRightCorner<3, 1>() = mean - Ry * mean + Eigen::Vector3d(s * v(1), 0, s * v(2));
-        const auto [fitted, c] = scorer.Fit(sub, off * best);
+        const auto [fitted, c] = scorer.Fit(sub, AlongInformationAxis(pi, axes.col(a), k * step) * best);
         ++out.tried;
-        if (c.supported >= o.reliability.min_supported) out.reached.push_back(fitted);
         // A pose where the scene meets no model surface scores 0, better than
-        // a contradicted one: never a winner.
-        if (c.score < out.score && c.supported >= o.reliability.min_supported) {
+        // a contradicted one: never a winner, nor an alternative.
+        if (c.supported < o.reliability.min_supported) continue;
+        out.reached.push_back(fitted);
+        if (c.score < out.score) {
           out.score = c.score;
           round_best = fitted;
           improved = true;
@@ -169,7 +175,7 @@ RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector
 struct VerdictInputs {
   const Scorer& scorer;  // the verification's: 1-sigma inlier distance, all sifted scene points
   const std::vector<Eigen::Vector3f>& sub;  // the verification's subsample (distinctness)
-  const std::vector<Eigen::Matrix4d>& alternatives;  // the verified candidates' fits
+  const std::vector<Eigen::Matrix4d>& alternatives;  // the verified candidates' fits and the restarts' ends
   const Eigen::Matrix4d& predicted;
   double sigma;  // a true pair's along-normal residual sigma
   size_t scene_in_box, scene_points;
@@ -179,13 +185,10 @@ struct VerdictInputs {
 
 // The verdict on T (Reliability), or the no-overlap error.
 Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T) {
-  const ModelIndex& index = in.scorer.index;
-  const std::vector<Eigen::Vector3f>& normals = in.scorer.model_normals;
   const std::vector<Eigen::Vector3f>& scene = in.scorer.scene;
   const ReliabilityLimits& L = in.limits;
   Reliability v;
-  const double sigma = in.sigma;
-  const Scorer judge{in.scorer.index, in.scorer.model_normals, in.scorer.scene, in.scorer.icp, L.verdict_sigmas * sigma,
+  const Scorer judge{in.scorer.index, in.scorer.model_normals, scene, in.scorer.icp, L.verdict_sigmas * in.sigma,
                      in.scorer.cell, in.scorer.reach};
   const ConsensusCount c = judge.Score(T);
   v.supported = c.supported;
@@ -197,23 +200,12 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T) {
                  std::to_string(at_prediction.supported) + "); check the predicted motion and that the scans share surface"};
   }
   v.overlap_share = static_cast<double>(c.supported) / scene.size() * in.scene_in_box / std::max<size_t>(1, in.scene_points);
-  // Residuals of the final pairs along the model's normals.
-  {
-    const Eigen::Matrix3f Rf = T.topLeftCorner<3, 3>().cast<float>();
-    const Eigen::Vector3f tf = T.topRightCorner<3, 1>().cast<float>();
-    const float reach2 = static_cast<float>(in.scorer.icp.min_correspondence_distance * in.scorer.icp.min_correspondence_distance);
-    std::vector<float> along;
-    for (const auto& p : scene) {
-      const Eigen::Vector3f q = Rf * p + tf;
-      size_t i;
-      float d2;
-      if (index.Nearest(q, &i, &d2) && d2 <= reach2 && normals[i].squaredNorm() > 0)
-        along.push_back(std::abs(normals[i].dot(q - index.points()[i])));
-    }
-    v.residual_ratio = along.empty() ? std::numeric_limits<double>::infinity() : Quantile(along, 0.5) / (0.6745 * sigma);
-  }
-  // The information's weakest direction.
-  const PlanarInfo pi = PlanarInformation(index, normals, scene, T, in.scorer.icp.min_correspondence_distance);
+  // The final pairs (within the fine ICP's last correspondence distance):
+  // their residuals along the model's normals and their planar information.
+  std::vector<float> along;
+  const PlanarInfo pi =
+      PlanarInformation(in.scorer.index, in.scorer.model_normals, scene, T, in.scorer.icp.min_correspondence_distance, &along);
+  v.residual_ratio = along.empty() ? std::numeric_limits<double>::infinity() : Quantile(along, 0.5) / (0.6745 * in.sigma);
   v.pairs = pi.pairs;
   const double net = -c.score;  // (supported - contradicted) / N at the result, verdict_sigmas
   // Slides and alternatives are weighed by the verification's own net
@@ -232,11 +224,8 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T) {
     for (int a = 0; a < 3; ++a) {
       const Eigen::Vector3d e = eig.eigenvectors().col(a);
       for (double sign : {-1.0, 1.0}) {
-        const Eigen::Matrix3d Ry = Eigen::AngleAxisd(sign * step * e(0) / pi.radius, Eigen::Vector3d::UnitY()).toRotationMatrix();
-        Eigen::Matrix4d off = Eigen::Matrix4d::Identity();
-        off.topLeftCorner<3, 3>() = Ry;
-        off.topRightCorner<3, 1>() = pi.mean - Ry * pi.mean + sign * step * Eigen::Vector3d(e(1), 0, e(2));
-        const double kept = weigher_net > 0 ? -weigher.Score(off * T).score / weigher_net : 1;
+        const Eigen::Matrix4d moved = AlongInformationAxis(pi, e, sign * step) * T;
+        const double kept = weigher_net > 0 ? -weigher.Score(moved).score / weigher_net : 1;
         if ((a == 0 && sign < 0) || kept > v.slide_support) {
           v.slide_support = kept;
           for (int k = 0; k < 3; ++k) v.weakest_direction[k] = e(k);
@@ -246,7 +235,7 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T) {
   } else {
     v.slide_support = 1;
   }
-  // The best distinct alternative among the verified candidates.
+  // The best distinct alternative.
   const Eigen::Matrix3f Rf = T.topLeftCorner<3, 3>().cast<float>();
   const Eigen::Vector3f tf = T.topRightCorner<3, 1>().cast<float>();
   for (const Eigen::Matrix4d& pose : in.alternatives) {
@@ -554,23 +543,24 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
     // The verify_candidates best distinct poses, best first (found.best is first).
     const double radius = 0.5 * (box_hi - box_lo).cast<double>().norm();
     picked = {found.best};
+    auto distinct = [&](const SourceVector& x) {
+      return std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
+        return std::abs(x[6] - g.x[6]) * radius > rep.cell_size || std::hypot(x[7] - g.x[7], x[8] - g.x[8]) > rep.cell_size;
+      });
+    };
     for (const FoodSource& f : found.population) {
       if (static_cast<int>(picked.size()) >= o.verify_candidates) break;
-      const bool distinct = std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
-        return std::abs(f.x[6] - g.x[6]) * radius > rep.cell_size || std::hypot(f.x[7] - g.x[7], f.x[8] - g.x[8]) > rep.cell_size;
-      });
-      if (distinct) picked.push_back(f);
+      if (distinct(f.x)) picked.push_back(f);
     }
     // The prediction itself is a candidate too: the fine ICP from it (what
     // --method icp does) can be right where the search's population is not,
     // and the verification's score decides between them.
-    FoodSource predicted_source;
-    predicted_source.x = seed;
-    cost.Evaluate(&predicted_source);
-    const bool prediction_distinct = std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
-      return std::abs(seed[6] - g.x[6]) * radius > rep.cell_size || std::hypot(seed[7] - g.x[7], seed[8] - g.x[8]) > rep.cell_size;
-    });
-    if (o.verify_prediction && prediction_distinct && o.verify_candidates > 1) picked.push_back(predicted_source);
+    if (o.verify_prediction && o.verify_candidates > 1 && distinct(seed)) {
+      FoodSource predicted_source;
+      predicted_source.x = seed;
+      cost.Evaluate(&predicted_source);
+      picked.push_back(predicted_source);
+    }
     starts.clear();
     for (const FoodSource& f : picked) starts.push_back(PlanarPose(f.x[6], f.x[7], f.x[8]).matrix());
   }
