@@ -339,7 +339,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   d.verify_prediction = !no_prediction_candidate;
   d.restart_alternatives = !no_restart_alternatives;
-  d.rectify = rectify == "none" ? register3d::RectifyMode::kNone : register3d::RectifyMode::kShared;
+  ParseEnum(rectify, &d.rectify);  // checked by IsMember above
   if (cases.empty() == scans.empty()) {
     std::fprintf(stderr, "register3d_bench: give --case (starts mode) or --scan (corpus mode), not both\n");
     return 2;

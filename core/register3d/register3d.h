@@ -19,11 +19,13 @@
 // with a correspondence distance as wide as the prediction's translation range.
 #pragma once
 
+#include <span>
 #include <string>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "core/enum_names.h"
 #include "core/pointcloud/pointcloud.h"
 #include "core/register3d/gcp.h"
 #include "core/register3d/icp.h"
@@ -38,11 +40,17 @@ struct PlanarMotion {
 };
 
 enum class Method { kAbc, kGa, kIcp };
+inline constexpr EnumName<Method> kMethodNames[] = {{Method::kAbc, "abc"}, {Method::kGa, "ga"}, {Method::kIcp, "icp"}};
+constexpr std::span<const EnumName<Method>> EnumNames(Method) { return kMethodNames; }
 // The axis the robot turns about, in the clouds' frame. The motion's two
 // translations are along the other two axes in order: (x, z) for y, (x, y)
 // for z, (y, z) for x; its rotation is right-handed about the up axis.
 enum class UpAxis { kX, kY, kZ };
+inline constexpr EnumName<UpAxis> kUpAxisNames[] = {{UpAxis::kX, "x"}, {UpAxis::kY, "y"}, {UpAxis::kZ, "z"}};
+constexpr std::span<const EnumName<UpAxis>> EnumNames(UpAxis) { return kUpAxisNames; }
 enum class RectifyMode { kNone, kShared };
+inline constexpr EnumName<RectifyMode> kRectifyModeNames[] = {{RectifyMode::kShared, "shared"}, {RectifyMode::kNone, "none"}};
+constexpr std::span<const EnumName<RectifyMode>> EnumNames(RectifyMode) { return kRectifyModeNames; }
 
 // What a result must show to be called reliable (Reliability). Each limit is
 // on a quantity that is dimensionless by construction: none depends on the

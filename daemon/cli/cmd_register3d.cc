@@ -61,17 +61,12 @@ int Run(const Register3dArgs& a) {
   auto motion = ParseMotion(a.motion);
   if (!motion.ok()) return Fail(motion.error().message);
   register3d::Register3dOptions o;
-  if (a.method == "abc") o.method = register3d::Method::kAbc;
-  else if (a.method == "ga") o.method = register3d::Method::kGa;
-  else if (a.method == "icp") o.method = register3d::Method::kIcp;
-  else return Fail("--method: want abc, ga or icp, got '" + a.method + "'");
-  if (a.up == "x") o.up = register3d::UpAxis::kX;
-  else if (a.up == "y") o.up = register3d::UpAxis::kY;
-  else if (a.up == "z") o.up = register3d::UpAxis::kZ;
-  else return Fail("--up: want x, y or z, got '" + a.up + "'");
-  if (a.rectify == "shared") o.rectify = register3d::RectifyMode::kShared;
-  else if (a.rectify == "none") o.rectify = register3d::RectifyMode::kNone;
-  else return Fail("--rectify: want shared or none, got '" + a.rectify + "'");
+  auto wrong = [](const std::string& option, const std::string& names, const std::string& got) {
+    return Fail(option + ": want " + names + ", got '" + got + "'");
+  };
+  if (!ParseEnum(a.method, &o.method)) return wrong("--method", EnumNameList<register3d::Method>(), a.method);
+  if (!ParseEnum(a.up, &o.up)) return wrong("--up", EnumNameList<register3d::UpAxis>(), a.up);
+  if (!ParseEnum(a.rectify, &o.rectify)) return wrong("--rectify", EnumNameList<register3d::RectifyMode>(), a.rectify);
   o.abc.population = o.ga.population = a.population;
   o.abc.cycles = a.cycles;
   o.ga.generations = a.generations;
