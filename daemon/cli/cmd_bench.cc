@@ -55,6 +55,7 @@ struct BeesbookArgs {
   std::string hive = "2016";
   int width = 960, height = 540;
   uint64_t seed = 3;
+  bench::BeesbookScanOptions geometry;  // steps and odometry errors
 };
 
 void BindBeesbook(CLI::App& c, BeesbookArgs& a) {
@@ -64,12 +65,33 @@ void BindBeesbook(CLI::App& c, BeesbookArgs& a) {
   c.add_option("--width", a.width, "Tile width")->capture_default_str();
   c.add_option("--height", a.height, "Tile height")->capture_default_str();
   c.add_option("--seed", a.seed, "Odometry noise seed")->capture_default_str();
+  auto& g = a.geometry;
+  c.add_option("--step-x", g.step_x, "Step within a row, share of the tile width")->check(CLI::Range(0.05, 0.9))
+      ->capture_default_str();
+  c.add_option("--step-y", g.step_y, "Step between rows, share of the tile height")->check(CLI::Range(0.05, 1.0))
+      ->capture_default_str();
+  c.add_option("--phase-x", g.phase_x, "Start offset inside the comb region, px")->check(CLI::Range(0, 2000))
+      ->capture_default_str();
+  c.add_option("--phase-y", g.phase_y, "Start offset inside the comb region, px")->check(CLI::Range(0, 2000))
+      ->capture_default_str();
+  c.add_option("--noise-px", g.noise_px, "Per-frame odometry noise, sigma px")->check(CLI::Range(0.0, 50.0))
+      ->capture_default_str();
+  c.add_option("--drift-px", g.drift_px, "Per-step odometry drift, px, opposite in reverse rows")
+      ->check(CLI::Range(-10.0, 10.0))->capture_default_str();
+  c.add_option("--scale-error", g.scale_error, "Odometry scale error (0.01 = the gantry reports 1% more travel)")
+      ->check(CLI::Range(-0.1, 0.1))->capture_default_str();
+  c.add_option("--backlash-px", g.backlash_px, "Odometry x offset of every reverse row, px")
+      ->check(CLI::Range(-50.0, 50.0))->capture_default_str();
+  c.add_option("--jump-px", g.jump_px, "Size of a lasting odometry jump (a lost encoder step), px")
+      ->check(CLI::Range(0.0, 100.0))->capture_default_str();
+  c.add_option("--jump-every", g.jump_every, "A jump after every N-th frame (0: none)")->check(CLI::Range(0, 100000))
+      ->capture_default_str();
 }
 
 int RunBeesbookScan(const BeesbookArgs& a) {
   auto frames = bench::LoadBeesbookFrames(a.data, "c0_" + a.hive + "_");
   if (!frames.ok()) return Fail(frames.error().message);
-  bench::BeesbookScanOptions o;
+  bench::BeesbookScanOptions o = a.geometry;
   o.width = a.width;
   o.height = a.height;
   o.seed = a.seed;
