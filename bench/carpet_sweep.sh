@@ -2,8 +2,8 @@
 # The bee-carpet sweep of issue 15 (docs/diagnostics.md): diagnose + evaluate on
 # scans cut from the BeesBook 2015 (carpet) and 2016 (moderate) frames at four
 # tile sizes, three steps and three odometry noise levels, plus odometry faults
-# (2.5 % scale error, backlash, jumps), and sim `dense` at 5 seeds with and
-# without heatmaps. One line per scan: adjacent pairs, right (within 1 px,
+# (2.5 % scale error, backlash, jumps), and sim `dense` and `small` at 5 seeds
+# with and without heatmaps (small: the camera's own affine jitter). One line per scan: adjacent pairs, right (within 1 px,
 # accepted or not), accepted-right, accepted-wrong, median error of the
 # accepted pairs; then the totals and the 95 % upper bound on the rate of
 # wrong successes (Clopper-Pearson, one-sided). OUT_DIR/runs/N keeps each scan's
@@ -72,9 +72,11 @@ for hive in 2015 2016; do
   done
 done
 for seed in 1 2 3 4 5; do
-  rm -rf "$scan"
-  "$B" sim --preset dense --seed "$seed" --out "$scan" --quiet
-  for heat in scan none; do run "sim dense seed $seed heatmaps $heat" "$scan" --heatmaps "$heat" "$@"; done
+  for preset in dense small; do
+    rm -rf "$scan"
+    "$B" sim --preset "$preset" --seed "$seed" --out "$scan" --quiet
+    for heat in scan none; do run "sim $preset seed $seed heatmaps $heat" "$scan" --heatmaps "$heat" "$@"; done
+  done
 done
 rm -rf "$scan"
 

@@ -93,7 +93,9 @@ void ApplyRowConsistency(const Scan& scan, const RowAssignment& rows, const Diag
           if (ij == by_frames.end() || jk == by_frames.end() || ik == by_frames.end()) continue;
           const size_t e[3] = {ij->second, jk->second, ik->second};
           for (size_t x : e) in_triangle[x] = 1;
-          if (!pairs[e[0]].criterion || !pairs[e[1]].criterion || !pairs[e[2]].criterion) continue;
+          // Witnesses need only be aligned over the overlap; each pair's own
+          // success still needs its criterion (determination included).
+          if (!pairs[e[0]].klt.aligned || !pairs[e[1]].klt.aligned || !pairs[e[2]].klt.aligned) continue;
           const auto err = ClosureError(pairs[e[0]].klt.T, pairs[e[1]].klt.T, pairs[e[2]].klt.T, scan.meta.width,
                                         scan.meta.height);
           if (!err) continue;
@@ -309,6 +311,7 @@ nlohmann::json ToJson(const Diagnosis& d) {
                      {"row", p.row},
                      {"direction", p.direction > 0 ? "forward" : "reverse"},
                      {"criterion", p.criterion},
+                     {"aligned", p.klt.aligned},
                      {"consistency", ConsistencyName(p.consistency)},
                      {"converged", p.klt.converged},
                      {"inlier_share", p.klt.inlier_share},
@@ -389,6 +392,7 @@ Result<Diagnosis> DiagnosisFromJson(const nlohmann::json& j) {
       q.success = p.at("success");
       q.criterion = p.value("criterion", q.success);
       q.klt.success = q.criterion;
+      q.klt.aligned = p.value("aligned", q.criterion);
       q.klt.iterations = p.value("iterations", 0);
       q.klt.e_grad = p.value("e_grad", 1.0);
       q.klt.inlier_share = p.value("inlier_share", 0.0);

@@ -61,7 +61,18 @@ struct MappingOptions {
   // made with different N_i (bench/thesis_tables.py).
   int consistency_neighbours = -1;
   double row_change_fraction = 0.3;  // as in the diagnostics
-  KltOptions intra_klt = [] { KltOptions k; k.levels = 1; return k; }();
+  // The edges keep the textbook predicted error and its limits (0.5 px
+  // intra-row as the diagnostics had it, 3 px across rows): the pose graph
+  // weighs edges robustly, and the diagnostics' stricter cluster-robust
+  // figure (0.4 px) cost the BeesBook 2016 640x360 map 16 intra- and 27
+  // inter-row edges and raised its pose RMS from 1.07 to 1.77 px.
+  KltOptions intra_klt = [] {
+    KltOptions k;
+    k.levels = 1;
+    k.robust_covariance = false;
+    k.max_predicted_error_px = 0.5;
+    return k;
+  }();
   // Across rows the overlap is a thin strip (20 % of the height on the sim
   // layouts): the affine is poorly conditioned there and the KLT converges
   // slowly. With 50 iterations 20 of the 34 inter-row pairs of the sim small
@@ -74,6 +85,7 @@ struct MappingOptions {
     k.levels = 3;
     k.max_iterations = 200;
     k.max_predicted_error_px = 3.0;
+    k.robust_covariance = false;
     return k;
   }();
   PreprocessOptions preprocess;      // levels >= both KLTs' levels

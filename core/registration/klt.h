@@ -20,8 +20,10 @@
 // (all levels counted), E_grad < max_e_grad, at least min_inlier_share of
 // the overlap agreeing with the result and min_unchanged_share of it showing
 // unchanged content, and the result determined to
-// max_predicted_error_px anywhere on the frame (pixels that survive the bee
-// weights clustered in one corner leave the affine part free to swing).
+// max_predicted_error_px anywhere on the frame, by a cluster-robust
+// covariance (pixels that survive the bee weights clustered in one corner
+// leave the affine part free to swing; residuals that pull one way over a
+// bee-sized region are one piece of evidence, not hundreds).
 //
 // E_grad: G = |Sobel| / 8 of the preprocessed (CLAHE, [0,1]) images, that is
 // the intensity slope per pixel, so 8- and 16-bit frames agree. Over the
@@ -53,9 +55,22 @@ struct KltOptions {
   // 0.1 let wrong pairs through in 3 BeesBook scans, 0.15 and 0.2 in none,
   // and 0.15 keeps more right pairs (2016 at 960x540: 96 % against 81 %).
   double min_unchanged_share = 0.15;
-  // The estimate must be determined to this (2 sigma, anywhere on the frame)
-  // by its own normal equations: half of the 1 px a right pair promises.
-  double max_predicted_error_px = 0.5;
+  // The estimate must be determined to this (2 sigma, anywhere on the frame,
+  // cluster-robust: see predicted_error_px). On right pairs of
+  // bench/carpet_sweep.sh the actual error was at most 2.65 times the
+  // prediction in 99 % of cases, so 0.4 keeps a right pair's promise of 1 px.
+  // Under a bee carpet the bees can leave the translation right at the
+  // overlap and pull the affine part 0.2-0.4 % off, 1-1.6 px at the far
+  // corners; those pairs predicted 0.41-0.84 px, and three of them could
+  // close a triangle. With the textbook covariance and 0.5 the sweep
+  // accepted 28 of them.
+  double max_predicted_error_px = 0.4;
+  // Cluster size of the robust covariance, px at full resolution: about a
+  // bee's width at the BeesBook scale (cells 75 px), 4x4 robust-weight blocks.
+  int cluster_px = 64;
+  // false: the textbook sigma^2 H^-1 instead (the mapping job's edges, whose
+  // limits were measured with it and whose pose graph weighs them robustly).
+  bool robust_covariance = true;
   int block_px = 16;          // robust-weight block size at full resolution
   // Pixel selection budget (best gradient per grid cell) at full resolution;
   // coarse levels use a quarter. 60 000 against 150 000: 960x540 sim pairs
@@ -70,6 +85,11 @@ struct KltOptions {
 
 struct KltResult {
   bool success = false;
+  // Every test of the criterion but max_predicted_error_px: the overlap
+  // agrees, though the fit may be loose away from it. Such a pair can witness
+  // a triangle (its closure is measured over the three-way overlap) without
+  // being accepted itself.
+  bool aligned = false;
   bool converged = false;
   int iterations = 0;
   double e_grad = 1.0;         // acceptance error (see above)
@@ -79,7 +99,8 @@ struct KltResult {
   // above half the local contrast): the model-free occlusion estimate.
   double changed_share = 0.0;
   // Predicted error anywhere on the frame (2 sigma over a 3x3 grid, px) from
-  // the normal equations; large when the usable pixels cluster in one place.
+  // the cluster-robust covariance; large when the usable pixels cluster in
+  // one place or when whole regions of residuals pull one way (moving bees).
   double predicted_error_px = 0.0;
   Affine2 T;                   // T_ij; the last iterate when not successful
   std::string failure;         // why not, empty on success

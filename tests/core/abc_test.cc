@@ -59,6 +59,8 @@ Affine2 OdometryStart(const Affine2& truth, double error_cells, double direction
 KltOptions InterRowKlt() {
   KltOptions o;
   o.levels = 3;
+  o.robust_covariance = false;  // as the mapping job's inter-row edges
+  o.max_predicted_error_px = 0.5;
   return o;
 }
 

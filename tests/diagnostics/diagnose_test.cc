@@ -209,7 +209,7 @@ TEST(Diagnose, PairWithoutPassingPartnersIsNotCorroborated) {
   // Row 0: only the pair (f1, f2) passes the criterion.
   const int f1 = scan.frames[rows.rows[0][1]].index, f2 = scan.frames[rows.rows[0][2]].index;
   for (auto& p : pairs)
-    if (p.row == 0 && !(p.i == f1 && p.j == f2)) p.criterion = false;
+    if (p.row == 0 && !(p.i == f1 && p.j == f2)) p.criterion = p.klt.aligned = false;
   ApplyRowConsistency(scan, rows, o, pairs);
   for (const auto& p : pairs) {
     if (p.row != 0) continue;

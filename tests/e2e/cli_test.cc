@@ -49,12 +49,11 @@ TEST(Cli, BadInputGivesOneLineErrorsAndExitCodes) {
 
 // Real comb, real moving bees, the whole diagnose path without heatmaps: a
 // serpentine of windows, consecutive windows from different moments.
-Evaluation DiagnoseBeesbook(const std::string& hive) {
+Evaluation DiagnoseBeesbook(const std::string& hive, bench::BeesbookScanOptions o = {}) {
   const auto data = testing::BeesbookDir();
   auto frames = bench::LoadBeesbookFrames(*data, "c0_" + hive + "_");
   EXPECT_TRUE(frames.ok());
   const auto dir = testing::TempDir("beesbook-" + hive) / "scan";
-  bench::BeesbookScanOptions o;
   EXPECT_TRUE(bench::WriteBeesbookScan(*frames, dir, o).ok());
   auto scan = LoadScan(dir);
   EXPECT_TRUE(scan.ok());
@@ -83,6 +82,28 @@ TEST(Beesbook, BeeCarpetNeverReportsAWrongSuccess) {
   if (!testing::BeesbookDir()) GTEST_SKIP() << "../shared/data/beesbook absent";
   const Evaluation ev = DiagnoseBeesbook("2015");
   EXPECT_EQ(ev.accepted_wrong, 0u);
+}
+
+// The scans of bench/carpet_sweep.sh where the bees pulled accepted pairs'
+// affine parts 0.2-0.4 % off (1.1-1.6 px at the frame's corners) while their
+// triangles closed: the textbook predicted error accepted them; the
+// cluster-robust one must not.
+TEST(Beesbook, BeesThatPullTheAffinePartAreNotASuccess) {
+  if (!testing::BeesbookDir()) GTEST_SKIP() << "../shared/data/beesbook absent";
+  struct Case { const char* hive; int width, height; double step, noise; uint64_t seed; };
+  for (const Case& c : {Case{"2016", 640, 360, 0.27, 5.0, 640}, Case{"2015", 640, 360, 0.27, 2.0, 640},
+                        Case{"2015", 800, 450, 0.2, 2.0, 800}}) {
+    bench::BeesbookScanOptions o;
+    o.width = c.width;
+    o.height = c.height;
+    o.step_x = c.step;
+    o.noise_px = c.noise;
+    o.seed = c.seed;
+    const Evaluation ev = DiagnoseBeesbook(c.hive, o);
+    EXPECT_EQ(ev.accepted_wrong, 0u) << c.hive << " " << c.width << "x" << c.height << ": worst accepted "
+                                     << ev.max_accepted_error << " px";
+    EXPECT_GT(ev.accepted_right, 0u);
+  }
 }
 
 }  // namespace
