@@ -3,6 +3,7 @@
 #include "diagnostics/stream.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <map>
@@ -84,6 +85,7 @@ void ApplyRowConsistency(const Scan& scan, const RowAssignment& rows, const Diag
   std::map<std::pair<int, int>, size_t> by_frames;
   for (size_t p = 0; p < pairs.size(); ++p) by_frames[{pairs[p].i, pairs[p].j}] = p;
   std::vector<char> corroborated(pairs.size(), 0), contradicted(pairs.size(), 0), in_triangle(pairs.size(), 0);
+  std::vector<std::array<size_t, 3>> failing;  // triangles that did not close
   for (const auto& row : rows.rows) {
     for (size_t a = 0; a + 2 < row.size(); ++a) {
       for (size_t b = a + 1; b < row.size() && b - a <= size_t(options.neighbours); ++b) {
@@ -99,16 +101,29 @@ void ApplyRowConsistency(const Scan& scan, const RowAssignment& rows, const Diag
           const auto err = ClosureError(pairs[e[0]].klt.T, pairs[e[1]].klt.T, pairs[e[2]].klt.T, scan.meta.width,
                                         scan.meta.height);
           if (!err) continue;
-          for (size_t x : e) (*err <= options.consistency_px ? corroborated : contradicted)[x] = 1;
+          if (*err <= options.consistency_px) {
+            for (size_t x : e) corroborated[x] = 1;
+          } else {
+            failing.push_back({e[0], e[1], e[2]});
+          }
         }
       }
     }
   }
+  // A triangle that does not close has a wrong pair. It blames the pairs no
+  // closing triangle vouches for; when all three have one, it blames all
+  // three (two pairs through the same crowded frame can share its bias and
+  // agree while both are wrong; the third pair exposes them). Blaming all
+  // three always cost 72 right pairs of bench/carpet_sweep.sh and saved no
+  // wrong one.
+  for (const auto& t : failing) {
+    const bool any_unvouched = !corroborated[t[0]] || !corroborated[t[1]] || !corroborated[t[2]];
+    for (size_t x : t)
+      if (!any_unvouched || !corroborated[x]) contradicted[x] = 1;
+  }
   for (size_t p = 0; p < pairs.size(); ++p) {
     PairDiagnosis& d = pairs[p];
-    // A contradiction outweighs a corroboration: two pairs that share a frame
-    // can share its bias (the same bees in the same template) and agree with
-    // each other while both are wrong; a pair they do not explain exposes it.
+    // A contradiction outweighs a corroboration (see the blame above).
     if (contradicted[p]) d.consistency = Consistency::kContradicted;
     else if (corroborated[p]) d.consistency = Consistency::kCorroborated;
     else if (in_triangle[p]) d.consistency = Consistency::kUncorroborated;

@@ -8,12 +8,15 @@
 // T_i,i+2 must equal T_i,i+1 T_i+1,i+2 within consistency_px. Each piece of
 // comb is seen in several frames while the bees move; a registration that
 // locked onto moving bees in one pair does not compose with the others. A pair
-// needs one closing triangle and no triangle that fails to close (two pairs
-// sharing a frame can share its bias and agree while both are wrong; the third
-// pair exposes it). A pair that passes the criterion but has no triangle with
-// passing partners is not corroborated and does not count as a success (a
-// wrong success would raise a false drift alarm; a missing one only lowers
-// the sample). Rows too short for a triangle keep the criterion's verdict.
+// needs one closing triangle and no failing triangle that blames it: a
+// failing triangle blames its pairs that no closing triangle vouches for, all
+// three when each is vouched for (two pairs sharing a frame can share its bias
+// and agree while both are wrong; the third pair exposes them). Triangle
+// partners need only be aligned (KltResult::aligned). A pair that passes the
+// criterion but has no triangle with aligned partners is not corroborated and
+// does not count as a success (a wrong success would raise a false drift
+// alarm; a missing one only lowers the sample). Rows too short for a triangle
+// keep the criterion's verdict.
 //
 // The summary is computed over adjacent pairs (one gantry step each).
 #pragma once

@@ -172,7 +172,12 @@ TEST(Diagnose, ContradictedTriangleRejectsItsPairs) {
         ++neighbours;
         all_good &= p.consistency == Consistency::kCorroborated;
       }
-    if (all_good && neighbours == 5) victim = k;  // itself, 2 adjacent, 2 skip pairs
+    // Two frames from a row's ends: the adjacent neighbours have another triangle.
+    const auto& row = rows.rows[size_t(v.row)];
+    size_t at = 0;
+    while (at < row.size() && scan.frames[row[at]].index != v.i) ++at;
+    const bool inner = at >= 2 && at + 3 < row.size();
+    if (all_good && inner && neighbours == 5) victim = k;  // itself, 2 adjacent, 2 skip pairs
   }
   ASSERT_LT(victim, before.size()) << "no fully corroborated neighbourhood in the scan";
   std::vector<PairDiagnosis> pairs = before;
@@ -181,19 +186,20 @@ TEST(Diagnose, ContradictedTriangleRejectsItsPairs) {
   EXPECT_EQ(pairs[victim].consistency, Consistency::kContradicted);
   EXPECT_FALSE(pairs[victim].success);
   EXPECT_TRUE(pairs[victim].criterion);
-  // Every pair of the two triangles through the victim loses (a contradiction
-  // outweighs a corroboration: the bad pair could be any of the three); the
-  // rest of the scan is untouched.
+  // Both triangles through the victim fail. Each blames the pairs no closing
+  // triangle vouches for: the victim and the skip pair beside it. The two
+  // adjacent neighbours close their other triangles and keep their
+  // corroboration; the rest of the scan is untouched.
   size_t contradicted = 0;
   for (size_t k = 0; k < pairs.size(); ++k) {
-    if (touches(pairs[k], pairs[victim])) {
+    if (touches(pairs[k], pairs[victim]) && (k == victim || pairs[k].step == 2)) {
       EXPECT_EQ(pairs[k].consistency, Consistency::kContradicted) << pairs[k].i << "-" << pairs[k].j;
       ++contradicted;
     } else {
       EXPECT_EQ(pairs[k].consistency, before[k].consistency) << pairs[k].i << "-" << pairs[k].j;
     }
   }
-  EXPECT_EQ(contradicted, 5u);
+  EXPECT_EQ(contradicted, 3u);
   // Without the check the wrong pair would count.
   o.require_consistency = false;
   ApplyRowConsistency(scan, rows, o, pairs);
