@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <limits>
 #include <optional>
 #include <vector>
 
@@ -402,12 +401,18 @@ double PredictedErrorOf(const Eigen::Matrix<double, 6, 6>& cov, double cx, doubl
   return 2.0 * std::sqrt(worst);
 }
 
+// H^-1 of the final normal equations; nullopt when they are degenerate.
+std::optional<Eigen::Matrix<double, 6, 6>> InverseNormal(const Eigen::Matrix<double, 6, 6>& H) {
+  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
+  if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) return std::nullopt;
+  return ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+}
+
 // The textbook figure: sigma^2 H^-1 with the weighted residual variance.
 double TextbookPredictedError(const Eigen::Matrix<double, 6, 6>& H, double sigma2, double cx, double cy, int w,
                               int h) {
-  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
-  if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) return 1e9;
-  return PredictedErrorOf(sigma2 * ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity()), cx, cy, w, h);
+  const auto hinv = InverseNormal(H);
+  return hinv ? PredictedErrorOf(sigma2 * *hinv, cx, cy, w, h) : 1e9;
 }
 
 // How far the estimate may be off anywhere on the frame: the cluster-robust
@@ -420,8 +425,8 @@ double TextbookPredictedError(const Eigen::Matrix<double, 6, 6>& H, double sigma
 // right BeesBook pairs, and blind to the pairs the bees pulled (see
 // max_predicted_error_px). Clusters are `cluster_px` squares of the template.
 double SandwichPredictedError(const Samples& s, const Eigen::Matrix<double, 6, 6>& H, int cluster_px, int w, int h) {
-  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
-  if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) return 1e9;
+  const auto hinv = InverseNormal(H);
+  if (!hinv) return 1e9;
   const int per = std::max(1, cluster_px / std::max(1, s.block_size));
   const int cx_n = (s.blocks_x + per - 1) / per;
   const int cy_n = (s.blocks_y + per - 1) / per;
@@ -437,8 +442,7 @@ double SandwichPredictedError(const Samples& s, const Eigen::Matrix<double, 6, 6
   }
   Eigen::Matrix<double, 6, 6> meat = Eigen::Matrix<double, 6, 6>::Zero();
   for (const auto& sc : score) meat += sc * sc.transpose();
-  const Eigen::Matrix<double, 6, 6> hinv = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
-  return PredictedErrorOf(hinv * meat * hinv, s.cx, s.cy, w, h);
+  return PredictedErrorOf(*hinv * meat * *hinv, s.cx, s.cy, w, h);
 }
 
 // Why the inputs cannot be registered ("" when they can).
@@ -486,7 +490,9 @@ std::optional<Affine2> GaussNewtonStep(const Eigen::Matrix<double, 6, 6>& H, con
 
 // The acceptance rule on a finished estimate: "" = success, else the first
 // test it fails.
-std::string Verdict(const KltResult& r, const KltOptions& options) {
+// The criterion's tests but the determination: "" = aligned
+// (KltResult::aligned), else the first it fails.
+std::string AlignmentFailure(const KltResult& r, const KltOptions& options) {
   if (!r.converged)
     return r.iterations >= options.max_iterations ? "no convergence within the iteration budget"
                                                   : "diverged (degenerate normal equations or left the overlap)";
@@ -494,9 +500,14 @@ std::string Verdict(const KltResult& r, const KltOptions& options) {
   if (!(r.e_grad < options.max_e_grad)) return "gradient error above threshold";
   if (r.inlier_share < options.min_inlier_share) return "too little of the overlap agrees (bees or a wrong match)";
   if (1.0 - r.changed_share < options.min_unchanged_share) return "too little unchanged comb in the overlap (bees)";
-  if (!(r.predicted_error_px <= options.max_predicted_error_px))
-    return "poorly determined (usable pixels too few or in one place)";
   return "";
+}
+
+std::string Verdict(const KltResult& r, const KltOptions& options) {
+  std::string why = AlignmentFailure(r, options);
+  if (why.empty() && !(r.predicted_error_px <= options.max_predicted_error_px))
+    why = "poorly determined (usable pixels too few or in one place)";
+  return why;
 }
 
 }  // namespace
@@ -615,9 +626,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
 
   result.failure = Verdict(result, options);
   result.success = result.failure.empty();
-  KltOptions any_determination = options;
-  any_determination.max_predicted_error_px = std::numeric_limits<double>::infinity();
-  result.aligned = result.success || Verdict(result, any_determination).empty();
+  result.aligned = result.success || AlignmentFailure(result, options).empty();
   return result;
 }
 
