@@ -127,6 +127,7 @@ bool SimOptions::IsValid(std::string* error) const {
   if (scan_id.empty()) c.Fail("scan_id must not be empty");
 
   c.Positive("comb.cell_mm", comb.cell_mm);
+  if (!std::isfinite(comb.offset_mm[0]) || !std::isfinite(comb.offset_mm[1])) c.Fail("comb.offset_mm must be finite");
   c.Open("comb.wall_mm", comb.wall_mm, 0, 0.5 * comb.cell_mm);
   c.Closed("comb.capped_fraction", comb.capped_fraction, 0, 1);
   c.Closed("comb.honey_fraction", comb.honey_fraction, 0, 1);

@@ -58,6 +58,11 @@ struct CombOptions {
   double margin_mm = 20;         // comb area extends this far past the scanned area; negative:
                                  // the scan overruns the comb and edge frames see the wooden frame
   double frame_bar_mm = 22;      // width of the wooden frame bars; past them the dark hive wall
+  // Where the comb lies against this scan's gantry zero: the comb point that
+  // a scan with offset 0 sees at world mm p is seen here at p + offset. Scans
+  // of one comb (same comb seed) with different offsets are the robot's
+  // repeated scans after the gantry re-homed.
+  std::array<double, 2> offset_mm = {0, 0};
 };
 
 struct BeeOptions {
@@ -120,7 +125,8 @@ struct AffineTruthOptions {
 };
 
 struct SimOptions {
-  uint64_t seed = 1;
+  uint64_t seed = 1;                  // bees, lighting, noise, odometry errors, camera affine
+  std::optional<uint64_t> comb_seed;  // the comb's cells and textures (default: seed)
   std::string scan_id = "sim-small";
   std::string robot = "sim";
   std::string side = "A";

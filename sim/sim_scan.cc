@@ -58,10 +58,10 @@ struct SimScan::Impl {
   explicit Impl(const SimOptions& o)
       : options(o),
         px_mm(o.gantry.pixel_size_um / 1000.0),
-        table(detail::Hash(o.seed, detail::kStreamTexture)),
+        table(detail::Hash(o.comb_seed.value_or(o.seed), detail::kStreamTexture)),
         gantry(o),
         comb_rect(CombRect(o, gantry)),
-        comb(o.comb, o.seed, &table, comb_rect, px_mm),
+        comb(o.comb, o.comb_seed.value_or(o.seed), &table, comb_rect, px_mm),
         bees(o.bees, o.seed, &table, comb_rect, px_mm) {
     const LightingOptions& l = o.lighting;
     const double base_angle = 2 * std::numbers::pi * detail::ToUnit(detail::Hash(o.seed, detail::kStreamRowLight));
@@ -195,7 +195,9 @@ cv::Mat SimScan::RenderView(const Affine2& pose, double time_s, size_t lighting_
   lighting_frame = std::min(lighting_frame, frame_count() - 1);
 
   // Canvas pixel (i, j) is image pixel (i - b, j - b).
-  const Affine2 canvas_to_mm = Affine2{m.px_mm, 0, 0, 0, m.px_mm, 0} * pose * Affine2::Translation(-b, -b);
+  // ... on the comb: world mm less the comb's offset.
+  const Affine2 canvas_to_mm = Affine2::Translation(-o.comb.offset_mm[0], -o.comb.offset_mm[1]) *
+                               Affine2{m.px_mm, 0, 0, 0, m.px_mm, 0} * pose * Affine2::Translation(-b, -b);
   Scratch& scratch = ThreadScratch();
   std::vector<float>& canvas = scratch.canvas;
   canvas.resize(static_cast<size_t>(W) * H);  // every pixel is written below

@@ -15,7 +15,8 @@ struct SimArgs {
   int rows = 0, cols = 0, width = 0, height = 0;
   double coverage = -1;
   double overlap_x = -1, blur = -1, noise = -1;
-  std::vector<double> dirty_patch;
+  std::vector<double> dirty_patch, comb_offset;
+  std::optional<uint64_t> comb_seed;
   std::optional<double> scale_error_x, scale_error_y;
   std::string robot, side;
   int threads = 0;
@@ -31,6 +32,11 @@ void Bind(CLI::App& c, SimArgs& a) {
   c.add_option("--cols", a.cols, "Override the preset's frames per row");
   c.add_option("--width", a.width, "Override the image width (px)");
   c.add_option("--height", a.height, "Override the image height (px)");
+  c.add_option("--comb-seed", a.comb_seed,
+               "Seed of the comb alone (default: --seed): scans with one comb seed and different seeds are repeated "
+               "scans of one comb with other bees, lighting and gantry errors");
+  c.add_option("--comb-offset-mm", a.comb_offset, "X Y: where the comb lies against the gantry's zero, mm (re-homing)")
+      ->expected(2);
   c.add_option("--coverage", a.coverage, "Bee coverage of the comb (0 = none, 1 = carpet)");
   c.add_option("--overlap-x", a.overlap_x, "Override the overlap of neighbours within a row (0..1)");
   c.add_option("--scale-error-x", a.scale_error_x,
@@ -61,6 +67,8 @@ int Run(const SimArgs& a) {
   if (a.width) o.gantry.width = a.width;
   if (a.height) o.gantry.height = a.height;
   if (a.coverage >= 0) o.bees.coverage = a.coverage;
+  o.comb_seed = a.comb_seed;
+  if (!a.comb_offset.empty()) o.comb.offset_mm = {a.comb_offset[0], a.comb_offset[1]};
   if (a.overlap_x >= 0) o.gantry.overlap_x = a.overlap_x;
   if (a.scale_error_x) o.odometry.scale_error_x = *a.scale_error_x;
   if (a.scale_error_y) o.odometry.scale_error_y = *a.scale_error_y;
