@@ -20,3 +20,7 @@ target_link_libraries(graph_bench PRIVATE combwatch_bench_graph combwatch_proces
 
 # 3D scant-overlap registration against PCL (optional peer; docs/register3d.md).
 add_subdirectory(register3d)
+
+# The clear-comb figures of a flat mosaic layer: bee share, PSNR, seam visibility (docs/mosaic.md).
+add_executable(mosaic_metrics mosaic_metrics.cc)
+target_link_libraries(mosaic_metrics PRIVATE combwatch_core)

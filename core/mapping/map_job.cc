@@ -150,6 +150,11 @@ nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptio
   nlohmann::json j;
   j["format"] = kMapFormat;
   j["scan_id"] = scan.meta.scan_id;
+  {
+    std::error_code ec;
+    const std::filesystem::path dir = std::filesystem::absolute(scan.dir, ec);
+    j["scan_dir"] = (ec ? scan.dir : dir).lexically_normal().string();  // where `combwatch fuse` finds the frames
+  }
   j["frames"] = scan.frames.size();
   j["nodes"] = r.graph.node_frame.size();
   j["rows"] = r.graph.rows.rows.size();

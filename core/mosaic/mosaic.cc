@@ -1,5 +1,6 @@
 #include "core/mosaic/mosaic.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cerrno>
 #include <cmath>
@@ -12,6 +13,7 @@
 #include <system_error>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <vips/vips.h>
 
 #include "core/io/atomic_file.h"
@@ -171,6 +173,9 @@ bool MosaicOptions::IsValid(std::string* error) const {
   if (max_canvas_side_px < 1 || max_canvas_side_px > VIPS_MAX_COORD)
     return fail("max_canvas_side_px must be in 1.." + std::to_string(VIPS_MAX_COORD));
   if (max_canvas_pixels < 1) return fail("max_canvas_pixels must be positive");
+  if (!(feather_share > 0 && feather_share <= 0.5))
+    return fail("feather_share must be in (0, 0.5], got " + std::to_string(feather_share));
+  if (composite_band_bytes < (1 << 20)) return fail("composite_band_bytes must be at least 1 MiB");
   if (write_page && viewer_dir.empty()) return fail("write_page needs viewer_dir (the OpenSeadragon build)");
   return true;
 }
@@ -291,6 +296,93 @@ Result<MosaicReport> WriteMosaic(const Scan& scan, const std::vector<MosaicLayer
     if (Status st = MoveIntoPlace(staging, out_dir, name); !st.ok()) return st.error();
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return report;
+}
+
+Result<std::vector<MosaicBlend>> ParseMosaicBlends(const std::string& list) {
+  std::vector<MosaicBlend> out;
+  std::string word;
+  for (size_t i = 0; i <= list.size(); ++i) {
+    if (i < list.size() && list[i] != ',') {
+      word += list[i];
+      continue;
+    }
+    MosaicBlend b;
+    if (!ParseEnum(word, &b)) return Error{"mosaic layer '" + word + "' is not " + EnumNameList<MosaicBlend>()};
+    if (std::find(out.begin(), out.end(), b) == out.end()) out.push_back(b);
+    word.clear();
+  }
+  return out;
+}
+
+Result<std::vector<MosaicLayer>> PoseSetLayers(const Scan& scan, const std::vector<std::optional<Affine2>>& poses,
+                                               const std::vector<MosaicBlend>& blends, const std::string& plain_name,
+                                               const std::string& plain_label, const PhotometryOptions& photometry_options,
+                                               std::vector<ScanIssue>* issues,
+                                               std::shared_ptr<const Photometry>* photometry) {
+  std::shared_ptr<const Photometry> model;
+  for (const MosaicBlend blend : blends) {
+    if (blend == MosaicBlend::kPlain || blend == MosaicBlend::kPlainHeat || model) continue;
+    auto estimate = EstimatePhotometry(scan, poses, photometry_options, issues);
+    if (!estimate.ok()) return estimate.error();
+    model = std::make_shared<const Photometry>(std::move(*estimate));
+  }
+  if (photometry) *photometry = model;
+  std::vector<MosaicLayer> layers;
+  for (const MosaicBlend blend : blends) {
+    MosaicLayer layer;
+    layer.name = blend == MosaicBlend::kPlain ? plain_name : NameOf(blend);
+    layer.label = blend == MosaicBlend::kPlain ? plain_label : NameOf(blend);
+    if (blend == MosaicBlend::kBeeFree) layer.label = "bee-free";
+    if (blend == MosaicBlend::kViews) layer.label = "bee-free views";
+    layer.poses = poses;
+    layer.blend = blend;
+    layer.photometry = model;
+    layers.push_back(std::move(layer));
+  }
+  return layers;
+}
+
+Result<FlatMosaic> WriteMosaicPng(const Scan& scan, const MosaicLayer& layer, const MosaicOptions& options,
+                                  const fs::path& png) {
+  std::string why;
+  if (!options.IsValid(&why)) return Error{"mosaic: " + why};
+  if (Status st = CheckLayers(scan, {layer}); !st.ok()) return st.error();
+  auto canvas = PlanCanvas(scan, {layer}, options);
+  if (!canvas.ok()) return canvas.error();
+  constexpr int64_t kMaxFlatPixels = int64_t(1) << 31;  // what one cv::Mat and one PNG can hold
+  if (int64_t(canvas->width) * canvas->height > kMaxFlatPixels)
+    return Error{"mosaic: the " + std::to_string(canvas->width) + " x " + std::to_string(canvas->height) +
+                 " px canvas does not fit one PNG; use the Deep Zoom output or a smaller --scale"};
+  cv::Mat image(canvas->height, canvas->width, CV_8UC1);
+  auto render = RenderLayer(scan, layer, *canvas, options, [&](int y, const cv::Mat& band) -> Status {
+    band.copyTo(image(cv::Rect(0, y, band.cols, band.rows)));
+    return Status::Ok();
+  });
+  if (!render.ok()) return render.error();
+  std::vector<uchar> bytes;
+  if (!cv::imencode(".png", image, bytes)) return Error::At(png.string(), 0, "cannot encode the PNG");
+  if (Status st = WriteFileAtomically(png, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+      !st.ok())
+    return st.error();
+  FlatMosaic out;
+  out.width = canvas->width;
+  out.height = canvas->height;
+  out.origin_x = canvas->origin_x;
+  out.origin_y = canvas->origin_y;
+  out.pixel_size = 1.0 / canvas->scale;
+  out.frames = render->frames_drawn;
+  out.issues = std::move(render->issues);
+  const nlohmann::json sidecar = {{"format", "combwatch-mosaic-png/1"},
+                                  {"layer", layer.name},
+                                  {"blend", NameOf(layer.blend)},
+                                  {"width", out.width},
+                                  {"height", out.height},
+                                  {"origin", {out.origin_x, out.origin_y}},
+                                  {"pixel_size", {out.pixel_size, out.pixel_size}}};
+  fs::path json = png;
+  json += ".json";
+  if (Status st = WriteFileAtomically(json, sidecar.dump(1) + "\n"); !st.ok()) return st.error();
+  return out;
 }
 
 }  // namespace combwatch

@@ -40,11 +40,14 @@
 #include <cstddef>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "core/affine.h"
+#include "core/enum_names.h"
+#include "core/mosaic/photometry.h"
 #include "core/result.h"
 #include "core/scan/scan.h"
 
@@ -59,6 +62,8 @@ struct MosaicOptions {
   int band_height_px = 2048;    // rows of the output rendered at once
   int background = 0;           // grey level of canvas no frame covers, 0..255
   int threads = 1;              // frames decoded in parallel within a band
+  double feather_share = 0.08;  // seamless: fade-in width over the frame's shorter side, (0, 0.5]
+  int64_t composite_band_bytes = 256ll << 20;  // beefree / views: the reservoir of a band at most this
   int64_t max_canvas_side_px = 1'000'000;      // larger means a runaway pose, not a comb
   int64_t max_canvas_pixels = 16'000'000'000;  // bytes of the temporary file of one layer
   bool write_page = true;                      // index.html + openseadragon/ (needs viewer_dir)
@@ -66,10 +71,54 @@ struct MosaicOptions {
   bool IsValid(std::string* error) const;
 };
 
+// How the frames that cover an output pixel make it.
+//   plain:    the last frame in capture order, raw grey levels (every pixel
+//             one camera pixel; seams and bees as the camera saw them).
+//   seamless: photometrically corrected frames (`photometry`), later on top
+//             with a feathered edge: a frame fades in over
+//             MosaicOptions::feather_share of its shorter side, so a seam is
+//             a smooth transition and not a step. Geometry is the plain
+//             layer's; no pixel moves.
+//   beefree:  corrected frames; per output pixel a reservoir of up to
+//             kBeeFreeSlots views, drawn uniformly (deterministically) among
+//             the views that show comb: views whose heatmap says bee (heat >
+//             0.2) enter only where no view shows comb. The pixel is the
+//             median of the reservoir: a bee that moves, seen in fewer than
+//             half the kept views, is gone; without heatmaps this median is
+//             the whole test.
+//   views:    per output pixel, the number of views that showed comb (heat
+//             <= 0.2, or every view without heatmaps), 32 grey levels a view
+//             (8 or more: white). 0 under a covered pixel means every view
+//             saw a bee there: the bee-free layer shows a bee.
+//   plain-heat / beefree-heat: the heatmap value carried by the view each
+//             layer chose (0 without heatmaps): how much bee a layer shows,
+//             as the detector (or the simulator's truth) sees it.
+enum class MosaicBlend { kPlain, kSeamless, kBeeFree, kViews, kPlainHeat, kBeeFreeHeat };
+inline constexpr EnumName<MosaicBlend> kMosaicBlendNames[] = {
+    {MosaicBlend::kPlain, "plain"},          {MosaicBlend::kSeamless, "seamless"},
+    {MosaicBlend::kBeeFree, "beefree"},      {MosaicBlend::kViews, "views"},
+    {MosaicBlend::kPlainHeat, "plain-heat"}, {MosaicBlend::kBeeFreeHeat, "beefree-heat"}};
+constexpr std::span<const EnumName<MosaicBlend>> EnumNames(MosaicBlend) { return kMosaicBlendNames; }
+inline constexpr int kBeeFreeSlots = 5;
+// "plain,seamless,beefree" -> the blends in that order, each once; an error naming a word that is not a blend.
+Result<std::vector<MosaicBlend>> ParseMosaicBlends(const std::string& list);
+
 struct MosaicLayer {
   std::string name;   // file stem and label: "mosaic" (optimised), "odometry"
   std::string label;  // shown in the page
   std::vector<std::optional<Affine2>> poses;  // parallel to scan.frames
+  MosaicBlend blend = MosaicBlend::kPlain;
+  // Grey-level model of seamless / beefree / views (null: raw levels).
+  std::shared_ptr<const Photometry> photometry;
+  // Further scans of the same comb drawn into the same layer after the
+  // scan's own frames (`combwatch fuse`): their poses are in this layer's
+  // world, their frames the size of the scan's.
+  struct Part {
+    std::shared_ptr<const Scan> scan;
+    std::vector<std::optional<Affine2>> poses;  // parallel to scan->frames
+    std::shared_ptr<const Photometry> photometry;
+  };
+  std::vector<Part> more;
 };
 
 struct MosaicReport {
@@ -98,6 +147,31 @@ struct MosaicPreview {
 // nullopt when `dir` has no preview.png + preview.json (an older map, or
 // none); an Error naming the file when preview.json is malformed.
 Result<std::optional<MosaicPreview>> ReadMosaicPreview(const std::filesystem::path& dir);
+
+// The layers of one pose set, one per blend: plain is named `plain_name`
+// (labelled `plain_label`), the others by their blend's name. The photometry
+// is estimated once (EstimatePhotometry, under these poses) when a blend
+// needs it; its unreadable frames go to `issues` (may be null). `photometry`
+// (may be null) receives it.
+Result<std::vector<MosaicLayer>> PoseSetLayers(const Scan& scan, const std::vector<std::optional<Affine2>>& poses,
+                                               const std::vector<MosaicBlend>& blends, const std::string& plain_name,
+                                               const std::string& plain_label, const PhotometryOptions& photometry_options,
+                                               std::vector<ScanIssue>* issues,
+                                               std::shared_ptr<const Photometry>* photometry = nullptr);
+
+// One layer as a single 8-bit PNG at the canvas of `layer` alone (the whole
+// image in memory: for scans whose mosaic fits), with `png` + ".json" beside
+// it: {"format": "combwatch-mosaic-png/1", "layer", "blend", "width",
+// "height", "origin": world px of the centre of pixel (0, 0), "pixel_size":
+// world px per pixel [x, y]}. Written to temporary names and renamed.
+struct FlatMosaic {
+  int width = 0, height = 0;
+  double origin_x = 0, origin_y = 0, pixel_size = 1;
+  size_t frames = 0;
+  std::vector<ScanIssue> issues;
+};
+Result<FlatMosaic> WriteMosaicPng(const Scan& scan, const MosaicLayer& layer, const MosaicOptions& options,
+                                  const std::filesystem::path& png);
 
 Result<MosaicReport> WriteMosaic(const Scan& scan, const std::vector<MosaicLayer>& layers,
                                  const MosaicOptions& options, const std::filesystem::path& out_dir,

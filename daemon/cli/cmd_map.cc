@@ -35,6 +35,7 @@ struct MapArgs {
   double lambda_aff = GraphOptions{}.lambda_aff, odometry_sigma_px = GraphOptions{}.odometry_sigma_px,
          odometry_step_sigma_px = GraphOptions{}.odometry_step_sigma_px;
   std::string weights = "none";
+  std::string mosaic_layers = "plain,seamless,beefree,views";
   bool no_recovery = false, no_mosaic = false, quiet = false;
   // --backend slurm
   std::string backend = "local";
@@ -66,6 +67,10 @@ void BindMapOptions(CLI::App& c, MapArgs& a) {
   c.add_option("--cache-frames", a.cache_frames, "Prepared frames kept in memory (LRU)")->capture_default_str();
   c.add_flag("--no-recovery", a.no_recovery, "Do not try to recover inter-row pairs the KLT lost");
   c.add_flag("--no-mosaic", a.no_mosaic, "Do not write the Deep Zoom mosaic");
+  c.add_option("--mosaic-layers", a.mosaic_layers,
+               "Layers of the optimised poses in the mosaic (plain is 'mosaic'; 'odometry' is always added): "
+               "plain, seamless, beefree, views, plain-heat, beefree-heat")
+      ->capture_default_str();
 }
 
 void Bind(CLI::App& c, MapArgs& a) {
@@ -96,7 +101,7 @@ nlohmann::json MapOptionsJson(const MapArgs& a) {
           {"odometry_sigma_px", a.odometry_sigma_px}, {"odometry_step_sigma_px", a.odometry_step_sigma_px},
           {"consistency_neighbours", a.consistency_neighbours}, {"solver_threads", a.solver_threads},
           {"recovery", !a.no_recovery},             {"mosaic", !a.no_mosaic},
-          {"cache_frames", a.cache_frames}};
+          {"cache_frames", a.cache_frames}, {"mosaic_layers", a.mosaic_layers}};
 }
 
 Status MapOptionsFromJson(const nlohmann::json& j, MapArgs* a) {
@@ -112,6 +117,7 @@ Status MapOptionsFromJson(const nlohmann::json& j, MapArgs* a) {
     a->no_recovery = !j.at("recovery").get<bool>();
     a->no_mosaic = !j.at("mosaic").get<bool>();
     a->cache_frames = j.at("cache_frames").get<int>();
+    a->mosaic_layers = j.value("mosaic_layers", a->mosaic_layers);  // older job folders have none
   } catch (const nlohmann::json::exception& e) {
     return Error{std::string("map options: ") + e.what()};
   }
@@ -148,18 +154,30 @@ int WriteMap(const Scan& scan, const MapResult& r, const MapJobOptions& o, const
   // The mosaic: optimised and odometry-only layers, later frames on top.
   std::optional<MosaicReport> mosaic;
   if (!a.no_mosaic) {
-    MosaicLayer optimised{"mosaic", "optimised", std::vector<std::optional<Affine2>>(scan.frames.size())};
-    MosaicLayer odometry{"odometry", "odometry only", std::vector<std::optional<Affine2>>(scan.frames.size())};
+    std::vector<std::optional<Affine2>> optimised(scan.frames.size()), odometry(scan.frames.size());
     for (size_t n = 0; n < r.graph.node_frame.size(); ++n) {
-      optimised.poses[r.graph.node_frame[n]] = r.solution.poses[n];
-      odometry.poses[r.graph.node_frame[n]] = r.graph.odometry[n];
+      optimised[r.graph.node_frame[n]] = r.solution.poses[n];
+      odometry[r.graph.node_frame[n]] = r.graph.odometry[n];
     }
+    auto blends = ParseMosaicBlends(a.mosaic_layers);
+    if (!blends.ok()) return Fail("--mosaic-layers: " + blends.error().message);
+    PhotometryOptions photometry;
+    photometry.threads = std::max(1, a.threads);
+    std::vector<ScanIssue> photometry_issues;
+    auto layers = PoseSetLayers(scan, optimised, *blends, "mosaic", "optimised", photometry, &photometry_issues);
+    if (!layers.ok()) return Fail("mosaic: " + layers.error().message);
+    MosaicLayer odometry_layer;
+    odometry_layer.name = "odometry";
+    odometry_layer.label = "odometry only";
+    odometry_layer.poses = std::move(odometry);
+    layers->push_back(std::move(odometry_layer));
+    PrintIssues(photometry_issues);
     MosaicOptions mo;
     auto viewer = FindViewerDir();
     if (viewer.ok()) mo.viewer_dir = *viewer;
     else mo.write_page = false;  // the tiles still get written; the page needs the viewer
     ProgressBar mosaic_bar("mosaic", a.quiet);
-    auto m = WriteMosaic(scan, {optimised, odometry}, mo, out, [&](size_t d, size_t t) { mosaic_bar(d, t); });
+    auto m = WriteMosaic(scan, *layers, mo, out, [&](size_t d, size_t t) { mosaic_bar(d, t); });
     if (!m.ok()) return Fail("mosaic: " + m.error().message);
     mosaic = *m;
     if (!viewer.ok()) std::fprintf(stderr, "combwatch: no index.html: %s\n", viewer.error().message.c_str());

@@ -49,6 +49,14 @@ cv::Mat RandomImage(uint32_t seed, int depth = CV_8U) {
 cv::Mat Constant(int value) { return cv::Mat(kH, kW, CV_8UC1, cv::Scalar(value)); }
 
 // The whole canvas of one layer, assembled from the bands.
+MosaicLayer Layer(const std::string& name, const std::string& label, std::vector<std::optional<Affine2>> poses) {
+  MosaicLayer layer;
+  layer.name = name;
+  layer.label = label;
+  layer.poses = std::move(poses);
+  return layer;
+}
+
 cv::Mat Render(const Scan& scan, const MosaicLayer& layer, const MosaicOptions& o, MosaicCanvas* canvas_out = nullptr,
                LayerRender* render_out = nullptr) {
   auto canvas = PlanCanvas(scan, {layer}, o);
@@ -81,7 +89,7 @@ TEST(MosaicRender, FrameAtKnownPoseLandsOnItsPixels) {
   const cv::Mat a = RandomImage(1), b = RandomImage(2);
   const Scan scan = MakeScan(dir, {a, b});
   // Frame 1 sits 100 px right, 30 px down of frame 0; the canvas starts at frame 0.
-  const MosaicLayer layer{"mosaic", "", {Affine2::Translation(-20, 5), Affine2::Translation(80, 35)}};
+  const MosaicLayer layer = Layer("mosaic", "", {Affine2::Translation(-20, 5), Affine2::Translation(80, 35)});
   MosaicCanvas canvas;
   LayerRender render;
   const cv::Mat m = Render(scan, layer, NoPage(), &canvas, &render);
@@ -106,7 +114,7 @@ TEST(MosaicRender, RotatedPoseMapsEachPixel) {
   const cv::Mat a = RandomImage(3);
   const Scan scan = MakeScan(dir, {a});
   // 90 degrees: frame pixel (u, v) -> world (-v + 10, u + 20).
-  const MosaicLayer layer{"mosaic", "", {Affine2{0, -1, 10, 1, 0, 20}}};
+  const MosaicLayer layer = Layer("mosaic", "", {Affine2{0, -1, 10, 1, 0, 20}});
   MosaicCanvas canvas;
   const cv::Mat m = Render(scan, layer, NoPage(), &canvas);
   ASSERT_EQ(m.cols, kH);
@@ -125,7 +133,7 @@ TEST(MosaicRender, SubpixelPoseInterpolates) {
     for (int u = 0; u < kW; ++u) a.at<uchar>(v, u) = uchar(3 * u);  // a ramp along u
   const Scan scan = MakeScan(dir, {Constant(0), a});
   // Frame 1 half a pixel right of an integer position: output x sees u = x - 10.5.
-  const MosaicLayer layer{"mosaic", "", {Affine2::Translation(0, 0), Affine2::Translation(10.5, 0)}};
+  const MosaicLayer layer = Layer("mosaic", "", {Affine2::Translation(0, 0), Affine2::Translation(10.5, 0)});
   const cv::Mat m = Render(scan, layer, NoPage());
   for (int x = 12; x < 10 + kW - 2; ++x) EXPECT_NEAR(m.at<uchar>(20, x), 3 * (x - 10.5), 1.0) << x;
 }
@@ -134,8 +142,8 @@ TEST(MosaicRender, LaterFramesOnTop) {
   const auto dir = testing::TempDir("mosaic-order");
   const Scan scan = MakeScan(dir, {Constant(50), Constant(200), Constant(120)});
   // 0 and 1 overlap by half a frame; 2 lies under both, drawn last.
-  const MosaicLayer layer{"mosaic", "", {Affine2::Translation(0, 0), Affine2::Translation(32, 0),
-                                         Affine2::Translation(16, 10)}};
+  const MosaicLayer layer = Layer("mosaic", "", {Affine2::Translation(0, 0), Affine2::Translation(32, 0),
+                                         Affine2::Translation(16, 10)});
   const cv::Mat m = Render(scan, layer, NoPage());
   EXPECT_EQ(m.at<uchar>(5, 40), 200);   // 1 over 0
   EXPECT_EQ(m.at<uchar>(5, 5), 50);     // only 0
@@ -146,7 +154,7 @@ TEST(MosaicRender, LaterFramesOnTop) {
 TEST(MosaicRender, BandsDoNotShow) {
   const auto dir = testing::TempDir("mosaic-bands");
   std::vector<cv::Mat> images;
-  MosaicLayer layer{"mosaic", "", {}};
+  MosaicLayer layer = Layer("mosaic", "", {});
   for (int i = 0; i < 12; ++i) {
     images.push_back(RandomImage(10 + i));
     layer.poses.push_back(Affine2{1.0, 0.01 * (i % 3), 37.25 * (i % 4), -0.01, 1.0, 29.5 * (i / 4)});
@@ -165,7 +173,7 @@ TEST(MosaicRender, BandsDoNotShow) {
 TEST(MosaicRender, ScaleShrinksAndSixteenBitIsShown) {
   const auto dir = testing::TempDir("mosaic-scale");
   const Scan scan = MakeScan(dir, {cv::Mat(kH, kW, CV_16UC1, cv::Scalar(257 * 90)), Constant(180)});
-  const MosaicLayer layer{"mosaic", "", {Affine2::Translation(0, 0), Affine2::Translation(128, 0)}};
+  const MosaicLayer layer = Layer("mosaic", "", {Affine2::Translation(0, 0), Affine2::Translation(128, 0)});
   MosaicOptions o = NoPage();
   o.scale = 0.25;
   const cv::Mat m = Render(scan, layer, o);
@@ -180,7 +188,7 @@ TEST(MosaicRender, UnreadableFramesAreReportedAndLeftOut) {
   const auto dir = testing::TempDir("mosaic-missing");
   Scan scan = MakeScan(dir, {Constant(10), cv::Mat(), Constant(30), Constant(40)});
   std::ofstream(dir / "frames" / "frame_2.png", std::ios::trunc) << "not a png";
-  MosaicLayer layer{"mosaic", "", {}};
+  MosaicLayer layer = Layer("mosaic", "", {});
   for (int i = 0; i < 4; ++i) layer.poses.push_back(Affine2::Translation(100 * i, 0));
   layer.poses[3] = Affine2{0, 0, 300, 0, 0, 0};  // singular
   MosaicOptions o = NoPage();
@@ -203,11 +211,11 @@ TEST(MosaicRender, UnreadableFramesAreReportedAndLeftOut) {
 TEST(MosaicRender, RunawayPoseIsAnError) {
   const auto dir = testing::TempDir("mosaic-runaway");
   const Scan scan = MakeScan(dir, {Constant(1), Constant(2)});
-  const MosaicLayer layer{"mosaic", "", {Affine2::Translation(0, 0), Affine2::Translation(3e7, 0)}};
+  const MosaicLayer layer = Layer("mosaic", "", {Affine2::Translation(0, 0), Affine2::Translation(3e7, 0)});
   auto canvas = PlanCanvas(scan, {layer}, NoPage());
   ASSERT_FALSE(canvas.ok());
   EXPECT_NE(canvas.error().message.find("frame 1 of layer 'mosaic'"), std::string::npos) << canvas.error().message;
-  const MosaicLayer none{"mosaic", "", {std::nullopt, std::nullopt}};
+  const MosaicLayer none = Layer("mosaic", "", {std::nullopt, std::nullopt});
   EXPECT_FALSE(PlanCanvas(scan, {none}, NoPage()).ok());
 }
 
@@ -245,7 +253,7 @@ std::string ReadAll(const fs::path& p) {
 TEST(WriteMosaic, WritesPyramidPreviewAndPage) {
   const auto dir = testing::TempDir("mosaic-write");
   std::vector<cv::Mat> images;
-  MosaicLayer optimised{"mosaic", "optimised <map>", {}}, odometry{"odometry", "odometry only", {}};
+  MosaicLayer optimised = Layer("mosaic", "optimised <map>", {}), odometry = Layer("odometry", "odometry only", {});
   for (int i = 0; i < 6; ++i) {
     images.push_back(Constant(40 * (i + 1)));
     optimised.poses.push_back(Affine2::Translation(50 * i, 0));
@@ -308,15 +316,15 @@ TEST(WriteMosaic, BadLayersAndViewerAreErrors) {
   const Scan scan = MakeScan(dir / "scan", {Constant(1)});
   MosaicOptions o;
   o.viewer_dir = dir / "no-viewer";
-  const MosaicLayer good{"mosaic", "", {Affine2::Translation(0, 0)}};
+  const MosaicLayer good = Layer("mosaic", "", {Affine2::Translation(0, 0)});
   auto r = WriteMosaic(scan, {good}, o, dir / "out");
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.error().message.find("openseadragon.min.js"), std::string::npos);
   o.write_page = false;
   EXPECT_FALSE(WriteMosaic(scan, {}, o, dir / "out").ok());
-  EXPECT_FALSE(WriteMosaic(scan, {MosaicLayer{"../x", "", {Affine2()}}}, o, dir / "out").ok());
+  EXPECT_FALSE(WriteMosaic(scan, {Layer("../x", "", {Affine2()})}, o, dir / "out").ok());
   EXPECT_FALSE(WriteMosaic(scan, {good, good}, o, dir / "out").ok());
-  EXPECT_FALSE(WriteMosaic(scan, {MosaicLayer{"mosaic", "", {}}}, o, dir / "out").ok());
+  EXPECT_FALSE(WriteMosaic(scan, {Layer("mosaic", "", {})}, o, dir / "out").ok());
   EXPECT_FALSE(fs::exists(dir / "out" / "mosaic.dzi"));
 }
 
