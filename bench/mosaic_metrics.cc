@@ -2,13 +2,16 @@
 // (`combwatch mosaic --layer L --png FILE`), for docs/mosaic.md and
 // bench/clear_comb.sh.
 //
-//   mosaic_metrics --png FILE [--heat HEAT.png] [--reference REF.png]
+//   mosaic_metrics --png FILE [--heat HEAT.png] [--views VIEWS.png] [--reference REF.png]
 //                  [--scan SCAN --poses POSES]
 //
 // --heat: the share of covered pixels whose heat (plain-heat / beefree-heat
 //   layer of the same poses) is above 0.2: how much of the picture shows a bee.
-// --reference: PSNR of FILE against REF (same canvas: the same poses; e.g. the
-//   seamless layer of the same scan rendered without bees) over the pixels both
+// --views: the share of covered pixels that no view showed as comb (a views
+//   layer of the same poses at 0): the floor of any composite's bee share.
+// --reference: PSNR of FILE against REF (e.g. the seamless layer of the same
+//   scan rendered without bees; canvases placed by their sidecars, so a fused
+//   layer compares with one scan's reference) over the pixels both
 //   cover, after the least-squares grey-level line that takes FILE to REF (the
 //   two photometric estimates may differ by a global gain and offset), and
 //   differs_share, the share of those pixels more than 30 grey levels off
@@ -40,7 +43,7 @@ constexpr double kDifferentLevels = 30;
 
 int Usage() {
   std::fprintf(stderr,
-               "usage: mosaic_metrics --png FILE [--heat HEAT.png] [--reference REF.png] [--scan SCAN --poses POSES]\n");
+               "usage: mosaic_metrics --png FILE [--heat HEAT.png] [--views VIEWS.png] [--reference REF.png] [--scan SCAN --poses POSES]\n");
   return 2;
 }
 
@@ -75,7 +78,7 @@ cv::Mat Owners(const Scan& scan, const PoseTable& poses, const nlohmann::json& s
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string png, heat, reference, scan_dir, poses_path;
+  std::string png, heat, views, reference, scan_dir, poses_path;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -85,6 +88,7 @@ int main(int argc, char** argv) {
     if (a == "--png") png = next();
     else if (a == "--heat") heat = next();
     else if (a == "--reference") reference = next();
+    else if (a == "--views") views = next();
     else if (a == "--scan") scan_dir = next();
     else if (a == "--poses") poses_path = next();
     else return Usage();
@@ -105,16 +109,38 @@ int main(int argc, char** argv) {
       }
     std::printf(" bee_share=%.5f", covered ? double(bee) / covered : 0.0);
   }
+  if (!views.empty()) {
+    const cv::Mat v = Read(views);
+    size_t covered = 0, none = 0;
+    for (int y = 0; y < v.rows && y < image.rows; ++y)
+      for (int x = 0; x < v.cols && x < image.cols; ++x) {
+        if (image.at<uint8_t>(y, x) == 0) continue;
+        ++covered;
+        if (v.at<uint8_t>(y, x) == 0) ++none;
+      }
+    std::printf(" no_clear_view_share=%.5f", covered ? double(none) / covered : 0.0);
+  }
   if (!reference.empty()) {
     const cv::Mat r = Read(reference);
-    if (r.size() != image.size()) {
-      std::fprintf(stderr, "mosaic_metrics: %s and %s differ in size\n", png.c_str(), reference.c_str());
-      return 1;
+    // Two canvases of one world (a fused layer is larger than one scan's):
+    // reference pixel (x, y) is image pixel (x + dx, y + dy) by the sidecars.
+    int dx = 0, dy = 0;
+    {
+      std::ifstream a(png + ".json"), b(reference + ".json");
+      if (a && b) {
+        const auto ja = nlohmann::json::parse(a), jb = nlohmann::json::parse(b);
+        dx = int(std::lround(jb["origin"][0].get<double>() - ja["origin"][0].get<double>()));
+        dy = int(std::lround(jb["origin"][1].get<double>() - ja["origin"][1].get<double>()));
+      }
     }
+    auto at = [&](int y, int x) -> double {
+      const int yy = y + dy, xx = x + dx;
+      return yy < 0 || xx < 0 || yy >= image.rows || xx >= image.cols ? 0.0 : image.at<uint8_t>(yy, xx);
+    };
     double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
     for (int y = 0; y < r.rows; ++y)
       for (int x = 0; x < r.cols; ++x) {
-        const double a = image.at<uint8_t>(y, x), b = r.at<uint8_t>(y, x);
+        const double a = at(y, x), b = r.at<uint8_t>(y, x);
         if (a == 0 || b == 0) continue;
         n += 1, sx += a, sy += b, sxx += a * a, sxy += a * b;
       }
@@ -123,7 +149,7 @@ int main(int argc, char** argv) {
     double se = 0, off = 0;
     for (int y = 0; y < r.rows; ++y)
       for (int x = 0; x < r.cols; ++x) {
-        const double a = image.at<uint8_t>(y, x), b = r.at<uint8_t>(y, x);
+        const double a = at(y, x), b = r.at<uint8_t>(y, x);
         if (a == 0 || b == 0) continue;
         const double e = slope * a + icpt - b;
         se += e * e;

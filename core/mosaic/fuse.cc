@@ -21,6 +21,8 @@ constexpr double kPhaseHighPassSigma = 4.0;
 // Covered pixels this close (mosaic px) to uncovered canvas do not count:
 // the mosaic's outline is not comb.
 constexpr int kEdgeErodePx = 3;
+// Fewer overlap samples than this fit no grey line.
+constexpr size_t kMinGreySamples = 100;
 
 struct LowRes {
   cv::Mat image;    // CV_8UC1, 0 where no frame is
@@ -207,27 +209,60 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
     }
     f.registered = true;
     f.to_first = canvas0_to_world * r.T * WorldToCanvas(low[m].canvas);
-    // Grey line over the registered overlap.
+    // Grey lines over the registered overlap: one for the whole map, then one
+    // per frame over its footprint (the lighting of a scan differs between
+    // its rows and across a frame), where the footprint has enough samples.
     const Affine2 back = r.T.Inverse();  // I0 px -> Im px
+    auto collect = [&](const cv::Rect& box, int stride, std::vector<std::pair<float, float>>* samples) {
+      for (int y = box.y; y < box.y + box.height; y += stride)
+        for (int x = box.x; x < box.x + box.width; x += stride) {
+          if (!low[0].covered.at<uint8_t>(y, x)) continue;
+          double u, v;
+          back.Apply(x, y, &u, &v);
+          const int iu = int(std::lround(u)), iv = int(std::lround(v));
+          if (iu < 0 || iv < 0 || iu >= low[m].image.cols || iv >= low[m].image.rows) continue;
+          if (!low[m].covered.at<uint8_t>(iv, iu)) continue;
+          samples->emplace_back(float(low[0].image.at<uint8_t>(y, x)), float(low[m].image.at<uint8_t>(iv, iu)));
+        }
+    };
+    const cv::Rect whole(0, 0, low[0].image.cols, low[0].image.rows);
     std::vector<std::pair<float, float>> samples;
-    const int stride = std::max(1, int(std::sqrt(double(low[0].image.total()) / 200000.0)));
-    for (int y = 0; y < low[0].image.rows; y += stride)
-      for (int x = 0; x < low[0].image.cols; x += stride) {
-        if (!low[0].covered.at<uint8_t>(y, x)) continue;
-        double u, v;
-        back.Apply(x, y, &u, &v);
-        const int iu = int(std::lround(u)), iv = int(std::lround(v));
-        if (iu < 0 || iv < 0 || iu >= low[m].image.cols || iv >= low[m].image.rows) continue;
-        if (!low[m].covered.at<uint8_t>(iv, iu)) continue;
-        samples.emplace_back(float(low[0].image.at<uint8_t>(y, x)), float(low[m].image.at<uint8_t>(iv, iu)));
-      }
-    if (samples.size() >= 100) {
-      GreyLine(samples, &f.grey_gain, &f.grey_offset, &f.residual_grey);
-      auto folded = std::make_shared<Photometry>(*photometry[m]);
-      folded->out_gain = f.grey_gain * folded->out_gain;
-      folded->out_offset = f.grey_gain * folded->out_offset + f.grey_offset;
-      f.photometry = folded;
+    collect(whole, std::max(1, int(std::sqrt(double(low[0].image.total()) / 200000.0))), &samples);
+    if (samples.size() < kMinGreySamples) continue;
+    GreyLine(samples, &f.grey_gain, &f.grey_offset, &f.residual_grey);
+    auto folded = std::make_shared<Photometry>(*photometry[m]);
+    const Affine2 world_m_to_canvas0 = WorldToCanvas(low[0].canvas) * f.to_first;
+    const int fw = inputs[m].scan->meta.width, fh = inputs[m].scan->meta.height;
+    std::vector<double> residuals;
+    for (size_t k = 0; k < folded->frames.size(); ++k) {
+      Photometry::Frame& frame = folded->frames[k];
+      frame.out_scale = f.grey_gain, frame.out_shift = f.grey_offset;
+      if (!inputs[m].poses[k]) continue;
+      const Affine2 to_canvas = world_m_to_canvas0 * *inputs[m].poses[k];
+      double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+      for (const double u : {0.0, double(fw - 1)})
+        for (const double v : {0.0, double(fh - 1)}) {
+          double x, y;
+          to_canvas.Apply(u, v, &x, &y);
+          x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
+        }
+      const cv::Rect box = cv::Rect(cv::Point(int(std::floor(x0)), int(std::floor(y0))),
+                                    cv::Point(int(std::ceil(x1)) + 1, int(std::ceil(y1)) + 1)) & whole;
+      if (box.empty()) continue;
+      std::vector<std::pair<float, float>> local;
+      collect(box, std::max(1, int(std::sqrt(double(box.area()) / 4000.0))), &local);
+      if (local.size() < kMinGreySamples) continue;
+      double gain, offset, rms;
+      GreyLine(local, &gain, &offset, &rms);
+      if (!(gain > 0.5 && gain < 2)) continue;  // a footprint of one grey: keep the map's line
+      frame.out_scale = gain, frame.out_shift = offset;
+      residuals.push_back(rms);
     }
+    if (!residuals.empty()) {
+      std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2, residuals.end());
+      f.residual_grey_frames = residuals[residuals.size() / 2];
+    }
+    f.photometry = folded;
   }
   for (size_t m = 0; m < inputs.size(); ++m) {
     const FusedScan& f = result.scans[m];

@@ -13,8 +13,10 @@
 //     weight) from there: to_first takes world px of that map to world px of
 //     the first;
 //  3. the grey-level line that takes the map's corrected levels to the
-//     first's over the registered overlap (Huber IRLS), folded into the
-//     map's photometry, so the scans composite without a step.
+//     first's over the registered overlap (Huber IRLS), then one per frame
+//     over its footprint (lighting differs between a scan's rows and across
+//     a frame; the map's line where a footprint has too few samples), folded
+//     into the map's photometry, so the scans composite without a step.
 // A map that does not register (the KLT's criterion) is reported with the
 // reason and left out of the fused layers; it is never drawn at a guess.
 // The fused layers are the first scan's layer with the other scans as
@@ -60,7 +62,8 @@ struct FusedScan {
   double predicted_error_px = 0;  // 2 sigma anywhere on the registered mosaic, world px
   double overlap_share = 0;       // share of this map's mosaic inside the first's
   double grey_gain = 1, grey_offset = 0;  // this map's corrected levels -> the first's
-  double residual_grey = 0;       // robust RMS (1.4826 MAD) of the grey difference after both, levels
+  double residual_grey = 0;       // robust RMS (1.4826 MAD) of the grey difference after the map's line, levels
+  double residual_grey_frames = 0;  // the median over frames of the same after each frame's own line
   std::shared_ptr<const Photometry> photometry;  // with the grey line folded in
 };
 

@@ -257,7 +257,7 @@ cv::Mat Photometry::Correct(size_t k, const cv::Mat& raw) const {
   raw.convertTo(level, CV_32F, unit / f.gain, -f.offset / f.gain);
   if (!inverse_vignetting.empty() && inverse_vignetting.size() == raw.size()) level = level.mul(inverse_vignetting);
   cv::Mat out;
-  level.convertTo(out, CV_8U, out_gain, out_offset);
+  level.convertTo(out, CV_8U, f.out_scale * out_gain, f.out_scale * out_offset + f.out_shift);
   return out;
 }
 

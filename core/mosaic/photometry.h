@@ -47,6 +47,9 @@ struct Photometry {
   int width = 0, height = 0;  // frame size the model is for
   struct Frame {
     double gain = 1, offset = 0;
+    // A grey line after the common output line: another scan's frame matched
+    // to the reference mosaic it is fused into (FuseMaps); 1, 0 otherwise.
+    double out_scale = 1, out_shift = 0;
     bool estimated = false;  // had at least one overlap with samples
   };
   std::vector<Frame> frames;  // parallel to scan.frames

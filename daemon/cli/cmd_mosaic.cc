@@ -275,7 +275,8 @@ nlohmann::json FusedScanJson(const FusedScan& f) {
           {"predicted_error_px", f.predicted_error_px},
           {"overlap_share", f.overlap_share},
           {"grey", {{"gain", f.grey_gain}, {"offset", f.grey_offset}}},
-          {"residual_grey", f.residual_grey}};
+          {"residual_grey", f.residual_grey},
+          {"residual_grey_frames", f.residual_grey_frames}};
 }
 
 int RunFuse(const FuseArgs& a) {

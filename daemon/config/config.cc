@@ -348,6 +348,7 @@ const std::vector<Field>& Fields() {
         CW_FIELD(mapping, command),
         CW_FIELD(mapping, extra_args),
         CW_FIELD(mapping, nice),
+        CW_FIELD(mapping, fuse_last),
         CW_FIELD(mapping, partition),
         CW_FIELD(mapping, chunk),
         CW_FIELD(mapping, cpus_per_task),
@@ -638,6 +639,8 @@ void MappingProblems(const DaemonConfig& c, const AddProblem& add) {
     add("mapping.command", "must be an absolute path (or empty for the installed combwatch)" + Got(c.mapping.command));
   }
   if (c.mapping.nice < 0 || c.mapping.nice > 19) add("mapping.nice", "must be in 0..19" + Got(c.mapping.nice));
+  if (c.mapping.fuse_last != 0 && (c.mapping.fuse_last < 2 || c.mapping.fuse_last > 50))
+    add("mapping.fuse_last", "must be 0 (off) or in 2..50" + Got(c.mapping.fuse_last));
   for (const std::string& a : c.mapping.extra_args) {
     if (a.empty()) add("mapping.extra_args", "has an empty argument");
   }

@@ -336,6 +336,8 @@ void Daemon::StartMappingWorker() {
     wo.command = config_.mapping.command;
     wo.extra_args = config_.mapping.extra_args;
     wo.nice = config_.mapping.nice;
+    wo.fuse_last = config_.mapping.fuse_last;
+    wo.fused_root = maps_dir_.string();
     auto* hist = history_.get();
     auto* m = metrics_.get();
     mapping_ = std::make_unique<MappingWorker>(wo, *hist, history_mutex_, log_, [this, m](const MappingJob& job, bool ok) {

@@ -8,6 +8,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cstring>
 #include <filesystem>
@@ -103,6 +105,134 @@ void MappingQueueWorker::RecordOutcome(const MappingJob& job, bool ok, const std
   if (on_finished_) on_finished_(job, ok);
 }
 
+// Runs argv at idle priority (nice, SCHED_IDLE, idle I/O class) with its
+// output in log_path, until it exits or Stop() (SIGTERM, then SIGKILL after
+// the grace). True when it exited with 0 or 3 (done, with defects reported).
+bool MappingWorker::RunIdleChild(const std::vector<std::string>& args, const std::string& log_path,
+                                 const std::string& what, std::string* error) {
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  const pid_t pid = fork();
+  if (pid < 0) {
+    *error = std::string("fork: ") + std::strerror(errno);
+    return false;
+  }
+  if (pid == 0) {
+    // Child: idle priority, output to the log, default signal handling.
+    sigset_t none;
+    sigemptyset(&none);
+    sigprocmask(SIG_SETMASK, &none, nullptr);
+    (void)setpriority(PRIO_PROCESS, 0, options_.nice);
+    sched_param sp{};
+    (void)sched_setscheduler(0, SCHED_IDLE, &sp);
+    constexpr int kIoprioClassIdle = 3, kIoprioClassShift = 13, kIoprioWhoProcess = 1;
+    (void)syscall(SYS_ioprio_set, kIoprioWhoProcess, 0, kIoprioClassIdle << kIoprioClassShift);
+    const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0640);
+    if (fd >= 0) {
+      dup2(fd, 1);
+      dup2(fd, 2);
+    }
+    execv(argv[0], argv.data());
+    execvp(argv[0], argv.data());
+    _exit(127);
+  }
+  int status = 0;
+  std::optional<std::chrono::steady_clock::time_point> term_sent;
+  for (;;) {
+    const pid_t r = waitpid(pid, &status, WNOHANG);
+    if (r == pid) break;
+    if (r < 0 && errno != EINTR) break;
+    if (Stopping()) {
+      const auto now = std::chrono::steady_clock::now();
+      if (!term_sent) {
+        kill(pid, SIGTERM);
+        term_sent = now;
+      } else if (now - *term_sent > std::chrono::duration<double>(options_.stop_grace_seconds)) {
+        kill(pid, SIGKILL);
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  if (WIFEXITED(status) && (WEXITSTATUS(status) == 0 || WEXITSTATUS(status) == 3)) return true;
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 127) *error = args[0] + ": cannot execute";
+  else if (WIFEXITED(status)) *error = what + " exited with status " + std::to_string(WEXITSTATUS(status)) + " (see " + log_path + ")";
+  else *error = what + " killed by signal " + std::to_string(WTERMSIG(status));
+  return false;
+}
+
+// A folder name from robot and side: letters, digits, '-' and '_' only.
+std::string FusedFolderName(const std::string& robot, const std::string& side) {
+  std::string name = "fused-" + (robot.empty() ? std::string("robot") : robot) + "-" + (side.empty() ? std::string("side") : side);
+  for (char& c : name)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_')) c = '_';
+  return name;
+}
+
+void MappingWorker::UpdateFusedMap(const MappingJob& job) {
+  if (options_.fuse_last < 2 || options_.fused_root.empty()) return;
+  // The newest maps of this robot and side whose scans are still on disk, newest first.
+  std::vector<std::pair<std::string, std::string>> maps;  // map folder, scan folder
+  std::string robot, side;
+  {
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    auto rec = history_.FindScan(job.scan_id);
+    if (!rec.ok() || !*rec) return;
+    robot = (*rec)->robot;
+    side = (*rec)->side;
+    auto jobs = history_.Jobs();
+    if (!jobs.ok()) {
+      log_.Warn("mapping", "no fused map: the jobs are unreadable: " + jobs.error().message, job.scan_id);
+      return;
+    }
+    std::vector<MappingJob> done;
+    for (const auto& j : *jobs)
+      if (j.state == JobState::kDone || j.id == job.id) done.push_back(j);
+    std::sort(done.begin(), done.end(), [&](const MappingJob& x, const MappingJob& y) {
+      if ((x.id == job.id) != (y.id == job.id)) return x.id == job.id;  // this job first
+      return x.finished_ns > y.finished_ns;
+    });
+    std::error_code ec;
+    for (const auto& j : done) {
+      if (int(maps.size()) >= options_.fuse_last) break;
+      auto r = history_.FindScan(j.scan_id);
+      if (!r.ok() || !*r || (*r)->robot != robot || (*r)->side != side || (*r)->spool_dir.empty()) continue;
+      if (!fs::is_directory(j.output_dir, ec) || !fs::is_directory((*r)->spool_dir, ec)) continue;
+      maps.emplace_back(j.output_dir, (*r)->spool_dir);
+    }
+  }
+  if (maps.size() < 2) return;
+  const fs::path out = fs::path(options_.fused_root) / FusedFolderName(robot, side);
+  const fs::path partial = out.string() + ".partial";
+  std::error_code ec;
+  fs::remove_all(partial, ec);
+  fs::create_directories(partial, ec);
+  if (ec) {
+    log_.Error("mapping", "no fused map: " + partial.string() + ": " + ec.message(), job.scan_id);
+    return;
+  }
+  std::vector<std::string> args = {options_.command, "fuse"};
+  for (const auto& m : maps) args.push_back(m.first);
+  for (const auto& m : maps) args.insert(args.end(), {"--scan", m.second});
+  args.insert(args.end(), {"--out", partial.string(), "--threads", "1", "-q"});
+  std::string error;
+  if (!RunIdleChild(args, (partial / "fuse.log").string(), "combwatch fuse", &error)) {
+    if (!Stopping()) log_.Error("mapping", "fused map not updated: " + error, job.scan_id);
+    return;
+  }
+  const fs::path old = out.string() + ".old";
+  fs::remove_all(old, ec);
+  if (fs::exists(out, ec)) fs::rename(out, old, ec);
+  fs::rename(partial, out, ec);
+  if (ec) {
+    log_.Error("mapping", "fused map not updated: cannot rename " + partial.string() + ": " + ec.message(), job.scan_id);
+    return;
+  }
+  fs::remove_all(old, ec);
+  log_.Info("mapping", "fused map of the last " + std::to_string(maps.size()) + " scans written to " + out.string(),
+            job.scan_id);
+}
+
 MappingWorker::MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
                              MappingFinished on_finished)
     : MappingQueueWorker(history, history_mutex, log, std::move(on_finished)), options_(std::move(options)) {
@@ -131,6 +261,7 @@ void MappingWorker::Loop() {
     const bool ok = RunJob(*job, &error);
     if (!ok && Stopping()) return;  // interrupted by Stop: left running, queued again at the next start
     RecordOutcome(*job, ok, error, /*log_success=*/!found_previous_);
+    if (ok && !Stopping()) UpdateFusedMap(*job);
   }
 }
 
@@ -166,61 +297,9 @@ bool MappingWorker::RunJob(const MappingJob& job, std::string* error) {
     return false;
   }
   const std::vector<std::string> args = CommandLine(scan_dir, partial.string());
-  std::vector<char*> argv;
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
   const std::string log_path = (partial / "map.log").string();
   log_.Info("mapping", "running " + args[0] + " map " + scan_dir, job.scan_id);
-
-  const pid_t pid = fork();
-  if (pid < 0) {
-    *error = std::string("fork: ") + std::strerror(errno);
-    return false;
-  }
-  if (pid == 0) {
-    // Child: idle priority, output to map.log, default signal handling.
-    sigset_t none;
-    sigemptyset(&none);
-    sigprocmask(SIG_SETMASK, &none, nullptr);
-    (void)setpriority(PRIO_PROCESS, 0, options_.nice);
-    sched_param sp{};
-    (void)sched_setscheduler(0, SCHED_IDLE, &sp);
-    constexpr int kIoprioClassIdle = 3, kIoprioClassShift = 13, kIoprioWhoProcess = 1;
-    (void)syscall(SYS_ioprio_set, kIoprioWhoProcess, 0, kIoprioClassIdle << kIoprioClassShift);
-    const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0640);
-    if (fd >= 0) {
-      dup2(fd, 1);
-      dup2(fd, 2);
-    }
-    execv(argv[0], argv.data());
-    execvp(argv[0], argv.data());
-    _exit(127);
-  }
-  int status = 0;
-  std::optional<std::chrono::steady_clock::time_point> term_sent;
-  for (;;) {
-    const pid_t r = waitpid(pid, &status, WNOHANG);
-    if (r == pid) break;
-    if (r < 0 && errno != EINTR) break;
-    bool stopping;
-    stopping = Stopping();
-    if (stopping) {
-      const auto now = std::chrono::steady_clock::now();
-      if (!term_sent) {
-        kill(pid, SIGTERM);
-        term_sent = now;
-      } else if (now - *term_sent > std::chrono::duration<double>(options_.stop_grace_seconds)) {
-        kill(pid, SIGKILL);
-      }
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  if (!(WIFEXITED(status) && (WEXITSTATUS(status) == 0 || WEXITSTATUS(status) == 3))) {
-    if (WIFEXITED(status) && WEXITSTATUS(status) == 127) *error = args[0] + ": cannot execute";
-    else if (WIFEXITED(status)) *error = "combwatch map exited with status " + std::to_string(WEXITSTATUS(status)) + " (see " + log_path + ")";
-    else *error = "combwatch map killed by signal " + std::to_string(WTERMSIG(status));
-    return false;
-  }
+  if (!RunIdleChild(args, log_path, "combwatch map", error)) return false;
   // Exit 3: mapped, but the scan had defects (reported in map.log).
   fs::remove_all(out, ec);
   fs::rename(partial, out, ec);

@@ -84,6 +84,11 @@ struct MappingWorkerOptions {
   std::vector<std::string> extra_args;  // appended after the defaults
   int nice = 19;
   double stop_grace_seconds = 5;
+  // After each map: `combwatch fuse` of the newest fuse_last maps of the
+  // scan's robot and side (scans still on disk), this one the reference, into
+  // fused_root/fused-ROBOT-SIDE (replaced when complete). 0 = off.
+  int fuse_last = 0;
+  std::string fused_root;
 };
 
 class MappingWorker : public MappingQueueWorker {
@@ -98,6 +103,9 @@ class MappingWorker : public MappingQueueWorker {
  private:
   void Loop() override;
   bool RunJob(const MappingJob& job, std::string* error);
+  bool RunIdleChild(const std::vector<std::string>& args, const std::string& log_path, const std::string& what,
+                    std::string* error);
+  void UpdateFusedMap(const MappingJob& job);
 
   MappingWorkerOptions options_;
   bool found_previous_ = false;  // the job's map was committed by an earlier run

@@ -32,10 +32,12 @@ using testing::BinaryPath;
 std::string Bin(const std::string& name) { return BinaryPath(name).string(); }
 
 // A sim scan (small preset) written once per test binary run and reused.
-fs::path SimScan(const std::string& name, uint64_t seed) {
+fs::path SimScan(const std::string& name, uint64_t seed, const std::vector<std::string>& extra = {}) {
   const fs::path dir = testing::TempDir("daemon_scans_" + name) / name;
-  const pid_t pid = testing::Spawn({Bin("combwatch"), "sim", "--preset", "small", "--seed", std::to_string(seed),
-                                    "--scan-id", name, "--out", dir.string(), "-q", "--threads", "2"});
+  std::vector<std::string> args = {Bin("combwatch"), "sim", "--preset", "small", "--seed", std::to_string(seed),
+                                   "--scan-id", name, "--out", dir.string(), "-q", "--threads", "2"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  const pid_t pid = testing::Spawn(args);
   EXPECT_EQ(testing::WaitExit(pid, 120s), std::optional<int>(0));
   return dir;
 }
@@ -323,6 +325,38 @@ TEST(Daemon, TheReportIsRedrawnOnTheMapAfterTheMappingJob) {
   EXPECT_NE(page.find("\"pose_source\":\"the mapping job's poses.csv\""), std::string::npos);
   EXPECT_NE(page.find("\"preview\":{\"height\":"), std::string::npos);
   EXPECT_NE(page.find("\"source\":\"history\""), std::string::npos) << "still quotes the recorded verdict";
+}
+
+// mapping.fuse_last = 2: after the second scan of one comb is mapped, the
+// daemon fuses the two maps (the comb 1.2 mm elsewhere the second time) into
+// maps/fused-ROBOT-SIDE, the newest map the reference.
+TEST(Daemon, FusesTheLastMapsOfOneComb) {
+  const fs::path first = SimScan("fuse1", 61, {"--comb-seed", "9"});
+  const fs::path second = SimScan("fuse2", 62, {"--comb-seed", "9", "--comb-offset-mm", "1.2", "-0.4"});
+  const fs::path work = testing::TempDir("daemon_fuse");
+  const fs::path state = work / "state";
+  std::ofstream(work / "combwatchd.toml") << "[mapping]\nbackend = \"local\"\nfuse_last = 2\n";
+  auto args = DaemonArgs({first, second}, state, testing::FreeLoopbackPort());
+  args.insert(args.begin() + 1, {"--config", (work / "combwatchd.toml").string()});
+  for (const char* a : {"--exit-after-replay", "--wait-for-mapping", "--final-scrape-seconds", "0"}) args.push_back(a);
+  testing::SpawnOptions so;
+  so.output = work / "combwatchd.log";
+  const pid_t pid = testing::Spawn(args, so);
+  ASSERT_EQ(testing::WaitExit(pid, 300s), std::optional<int>(0)) << testing::ReadFile(so.output);
+  const std::string log = testing::ReadFile(so.output);
+  EXPECT_NE(log.find("fused map of the last 2 scans"), std::string::npos) << log;
+  std::optional<fs::path> fused;
+  for (const auto& e : fs::directory_iterator(state / "maps"))
+    if (e.path().filename().string().rfind("fused-", 0) == 0) fused = e.path();
+  ASSERT_TRUE(fused) << log;
+  EXPECT_EQ(fused->filename().string().find(".partial"), std::string::npos);
+  const auto j = nlohmann::json::parse(testing::ReadFile(*fused / "fuse.json"));
+  ASSERT_EQ(j["maps"].size(), 2u);
+  EXPECT_NE(j["maps"][0]["map"].get<std::string>().find("fuse2"), std::string::npos) << "the newest map first";
+  EXPECT_TRUE(j["maps"][1]["registered"].get<bool>()) << j.dump();
+  // The first scan's comb lies 1.2 mm (30 px) further left against the gantry: +30 px into the second's world.
+  EXPECT_NEAR(j["maps"][1]["offset_px"][0].get<double>(), 30, 3) << j.dump();
+  EXPECT_TRUE(fs::exists(*fused / "fused.dzi"));
 }
 
 TEST(Daemon, BadConfigurationExitsWithExConfigNamingTheKey) {

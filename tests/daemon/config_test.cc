@@ -149,6 +149,7 @@ TEST(DaemonConfig, EveryFieldReadsBackWhatItPrints) {
   c.mapping.command = "/opt/combwatch/bin/combwatch";
   c.mapping.extra_args = {"--threads", "1"};
   c.mapping.nice = 10;
+  c.mapping.fuse_last = 3;
   std::string why;
   ASSERT_TRUE(c.IsValid(&why)) << why;
 
@@ -209,6 +210,8 @@ TEST(DaemonConfig, OutOfRangeValuesNameKeyAndLine) {
   EXPECT_EQ(OnlyError("[camera]\nexposure_us = -5\n"),
             "test.toml:2:15: camera.exposure_us: must be > 0 and <= 10000000 (10 s) (got -5.0)");
   EXPECT_EQ(OnlyError("[mapping]\nnice = 20\n"), "test.toml:2:8: mapping.nice: must be in 0..19 (got 20)");
+  EXPECT_EQ(OnlyError("[mapping]\nfuse_last = 1\n"),
+            "test.toml:2:13: mapping.fuse_last: must be 0 (off) or in 2..50 (got 1)");
   EXPECT_EQ(OnlyError("[positions]\nposition_id = 0x20000000\n"),
             "test.toml:2:15: positions.position_id: must be a CAN id in 0..0x1FFFFFFF (got 536870912)");
   EXPECT_EQ(OnlyError("[metrics]\nbind = \"localhost\"\n"),
