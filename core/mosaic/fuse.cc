@@ -105,6 +105,7 @@ void GreyLine(const std::vector<std::pair<float, float>>& samples, double* gain,
 
 bool FuseOptions::IsValid(std::string* error) const {
   if (!(register_pixels >= 1e4)) return *error = "fuse register_pixels must be at least 10000", false;
+  if (composite_views < 0) return *error = "fuse composite_views must not be negative", false;
   if (threads < 1) return *error = "fuse threads must be at least 1", false;
   return photometry.IsValid(error);
 }
@@ -120,10 +121,13 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
     if (in.scan->meta.width != inputs[0].scan->meta.width || in.scan->meta.height != inputs[0].scan->meta.height)
       return Error{in.name + ": frames of another size than " + inputs[0].name + "'s; not one camera"};
   }
-  // Photometry per scan, and the common registration scale.
+  // The frames the composites draw (ThinPoses), their photometry per scan,
+  // and the common registration scale.
+  std::vector<FuseInput> thinned = inputs;
+  for (auto& in : thinned) in.poses = ThinPoses(in.poses, in.scan->meta.width, in.scan->meta.height, options.composite_views);
   std::vector<std::shared_ptr<const Photometry>> photometry;
   double scale = kMaxRegisterScale;
-  for (const auto& in : inputs) {
+  for (const auto& in : thinned) {
     PhotometryOptions po = options.photometry;
     po.threads = options.threads;
     auto p = EstimatePhotometry(*in.scan, in.poses, po, issues);
@@ -142,7 +146,7 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
 
   std::vector<LowRes> low;
   for (size_t m = 0; m < inputs.size(); ++m) {
-    auto l = RenderLowRes(inputs[m], photometry[m], scale, options.threads, issues);
+    auto l = RenderLowRes(thinned[m], photometry[m], scale, options.threads, issues);
     if (!l.ok()) return l.error();
     low.push_back(std::move(*l));
   }
@@ -237,8 +241,8 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
     for (size_t k = 0; k < folded->frames.size(); ++k) {
       Photometry::Frame& frame = folded->frames[k];
       frame.out_scale = f.grey_gain, frame.out_shift = f.grey_offset;
-      if (!inputs[m].poses[k]) continue;
-      const Affine2 to_canvas = world_m_to_canvas0 * *inputs[m].poses[k];
+      if (!thinned[m].poses[k]) continue;
+      const Affine2 to_canvas = world_m_to_canvas0 * *thinned[m].poses[k];
       double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
       for (const double u : {0.0, double(fw - 1)})
         for (const double v : {0.0, double(fh - 1)}) {
@@ -270,7 +274,7 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
     MosaicLayer::Part part;
     part.scan = inputs[m].scan;
     part.photometry = f.photometry;
-    for (const auto& pose : inputs[m].poses)
+    for (const auto& pose : thinned[m].poses)
       part.poses.push_back(pose ? std::optional<Affine2>(f.to_first * *pose) : std::nullopt);
     result.parts.push_back(std::move(part));
   }

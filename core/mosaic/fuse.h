@@ -44,6 +44,7 @@ struct FuseInput {
 
 struct FuseOptions {
   double register_pixels = 4e6;  // mosaic pixels per scan at the registration scale, at most
+  int composite_views = kCompositeViews;  // ThinPoses of each scan (0: every frame)
   PhotometryOptions photometry;
   int threads = 1;
   bool IsValid(std::string* error) const;
@@ -70,7 +71,8 @@ struct FusedScan {
 struct FuseResult {
   std::vector<FusedScan> scans;  // parallel to the inputs
   // The inputs as parts of one layer: [0] is the first scan, the rest are
-  // the registered others with poses in the first's world.
+  // the registered others with poses in the first's world (the frames
+  // ThinPoses keeps; the others nullopt).
   std::vector<MosaicLayer::Part> parts;
 };
 

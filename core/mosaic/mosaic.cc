@@ -314,15 +314,49 @@ Result<std::vector<MosaicBlend>> ParseMosaicBlends(const std::string& list) {
   return out;
 }
 
+std::vector<std::optional<Affine2>> ThinPoses(const std::vector<std::optional<Affine2>>& poses, int width, int height,
+                                              int views) {
+  if (views <= 0) return poses;
+  const double cu = 0.5 * (width - 1), cv = 0.5 * (height - 1);
+  std::vector<std::optional<std::array<double, 2>>> centre(poses.size());
+  for (size_t k = 0; k < poses.size(); ++k)
+    if (poses[k]) {
+      std::array<double, 2> c;
+      poses[k]->Apply(cu, cv, &c[0], &c[1]);
+      centre[k] = c;
+    }
+  // Far enough from `from` along the step between them: the frame's extent in
+  // that direction over `views`.
+  auto far = [&](const std::array<double, 2>& from, const std::array<double, 2>& to) {
+    const double dx = to[0] - from[0], dy = to[1] - from[1], d = std::hypot(dx, dy);
+    if (d == 0) return false;
+    return d * views >= (width * std::abs(dx) + height * std::abs(dy)) / d;
+  };
+  std::vector<std::optional<Affine2>> out(poses.size());
+  std::optional<std::array<double, 2>> last;
+  for (size_t k = 0; k < poses.size(); ++k) {
+    if (!centre[k]) continue;
+    size_t next = k + 1;
+    while (next < poses.size() && !centre[next]) ++next;
+    const bool ends_run = next >= poses.size() || far(*centre[k], *centre[next]);
+    if (!last || ends_run || far(*last, *centre[k])) {
+      out[k] = poses[k];
+      last = centre[k];
+    }
+  }
+  return out;
+}
+
 Result<std::vector<MosaicLayer>> PoseSetLayers(const Scan& scan, const std::vector<std::optional<Affine2>>& poses,
                                                const std::vector<MosaicBlend>& blends, const std::string& plain_name,
                                                const std::string& plain_label, const PhotometryOptions& photometry_options,
                                                std::vector<ScanIssue>* issues,
-                                               std::shared_ptr<const Photometry>* photometry) {
+                                               std::shared_ptr<const Photometry>* photometry, int composite_views) {
+  const auto thinned = ThinPoses(poses, scan.meta.width, scan.meta.height, composite_views);
   std::shared_ptr<const Photometry> model;
   for (const MosaicBlend blend : blends) {
     if (blend == MosaicBlend::kPlain || blend == MosaicBlend::kPlainHeat || model) continue;
-    auto estimate = EstimatePhotometry(scan, poses, photometry_options, issues);
+    auto estimate = EstimatePhotometry(scan, thinned, photometry_options, issues);
     if (!estimate.ok()) return estimate.error();
     model = std::make_shared<const Photometry>(std::move(*estimate));
   }
@@ -334,7 +368,7 @@ Result<std::vector<MosaicLayer>> PoseSetLayers(const Scan& scan, const std::vect
     layer.label = blend == MosaicBlend::kPlain ? plain_label : NameOf(blend);
     if (blend == MosaicBlend::kBeeFree) layer.label = "bee-free";
     if (blend == MosaicBlend::kViews) layer.label = "bee-free views";
-    layer.poses = poses;
+    layer.poses = blend == MosaicBlend::kPlain || blend == MosaicBlend::kPlainHeat ? poses : thinned;
     layer.blend = blend;
     layer.photometry = model;
     layers.push_back(std::move(layer));

@@ -63,7 +63,9 @@ struct MosaicOptions {
   int background = 0;           // grey level of canvas no frame covers, 0..255
   int threads = 1;              // frames decoded in parallel within a band
   double feather_share = 0.08;  // seamless: fade-in width over the frame's shorter side, (0, 0.5]
-  int64_t composite_band_bytes = 256ll << 20;  // beefree / views: the reservoir of a band at most this
+  // beefree / views: the reservoir of a band at most this (12 bytes per
+  // output pixel: 1190 rows of the 23472 px wide hive mosaic)
+  int64_t composite_band_bytes = 320ll << 20;
   int64_t max_canvas_side_px = 1'000'000;      // larger means a runaway pose, not a comb
   int64_t max_canvas_pixels = 16'000'000'000;  // bytes of the temporary file of one layer
   bool write_page = true;                      // index.html + openseadragon/ (needs viewer_dir)
@@ -148,16 +150,31 @@ struct MosaicPreview {
 // none); an Error naming the file when preview.json is malformed.
 Result<std::optional<MosaicPreview>> ReadMosaicPreview(const std::filesystem::path& dir);
 
+// The frames a composite (seamless, beefree, views) draws. Along a row of a
+// dense scan a comb point is seen by tens of frames (the hive layout: 40, a
+// frame every 48 px); a few of them, spread over the row's time, carry all
+// there is to know about the bees, and every frame drawn costs a decode and
+// a pass over its pixels. In capture order a frame is kept when its centre
+// lies at least its extent along the step over `views` from the last frame
+// kept (so a point keeps about `views` views along a row), or when it ends a
+// run (the next frame is as far from it: a row's last frame), or is the
+// last; the others become nullopt. views <= 0 keeps every frame.
+std::vector<std::optional<Affine2>> ThinPoses(const std::vector<std::optional<Affine2>>& poses, int width, int height,
+                                              int views);
+inline constexpr int kCompositeViews = 16;
+
 // The layers of one pose set, one per blend: plain is named `plain_name`
 // (labelled `plain_label`), the others by their blend's name. The photometry
 // is estimated once (EstimatePhotometry, under these poses) when a blend
 // needs it; its unreadable frames go to `issues` (may be null). `photometry`
-// (may be null) receives it.
+// (may be null) receives it. The composites and their photometry draw the
+// frames ThinPoses(poses, ..., composite_views) keeps; plain draws every frame.
 Result<std::vector<MosaicLayer>> PoseSetLayers(const Scan& scan, const std::vector<std::optional<Affine2>>& poses,
                                                const std::vector<MosaicBlend>& blends, const std::string& plain_name,
                                                const std::string& plain_label, const PhotometryOptions& photometry_options,
                                                std::vector<ScanIssue>* issues,
-                                               std::shared_ptr<const Photometry>* photometry = nullptr);
+                                               std::shared_ptr<const Photometry>* photometry = nullptr,
+                                               int composite_views = kCompositeViews);
 
 // One layer as a single 8-bit PNG at the canvas of `layer` alone (the whole
 // image in memory: for scans whose mosaic fits), with `png` + ".json" beside

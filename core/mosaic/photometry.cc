@@ -29,6 +29,9 @@ constexpr int kMinSamplesPerPair = 8;
 constexpr int kSectors = 8;
 // V must stay at least this anywhere on the frame.
 constexpr double kMinVignetting = 0.3;
+// An estimate that leaves the overlaps' residual above this share of the raw
+// one is dropped for the identity model.
+constexpr double kMaxKeptResidual = 0.9;
 
 struct Thumbs {
   int factor = 1, width = 0, height = 0;
@@ -88,14 +91,14 @@ Thumbs LoadThumbs(const Scan& scan, const std::vector<std::optional<Affine2>>& p
       errors[k] = raw.error().message;
       return;
     }
-    cv::Mat levels;
-    raw->convertTo(levels, CV_32F, raw->depth() == CV_16U ? 1.0 / 257.0 : 1.0);
-    cv::Mat valid = (levels >= kDark) & (levels <= kBright);
-    cv::Mat small, small_valid;
-    cv::resize(levels, small, cv::Size(t.width, t.height), 0, 0, cv::INTER_AREA);
+    // Area averages at 16 bits in thumbnail units (one fast pass at full
+    // resolution each), and the share of unclipped pixels behind each.
+    const bool sixteen = raw->depth() == CV_16U;
+    cv::Mat scaled, valid, thumb, small_valid;
+    raw->convertTo(scaled, CV_16U, sixteen ? kLevelScale / 257.0 : kLevelScale);
+    cv::inRange(*raw, cv::Scalar(sixteen ? kDark * 257 : kDark), cv::Scalar(sixteen ? kBright * 257 : kBright), valid);
+    cv::resize(scaled, thumb, cv::Size(t.width, t.height), 0, 0, cv::INTER_AREA);
     cv::resize(valid, small_valid, cv::Size(t.width, t.height), 0, 0, cv::INTER_AREA);
-    cv::Mat thumb;
-    small.convertTo(thumb, CV_16U, kLevelScale);
     thumb.setTo(0, small_valid < 250);  // a clipped pixel inside
     if (scan.has_heatmaps) {
       auto heat = LoadHeatmap(scan, k);
@@ -252,12 +255,38 @@ void Photometry::BuildTables() {
 
 cv::Mat Photometry::Correct(size_t k, const cv::Mat& raw) const {
   const Frame f = k < frames.size() ? frames[k] : Frame{};
-  cv::Mat level;
-  const double unit = raw.depth() == CV_16U ? 1.0 / 257.0 : 1.0;
-  raw.convertTo(level, CV_32F, unit / f.gain, -f.offset / f.gain);
-  if (!inverse_vignetting.empty() && inverse_vignetting.size() == raw.size()) level = level.mul(inverse_vignetting);
-  cv::Mat out;
-  level.convertTo(out, CV_8U, f.out_scale * out_gain, f.out_scale * out_offset + f.out_shift);
+  // out = a * (I - o) / (g V) + b in one pass: a table of a (I - o) / g over
+  // the grey levels, times 1 / V per pixel.
+  const double a = f.out_scale * out_gain, b = f.out_scale * out_offset + f.out_shift;
+  const bool sixteen = raw.depth() == CV_16U;
+  std::vector<float> table(sixteen ? 65536 : 256);
+  for (size_t v = 0; v < table.size(); ++v)
+    table[v] = float(a * ((sixteen ? v / 257.0 : double(v)) - f.offset) / f.gain);
+  const bool vignetting = !inverse_vignetting.empty() && inverse_vignetting.size() == raw.size();
+  const float shift = float(b);
+  cv::Mat out(raw.size(), CV_8UC1);
+  std::vector<float> row_level(size_t(raw.cols));
+  for (int v = 0; v < raw.rows; ++v) {
+    float* level = row_level.data();
+    if (sixteen) {
+      const uint16_t* src = raw.ptr<uint16_t>(v);
+      for (int u = 0; u < raw.cols; ++u) level[u] = table[src[u]];
+    } else {
+      const uint8_t* src = raw.ptr<uint8_t>(v);
+      for (int u = 0; u < raw.cols; ++u) level[u] = table[src[u]];
+    }
+    if (vignetting) {
+      const float* inv = inverse_vignetting.ptr<float>(v);
+#pragma omp simd
+      for (int u = 0; u < raw.cols; ++u) level[u] *= inv[u];
+    }
+    uint8_t* dst = out.ptr<uint8_t>(v);
+#pragma omp simd
+    for (int u = 0; u < raw.cols; ++u) {
+      const float x = level[u] + shift + 0.5f;
+      dst[u] = uint8_t(x <= 0.f ? 0.f : x >= 255.f ? 255.f : x);
+    }
+  }
   return out;
 }
 
@@ -306,26 +335,33 @@ Result<Photometry> EstimatePhotometry(const Scan& scan, const std::vector<std::o
 
   const int nk = options.vignetting ? 2 : 0;
   const size_t dim = 2 * n + nk;
-  // Brightness L of a sample under the current parameters, and its derivatives.
-  auto level = [&](uint32_t k, float value, float r2, double* d_log_gain, double* d_offset, double* d_k1,
-                   double* d_k2) {
-    const double g = std::exp(x[2 * k]), o = x[2 * k + 1];
-    const double vig = VignettingAt(x[2 * n], x[2 * n + 1], r2);
-    const double l = (value - o) / (g * vig);
-    *d_log_gain = -l;
-    *d_offset = -1.0 / (g * vig);
-    *d_k1 = -l * r2 / vig;
-    *d_k2 = -l * r2 * r2 / vig;
-    return l;
+  // The residual of a sample in frame i's raw grey levels: frame i's level
+  // less frame j's level carried into frame i (I_j through L into I_i), and
+  // its derivatives by li, oi, lj, oj, k1, k2. In raw levels, a common gain
+  // or a vignetting that grows at the corners cannot shrink it.
+  auto residual = [&](const Sample& e, double* jac) {
+    const double gi = std::exp(x[2 * e.i]), oi = x[2 * e.i + 1];
+    const double gj = std::exp(x[2 * e.j]), oj = x[2 * e.j + 1];
+    const double vi = VignettingAt(x[2 * n], x[2 * n + 1], e.r2_i), vj = VignettingAt(x[2 * n], x[2 * n + 1], e.r2_j);
+    const double ratio = gi * vi / (gj * vj), d = e.value_j - oj, carried = ratio * d;
+    jac[0] = -carried;
+    jac[1] = -1;
+    jac[2] = carried;
+    jac[3] = ratio;
+    jac[4] = -carried * (e.r2_i / vi - e.r2_j / vj);
+    jac[5] = -carried * (e.r2_i * e.r2_i / vi - e.r2_j * e.r2_j / vj);
+    return e.value_i - carried - oi;
+  };
+  // Brightness L of frame k's level `value` under the current parameters (the output scale).
+  auto level = [&](uint32_t k, float value, float r2) {
+    return (value - x[2 * k + 1]) / (std::exp(x[2 * k]) * VignettingAt(x[2 * n], x[2 * n + 1], r2));
   };
   std::vector<double> residuals(total);
   auto evaluate = [&] {
     size_t s = 0;
-    double d0, d1, d2, d3;
+    double jac[6];
     for (const auto& pair : per_pair)
-      for (const Sample& e : pair)
-        residuals[s++] = level(e.i, e.value_i, e.r2_i, &d0, &d1, &d2, &d3) -
-                         level(e.j, e.value_j, e.r2_j, &d0, &d1, &d2, &d3);
+      for (const Sample& e : pair) residuals[s++] = residual(e, jac);
   };
   const double prior_gain = options.prior_weight * 128.0 * 128.0;  // a unit of log gain ~ 128 levels
   const double prior_offset = options.prior_weight;
@@ -333,7 +369,7 @@ Result<Photometry> EstimatePhotometry(const Scan& scan, const std::vector<std::o
   for (int it = 0; it < options.iterations; ++it) {
     evaluate();
     const double sigma = std::max(0.5, RobustRms(residuals));
-    const double huber = 1.345 * sigma;
+    const double cauchy = 2.385 * sigma;  // Cauchy weights: moving bees are gross outliers, not noise
     std::vector<Eigen::Triplet<double>> triplets;
     triplets.reserve(used_pairs * 36 + dim);
     Eigen::VectorXd grad = Eigen::VectorXd::Zero(dim);
@@ -345,13 +381,9 @@ Result<Photometry> EstimatePhotometry(const Scan& scan, const std::vector<std::o
       Eigen::Matrix<double, 6, 1> local_grad = Eigen::Matrix<double, 6, 1>::Zero();
       for (const Sample& e : pair) {
         Eigen::Matrix<double, 6, 1> jac;
-        double ki1, ki2, kj1, kj2;
-        level(e.i, e.value_i, e.r2_i, &jac[0], &jac[1], &ki1, &ki2);
-        level(e.j, e.value_j, e.r2_j, &jac[2], &jac[3], &kj1, &kj2);
-        jac[2] = -jac[2], jac[3] = -jac[3];
-        jac[4] = ki1 - kj1, jac[5] = ki2 - kj2;
+        residual(e, jac.data());
         const double r = residuals[s++];
-        const double weight = std::abs(r) <= huber ? 1.0 : huber / std::abs(r);
+        const double weight = 1.0 / (1.0 + (r / cauchy) * (r / cauchy));
         local.noalias() += weight * jac * jac.transpose();
         local_grad += weight * r * jac;
       }
@@ -397,24 +429,36 @@ Result<Photometry> EstimatePhotometry(const Scan& scan, const std::vector<std::o
   // Output scale: the corrected samples get the raw samples' mean and spread.
   double raw_sum = 0, raw_sq = 0, l_sum = 0, l_sq = 0;
   size_t count = 0;
-  {
-    double d0, d1, d2, d3;
-    for (const auto& pair : per_pair)
-      for (const Sample& e : pair)
-        for (int side = 0; side < 2; ++side) {
-          const uint32_t k = side == 0 ? e.i : e.j;
-          const float value = side == 0 ? e.value_i : e.value_j;
-          const double l = level(k, value, side == 0 ? e.r2_i : e.r2_j, &d0, &d1, &d2, &d3);
-          raw_sum += value, raw_sq += double(value) * value, l_sum += l, l_sq += l * l;
-          ++count;
-        }
-  }
+  for (const auto& pair : per_pair)
+    for (const Sample& e : pair)
+      for (int side = 0; side < 2; ++side) {
+        const uint32_t k = side == 0 ? e.i : e.j;
+        const float value = side == 0 ? e.value_i : e.value_j;
+        const double l = level(k, value, side == 0 ? e.r2_i : e.r2_j);
+        raw_sum += value, raw_sq += double(value) * value, l_sum += l, l_sq += l * l;
+        ++count;
+      }
   const double raw_mean = raw_sum / count, l_mean = l_sum / count;
   const double raw_sd = std::sqrt(std::max(0.0, raw_sq / count - raw_mean * raw_mean));
   const double l_sd = std::sqrt(std::max(0.0, l_sq / count - l_mean * l_mean));
   out.out_gain = l_sd > 1e-9 ? raw_sd / l_sd : 1.0;
   out.out_offset = raw_mean - out.out_gain * l_mean;
-  out.residual_after = out.out_gain * RobustRms(residuals);
+  out.residual_after = RobustRms(residuals);
+  if (out.residual_after > kMaxKeptResidual * out.residual_before) {
+    // The model explains the overlaps no better than the raw levels (under a
+    // bee carpet the overlaps differ by the bees, not by the light): raw
+    // levels are the honest choice.
+    const size_t pairs = out.pairs, samples = out.samples;
+    const double before = out.residual_before, after = out.residual_after;
+    std::vector<bool> estimated(n);
+    for (size_t k = 0; k < n; ++k) estimated[k] = out.frames[k].estimated;
+    out = Photometry{};
+    out.width = w, out.height = h;
+    out.frames.resize(n);
+    for (size_t k = 0; k < n; ++k) out.frames[k].estimated = estimated[k];
+    out.pairs = pairs, out.samples = samples, out.residual_before = before, out.residual_after = after;
+    out.identity_kept = true;
+  }
   out.BuildTables();
   return out;
 }

@@ -8,10 +8,14 @@
 // overlap under the poses: each frame is shrunk to a thumbnail once (about
 // 160 px wide), each frame is paired with its nearest overlapping neighbour in
 // each of eight directions, and up to `samples_per_pair` thumbnail pixels of
-// the overlap give a residual L_i - L_j. Gauss-Newton with Huber weights
+// the overlap give a residual. Gauss-Newton with robust weights
 // (threshold from the residuals' MAD, so moving bees, which differ between
-// the views, are down-weighted) and a weak prior towards g = 1, o = 0 that
-// fixes the gauge and holds frames without neighbours. Where the scan has
+// the views, get Cauchy weights) and a weak prior towards g = 1, o = 0 that
+// fixes the gauge and holds frames without neighbours. The residual of a
+// sample is in frame i's raw grey levels (frame j's level carried into frame
+// i through the model), so no common gain or vignetting can shrink it. An
+// estimate that does not lower the overlaps' robust residual to 0.9 of the
+// raw one is dropped for the identity (Photometry::identity_kept). Where the scan has
 // heatmaps, thumbnail pixels near a bee (heat > 0.1 in the shrunk map) are not
 // sampled. Near-black and saturated pixels are not sampled either.
 //
@@ -60,6 +64,10 @@ struct Photometry {
   // with the identity model and with the estimate.
   size_t pairs = 0, samples = 0;
   double residual_before = 0, residual_after = 0;
+  // The estimate left residual_after above 0.9 residual_before (it does not
+  // explain the overlaps: a bee carpet, not light), so the identity model is
+  // kept: raw grey levels.
+  bool identity_kept = false;
 
   double Vignetting(double u, double v) const;
   // The corrected 8-bit frame (CV_8UC1) of frame k from its raw image (8 or

@@ -175,7 +175,11 @@ std::vector<std::vector<BandFrame>> FramesByBand(const std::vector<LayerPart>& p
 
 // A heat above this (of 255) is a bee: the thesis's 0.2.
 constexpr int kBeeHeat = 51;
-constexpr int kReservoirBytesPerPixel = 3 * kBeeFreeSlots + 2;
+// Per output pixel: a value and a key per slot (and the heat, for the heat
+// layer), the count kept and the count of comb views.
+int ReservoirBytesPerPixel(MosaicBlend blend) {
+  return (blend == MosaicBlend::kBeeFreeHeat ? 3 : 2) * kBeeFreeSlots + 2;
+}
 
 // Deterministic per (pixel, frame) reservoir key in 1..255.
 inline uint8_t ReservoirKey(uint32_t x, uint32_t y, uint32_t k) {
@@ -189,7 +193,7 @@ inline uint8_t ReservoirKey(uint32_t x, uint32_t y, uint32_t k) {
 // Rows of one band of `layer`: the reservoir of a band stays within composite_band_bytes.
 int LayerBandHeight(const MosaicLayer& layer, const MosaicCanvas& canvas, const MosaicOptions& options) {
   if (!UsesReservoir(layer.blend)) return options.band_height_px;
-  const int64_t rows = options.composite_band_bytes / (int64_t(canvas.width) * kReservoirBytesPerPixel);
+  const int64_t rows = options.composite_band_bytes / (int64_t(canvas.width) * ReservoirBytesPerPixel(layer.blend));
   return int(std::clamp<int64_t>(rows, 16, options.band_height_px));
 }
 
@@ -224,7 +228,7 @@ class BandCompositor {
     if (UsesReservoir(blend_)) {
       value_.assign(kBeeFreeSlots * px, 0);
       key_.assign(kBeeFreeSlots * px, 0);
-      heat_.assign(kBeeFreeSlots * px, 0);
+      if (blend_ == MosaicBlend::kBeeFreeHeat) heat_.assign(kBeeFreeSlots * px, 0);
       filled_.assign(px, 0);
       clear_.assign(px, 0);
     }
@@ -281,7 +285,8 @@ class BandCompositor {
             if (key_[s * px + i] < key_[slot * px + i]) slot = s;
           if (key <= key_[slot * px + i]) continue;
         }
-        value_[slot * px + i] = src[c], key_[slot * px + i] = key, heat_[slot * px + i] = heat_value;
+        value_[slot * px + i] = src[c], key_[slot * px + i] = key;
+        if (!heat_.empty()) heat_[slot * px + i] = heat_value;
       }
     }
   }
@@ -301,9 +306,9 @@ class BandCompositor {
       std::array<std::pair<uint8_t, uint8_t>, kBeeFreeSlots> kept;
       int m = 0;
       for (int s = 0; s < n; ++s)
-        if (key_[s * px + i] > 0) kept[m++] = {value_[s * px + i], heat_[s * px + i]};
+        if (key_[s * px + i] > 0) kept[m++] = {value_[s * px + i], heat_.empty() ? uint8_t(0) : heat_[s * px + i]};
       if (m == 0)
-        for (int s = 0; s < n; ++s) kept[m++] = {value_[s * px + i], heat_[s * px + i]};
+        for (int s = 0; s < n; ++s) kept[m++] = {value_[s * px + i], heat_.empty() ? uint8_t(0) : heat_[s * px + i]};
       for (int a = 1; a < m; ++a)  // insertion sort of at most kBeeFreeSlots
         for (int b = a; b > 0 && kept[b] < kept[b - 1]; --b) std::swap(kept[b], kept[b - 1]);
       const auto& median = kept[(m - 1) / 2];

@@ -21,6 +21,7 @@ namespace {
 
 struct CommonMosaicArgs {
   std::string out;
+  int composite_views = kCompositeViews;
   double scale = 1.0;
   int tile_size = 254;
   int band_height = 2048;
@@ -35,6 +36,11 @@ void BindCommon(CLI::App& c, CommonMosaicArgs& a) {
   c.add_option("--band-height", a.band_height, "Output rows rendered at once (bounds the memory)")
       ->capture_default_str();
   c.add_option("--threads", a.threads, "Frames decoded in parallel (default: all cores)");
+  c.add_option("--composite-views", a.composite_views,
+               "Seamless / bee-free / views layers: draw frames so that a point keeps about this many views along "
+               "a row (0: every frame)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1000));
   c.add_flag("-q,--quiet", a.quiet, "No progress or summary");
 }
 
@@ -54,6 +60,30 @@ Result<MosaicOptions> Options(const CommonMosaicArgs& a, bool flat = false) {
   std::string why;
   if (!o.IsValid(&why)) return Error{"mosaic: " + why};
   return o;
+}
+
+// One line on the photometric fit: how much it explains, and its range.
+void PrintPhotometry(const Photometry& p) {
+  double g0 = 1e300, g1 = -1e300, o0 = 1e300, o1 = -1e300;
+  size_t estimated = 0;
+  for (const auto& f : p.frames) {
+    if (!f.estimated) continue;
+    ++estimated;
+    g0 = std::min(g0, f.gain), g1 = std::max(g1, f.gain), o0 = std::min(o0, f.offset), o1 = std::max(o1, f.offset);
+  }
+  if (estimated == 0) {
+    std::printf("photometry: no overlap samples; grey levels as recorded\n");
+    return;
+  }
+  if (p.identity_kept) {
+    std::printf("photometry: %zu frames, %zu pairs; the fit left the overlap residual at %.1f of %.1f levels: "
+                "the fit explains them no better than the raw grey levels, which are kept\n",
+                estimated, p.pairs, p.residual_after, p.residual_before);
+    return;
+  }
+  std::printf("photometry: %zu frames, %zu pairs, %zu samples; overlap residual %.1f -> %.1f levels; gain %.3f..%.3f, "
+              "offset %.1f..%.1f, vignetting %.3f at the corners\n",
+              estimated, p.pairs, p.samples, p.residual_before, p.residual_after, g0, g1, o0, o1, p.k1 + p.k2);
 }
 
 void PrintSummary(const MosaicReport& r, const std::string& out) {
@@ -133,15 +163,18 @@ int RunMosaic(const MosaicArgs& a) {
   photometry.threads = options->threads;
   std::vector<MosaicLayer> layers;
   if (!a.poses.empty()) {
-    auto set = PoseSetLayers(*scan, poses, *blends, "mosaic", a.label, photometry, &issues);
+    std::shared_ptr<const Photometry> model;
+    auto set = PoseSetLayers(*scan, poses, *blends, "mosaic", a.label, photometry, &issues, &model, a.composite_views);
     if (!set.ok()) return Fail(set.error().message);
     layers = std::move(*set);
+    if (model && !a.quiet) PrintPhotometry(*model);
   }
   if (a.odometry) {
     // Alone, the odometry set takes the chosen blends; beside --poses, it is the plain comparison layer.
     const std::vector<MosaicBlend> odometry_blends =
         a.poses.empty() ? *blends : std::vector<MosaicBlend>{MosaicBlend::kPlain};
-    auto set = PoseSetLayers(*scan, odometry, odometry_blends, "odometry", "odometry only", photometry, &issues);
+    auto set = PoseSetLayers(*scan, odometry, odometry_blends, "odometry", "odometry only", photometry, &issues, nullptr,
+                             a.composite_views);
     if (!set.ok()) return Fail(set.error().message);
     for (auto& layer : *set)
         if (layer.blend != MosaicBlend::kPlain) layer.name = "odometry-" + layer.name;
@@ -224,7 +257,8 @@ int RunBenchMosaic(const BenchMosaicArgs& a) {
   PhotometryOptions photometry;
   photometry.threads = options->threads;
   std::vector<ScanIssue> issues;
-  auto layers = PoseSetLayers(scan, poses, *blend, "mosaic", "synthetic " + a.grid, photometry, &issues);
+  auto layers = PoseSetLayers(scan, poses, *blend, "mosaic", "synthetic " + a.grid, photometry, &issues, nullptr,
+                              a.composite_views);
   if (!layers.ok()) return Fail(layers.error().message);
   PrintIssues(issues);
   ProgressBar bar("mosaic", a.quiet);
@@ -315,6 +349,7 @@ int RunFuse(const FuseArgs& a) {
   }
   FuseOptions fo;
   fo.threads = options->threads;
+  fo.composite_views = a.composite_views;
   auto fused = FuseMaps(inputs, fo, &issues);
   if (!fused.ok()) return Fail(fused.error().message);
   size_t failed = 0;
@@ -352,6 +387,10 @@ int RunFuse(const FuseArgs& a) {
   single.label = "seamless, first scan only";
   single.blend = MosaicBlend::kSeamless;
   layers.push_back(single);
+  single.name = "mosaic";
+  single.label = "plain, first scan only";
+  single.blend = MosaicBlend::kPlain;
+  layers.push_back(single);
   ProgressBar bar("fuse", a.quiet);
   auto report = WriteMosaic(first, layers, *options, a.out, [&](size_t d, size_t t) { bar(d, t); });
   if (!report.ok()) return Fail(report.error().message);
@@ -359,14 +398,14 @@ int RunFuse(const FuseArgs& a) {
   nlohmann::json j = {{"format", "combwatch-fuse/1"}, {"maps", nlohmann::json::array()}};
   for (const auto& f : fused->scans) j["maps"].push_back(FusedScanJson(f));
   std::string poses = "map,index,a,b,tx,c,d,ty\n";
-  for (size_t p = 0, m = 0; m < fused->scans.size(); ++m) {
+  for (size_t m = 0; m < fused->scans.size(); ++m) {
     if (!fused->scans[m].registered) continue;
-    const auto& part = fused->parts[p++];
-    for (size_t k = 0; k < part.scan->frames.size(); ++k) {
-      if (!part.poses[k]) continue;
-      const auto t = part.poses[k]->ToArray();
+    const FuseInput& in = inputs[m];
+    for (size_t k = 0; k < in.scan->frames.size(); ++k) {
+      if (!in.poses[k]) continue;
+      const auto t = (fused->scans[m].to_first * *in.poses[k]).ToArray();
       char row[320];
-      std::snprintf(row, sizeof row, "%zu,%d,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", m, part.scan->frames[k].index, t[0],
+      std::snprintf(row, sizeof row, "%zu,%d,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", m, in.scan->frames[k].index, t[0],
                     t[1], t[2], t[3], t[4], t[5]);
       poses += row;
     }

@@ -247,6 +247,35 @@ TEST(MosaicPng, WritesTheLayerAndWhereItLies) {
   EXPECT_EQ(png.at<uint8_t>(3, 5), frame0.at<uint8_t>(3, 5));
 }
 
+// The hive layout's row: 1920 px frames every 48 px. About every fifth frame
+// is drawn (8 views a point), the row's last frame always, and the frames
+// kept still cover everything the row covers; a sparse scan keeps all.
+TEST(ThinPoses, KeepsAboutViewsFramesAPointAndTheRowsEnds) {
+  std::vector<std::optional<Affine2>> row;
+  for (int k = 0; k < 41; ++k) row.push_back(Affine2::Translation(48.0 * k, 0));
+  for (int k = 40; k >= 0; --k) row.push_back(Affine2::Translation(48.0 * k, 864));  // the next row, back
+  const auto kept = ThinPoses(row, 1920, 1080, 8);
+  ASSERT_EQ(kept.size(), row.size());
+  int n = 0;
+  double max_gap = 0, last_x = 0;
+  for (size_t k = 0; k < 41; ++k) {
+    if (!kept[k]) continue;
+    ++n;
+    if (k > 0) max_gap = std::max(max_gap, kept[k]->tx - last_x);
+    last_x = kept[k]->tx;
+  }
+  EXPECT_GE(n, 8);
+  EXPECT_LE(n, 10);
+  EXPECT_TRUE(kept[0] && kept[40] && kept[41] && kept[81]);  // both ends of both rows
+  EXPECT_LE(max_gap, 240 + 1e-9);  // 1920 / 8: every point of the row keeps 8 views
+  // Sparse: the small preset's 160 px step on 640 px frames keeps every frame.
+  std::vector<std::optional<Affine2>> sparse;
+  for (int k = 0; k < 8; ++k) sparse.push_back(Affine2::Translation(160.0 * k, 0));
+  const auto all = ThinPoses(sparse, 640, 360, 8);
+  for (const auto& p : all) EXPECT_TRUE(p);
+  EXPECT_EQ(ThinPoses(row, 1920, 1080, 0).size(), row.size());
+}
+
 TEST(MosaicBlends, ParseAndName) {
   auto b = ParseMosaicBlends("plain,beefree,plain,views");
   ASSERT_TRUE(b.ok());
