@@ -21,6 +21,8 @@ constexpr double kPhaseHighPassSigma = 4.0;
 // Covered pixels this close (mosaic px) to uncovered canvas do not count:
 // the mosaic's outline is not comb.
 constexpr int kEdgeErodePx = 3;
+// Views of a point each scan keeps at least in the fused layer.
+constexpr int kMinViewsPerScan = 4;
 // Fewer overlap samples than this fit no grey line.
 constexpr size_t kMinGreySamples = 100;
 
@@ -123,8 +125,15 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
   }
   // The frames the composites draw (ThinPoses), their photometry per scan,
   // and the common registration scale.
+  // Each scan is thinned to its share of composite_views, so that the fused
+  // layer keeps about as many views of a point as one scan's composite and
+  // costs about as much to draw (at least kMinViewsPerScan, for the bees).
+  const int views = options.composite_views <= 0
+                        ? 0
+                        : std::max(kMinViewsPerScan, (options.composite_views + int(inputs.size()) - 1) /
+                                                         int(inputs.size()));
   std::vector<FuseInput> thinned = inputs;
-  for (auto& in : thinned) in.poses = ThinPoses(in.poses, in.scan->meta.width, in.scan->meta.height, options.composite_views);
+  for (auto& in : thinned) in.poses = ThinPoses(in.poses, in.scan->meta.width, in.scan->meta.height, views);
   std::vector<std::shared_ptr<const Photometry>> photometry;
   double scale = kMaxRegisterScale;
   for (const auto& in : thinned) {

@@ -44,7 +44,9 @@ struct FuseInput {
 
 struct FuseOptions {
   double register_pixels = 4e6;  // mosaic pixels per scan at the registration scale, at most
-  int composite_views = kCompositeViews;  // ThinPoses of each scan (0: every frame)
+  // Views of a point in the fused layer: each of N scans is thinned
+  // (ThinPoses) to max(4, composite_views / N); 0: every frame.
+  int composite_views = kCompositeViews;
   PhotometryOptions photometry;
   int threads = 1;
   bool IsValid(std::string* error) const;
