@@ -23,6 +23,9 @@ constexpr double kPhaseHighPassSigma = 4.0;
 constexpr int kEdgeErodePx = 3;
 // Views of a point each scan keeps at least in the fused layer.
 constexpr int kMinViewsPerScan = 4;
+// A grey line needs this spread of levels (variance, levels^2) and lands in this gain range.
+constexpr double kMinGreyVariance = 1.0;
+constexpr double kGreyGainRange[2] = {0.5, 2.0};
 // Fewer overlap samples than this fit no grey line.
 constexpr size_t kMinGreySamples = 100;
 
@@ -79,7 +82,9 @@ cv::Mat PhaseInput(const LowRes& l, cv::Size size) {
 }
 
 // Huber IRLS line v_first = gain * v_other + offset; robust RMS of the rest.
-void GreyLine(const std::vector<std::pair<float, float>>& samples, double* gain, double* offset, double* rms) {
+// False (and nothing set) when the samples do not determine a line: less
+// than a grey level of spread, or a gain outside kGreyGainRange.
+bool GreyLine(const std::vector<std::pair<float, float>>& samples, double* gain, double* offset, double* rms) {
   double a = 1, b = 0;
   auto mad = [&](double aa, double bb) {
     std::vector<double> e(samples.size());
@@ -95,12 +100,14 @@ void GreyLine(const std::vector<std::pair<float, float>>& samples, double* gain,
       const double w = r <= c ? 1.0 : c / r;
       sw += w, sx += w * x, sy += w * y, sxx += w * x * x, sxy += w * x * y;
     }
-    const double det = sw * sxx - sx * sx;
-    if (std::abs(det) < 1e-9) break;
+    const double det = sw * sxx - sx * sx;  // sw^2 times the weighted variance of x
+    if (!(det >= sw * sw * kMinGreyVariance)) return false;
     a = (sw * sxy - sx * sy) / det;
     b = (sy - a * sx) / sw;
   }
+  if (!std::isfinite(a) || !std::isfinite(b) || a < kGreyGainRange[0] || a > kGreyGainRange[1]) return false;
   *gain = a, *offset = b, *rms = mad(a, b);
+  return true;
 }
 
 }  // namespace
@@ -134,30 +141,41 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
                                                          int(inputs.size()));
   std::vector<FuseInput> thinned = inputs;
   for (auto& in : thinned) in.poses = ThinPoses(in.poses, in.scan->meta.width, in.scan->meta.height, views);
-  std::vector<std::shared_ptr<const Photometry>> photometry;
+  // A later map that cannot be drawn is a failure of that map, not of the fusion.
+  std::vector<std::string> failure(inputs.size());
+  std::vector<std::shared_ptr<const Photometry>> photometry(inputs.size());
   double scale = kMaxRegisterScale;
-  for (const auto& in : thinned) {
+  for (size_t m = 0; m < thinned.size(); ++m) {
+    const FuseInput& in = thinned[m];
     PhotometryOptions po = options.photometry;
     po.threads = options.threads;
     auto p = EstimatePhotometry(*in.scan, in.poses, po, issues);
-    if (!p.ok()) return Error{in.name + ": " + p.error().message};
-    photometry.push_back(std::make_shared<const Photometry>(std::move(*p)));
     MosaicLayer probe;
     probe.name = "probe";
     probe.poses = in.poses;
     MosaicOptions o;
     o.write_page = false;
-    auto full = PlanCanvas(*in.scan, {probe}, o);
-    if (!full.ok()) return Error{in.name + ": " + full.error().message};
+    auto full = p.ok() ? PlanCanvas(*in.scan, {probe}, o) : Result<MosaicCanvas>(p.error());
+    if (!full.ok()) {
+      if (m == 0) return Error{in.name + ": " + full.error().message};
+      failure[m] = full.error().message;
+      continue;
+    }
+    photometry[m] = std::make_shared<const Photometry>(std::move(*p));
     scale = std::min(scale, std::sqrt(options.register_pixels / (double(full->width) * full->height)));
   }
   scale = std::max(scale, kMinRegisterScale);
 
-  std::vector<LowRes> low;
+  std::vector<LowRes> low(inputs.size());
   for (size_t m = 0; m < inputs.size(); ++m) {
+    if (!failure[m].empty()) continue;
     auto l = RenderLowRes(thinned[m], photometry[m], scale, options.threads, issues);
-    if (!l.ok()) return l.error();
-    low.push_back(std::move(*l));
+    if (!l.ok()) {
+      if (m == 0) return l.error();
+      failure[m] = l.error().message;
+      continue;
+    }
+    low[m] = std::move(*l);
   }
 
   PreprocessOptions prep;
@@ -181,6 +199,10 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
     if (m == 0) {
       f.registered = true;
       f.overlap_share = 1;
+      continue;
+    }
+    if (!failure[m].empty()) {
+      f.failure = failure[m];
       continue;
     }
     // Start: world identity, moved by the phase correlation of the two mosaics.
@@ -241,8 +263,11 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
     const cv::Rect whole(0, 0, low[0].image.cols, low[0].image.rows);
     std::vector<std::pair<float, float>> samples;
     collect(whole, std::max(1, int(std::sqrt(double(low[0].image.total()) / 200000.0))), &samples);
-    if (samples.size() < kMinGreySamples) continue;
-    GreyLine(samples, &f.grey_gain, &f.grey_offset, &f.residual_grey);
+    if (samples.size() < kMinGreySamples || !GreyLine(samples, &f.grey_gain, &f.grey_offset, &f.residual_grey)) {
+      // Registered, but the grey levels cannot be matched: drawn in its own levels, and said.
+      f.grey_matched = false;
+      continue;
+    }
     auto folded = std::make_shared<Photometry>(*photometry[m]);
     const Affine2 world_m_to_canvas0 = WorldToCanvas(low[0].canvas) * f.to_first;
     const int fw = inputs[m].scan->meta.width, fh = inputs[m].scan->meta.height;
@@ -266,8 +291,7 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
       collect(box, std::max(1, int(std::sqrt(double(box.area()) / 4000.0))), &local);
       if (local.size() < kMinGreySamples) continue;
       double gain, offset, rms;
-      GreyLine(local, &gain, &offset, &rms);
-      if (!(gain > 0.5 && gain < 2)) continue;  // a footprint of one grey: keep the map's line
+      if (!GreyLine(local, &gain, &offset, &rms)) continue;  // a footprint of one grey: keep the map's line
       frame.out_scale = gain, frame.out_shift = offset;
       residuals.push_back(rms);
     }

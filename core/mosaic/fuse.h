@@ -65,6 +65,7 @@ struct FusedScan {
   double predicted_error_px = 0;  // 2 sigma anywhere on the registered mosaic, world px
   double overlap_share = 0;       // share of this map's mosaic inside the first's
   double grey_gain = 1, grey_offset = 0;  // this map's corrected levels -> the first's
+  bool grey_matched = true;  // false: too little shared grey to fit the line; drawn in its own levels
   double residual_grey = 0;       // robust RMS (1.4826 MAD) of the grey difference after the map's line, levels
   double residual_grey_frames = 0;  // the median over frames of the same after each frame's own line
   std::shared_ptr<const Photometry> photometry;  // with the grey line folded in

@@ -307,6 +307,7 @@ Result<std::vector<MosaicBlend>> ParseMosaicBlends(const std::string& list) {
       continue;
     }
     MosaicBlend b;
+    if (word.empty()) return Error{"'" + list + "' has an empty layer name (layers are separated by single commas)"};
     if (!ParseEnum(word, &b)) return Error{"mosaic layer '" + word + "' is not " + EnumNameList<MosaicBlend>()};
     if (std::find(out.begin(), out.end(), b) == out.end()) out.push_back(b);
     word.clear();

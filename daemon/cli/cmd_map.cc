@@ -139,6 +139,9 @@ Result<MapJobOptions> MapOptionsFrom(const MapArgs& a, const Scan& scan) {
   o.mapping.consistency_neighbours = a.consistency_neighbours;
   o.graph.threads = a.solver_threads;
   if (!ParseWeightScheme(a.weights, &o.mapping.weights.scheme)) return Error{"--weights must be none, binary or distance"};
+  // Checked before any registration: a bad layer name must not cost a solved map.
+  if (auto blends = ParseMosaicBlends(a.mosaic_layers); !blends.ok())
+    return Error{"--mosaic-layers: " + blends.error().message};
   if (!a.no_recovery) {
     Status st = UseBeeColonyRecovery(scan.meta, &o.mapping);
     if (!st.ok()) return st.error();
@@ -151,7 +154,14 @@ Result<MapJobOptions> MapOptionsFrom(const MapArgs& a, const Scan& scan) {
 // The outputs of a solved map into `out` (mosaic, poses.csv, edges.csv,
 // report.json) and the summary; the exit status.
 int WriteMap(const Scan& scan, const MapResult& r, const MapJobOptions& o, const MapArgs& a, const fs::path& out) {
-  // The mosaic: optimised and odometry-only layers, later frames on top.
+  // The map itself first: a mosaic that fails must not lose the solved poses.
+  for (const auto& [name, text] : {std::pair<const char*, std::string>{"poses.csv", PosesCsv(scan, r)},
+                                   {"edges.csv", EdgesCsv(r)},
+                                   {"report.json", MapReport(scan, r, o).dump(1) + "\n"}}) {
+    Status st = WriteText(out / name, text);
+    if (!st.ok()) return Fail(st.error().message);
+  }
+  // The mosaic: the optimised poses' layers and the odometry-only layer.
   std::optional<MosaicReport> mosaic;
   if (!a.no_mosaic) {
     std::vector<std::optional<Affine2>> optimised(scan.frames.size()), odometry(scan.frames.size());
@@ -165,7 +175,11 @@ int WriteMap(const Scan& scan, const MapResult& r, const MapJobOptions& o, const
     photometry.threads = std::max(1, a.threads);
     std::vector<ScanIssue> photometry_issues;
     auto layers = PoseSetLayers(scan, optimised, *blends, "mosaic", "optimised", photometry, &photometry_issues);
-    if (!layers.ok()) return Fail("mosaic: " + layers.error().message);
+    if (!layers.ok()) {
+      // The poses are written: the map is done, without its picture.
+      std::fprintf(stderr, "combwatch: no mosaic: %s\n", layers.error().message.c_str());
+      return kExitInputDefects;
+    }
     MosaicLayer odometry_layer;
     odometry_layer.name = "odometry";
     odometry_layer.label = "odometry only";
@@ -178,17 +192,14 @@ int WriteMap(const Scan& scan, const MapResult& r, const MapJobOptions& o, const
     else mo.write_page = false;  // the tiles still get written; the page needs the viewer
     ProgressBar mosaic_bar("mosaic", a.quiet);
     auto m = WriteMosaic(scan, *layers, mo, out, [&](size_t d, size_t t) { mosaic_bar(d, t); });
-    if (!m.ok()) return Fail("mosaic: " + m.error().message);
+    if (!m.ok()) {
+      std::fprintf(stderr, "combwatch: no mosaic: %s\n", m.error().message.c_str());
+      return kExitInputDefects;
+    }
     mosaic = *m;
     if (!viewer.ok()) std::fprintf(stderr, "combwatch: no index.html: %s\n", viewer.error().message.c_str());
   }
 
-  for (const auto& [name, text] : {std::pair<const char*, std::string>{"poses.csv", PosesCsv(scan, r)},
-                                   {"edges.csv", EdgesCsv(r)},
-                                   {"report.json", MapReport(scan, r, o).dump(1) + "\n"}}) {
-    Status st = WriteText(out / name, text);
-    if (!st.ok()) return Fail(st.error().message);
-  }
   PrintIssues(r.issues);
   if (mosaic) PrintIssues(mosaic->issues);
   if (!a.quiet) {

@@ -242,8 +242,13 @@ int RunBenchMosaic(const BenchMosaicArgs& a) {
   Scan scan = *loaded;  // frames only: the renderer reads nothing else
   const std::vector<FrameEntry> source = loaded->frames;
   scan.frames.clear();
+  if (a.out.empty()) {
+    std::fprintf(stderr, "combwatch: bench-mosaic needs --out DIR\n");
+    return kExitUsage;
+  }
   auto blend = ParseMosaicBlends(a.layer);
-  if (!blend.ok() || blend->size() != 1) return Fail("--layer: one of " + EnumNameList<MosaicBlend>());
+  if (!blend.ok()) return Fail("--layer: " + blend.error().message);
+  if (blend->size() != 1) return Fail("--layer takes one layer");
   std::vector<std::optional<Affine2>> poses;
   for (int r = 0; r < rows; ++r) {
     for (int c = 0; c < cols; ++c) {
@@ -308,7 +313,7 @@ nlohmann::json FusedScanJson(const FusedScan& f) {
           {"e_grad", f.e_grad},
           {"predicted_error_px", f.predicted_error_px},
           {"overlap_share", f.overlap_share},
-          {"grey", {{"gain", f.grey_gain}, {"offset", f.grey_offset}}},
+          {"grey", {{"matched", f.grey_matched}, {"gain", f.grey_gain}, {"offset", f.grey_offset}}},
           {"residual_grey", f.residual_grey},
           {"residual_grey_frames", f.residual_grey_frames}};
 }
@@ -380,17 +385,18 @@ int RunFuse(const FuseArgs& a) {
   }
   std::vector<MosaicLayer> layers = {FusedLayer(*fused, MosaicBlend::kBeeFree, "fused", "fused bee-free"),
                                      FusedLayer(*fused, MosaicBlend::kViews, "fused-views", "fused bee-free views")};
-  MosaicLayer single = FusedLayer(*fused, MosaicBlend::kBeeFree, "beefree", "bee-free, first scan only");
-  single.more.clear();
-  layers.push_back(single);
-  single.name = "seamless";
-  single.label = "seamless, first scan only";
-  single.blend = MosaicBlend::kSeamless;
-  layers.push_back(single);
-  single.name = "mosaic";
-  single.label = "plain, first scan only";
-  single.blend = MosaicBlend::kPlain;
-  layers.push_back(single);
+  // The first scan alone, as its own map would draw it (every frame for plain, its own composite views).
+  PhotometryOptions po;
+  po.threads = options->threads;
+  auto alone = PoseSetLayers(first, inputs.front().poses,
+                             {MosaicBlend::kBeeFree, MosaicBlend::kSeamless, MosaicBlend::kPlain}, "mosaic",
+                             "plain, first scan only", po, &issues, nullptr, a.composite_views);
+  if (!alone.ok()) return Fail(alone.error().message);
+  for (auto& layer : *alone) {
+    if (layer.blend == MosaicBlend::kBeeFree) layer.label = "bee-free, first scan only";
+    if (layer.blend == MosaicBlend::kSeamless) layer.label = "seamless, first scan only";
+    layers.push_back(std::move(layer));
+  }
   ProgressBar bar("fuse", a.quiet);
   auto report = WriteMosaic(first, layers, *options, a.out, [&](size_t d, size_t t) { bar(d, t); });
   if (!report.ok()) return Fail(report.error().message);

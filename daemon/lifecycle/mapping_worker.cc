@@ -142,7 +142,12 @@ bool MappingWorker::RunIdleChild(const std::vector<std::string>& args, const std
   for (;;) {
     const pid_t r = waitpid(pid, &status, WNOHANG);
     if (r == pid) break;
-    if (r < 0 && errno != EINTR) break;
+    if (r < 0 && errno != EINTR) {
+      // The child's fate is unknown: never take its output for a result.
+      *error = what + ": waitpid: " + std::strerror(errno);
+      kill(pid, SIGKILL);
+      return false;
+    }
     if (Stopping()) {
       const auto now = std::chrono::steady_clock::now();
       if (!term_sent) {
@@ -220,12 +225,23 @@ void MappingWorker::UpdateFusedMap(const MappingJob& job) {
     if (!Stopping()) log_.Error("mapping", "fused map not updated: " + error, job.scan_id);
     return;
   }
+  // The old fused map stays in place until the new one is: moved aside, and back if the new one cannot go in.
   const fs::path old = out.string() + ".old";
   fs::remove_all(old, ec);
-  if (fs::exists(out, ec)) fs::rename(out, old, ec);
+  const bool had_old = fs::exists(out, ec);
+  if (had_old) {
+    fs::rename(out, old, ec);
+    if (ec) {
+      log_.Error("mapping", "fused map not updated: cannot move " + out.string() + " aside: " + ec.message(),
+                 job.scan_id);
+      return;
+    }
+  }
   fs::rename(partial, out, ec);
   if (ec) {
-    log_.Error("mapping", "fused map not updated: cannot rename " + partial.string() + ": " + ec.message(), job.scan_id);
+    const std::string why = ec.message();
+    if (had_old) fs::rename(old, out, ec);
+    log_.Error("mapping", "fused map not updated: cannot rename " + partial.string() + ": " + why, job.scan_id);
     return;
   }
   fs::remove_all(old, ec);

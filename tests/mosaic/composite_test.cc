@@ -281,7 +281,20 @@ TEST(MosaicBlends, ParseAndName) {
   ASSERT_TRUE(b.ok());
   EXPECT_EQ(*b, (std::vector<MosaicBlend>{MosaicBlend::kPlain, MosaicBlend::kBeeFree, MosaicBlend::kViews}));
   EXPECT_FALSE(ParseMosaicBlends("plain,fancy").ok());
+  auto empty = ParseMosaicBlends("plain,");
+  ASSERT_FALSE(empty.ok());
+  EXPECT_NE(empty.error().message.find("empty layer name"), std::string::npos) << empty.error().message;
   EXPECT_STREQ(NameOf(MosaicBlend::kBeeFreeHeat), "beefree-heat");
+}
+
+// A misspelt layer is refused before any registration: no solved map is lost to it.
+TEST(MapMosaicLayers, ABadLayerIsRefusedBeforeTheWork) {
+  const auto dir = testing::TempDir("map-layers");
+  ASSERT_EQ(testing::RunCombwatch("sim --preset small -q --rows 1 --cols 3 --out " + (dir / "s").string()), 0);
+  EXPECT_EQ(testing::RunCombwatch("map -q " + (dir / "s").string() + " --out " + (dir / "m").string() +
+                                  " --mosaic-layers plain,fancy"),
+            1);
+  EXPECT_FALSE(fs::exists(dir / "m/poses.csv"));
 }
 
 // `combwatch fuse` on three sim scans of one comb: other bees, other
