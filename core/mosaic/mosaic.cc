@@ -9,6 +9,7 @@
 #include <cstring>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <system_error>
 
@@ -82,22 +83,48 @@ Status CheckLayers(const Scan& scan, const std::vector<MosaicLayer>& layers) {
   return Status::Ok();
 }
 
-// Renders one layer into a raw 8-bit file, band by band.
+bool SamePoses(const std::vector<std::optional<Affine2>>& a, const std::vector<std::optional<Affine2>>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t k = 0; k < a.size(); ++k)
+    if (a[k].has_value() != b[k].has_value() || (a[k] && a[k]->ToArray() != b[k]->ToArray())) return false;
+  return true;
+}
+
+// Two layers that draw the same frames at the same poses in the same grey levels.
+bool SameDrawing(const MosaicLayer& a, const MosaicLayer& b) {
+  if (a.photometry != b.photometry || a.more.size() != b.more.size() || !SamePoses(a.poses, b.poses)) return false;
+  for (size_t p = 0; p < a.more.size(); ++p)
+    if (a.more[p].scan != b.more[p].scan || a.more[p].photometry != b.more[p].photometry ||
+        !SamePoses(a.more[p].poses, b.more[p].poses))
+      return false;
+  return true;
+}
+
+// Renders one layer into a raw 8-bit file, band by band; with `views_raw`,
+// a beefree layer also writes its views layer there in the same pass.
 Result<LayerRender> RenderToRaw(const Scan& scan, const MosaicLayer& layer, const MosaicCanvas& canvas,
                                 const MosaicOptions& options, const fs::path& raw,
-                                const std::function<void()>& on_draw) {
+                                const std::function<void()>& on_draw, const fs::path& views_raw = {}) {
   std::unique_ptr<std::FILE, FileCloser> file(std::fopen(raw.c_str(), "wb"));
   if (!file) return Error::At(raw.string(), 0, std::string("cannot create: ") + std::strerror(errno));
-  auto render = RenderLayer(
-      scan, layer, canvas, options,
-      [&](int, const cv::Mat& band) -> Status {
-        for (int r = 0; r < band.rows; ++r) {
-          if (std::fwrite(band.ptr(r), 1, size_t(band.cols), file.get()) != size_t(band.cols))
-            return Error::At(raw.string(), 0, std::string("write failed: ") + std::strerror(errno));
-        }
-        return Status::Ok();
-      },
-      on_draw);
+  std::unique_ptr<std::FILE, FileCloser> views;
+  if (!views_raw.empty()) {
+    views.reset(std::fopen(views_raw.c_str(), "wb"));
+    if (!views) return Error::At(views_raw.string(), 0, std::string("cannot create: ") + std::strerror(errno));
+  }
+  auto writer = [](std::FILE* f, const fs::path& path) {
+    return [f, path](int, const cv::Mat& band) -> Status {
+      for (int r = 0; r < band.rows; ++r) {
+        if (std::fwrite(band.ptr(r), 1, size_t(band.cols), f) != size_t(band.cols))
+          return Error::At(path.string(), 0, std::string("write failed: ") + std::strerror(errno));
+      }
+      return Status::Ok();
+    };
+  };
+  auto render = RenderLayer(scan, layer, canvas, options, writer(file.get(), raw), on_draw,
+                            views ? BandSink(writer(views.get(), views_raw)) : BandSink());
+  if (render.ok() && views && (std::fflush(views.get()) != 0 || std::ferror(views.get())))
+    return Error::At(views_raw.string(), 0, std::string("write failed: ") + std::strerror(errno));
   if (!render.ok()) return render;
   if (std::fflush(file.get()) != 0 || std::ferror(file.get()))
     return Error::At(raw.string(), 0, std::string("write failed: ") + std::strerror(errno));
@@ -237,8 +264,20 @@ Result<MosaicReport> WriteMosaic(const Scan& scan, const std::vector<MosaicLayer
     }
   } remove_staging{staging};
 
+  // A views layer of the same drawing as a beefree layer comes out of that
+  // layer's pass (one reservoir, two outputs).
+  std::vector<int> views_of(layers.size(), -1), partner(layers.size(), -1);
+  for (size_t i = 0; i < layers.size(); ++i) {
+    if (layers[i].blend != MosaicBlend::kViews) continue;
+    for (size_t j = 0; j < layers.size(); ++j)
+      if (layers[j].blend == MosaicBlend::kBeeFree && views_of[j] < 0 && SameDrawing(layers[i], layers[j])) {
+        views_of[j] = int(i), partner[i] = int(j);
+        break;
+      }
+  }
   size_t total = 0, done = 0;
-  for (const auto& layer : layers) total += CountLayerDraws(scan, layer, *canvas, options);
+  for (size_t i = 0; i < layers.size(); ++i)
+    if (partner[i] < 0) total += CountLayerDraws(scan, layers[i], *canvas, options);
   const auto on_draw = [&] {
     ++done;
     if (progress) progress(done, total);
@@ -249,18 +288,28 @@ Result<MosaicReport> WriteMosaic(const Scan& scan, const std::vector<MosaicLayer
   report.origin_y = canvas->origin_y;
   std::vector<std::string> outputs;
   std::set<std::string> reported;  // an unreadable frame is reported once, not once per layer
+  std::vector<std::optional<LayerRender>> rendered(layers.size());
   for (size_t i = 0; i < layers.size(); ++i) {
     const MosaicLayer& layer = layers[i];
     const fs::path raw = staging / (layer.name + ".raw");
-    auto render = RenderToRaw(scan, layer, *canvas, options, raw, on_draw);
-    if (!render.ok()) return render.error();
+    if (!rendered[i]) {
+      // The pass that draws this layer: its own, or its beefree partner's.
+      const size_t drawn = partner[i] >= 0 ? size_t(partner[i]) : i;
+      const int views = views_of[drawn];
+      auto render = RenderToRaw(scan, layers[drawn], *canvas, options, staging / (layers[drawn].name + ".raw"),
+                                on_draw, views >= 0 ? staging / (layers[size_t(views)].name + ".raw") : fs::path());
+      if (!render.ok()) return render.error();
+      if (views >= 0) rendered[size_t(views)] = *render;
+      rendered[drawn] = std::move(*render);
+    }
+    LayerRender& render = *rendered[i];
     const fs::path preview = staging / "preview.png";
     if (Status st = TileRaw(raw, *canvas, options, staging / layer.name, i == 0 ? &preview : nullptr); !st.ok())
       return st.error();
     fs::remove(raw, ec);
-    for (auto& issue : render->issues)
+    for (auto& issue : render.issues)
       if (reported.insert(issue.ToString()).second) report.issues.push_back(std::move(issue));
-    report.layers.push_back({layer.name, canvas->width, canvas->height, render->frames_drawn});
+    report.layers.push_back({layer.name, canvas->width, canvas->height, render.frames_drawn});
     outputs.push_back(layer.name + ".dzi");
     outputs.push_back(layer.name + "_files");
   }

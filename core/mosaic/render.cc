@@ -291,6 +291,16 @@ class BandCompositor {
     }
   }
 
+  // The views layer of the reservoir of this band (after Draw, with or without Finish).
+  const cv::Mat& Views() {
+    views_band_.create(band_.size(), CV_8UC1);
+    views_band_.setTo(cv::Scalar(background_));
+    const size_t px = size_t(band_.rows) * width_;
+    for (size_t i = 0; i < px && UsesReservoir(blend_); ++i)
+      if (filled_[i] > 0) views_band_.ptr<uint8_t>(int(i / width_))[i % width_] = uint8_t(std::min(255, 32 * clear_[i]));
+    return views_band_;
+  }
+
   const cv::Mat& Finish() {
     if (!UsesReservoir(blend_)) return band_;
     const size_t px = size_t(band_.rows) * width_;
@@ -299,7 +309,7 @@ class BandCompositor {
       if (n == 0) continue;
       uint8_t* out = band_.ptr<uint8_t>(int(i / width_)) + i % width_;
       if (blend_ == MosaicBlend::kViews) {
-        *out = uint8_t(std::min(255, 32 * clear_[i]));
+        *out = uint8_t(std::min(255, 32 * clear_[i]));  // as Views()
         continue;
       }
       // The median of the comb views kept, or of the bee views where there is no comb view.
@@ -321,7 +331,7 @@ class BandCompositor {
   MosaicBlend blend_;
   int width_, background_;
   int y0_ = 0;
-  cv::Mat alpha_, band_, image_, weight_, heatmap_;
+  cv::Mat alpha_, band_, views_band_, image_, weight_, heatmap_;
   std::vector<uint8_t> covered_, value_, key_, heat_, filled_, clear_;
 };
 
@@ -396,7 +406,7 @@ size_t CountLayerDraws(const Scan& scan, const MosaicLayer& layer, const MosaicC
 
 Result<LayerRender> RenderLayer(const Scan& scan, const MosaicLayer& layer, const MosaicCanvas& canvas,
                                 const MosaicOptions& options, const BandSink& sink,
-                                const std::function<void()>& on_draw) {
+                                const std::function<void()>& on_draw, const BandSink& views_sink) {
   const std::vector<LayerPart> parts = PartsOf(scan, layer);
   LayerRender render;
   for (const LayerPart& part : parts) {
@@ -473,6 +483,10 @@ Result<LayerRender> RenderLayer(const Scan& scan, const MosaicLayer& layer, cons
     }
     Status st = sink(y0, compositor.Finish());
     if (!st.ok()) return st.error();
+    if (views_sink && layer.blend == MosaicBlend::kBeeFree) {
+      st = views_sink(y0, compositor.Views());
+      if (!st.ok()) return st.error();
+    }
   }
   for (const auto& d : drawn) render.frames_drawn += size_t(std::count(d.begin(), d.end(), true));
   return render;

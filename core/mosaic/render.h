@@ -55,8 +55,11 @@ size_t CountLayerDraws(const Scan& scan, const MosaicLayer& layer, const MosaicC
 // Renders `layer` on `canvas` top band first, each band from the frames that
 // reach it in capture order (later on top), and hands every band to `sink`.
 // `on_draw` (may be empty) is called after each frame draw.
+// With a beefree layer, `views_sink` (may be empty) also receives each band
+// of the views layer of the same poses, from the same reservoir: one pass
+// for both.
 Result<LayerRender> RenderLayer(const Scan& scan, const MosaicLayer& layer, const MosaicCanvas& canvas,
                                 const MosaicOptions& options, const BandSink& sink,
-                                const std::function<void()>& on_draw = nullptr);
+                                const std::function<void()>& on_draw = nullptr, const BandSink& views_sink = nullptr);
 
 }  // namespace combwatch

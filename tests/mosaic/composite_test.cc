@@ -207,6 +207,29 @@ TEST(BeeFree, KeepsTheComebackOfCombAndSaysWhereNoViewShowsIt) {
   EXPECT_EQ(views.at<uint8_t>(cv::Point(10, 10)), 0);  // the sitting bee: no view shows comb
   EXPECT_EQ(heat.at<uint8_t>(cv::Point(10, 10)), 255);  // and the layer says it shows a bee
   EXPECT_EQ(heat.at<uint8_t>(last), 0);
+  // The views layer from the bee-free pass (WriteMosaic's one pass for both) is the views layer.
+  {
+    MosaicOptions o;
+    o.write_page = false;
+    const MosaicLayer layer = LayerOf(f, MosaicBlend::kBeeFree);
+    auto canvas = PlanCanvas(f.scan, {layer}, o);
+    ASSERT_TRUE(canvas.ok());
+    cv::Mat both(canvas->height, canvas->width, CV_8UC1), from_pass(canvas->height, canvas->width, CV_8UC1);
+    auto render = RenderLayer(
+        f.scan, layer, *canvas, o,
+        [&](int y, const cv::Mat& band) -> Status {
+          band.copyTo(both(cv::Rect(0, y, band.cols, band.rows)));
+          return Status::Ok();
+        },
+        nullptr,
+        [&](int y, const cv::Mat& band) -> Status {
+          band.copyTo(from_pass(cv::Rect(0, y, band.cols, band.rows)));
+          return Status::Ok();
+        });
+    ASSERT_TRUE(render.ok());
+    EXPECT_EQ(cv::countNonZero(both != beefree), 0);
+    EXPECT_EQ(cv::countNonZero(from_pass != views), 0);
+  }
   // Nowhere the wandering bee was does the bee-free layer keep it.
   for (int k = 0; k < 5; ++k) {
     const cv::Point c(20 + 14 * k, 40);
