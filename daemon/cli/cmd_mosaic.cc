@@ -290,7 +290,9 @@ void BindFuse(CLI::App& c, FuseArgs& a) {
       ->expected(2, 1 << 20);
   c.add_option("--scan", a.scans,
                "Scan directory of each map, in the maps' order (default: the scan_dir in each map's report.json)");
-  c.add_option("--png", a.png, "Write --layer as one 8-bit PNG (+ FILE.json) instead of the Deep Zoom folder");
+  c.add_option("--png", a.png,
+               "Write --layer as one 8-bit PNG (+ FILE.json, and FILE.fuse.json: the registration) instead of the "
+               "Deep Zoom folder");
   c.add_option("--layer", a.layer, "With --png: fused, fused-views, fused-heat (the bee share it shows)")
       ->capture_default_str();
   BindCommon(c, a);
@@ -369,6 +371,8 @@ int RunFuse(const FuseArgs& a) {
     }
   }
   const Scan& first = *inputs.front().scan;
+  nlohmann::json j = {{"format", "combwatch-fuse/1"}, {"maps", nlohmann::json::array()}};
+  for (const auto& f : fused->scans) j["maps"].push_back(FusedScanJson(f));
   if (!a.png.empty()) {
     const std::map<std::string, MosaicBlend> layers = {
         {"fused", MosaicBlend::kBeeFree}, {"fused-views", MosaicBlend::kViews}, {"fused-heat", MosaicBlend::kBeeFreeHeat}};
@@ -376,6 +380,8 @@ int RunFuse(const FuseArgs& a) {
     if (it == layers.end()) return Fail("--layer must be fused, fused-views or fused-heat");
     auto flat = WriteMosaicPng(first, FusedLayer(*fused, it->second, a.layer, a.layer), *options, a.png);
     if (!flat.ok()) return Fail(flat.error().message);
+    // The registration beside the picture: FILE.fuse.json, fuse.json's content.
+    if (Status st = WriteFileAtomically(a.png + ".fuse.json", j.dump(1) + "\n"); !st.ok()) return Fail(st.error().message);
     issues.insert(issues.end(), flat->issues.begin(), flat->issues.end());
     PrintIssues(issues);
     if (!a.quiet)
@@ -401,8 +407,6 @@ int RunFuse(const FuseArgs& a) {
   auto report = WriteMosaic(first, layers, *options, a.out, [&](size_t d, size_t t) { bar(d, t); });
   if (!report.ok()) return Fail(report.error().message);
   issues.insert(issues.end(), report->issues.begin(), report->issues.end());
-  nlohmann::json j = {{"format", "combwatch-fuse/1"}, {"maps", nlohmann::json::array()}};
-  for (const auto& f : fused->scans) j["maps"].push_back(FusedScanJson(f));
   std::string poses = "map,index,a,b,tx,c,d,ty\n";
   for (size_t m = 0; m < fused->scans.size(); ++m) {
     if (!fused->scans[m].registered) continue;

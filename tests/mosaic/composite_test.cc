@@ -355,6 +355,11 @@ TEST(Fuse, RegistersScansOfOneCombAndRefusesAnother) {
   EXPECT_TRUE(fs::exists(dir / "fused/fused_poses.csv"));
   // The fused flat layer shows fewer bees than the first scan's bee-free layer (heat of the chosen views).
   ASSERT_EQ(testing::RunCombwatch("fuse -q" + maps + " --png " + (dir / "fh.png").string() + " --layer fused-heat"), 0);
+  {
+    std::ifstream fj(dir / "fh.png.fuse.json");
+    const auto flat_report = nlohmann::json::parse(fj);
+    EXPECT_EQ(flat_report["maps"].size(), 3u);  // the registration is kept beside the picture
+  }
   ASSERT_EQ(testing::RunCombwatch("mosaic -q " + (dir / "s0").string() + " --poses " + (dir / "m0/poses.csv").string() +
                          " --layer beefree-heat --png " + (dir / "bh.png").string()),
             0);
