@@ -14,6 +14,7 @@
 #  - the same scans mapped (`combwatch map`) and fused: to_first against the
 #    truth (bench/fuse_eval.py), the figure fuse is judged on.
 # usage: bench/clear_comb.sh BUILD_DIR [OUT_DIR] [ROWS] [COLS] [SCANS]
+# PRESET (default hive) and COMB_SEED (default 1) choose another layout and comb.
 set -eu
 BUILD=$1
 B="$BUILD/combwatch"
@@ -22,6 +23,8 @@ OUT=${2:-$(mktemp -d)}
 ROWS=${3:-3}
 COLS=${4:-40}
 SCANS=${5:-5}
+PRESET=${PRESET:-hive}
+COMB_SEED=${COMB_SEED:-1}
 HERE=$(dirname "$0")
 mkdir -p "$OUT"
 offsets="0 0|1.2 -0.7|-1.5 0.9|0.6 1.4|-0.9 -1.1"
@@ -29,17 +32,17 @@ sims() {
   s=1
   while [ "$s" -le "$SCANS" ]; do
     off=$(echo "$offsets" | cut -d'|' -f"$s")
-    [ -d "$OUT/s$s" ] || "$B" sim --preset hive --rows "$ROWS" --cols "$COLS" --comb-seed 1 --seed "$s" \
+    [ -d "$OUT/s$s" ] || "$B" sim --preset "$PRESET" --rows "$ROWS" --cols "$COLS" --comb-seed "$COMB_SEED" --seed "$s" \
       --comb-offset-mm $off --out "$OUT/s$s" -q
     s=$((s + 1))
   done
-  [ -d "$OUT/ref" ] || "$B" sim --preset hive --rows "$ROWS" --cols "$COLS" --comb-seed 1 --seed 1 --coverage 0 \
+  [ -d "$OUT/ref" ] || "$B" sim --preset "$PRESET" --rows "$ROWS" --cols "$COLS" --comb-seed "$COMB_SEED" --seed 1 --coverage 0 \
     --out "$OUT/ref" -q
 }
 sims
 t0=$(date +%s)
 "$B" mosaic "$OUT/ref" --poses "$OUT/ref/truth.csv" --layer seamless --png "$OUT/ref.png" -q
-echo "# one scan, $ROWS x $COLS frames, truth poses"
+echo "# $PRESET, comb seed $COMB_SEED: one scan, $ROWS x $COLS frames, truth poses"
 for layer in plain seamless beefree; do
   heat=plain-heat
   [ "$layer" = plain ] || heat=beefree-heat
@@ -64,8 +67,9 @@ for n in 2 3 $SCANS; do
   maps=""
   s=1
   while [ "$s" -le "$n" ]; do maps="$maps $OUT/t$s"; s=$((s + 1)); done
-  "$B" fuse $maps --png "$OUT/fused$n.png" -q
-  "$B" fuse $maps --png "$OUT/fused$n-heat.png" --layer fused-heat -q
+  # Exit 3: a map did not register (named on stderr) and was left out; the rest is fused.
+  "$B" fuse $maps --png "$OUT/fused$n.png" -q || [ $? -eq 3 ]
+  "$B" fuse $maps --png "$OUT/fused$n-heat.png" --layer fused-heat -q 2> /dev/null || [ $? -eq 3 ]
   echo "fused $n $("$M" --png "$OUT/fused$n.png" --heat "$OUT/fused$n-heat.png" --reference "$OUT/ref.png" | cut -d' ' -f2-)"
 done
 t1=$(date +%s)
@@ -79,6 +83,6 @@ while [ "$s" -le "$SCANS" ]; do
   args="$args $OUT/s$s $OUT/m$s $(echo "$offsets" | cut -d'|' -f"$s")"
   s=$((s + 1))
 done
-"$B" fuse $maps --out "$OUT/fused" -q
+"$B" fuse $maps --out "$OUT/fused" -q || [ $? -eq 3 ]
 python3 "$HERE/fuse_eval.py" "$OUT/fused" $args
 echo "# composite and fuse wall time (truth-pose part): $((t1 - t0)) s"
