@@ -15,6 +15,7 @@
 #    truth (bench/fuse_eval.py), the figure fuse is judged on.
 # usage: bench/clear_comb.sh BUILD_DIR [OUT_DIR] [ROWS] [COLS] [SCANS]
 # PRESET (default hive) and COMB_SEED (default 1) choose another layout and comb.
+# shellcheck disable=SC2086  # $off, $maps and $args are word lists on purpose
 set -eu
 BUILD=$1
 B="$BUILD/combwatch"
