@@ -50,13 +50,11 @@ Result<LowRes> RenderLowRes(const FuseInput& in, const std::shared_ptr<const Pho
   if (!canvas.ok()) return Error{in.name + ": " + canvas.error().message};
   LowRes out;
   out.canvas = *canvas;
-  out.image.create(canvas->height, canvas->width, CV_8UC1);
-  auto render = RenderLayer(*in.scan, layer, *canvas, o, [&](int y, const cv::Mat& band) -> Status {
-    band.copyTo(out.image(cv::Rect(0, y, band.cols, band.rows)));
-    return Status::Ok();
-  });
-  if (!render.ok()) return Error{in.name + ": " + render.error().message};
-  if (issues) issues->insert(issues->end(), render->issues.begin(), render->issues.end());
+  LayerRender render;
+  auto image = RenderImage(*in.scan, layer, *canvas, o, &render);
+  if (!image.ok()) return Error{in.name + ": " + image.error().message};
+  out.image = std::move(*image);
+  if (issues) issues->insert(issues->end(), render.issues.begin(), render.issues.end());
   // Coverage: the bee-free layer draws 0 only where no frame is (corrected
   // comb is never exactly black over a region); eroded so the outline does not count.
   out.covered = out.image > 0;
@@ -88,9 +86,8 @@ bool GreyLine(const std::vector<std::pair<float, float>>& samples, double* gain,
   double a = 1, b = 0;
   auto mad = [&](double aa, double bb) {
     std::vector<double> e(samples.size());
-    for (size_t i = 0; i < samples.size(); ++i) e[i] = std::abs(samples[i].first - (aa * samples[i].second + bb));
-    std::nth_element(e.begin(), e.begin() + e.size() / 2, e.end());
-    return 1.4826 * e[e.size() / 2];
+    for (size_t i = 0; i < samples.size(); ++i) e[i] = samples[i].first - (aa * samples[i].second + bb);
+    return RobustRms(e);
   };
   for (int it = 0; it < 8; ++it) {
     const double c = 1.345 * std::max(0.5, mad(a, b));
@@ -295,10 +292,7 @@ Result<FuseResult> FuseMaps(const std::vector<FuseInput>& inputs, const FuseOpti
       frame.out_scale = gain, frame.out_shift = offset;
       residuals.push_back(rms);
     }
-    if (!residuals.empty()) {
-      std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2, residuals.end());
-      f.residual_grey_frames = residuals[residuals.size() / 2];
-    }
+    f.residual_grey_frames = Median(std::move(residuals));
     f.photometry = folded;
   }
   for (size_t m = 0; m < inputs.size(); ++m) {

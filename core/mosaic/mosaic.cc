@@ -437,14 +437,11 @@ Result<FlatMosaic> WriteMosaicPng(const Scan& scan, const MosaicLayer& layer, co
   if (int64_t(canvas->width) * canvas->height > kMaxFlatPixels)
     return Error{"mosaic: the " + std::to_string(canvas->width) + " x " + std::to_string(canvas->height) +
                  " px canvas does not fit one PNG; use the Deep Zoom output or a smaller --scale"};
-  cv::Mat image(canvas->height, canvas->width, CV_8UC1);
-  auto render = RenderLayer(scan, layer, *canvas, options, [&](int y, const cv::Mat& band) -> Status {
-    band.copyTo(image(cv::Rect(0, y, band.cols, band.rows)));
-    return Status::Ok();
-  });
-  if (!render.ok()) return render.error();
+  LayerRender render;
+  auto image = RenderImage(scan, layer, *canvas, options, &render);
+  if (!image.ok()) return image.error();
   std::vector<uchar> bytes;
-  if (!cv::imencode(".png", image, bytes)) return Error::At(png.string(), 0, "cannot encode the PNG");
+  if (!cv::imencode(".png", *image, bytes)) return Error::At(png.string(), 0, "cannot encode the PNG");
   if (Status st = WriteFileAtomically(png, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
       !st.ok())
     return st.error();
@@ -454,8 +451,8 @@ Result<FlatMosaic> WriteMosaicPng(const Scan& scan, const MosaicLayer& layer, co
   out.origin_x = canvas->origin_x;
   out.origin_y = canvas->origin_y;
   out.pixel_size = 1.0 / canvas->scale;
-  out.frames = render->frames_drawn;
-  out.issues = std::move(render->issues);
+  out.frames = render.frames_drawn;
+  out.issues = std::move(render.issues);
   const nlohmann::json sidecar = {{"format", "combwatch-mosaic-png/1"},
                                   {"layer", layer.name},
                                   {"blend", NameOf(layer.blend)},

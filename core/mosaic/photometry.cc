@@ -45,19 +45,6 @@ struct Sample {
   float r2_i, r2_j;        // squared normalised radius
 };
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const size_t m = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + m, v.end());
-  return v[m];
-}
-
-double RobustRms(const std::vector<double>& e) {
-  std::vector<double> a(e.size());
-  for (size_t s = 0; s < e.size(); ++s) a[s] = std::abs(e[s]);
-  return 1.4826 * Median(std::move(a));
-}
-
 void ParallelFor(size_t n, int threads, const std::function<void(size_t)>& body) {
   const size_t t = size_t(std::max(1, threads));
   if (t == 1 || n < 2) {
@@ -237,6 +224,19 @@ bool PhotometryOptions::IsValid(std::string* error) const {
   if (!(prior_weight > 0)) return *error = "photometry prior_weight must be positive", false;
   if (threads < 1) return *error = "photometry threads must be at least 1", false;
   return true;
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  const size_t m = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + m, v.end());
+  return v[m];
+}
+
+double RobustRms(const std::vector<double>& e) {
+  std::vector<double> a(e.size());
+  for (size_t s = 0; s < e.size(); ++s) a[s] = std::abs(e[s]);
+  return 1.4826 * Median(std::move(a));
 }
 
 double Photometry::Vignetting(double u, double v) const {

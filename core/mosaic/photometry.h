@@ -80,6 +80,11 @@ struct Photometry {
   void BuildTables();
 };
 
+// The upper median of v (0 when empty), and 1.4826 times the median absolute
+// value: the robust scale of residuals the photometry and fuse's grey lines use.
+double Median(std::vector<double> v);
+double RobustRms(const std::vector<double>& residuals);
+
 // Frames with a pose (nullopt: left out, identity model) are thumbnailed and
 // paired. An error when an option is invalid; unreadable frames are skipped
 // and reported in `issues` (may be null).

@@ -303,15 +303,12 @@ class BandCompositor {
 
   const cv::Mat& Finish() {
     if (!UsesReservoir(blend_)) return band_;
+    if (blend_ == MosaicBlend::kViews) return Views();
     const size_t px = size_t(band_.rows) * width_;
     for (size_t i = 0; i < px; ++i) {
       const int n = filled_[i];
       if (n == 0) continue;
       uint8_t* out = band_.ptr<uint8_t>(int(i / width_)) + i % width_;
-      if (blend_ == MosaicBlend::kViews) {
-        *out = uint8_t(std::min(255, 32 * clear_[i]));  // as Views()
-        continue;
-      }
       // The median of the comb views kept, or of the bee views where there is no comb view.
       std::array<std::pair<uint8_t, uint8_t>, kBeeFreeSlots> kept;
       int m = 0;
@@ -490,6 +487,18 @@ Result<LayerRender> RenderLayer(const Scan& scan, const MosaicLayer& layer, cons
   }
   for (const auto& d : drawn) render.frames_drawn += size_t(std::count(d.begin(), d.end(), true));
   return render;
+}
+
+Result<cv::Mat> RenderImage(const Scan& scan, const MosaicLayer& layer, const MosaicCanvas& canvas,
+                            const MosaicOptions& options, LayerRender* render) {
+  cv::Mat image(canvas.height, canvas.width, CV_8UC1);
+  auto done = RenderLayer(scan, layer, canvas, options, [&](int y, const cv::Mat& band) -> Status {
+    band.copyTo(image(cv::Rect(0, y, band.cols, band.rows)));
+    return Status::Ok();
+  });
+  if (!done.ok()) return done.error();
+  if (render) *render = std::move(*done);
+  return image;
 }
 
 }  // namespace combwatch

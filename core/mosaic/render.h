@@ -62,4 +62,10 @@ Result<LayerRender> RenderLayer(const Scan& scan, const MosaicLayer& layer, cons
                                 const MosaicOptions& options, const BandSink& sink,
                                 const std::function<void()>& on_draw = nullptr, const BandSink& views_sink = nullptr);
 
+// The whole of `layer` on `canvas` as one CV_8UC1 image, its bands stacked:
+// for canvases that fit in memory (the flat export, fuse's low-resolution
+// mosaics). `render` (may be null) receives what RenderLayer reports.
+Result<cv::Mat> RenderImage(const Scan& scan, const MosaicLayer& layer, const MosaicCanvas& canvas,
+                            const MosaicOptions& options, LayerRender* render = nullptr);
+
 }  // namespace combwatch

@@ -92,6 +92,26 @@ void PrintSummary(const MosaicReport& r, const std::string& out) {
   std::printf("%s/index.html (view: combwatch serve %s), %.1f s\n", out.c_str(), out.c_str(), r.seconds);
 }
 
+// The poses of a pose file (truth.csv columns) for the frames of `scan`,
+// nullopt where it has none. Its bad rows go to `issues`, and with
+// `report_missing` also how many frames it leaves out.
+Result<std::vector<std::optional<Affine2>>> FramePoses(const Scan& scan, const fs::path& file, bool report_missing,
+                                                       std::vector<ScanIssue>* issues) {
+  auto table = ReadPoseCsv(file);
+  if (!table.ok()) return table.error();
+  issues->insert(issues->end(), table->issues.begin(), table->issues.end());
+  std::vector<std::optional<Affine2>> poses;
+  size_t missing = 0;
+  for (const auto& frame : scan.frames) {
+    const size_t i = size_t(frame.index);
+    poses.push_back(i < table->poses.size() ? table->poses[i] : std::nullopt);
+    if (!poses.back()) ++missing;
+  }
+  if (report_missing && missing > 0)
+    issues->push_back({file.string(), 0, std::to_string(missing) + " frames of the scan have no pose here; left out"});
+  return poses;
+}
+
 // ---------------------------------------------------------------------------
 
 struct MosaicArgs : CommonMosaicArgs {
@@ -140,17 +160,9 @@ int RunMosaic(const MosaicArgs& a) {
   std::vector<ScanIssue> issues = scan->issues;
   std::vector<std::optional<Affine2>> poses;
   if (!a.poses.empty()) {
-    auto table = ReadPoseCsv(a.poses);
-    if (!table.ok()) return Fail(table.error().message);
-    issues.insert(issues.end(), table->issues.begin(), table->issues.end());
-    size_t missing = 0;
-    for (const auto& frame : scan->frames) {
-      const size_t i = size_t(frame.index);
-      poses.push_back(i < table->poses.size() ? table->poses[i] : std::nullopt);
-      if (!poses.back()) ++missing;
-    }
-    if (missing > 0)
-      issues.push_back({a.poses, 0, std::to_string(missing) + " frames of the scan have no pose here; left out"});
+    auto read = FramePoses(*scan, a.poses, /*report_missing=*/true, &issues);
+    if (!read.ok()) return Fail(read.error().message);
+    poses = std::move(*read);
   }
   std::vector<std::optional<Affine2>> odometry;
   if (a.odometry) {
@@ -342,15 +354,11 @@ int RunFuse(const FuseArgs& a) {
     }
     auto scan = LoadScan(scan_dir);
     if (!scan.ok()) return Fail(scan.error().message);
-    auto table = ReadPoseCsv(map / "poses.csv");
-    if (!table.ok()) return Fail(table.error().message);
-    issues.insert(issues.end(), table->issues.begin(), table->issues.end());
+    auto poses = FramePoses(*scan, map / "poses.csv", /*report_missing=*/false, &issues);
+    if (!poses.ok()) return Fail(poses.error().message);
     FuseInput in;
     in.name = map.string();
-    for (const auto& frame : scan->frames) {
-      const size_t i = size_t(frame.index);
-      in.poses.push_back(i < table->poses.size() ? table->poses[i] : std::nullopt);
-    }
+    in.poses = std::move(*poses);
     in.scan = std::make_shared<const Scan>(std::move(*scan));
     inputs.push_back(std::move(in));
   }

@@ -90,14 +90,10 @@ cv::Mat RenderFlat(const Scan& scan, const MosaicLayer& layer, MosaicCanvas* can
   o.write_page = false;
   auto canvas = PlanCanvas(scan, {layer}, o);
   EXPECT_TRUE(canvas.ok());
-  cv::Mat out(canvas->height, canvas->width, CV_8UC1);
-  auto render = RenderLayer(scan, layer, *canvas, o, [&](int y, const cv::Mat& band) -> Status {
-    band.copyTo(out(cv::Rect(0, y, band.cols, band.rows)));
-    return Status::Ok();
-  });
-  EXPECT_TRUE(render.ok());
+  auto image = RenderImage(scan, layer, *canvas, o);
+  EXPECT_TRUE(image.ok());
   if (canvas_out) *canvas_out = *canvas;
-  return out;
+  return image.ok() ? *image : cv::Mat();
 }
 
 MosaicLayer LayerOf(const Frames& f, MosaicBlend blend, std::shared_ptr<const Photometry> photometry = nullptr) {
