@@ -301,22 +301,37 @@ TEST(Daemon, MappingJobSurvivesAKilledDaemonAndRunsToTheEndOnce) {
   for (const auto& j : *jobs) EXPECT_EQ(j.state, JobState::kDone) << j.scan_id;
 }
 
+// combwatchd with `config` (WORK/combwatchd.toml) replays `scans` into
+// WORK/state, waits for their mapping jobs and exits; its log and status.
+struct DaemonRun {
+  fs::path state;
+  std::string log;
+  std::optional<int> exit;
+};
+DaemonRun ReplayAndMap(const std::vector<fs::path>& scans, const fs::path& work, const std::string& config,
+                       std::chrono::seconds timeout) {
+  DaemonRun run;
+  run.state = work / "state";
+  std::ofstream(work / "combwatchd.toml") << config;
+  auto args = DaemonArgs(scans, run.state, testing::FreeLoopbackPort());
+  args.insert(args.begin() + 1, {"--config", (work / "combwatchd.toml").string()});
+  for (const char* a : {"--exit-after-replay", "--wait-for-mapping", "--final-scrape-seconds", "0"}) args.push_back(a);
+  testing::SpawnOptions so;
+  so.output = work / "combwatchd.log";
+  run.exit = testing::WaitExit(testing::Spawn(args, so), timeout);
+  run.log = testing::ReadFile(so.output);
+  return run;
+}
+
 // After the mapping job (the real `combwatch map`), the scan's report is
 // drawn again on the map: footprints from its poses over its mosaic preview,
 // copied into the report folder that /scans/ serves.
 TEST(Daemon, TheReportIsRedrawnOnTheMapAfterTheMappingJob) {
   const fs::path scan = SimScan("redraw", 44);
-  const fs::path work = testing::TempDir("daemon_redraw");
-  const fs::path state = work / "state";
-  std::ofstream(work / "combwatchd.toml") << "[mapping]\nbackend = \"local\"\n";
-  auto args = DaemonArgs({scan}, state, testing::FreeLoopbackPort());
-  args.insert(args.begin() + 1, {"--config", (work / "combwatchd.toml").string()});
-  for (const char* a : {"--exit-after-replay", "--wait-for-mapping", "--final-scrape-seconds", "0"}) args.push_back(a);
-  testing::SpawnOptions so;
-  so.output = work / "combwatchd.log";
-  const pid_t pid = testing::Spawn(args, so);
-  ASSERT_EQ(testing::WaitExit(pid, 180s), std::optional<int>(0)) << testing::ReadFile(so.output);
-  const std::string log = testing::ReadFile(so.output);
+  const DaemonRun run = ReplayAndMap({scan}, testing::TempDir("daemon_redraw"), "[mapping]\nbackend = \"local\"\n", 180s);
+  ASSERT_EQ(run.exit, std::optional<int>(0)) << run.log;
+  const fs::path& state = run.state;
+  const std::string& log = run.log;
   EXPECT_NE(log.find("report redrawn on the map"), std::string::npos) << log;
   const fs::path report = state / "diagnostics/redraw";
   ASSERT_TRUE(fs::exists(state / "maps/redraw/preview.png")) << log;
@@ -333,17 +348,11 @@ TEST(Daemon, TheReportIsRedrawnOnTheMapAfterTheMappingJob) {
 TEST(Daemon, FusesTheLastMapsOfOneComb) {
   const fs::path first = SimScan("fuse1", 61, {"--comb-seed", "9"});
   const fs::path second = SimScan("fuse2", 62, {"--comb-seed", "9", "--comb-offset-mm", "1.2", "-0.4"});
-  const fs::path work = testing::TempDir("daemon_fuse");
-  const fs::path state = work / "state";
-  std::ofstream(work / "combwatchd.toml") << "[mapping]\nbackend = \"local\"\nfuse_last = 2\n";
-  auto args = DaemonArgs({first, second}, state, testing::FreeLoopbackPort());
-  args.insert(args.begin() + 1, {"--config", (work / "combwatchd.toml").string()});
-  for (const char* a : {"--exit-after-replay", "--wait-for-mapping", "--final-scrape-seconds", "0"}) args.push_back(a);
-  testing::SpawnOptions so;
-  so.output = work / "combwatchd.log";
-  const pid_t pid = testing::Spawn(args, so);
-  ASSERT_EQ(testing::WaitExit(pid, 300s), std::optional<int>(0)) << testing::ReadFile(so.output);
-  const std::string log = testing::ReadFile(so.output);
+  const DaemonRun run = ReplayAndMap({first, second}, testing::TempDir("daemon_fuse"),
+                                     "[mapping]\nbackend = \"local\"\nfuse_last = 2\n", 300s);
+  ASSERT_EQ(run.exit, std::optional<int>(0)) << run.log;
+  const fs::path& state = run.state;
+  const std::string& log = run.log;
   EXPECT_NE(log.find("fused map of the last 2 scans"), std::string::npos) << log;
   std::optional<fs::path> fused;
   for (const auto& e : fs::directory_iterator(state / "maps"))
