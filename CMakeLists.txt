@@ -78,6 +78,7 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(VIPS REQUIRED IMPORTED_TARGET vips)
+pkg_check_modules(DEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 find_package(nanoflann REQUIRED)  # header-only k-d tree of the 3D registration's ICP
 
 # Sources include headers by their path from the repository root: "core/affine.h".

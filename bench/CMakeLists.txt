@@ -24,3 +24,13 @@ add_subdirectory(register3d)
 # The clear-comb figures of a flat mosaic layer: bee share, PSNR, seam visibility (docs/mosaic.md).
 add_executable(mosaic_metrics mosaic_metrics.cc)
 target_link_libraries(mosaic_metrics PRIVATE combwatch_core)
+
+# Frame decode (libpng, libspng when present), PNG level and PrepareFrame, one thread (docs/mapping.md).
+add_executable(prepare_bench prepare_bench.cc)
+target_link_libraries(prepare_bench PRIVATE combwatch_core combwatch_process)
+find_path(COMBWATCH_SPNG_INCLUDE spng.h)
+find_library(COMBWATCH_SPNG_LIBRARY spng)
+if(COMBWATCH_SPNG_INCLUDE AND COMBWATCH_SPNG_LIBRARY)
+  target_compile_definitions(prepare_bench PRIVATE COMBWATCH_HAVE_SPNG)
+  target_link_libraries(prepare_bench PRIVATE ${COMBWATCH_SPNG_LIBRARY})
+endif()

@@ -13,7 +13,7 @@ PACKAGES="
   libopencv-dev libeigen3-dev libceres-dev libvips-dev
   nlohmann-json3-dev libtomlplusplus-dev libcli11-dev
   libgtest-dev libgmock-dev
-  libnanoflann-dev
+  libnanoflann-dev libdeflate-dev
   python3 python3-onnx python3-numpy
   libaravis-dev aravis-tools aravis-tools-cli libusb-1.0-0-dev
   libgpiod-dev libsystemd-dev systemd prometheus-cpp-dev libcivetweb-dev libsqlite3-dev sqlite3

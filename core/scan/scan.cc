@@ -23,6 +23,7 @@
 #include "core/io/atomic_file.h"
 #include "core/scan/can.h"
 #include "core/scan/image_header.h"
+#include "core/scan/png_decode.h"
 #include "core/scan/scan_internal.h"
 
 namespace combwatch {
@@ -607,7 +608,17 @@ Result<cv::Mat> LoadCheckedImage(const Scan& scan, size_t k, const char* subdir,
                                   (eight_bit_only ? "8" : "8 or 16"));
 
   cv::Mat image;
-  try {
+  if (header->format == scan_detail::ImageHeader::Format::kPng) {
+    // The fast path (png_decode.h); anything it does not decode completely
+    // goes to OpenCV below, which reports its own errors.
+    if (auto opened = scan_detail::OpenRegularFile(*resolved, kMaxImageFileBytes); opened) {
+      std::vector<uint8_t> bytes(opened->size_bytes);
+      if (std::fread(bytes.data(), 1, bytes.size(), opened->file.get()) == bytes.size() &&
+          DecodeGrayPng(bytes, &image) != PngDecode::kDecoded)
+        image.release();
+    }
+  }
+  if (image.empty()) try {
     image = cv::imread(resolved->string(), cv::IMREAD_UNCHANGED);
   } catch (const cv::Exception& e) {
     return Error::At(name, 0, "decoder failed: " + OneLine(e.what()));

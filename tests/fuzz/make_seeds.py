@@ -30,6 +30,36 @@ def png(width, height, depth=8, colour=0, rows=None):
             chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
 
 
+def png_filtered(width, height, depth=8, parts=3):
+    """Every row filter (0-4 in turn) and the image data split over `parts` IDAT chunks."""
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    bpp = depth // 8
+    rows = [bytes((x * 37 + y * 11 + (x * y) % 7) & 0xFF for x in range(width * bpp)) for y in range(height)]
+    out, prior = b"", bytes(width * bpp)
+    for y, row in enumerate(rows):
+        kind, filtered = y % 5, bytearray()
+        for x, v in enumerate(row):
+            a = row[x - bpp] if x >= bpp else 0
+            b = prior[x]
+            c = prior[x - bpp] if x >= bpp else 0
+            if kind == 1: v -= a
+            elif kind == 2: v -= b
+            elif kind == 3: v -= (a + b) // 2
+            elif kind == 4:
+                p = a + b - c
+                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                v -= a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+            filtered.append(v & 0xFF)
+        out += bytes([kind]) + bytes(filtered)
+        prior = row
+    stream = zlib.compress(out)
+    step = max(1, len(stream) // parts + 1)
+    idats = b"".join(chunk(b"IDAT", stream[k:k + step]) for k in range(0, len(stream), step))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, depth, 0, 0, 0, 0)) +
+            idats + chunk(b"IEND", b""))
+
+
 def tiff(width, height, bits=8, little=True):
     e = "<" if little else ">"
     pixels = bytes((i * 7) & 0xFF for i in range(width * height * bits // 8))
@@ -62,6 +92,10 @@ def main():
     write("image_header", "gray16.png", png(W, H, depth=16))
     write("image_header", "rgb.png", png(W, H, colour=2))
     write("image_header", "gray8_le.tif", tiff(W, H))
+    write("png", "gray8.png", png(W, H))
+    write("png", "gray16.png", png(W, H, depth=16))
+    write("png", "filters8.png", png_filtered(40, 25))
+    write("png", "filters16.png", png_filtered(40, 25, depth=16))
     write("image_header", "gray16_be.tif", tiff(W, H, bits=16, little=False))
 
     meta = {"format": "combwatch-scan/1", "scan_id": "seed", "robot": "r1", "side": "A",
