@@ -108,7 +108,8 @@ def table_ni(binary, scans, out):
         cells, changes = [], []
         for s in scans:
             report, _ = map_scan(binary, s, os.path.join(out, "ni", os.path.basename(s), str(ni)),
-                                 "--inter-neighbours", str(ni), "--consistency-neighbours", "2")
+                                 "--inter-neighbours", str(ni), "--consistency-neighbours", "2",
+                                 "--consistency-level", "0")  # the thesis measured E at full resolution
             c = report["consistency"]
             odometry[s] = c["e_odometry"]
             cells.append("%.4f" % c["e_optimised"])

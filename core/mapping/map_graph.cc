@@ -5,12 +5,14 @@
 #include <chrono>
 #include <cmath>
 #include <future>
-#include <list>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <set>
 #include <thread>
 #include <unordered_map>
+
+#include <opencv2/imgproc.hpp>
 
 #include "core/registration/abc.h"
 
@@ -27,6 +29,7 @@ bool MappingOptions::IsValid(std::string* error) const {
   if (!(row_change_fraction > 0 && row_change_fraction < 1)) { *error = "row_change_fraction must be in (0, 1)"; return false; }
   if (threads < 0 || threads > 256) { *error = "threads must be in 0..256"; return false; }
   if (cache_frames < 2 || cache_frames > 4096) { *error = "cache_frames must be in 2..4096"; return false; }
+  if (consistency_level < 0 || consistency_level > 3) { *error = "consistency_level must be in 0..3"; return false; }
   if (!intra_klt.IsValid(&why)) { *error = "intra_klt: " + why; return false; }
   if (!inter_klt.IsValid(&why)) { *error = "inter_klt: " + why; return false; }
   if (!preprocess.IsValid(&why)) { *error = "preprocess: " + why; return false; }
@@ -46,37 +49,84 @@ struct Prepared {
   cv::Mat heatmap;                             // CV_8UC1 or empty
 };
 
-// A bounded LRU of prepared frames shared by the workers. A frame being
-// prepared by one thread is waited for by the others (one preparation per
-// miss); an evicted frame stays alive while a worker holds it.
-class FrameLru {
- public:
-  FrameLru(const Scan& scan, const MappingOptions& options, size_t capacity)
-      : scan_(scan), options_(options), capacity_(capacity) {}
+int ThreadCount(int requested, size_t jobs) {
+  int threads = requested > 0 ? requested : int(std::max(1u, std::thread::hardware_concurrency()));
+  return std::max(1, std::min<int>(threads, int(std::max<size_t>(jobs, 1))));
+}
 
-  Prepared Get(size_t k) {
+// Runs body(q) for q in [0, count) on `threads` threads, in order of q (so
+// the cache sees the plan), reporting progress.
+template <typename Body>
+void ParallelInOrder(size_t count, int threads, const MappingProgress& progress, Body body) {
+  std::atomic<size_t> next{0}, done{0};
+  std::mutex progress_mutex;
+  auto worker = [&]() {
+    for (size_t q = next++; q < count; q = next++) {
+      body(q);
+      const size_t finished = ++done;
+      if (progress) {
+        std::lock_guard<std::mutex> lock(progress_mutex);
+        progress(finished, count);
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+}
+
+double OdometryX(const MapGraph& g, int node) { return g.odometry[size_t(node)].tx; }
+
+// The prepared frames of a planned sequence of pair registrations, shared
+// by the workers. The plan is known in advance (step t needs two frames), so
+// the cache keeps a frame from its first use to its last and then drops it,
+// and when it is full it evicts the frame needed again furthest in the
+// future (Belady's rule, the fewest re-preparations for the plan). A frame
+// being prepared by one thread is waited for by the others (one preparation
+// per miss); an evicted frame stays alive while a worker holds it.
+class FrameCache {
+ public:
+  // shrink: frames (and their weights) are halved that many times first.
+  FrameCache(const Scan& scan, const MappingOptions& options, size_t capacity,
+             const std::vector<std::array<size_t, 2>>& steps, int shrink = 0)
+      : scan_(scan), options_(options), capacity_(capacity), shrink_(shrink) {
+    for (size_t t = 0; t < steps.size(); ++t)
+      for (size_t k : steps[t]) {
+        Plan& plan = plans_[k];
+        if (plan.uses.empty() || plan.uses.back() != t) plan.uses.push_back(t);
+        ++plan.holds;
+      }
+  }
+
+  // Frame k for step t (every step acquires its frames once, then releases them).
+  Prepared Acquire(size_t k) {
     std::shared_future<Prepared> future;
     std::promise<Prepared> promise;
     bool load = false;
     {
       std::lock_guard<std::mutex> lock(mutex_);
+      Plan& plan = plans_[k];
+      if (plan.acquired < plan.uses.size()) ++plan.acquired;
       auto it = entries_.find(k);
       if (it != entries_.end()) {
-        order_.splice(order_.begin(), order_, it->second.position);
-        future = it->second.value;
+        future = it->second;
       } else {
         future = promise.get_future().share();
-        order_.push_front(k);
-        entries_[k] = {future, order_.begin()};
+        entries_[k] = future;
         load = true;
-        while (entries_.size() > capacity_) {
-          entries_.erase(order_.back());
-          order_.pop_back();
-        }
+        while (entries_.size() > capacity_) Evict(k);
       }
     }
     if (load) promise.set_value(Load(k));
     return future.get();
+  }
+
+  // A step is done with frame k: after its last use the frame is dropped.
+  void Release(size_t k) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    Plan& plan = plans_[k];
+    if (plan.holds > 0 && --plan.holds == 0) entries_.erase(k);
   }
 
   std::vector<ScanIssue> TakeIssues() {
@@ -87,10 +137,27 @@ class FrameLru {
   double prepare_seconds() const { return prepare_ns_ * 1e-9; }
 
  private:
-  struct Entry {
-    std::shared_future<Prepared> value;
-    std::list<size_t>::iterator position;
+  struct Plan {
+    std::vector<size_t> uses;  // steps that need the frame, ascending
+    size_t acquired = 0;       // uses acquired so far: uses[acquired] is the next
+    size_t holds = 0;          // acquisitions not yet released
   };
+
+  // Drops the entry (other than `keep`) whose next use is furthest away.
+  void Evict(size_t keep) {
+    auto victim = entries_.end();
+    size_t furthest = 0;
+    for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+      if (it->first == keep) continue;
+      const Plan& plan = plans_[it->first];
+      const size_t next = plan.acquired < plan.uses.size() ? plan.uses[plan.acquired] : SIZE_MAX;
+      if (victim == entries_.end() || next > furthest) {
+        victim = it;
+        furthest = next;
+      }
+    }
+    if (victim != entries_.end()) entries_.erase(victim);
+  }
 
   void Issue(size_t k, const std::string& message) {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -116,7 +183,19 @@ class FrameLru {
         Issue(k, "heatmap: " + heat.error().message);
       }
     }
-    Result<PreparedFrame> prepared = PrepareFrame(*image, weight, options_.preprocess);
+    cv::Mat pixels = *image;
+    PreprocessOptions preprocess = options_.preprocess;
+    for (int l = 0; l < shrink_; ++l) {
+      cv::Mat half;
+      cv::pyrDown(pixels, half);
+      pixels = half;
+      if (!weight.empty()) {
+        cv::pyrDown(weight, half);
+        weight = half;
+      }
+      preprocess.local_sigma_px = std::max(2.0, preprocess.local_sigma_px / 2);
+    }
+    Result<PreparedFrame> prepared = PrepareFrame(pixels, weight, preprocess);
     if (!prepared.ok()) {
       Issue(k, prepared.error().message);
       return out;
@@ -130,43 +209,108 @@ class FrameLru {
   const Scan& scan_;
   const MappingOptions& options_;
   const size_t capacity_;
+  const int shrink_;
   std::mutex mutex_;
-  std::list<size_t> order_;  // most recent first
-  std::unordered_map<size_t, Entry> entries_;
+  std::unordered_map<size_t, Plan> plans_;
+  std::unordered_map<size_t, std::shared_future<Prepared>> entries_;
   std::vector<ScanIssue> issues_;
   std::set<size_t> reported_;
   std::atomic<size_t> prepared_{0};
   std::atomic<int64_t> prepare_ns_{0};
 };
 
-int ThreadCount(int requested, size_t jobs) {
-  int threads = requested > 0 ? requested : int(std::max(1u, std::thread::hardware_concurrency()));
-  return std::max(1, std::min<int>(threads, int(std::max<size_t>(jobs, 1))));
-}
-
-// Runs body(q) for q in [0, count) on `threads` threads, in order of q (so
-// the LRU sees the sweep), reporting progress.
-template <typename Body>
-void ParallelInOrder(size_t count, int threads, const MappingProgress& progress, Body body) {
-  std::atomic<size_t> next{0}, done{0};
-  std::mutex progress_mutex;
-  auto worker = [&]() {
-    for (size_t q = next++; q < count; q = next++) {
-      body(q);
-      const size_t finished = ++done;
-      if (progress) {
-        std::lock_guard<std::mutex> lock(progress_mutex);
-        progress(finished, count);
-      }
+// Frames held at once when `order` is registered with every frame kept from
+// its first use to its last: the cache that prepares each frame once.
+size_t PeakLiveFrames(const MapGraph& g, const std::vector<size_t>& order) {
+  std::unordered_map<int, std::pair<size_t, size_t>> span;  // node -> first, last step
+  for (size_t t = 0; t < order.size(); ++t)
+    for (int node : {g.pairs[order[t]].node_i, g.pairs[order[t]].node_j}) {
+      auto [it, added] = span.try_emplace(node, t, t);
+      if (!added) it->second.second = t;
     }
-  };
-  std::vector<std::thread> pool;
-  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
+  std::vector<int> delta(order.size() + 1, 0);
+  for (const auto& [node, range] : span) {
+    ++delta[range.first];
+    --delta[range.second + 1];
+  }
+  size_t peak = 0;
+  long live = 0;
+  for (int d : delta) peak = std::max(peak, size_t(live += d));
+  return peak;
 }
 
-double OdometryX(const MapGraph& g, int node) { return g.odometry[size_t(node)].tx; }
+// The order in which `pairs` (indices into g.pairs, in candidate order) are
+// registered. Rows joined by inter-row pairs form a band; a frame is needed
+// only within its band. Per band, of two orders the one that keeps fewer
+// frames alive at once: the candidate order (row by row, each row with the
+// inter-row pairs to the row before, so a row's frames wait a whole row for
+// their pairs with the next), or column by column across the band's rows
+// (each frame waits for as many rows as the band has). Long rows in a band of
+// few rows go column-wise, many rows of a few frames row-wise.
+std::vector<size_t> SchedulePairs(const MapGraph& g, const std::vector<size_t>& pairs) {
+  const auto row_of_node = [&](int node) { return g.rows.row_of[g.node_frame[size_t(node)]]; };
+  std::vector<int> parent(g.rows.rows.size());
+  for (size_t r = 0; r < parent.size(); ++r) parent[r] = int(r);
+  std::function<int(int)> find = [&](int r) { return parent[size_t(r)] == r ? r : parent[size_t(r)] = find(parent[size_t(r)]); };
+  for (size_t q : pairs) {
+    const MapPair& p = g.pairs[q];
+    const int a = find(row_of_node(p.node_i)), b = find(row_of_node(p.node_j));
+    if (a != b) parent[size_t(std::max(a, b))] = std::min(a, b);
+  }
+  std::vector<int> band_order;                   // bands in order of first appearance
+  std::unordered_map<int, std::vector<size_t>> bands;
+  for (size_t q : pairs) {
+    const int band = find(row_of_node(g.pairs[q].node_i));
+    auto [it, added] = bands.try_emplace(band);
+    if (added) band_order.push_back(band);
+    it->second.push_back(q);
+  }
+  std::vector<size_t> order;
+  order.reserve(pairs.size());
+  for (int band : band_order) {
+    const std::vector<size_t>& by_row = bands[band];
+    std::vector<size_t> by_column = by_row;
+    std::stable_sort(by_column.begin(), by_column.end(), [&](size_t p, size_t q) {
+      const MapPair& a = g.pairs[p];
+      const MapPair& b = g.pairs[q];
+      return OdometryX(g, a.node_i) + OdometryX(g, a.node_j) < OdometryX(g, b.node_i) + OdometryX(g, b.node_j);
+    });
+    const std::vector<size_t>& best = PeakLiveFrames(g, by_column) < PeakLiveFrames(g, by_row) ? by_column : by_row;
+    order.insert(order.end(), best.begin(), best.end());
+  }
+  return order;
+}
+
+struct FrameCacheStats {
+  std::vector<ScanIssue> issues;  // frames that did not load
+  size_t prepared = 0;
+  double prepare_seconds = 0;
+};
+
+// Runs body(q, fi, fj) for the pairs `pairs` (indices into g.pairs) in the
+// order SchedulePairs plans, on options.threads threads through one
+// FrameCache of options.cache_frames frames; a pair whose frames did not
+// both load is skipped.
+template <typename Body>
+FrameCacheStats ForEachScheduledPair(const Scan& scan, const MapGraph& g, const MappingOptions& options,
+                                     const std::vector<size_t>& pairs, const MappingProgress& progress, Body body,
+                                     int shrink = 0) {
+  const std::vector<size_t> order = SchedulePairs(g, pairs);
+  std::vector<std::array<size_t, 2>> steps(order.size());
+  for (size_t t = 0; t < order.size(); ++t) {
+    const MapPair& p = g.pairs[order[t]];
+    steps[t] = {g.node_frame[size_t(p.node_i)], g.node_frame[size_t(p.node_j)]};
+  }
+  FrameCache cache(scan, options, size_t(options.cache_frames), steps, shrink);
+  ParallelInOrder(order.size(), ThreadCount(options.threads, order.size()), progress, [&](size_t t) {
+    const Prepared fi = cache.Acquire(steps[t][0]);
+    const Prepared fj = cache.Acquire(steps[t][1]);
+    if (fi.frame && fj.frame) body(order[t], fi, fj);
+    cache.Release(steps[t][0]);
+    cache.Release(steps[t][1]);
+  });
+  return {cache.TakeIssues(), cache.prepared(), cache.prepare_seconds()};
+}
 
 }  // namespace
 
@@ -310,13 +454,11 @@ Status RegisterCandidatePairs(const Scan& scan, const MappingOptions& options, M
   const auto started = std::chrono::steady_clock::now();
   MapGraph& g = *graph;
   const size_t count = end - begin;
-  const int threads = ThreadCount(options.threads, count);
-  FrameLru lru(scan, options, size_t(options.cache_frames));
-  ParallelInOrder(count, threads, progress, [&](size_t offset) {
-    MapPair& p = g.pairs[begin + offset];
-    const Prepared fi = lru.Get(g.node_frame[size_t(p.node_i)]);
-    const Prepared fj = lru.Get(g.node_frame[size_t(p.node_j)]);
-    if (!fi.frame || !fj.frame) return;
+  std::vector<size_t> range(count);
+  for (size_t k = 0; k < count; ++k) range[k] = begin + k;
+  FrameCacheStats stats = ForEachScheduledPair(scan, g, options, range, progress,
+                                               [&](size_t q, const Prepared& fi, const Prepared& fj) {
+    MapPair& p = g.pairs[q];
     p.registered = true;
     const KltOptions& klt = p.kind == PairKind::kIntra ? options.intra_klt : options.inter_klt;
     p.klt = RegisterPair(*fi.frame, *fj.frame, p.T_odometry, klt);
@@ -337,15 +479,16 @@ Status RegisterCandidatePairs(const Scan& scan, const MappingOptions& options, M
       p.occlusion = p.klt.changed_share;
     }
   });
-  for (auto& issue : lru.TakeIssues()) g.issues.push_back(std::move(issue));
-  g.frames_prepared += lru.prepared();
-  g.prepare_seconds += lru.prepare_seconds();
+  for (auto& issue : stats.issues) g.issues.push_back(std::move(issue));
+  g.frames_prepared += stats.prepared;
+  g.prepare_seconds += stats.prepare_seconds;
   g.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return Status::Ok();
 }
 
 ConsistencyResult MapConsistency(const Scan& scan, const MapGraph& graph, const std::vector<Affine2>& poses,
-                                 const MappingOptions& options, const MappingProgress& progress) {
+                                 const MappingOptions& options, const MappingProgress& progress,
+                                 const std::vector<Affine2>* baseline) {
   const auto started = std::chrono::steady_clock::now();
   ConsistencyResult out;
   // The pairs: the graph's registered inter-row pairs, or every inter-row
@@ -364,27 +507,40 @@ ConsistencyResult MapConsistency(const Scan& scan, const MapGraph& graph, const 
   for (size_t q = 0; q < source->pairs.size(); ++q)
     if (source->pairs[q].kind == PairKind::kInter && (!own || source->pairs[q].registered)) inter.push_back(q);
   if (inter.empty() || poses.size() != graph.node_frame.size()) return out;
+  if (baseline && baseline->size() != poses.size()) baseline = nullptr;
   // E needs level 0 only.
   MappingOptions level0 = options;
   level0.preprocess.levels = 1;
   level0.intra_klt.levels = level0.inter_klt.levels = 1;
-  FrameLru lru(scan, level0, size_t(options.cache_frames));
-  std::vector<double> e(inter.size(), -1);
-  ParallelInOrder(inter.size(), ThreadCount(options.threads, inter.size()), progress, [&](size_t q) {
-    const MapPair& p = source->pairs[inter[q]];
-    const Prepared fi = lru.Get(graph.node_frame[size_t(p.node_i)]);
-    const Prepared fj = lru.Get(graph.node_frame[size_t(p.node_j)]);
-    if (!fi.frame || !fj.frame) return;
-    const Affine2 t = poses[size_t(p.node_i)].Inverse() * poses[size_t(p.node_j)];
-    e[q] = GradientError(*fi.frame, *fj.frame, t);
-  });
-  double sum = 0;
-  for (double v : e)
-    if (v >= 0) {
-      sum += v;
+  std::vector<double> e(source->pairs.size(), -1), e_baseline(source->pairs.size(), -1);
+  const int level = options.consistency_level;
+  // Level-l pixels are level-0 pixels / 2^l about the pixel-centre origin
+  // (preprocess.h), so the affine keeps its linear part.
+  const double s = 1.0 / double(1 << level);
+  ForEachScheduledPair(
+      scan, *source, level0, inter, progress,
+      [&](size_t q, const Prepared& fi, const Prepared& fj) {
+        const MapPair& p = source->pairs[q];
+        auto at_level = [&](const std::vector<Affine2>& set) {
+          Affine2 t = set[size_t(p.node_i)].Inverse() * set[size_t(p.node_j)];
+          t.tx *= s;
+          t.ty *= s;
+          return GradientError(*fi.frame, *fj.frame, t);
+        };
+        e[q] = at_level(poses);
+        if (baseline) e_baseline[q] = at_level(*baseline);
+      },
+      level);
+  out.level = level;
+  double sum = 0, sum_baseline = 0;
+  for (size_t q = 0; q < e.size(); ++q)
+    if (e[q] >= 0) {
+      sum += e[q];
+      sum_baseline += e_baseline[q];
       ++out.pairs;
     }
   if (out.pairs) out.e = sum / double(out.pairs);
+  if (out.pairs && baseline) out.e_baseline = sum_baseline / double(out.pairs);
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return out;
 }

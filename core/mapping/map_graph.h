@@ -18,12 +18,15 @@
 // only if it passes the core's criterion (result.success). Only successful
 // pairs become pose-graph edges; every candidate is reported.
 //
-// Memory: frames are prepared (CLAHE, pyramid, gradients) on demand into a
-// bounded LRU of cache_frames entries shared by the worker threads; pairs are
-// processed row pair by row pair, swept along x, so the frames a pair needs
-// are the recently prepared ones. Peak memory is about (cache_frames + 2 x
-// threads) prepared frames, whatever the scan's length. A frame that does not
-// load becomes an issue and loses its pairs, nothing else.
+// Memory: frames are prepared (contrast, pyramid, gradients) on demand into
+// a cache of cache_frames entries shared by the worker threads. The pairs are
+// registered in a planned order (SchedulePairs: band by band, row by row or
+// column by column, whichever keeps fewer frames alive), and the cache keeps
+// each frame from its first use to its last, evicting, when full, the frame
+// needed again furthest ahead. When the plan's frames fit, every frame is
+// prepared exactly once; peak memory is about (cache_frames + 2 x threads)
+// prepared frames, whatever the scan's length. A frame that does not load
+// becomes an issue and loses its pairs, nothing else.
 #pragma once
 
 #include <array>
@@ -60,6 +63,11 @@ struct MappingOptions {
   // consistency_neighbours; -1 = the graph's own. A fixed set compares maps
   // made with different N_i (bench/thesis_tables.py).
   int consistency_neighbours = -1;
+  // The pyramid level E is measured at: 0 = full resolution (the thesis's
+  // figure), 1 = half. Each frame is halved before it is prepared, so the
+  // pass decodes every frame once and prepares and compares a quarter of the
+  // pixels. Level 1 against level 0 on the same maps: docs/mapping.md.
+  int consistency_level = 1;
   double row_change_fraction = 0.3;  // as in the diagnostics
   // The edges keep the textbook predicted error and its limits (0.5 px
   // intra-row as the diagnostics had it, 3 px across rows): the pose graph
@@ -96,7 +104,7 @@ struct MappingOptions {
   RecoveryHook recover;              // empty: no recovery
   std::string recover_name = "abc";  // what edges.csv names as recovered_by
   int threads = 0;                   // 0: all cores
-  int cache_frames = 16;             // prepared frames kept (LRU)
+  int cache_frames = 16;             // prepared frames kept (FrameCache, map_graph.cc)
 
   bool IsValid(std::string* error) const;
 };
@@ -171,14 +179,19 @@ Status RegisterCandidatePairs(const Scan& scan, const MappingOptions& options, M
 
 // The thesis's map consistency metric E: mean E_grad (GradientError, core
 // KLT) over the inter-row candidate pairs whose frames load, under the
-// relative transforms the per-node `poses` imply (T_ij = P_i^-1 P_j).
+// relative transforms the per-node `poses` imply (T_ij = P_i^-1 P_j), at
+// pyramid level options.consistency_level.
 // nullopt when there is no inter-row pair.
+// With `baseline` (per-node poses too, usually the odometry), its E over the
+// same pairs and level comes from the same pass over the frames.
 struct ConsistencyResult {
-  std::optional<double> e;
+  std::optional<double> e, e_baseline;
   size_t pairs = 0;
+  int level = 0;
   double seconds = 0;
 };
 ConsistencyResult MapConsistency(const Scan& scan, const MapGraph& graph, const std::vector<Affine2>& poses,
-                                 const MappingOptions& options, const MappingProgress& progress = nullptr);
+                                 const MappingOptions& options, const MappingProgress& progress = nullptr,
+                                 const std::vector<Affine2>* baseline = nullptr);
 
 }  // namespace combwatch

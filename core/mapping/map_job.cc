@@ -78,16 +78,19 @@ Result<MapResult> SolveMapping(const Scan& scan, const MapJobOptions& options, M
   out.solve_seconds = out.solution.seconds;
   if (progress) progress("solve", 1, 1);
 
-  if (options.consistency && options.mapping.consistency_neighbours >= 0 &&
-      options.mapping.consistency_neighbours != options.mapping.inter_neighbours) {
-    // E over another pair set: odometry's E over the same set.
-    out.e_odometry = MapConsistency(scan, out.graph, out.graph.odometry, options.mapping).e;
-  }
   if (options.consistency) {
-    const ConsistencyResult after =
-        MapConsistency(scan, out.graph, out.solution.poses, options.mapping, stage("consistency"));
+    // The registration measured odometry's E at full resolution over the
+    // graph's own pairs; over another pair set or at another level, odometry's
+    // E comes from the same pass as the map's.
+    const bool other_pairs = options.mapping.consistency_neighbours >= 0 &&
+                             options.mapping.consistency_neighbours != options.mapping.inter_neighbours;
+    const bool baseline = other_pairs || options.mapping.consistency_level != 0;
+    const ConsistencyResult after = MapConsistency(scan, out.graph, out.solution.poses, options.mapping,
+                                                   stage("consistency"), baseline ? &out.graph.odometry : nullptr);
+    if (baseline) out.e_odometry = after.e_baseline;
     out.e_optimised = after.e;
     out.e_pairs = after.pairs;
+    out.e_level = after.level;
     out.consistency_seconds = after.seconds;
   }
   // Here without the registration; RunMapping's total includes it.
@@ -164,6 +167,7 @@ nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptio
   j["consistency"] = {{"e_odometry", Optional(r.e_odometry)},
                       {"e_optimised", Optional(r.e_optimised)},
                       {"inter_row_pairs", r.e_pairs},
+                      {"pyramid_level", r.e_level},
                       {"improvement", r.e_odometry && r.e_optimised && *r.e_odometry > 0
                                           ? nlohmann::json(1.0 - *r.e_optimised / *r.e_odometry)
                                           : nlohmann::json(nullptr)}};
@@ -185,6 +189,7 @@ nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptio
                   {"odometry_sigma_px", options.graph.odometry_sigma_px},
                   {"odometry_step_sigma_px", options.graph.odometry_step_sigma_px},
                   {"consistency_neighbours", options.mapping.consistency_neighbours},
+                  {"consistency_level", options.mapping.consistency_level},
                   {"cache_frames", options.mapping.cache_frames}};
   nlohmann::json issues = nlohmann::json::array();
   for (const auto& issue : r.issues) issues.push_back(issue.ToString());

@@ -55,6 +55,7 @@ struct MapResult {
   std::vector<int> pair_edge;              // per pair: its index in the graph's edges, -1 if none
   std::optional<double> e_odometry, e_optimised;
   size_t e_pairs = 0;
+  int e_level = 0;  // the pyramid level E was measured at
   MapCounts intra, inter;
   double register_seconds = 0, solve_seconds = 0, consistency_seconds = 0, total_seconds = 0;
   std::vector<ScanIssue> issues;           // the scan's and the frames'

@@ -30,7 +30,8 @@ struct MapArgs {
   std::string scan, out;
   int threads = 0, intra_neighbours = MappingOptions{}.intra_neighbours,
       inter_neighbours = MappingOptions{}.inter_neighbours, cache_frames = MappingOptions{}.cache_frames,
-      consistency_neighbours = MappingOptions{}.consistency_neighbours;
+      consistency_neighbours = MappingOptions{}.consistency_neighbours,
+      consistency_level = MappingOptions{}.consistency_level;
   int solver_threads = GraphOptions{}.threads;
   double lambda_aff = GraphOptions{}.lambda_aff, odometry_sigma_px = GraphOptions{}.odometry_sigma_px,
          odometry_step_sigma_px = GraphOptions{}.odometry_step_sigma_px;
@@ -55,6 +56,10 @@ void BindMapOptions(CLI::App& c, MapArgs& a) {
   c.add_option("--consistency-neighbours", a.consistency_neighbours,
                "E over the inter-row pairs of this N_i (-1: the graph's own), to compare maps of different N_i")
       ->capture_default_str();
+  c.add_option("--consistency-level", a.consistency_level,
+               "Pyramid level E is measured at: 0 = full resolution, 1 = half (a quarter of the work)")
+      ->check(CLI::Range(0, 3))
+      ->capture_default_str();
   c.add_option("--weights", a.weights, "Bee weighting from the scan's heatmaps: none | binary | distance")
       ->capture_default_str();
   c.add_option("--lambda-aff", a.lambda_aff, "Pose graph: scale/shear regularisation weight")->capture_default_str();
@@ -64,7 +69,7 @@ void BindMapOptions(CLI::App& c, MapArgs& a) {
                "Pose graph: standard deviation (px) of the odometry step between consecutive frames, 0 = none")
       ->capture_default_str();
   c.add_option("--solver-threads", a.solver_threads, "Pose graph: Ceres threads")->capture_default_str();
-  c.add_option("--cache-frames", a.cache_frames, "Prepared frames kept in memory (LRU)")->capture_default_str();
+  c.add_option("--cache-frames", a.cache_frames, "Prepared frames kept in memory (each frame is prepared once when the planned order needs no more)")->capture_default_str();
   c.add_flag("--no-recovery", a.no_recovery, "Do not try to recover inter-row pairs the KLT lost");
   c.add_flag("--no-mosaic", a.no_mosaic, "Do not write the Deep Zoom mosaic");
   c.add_option("--mosaic-layers", a.mosaic_layers,
@@ -99,7 +104,8 @@ nlohmann::json MapOptionsJson(const MapArgs& a) {
   return {{"intra_neighbours", a.intra_neighbours}, {"inter_neighbours", a.inter_neighbours},
           {"weights", a.weights},                   {"lambda_aff", a.lambda_aff},
           {"odometry_sigma_px", a.odometry_sigma_px}, {"odometry_step_sigma_px", a.odometry_step_sigma_px},
-          {"consistency_neighbours", a.consistency_neighbours}, {"solver_threads", a.solver_threads},
+          {"consistency_neighbours", a.consistency_neighbours}, {"consistency_level", a.consistency_level},
+          {"solver_threads", a.solver_threads},
           {"recovery", !a.no_recovery},             {"mosaic", !a.no_mosaic},
           {"cache_frames", a.cache_frames}, {"mosaic_layers", a.mosaic_layers}};
 }
@@ -113,6 +119,8 @@ Status MapOptionsFromJson(const nlohmann::json& j, MapArgs* a) {
     a->odometry_sigma_px = j.at("odometry_sigma_px").get<double>();
     a->odometry_step_sigma_px = j.at("odometry_step_sigma_px").get<double>();
     a->consistency_neighbours = j.at("consistency_neighbours").get<int>();
+    // Job folders from before the level existed measured E at full resolution.
+    a->consistency_level = j.value("consistency_level", 0);
     a->solver_threads = j.at("solver_threads").get<int>();
     a->no_recovery = !j.at("recovery").get<bool>();
     a->no_mosaic = !j.at("mosaic").get<bool>();
@@ -137,6 +145,7 @@ Result<MapJobOptions> MapOptionsFrom(const MapArgs& a, const Scan& scan) {
   o.graph.odometry_sigma_px = a.odometry_sigma_px;
   o.graph.odometry_step_sigma_px = a.odometry_step_sigma_px;
   o.mapping.consistency_neighbours = a.consistency_neighbours;
+  o.mapping.consistency_level = a.consistency_level;
   o.graph.threads = a.solver_threads;
   if (!ParseWeightScheme(a.weights, &o.mapping.weights.scheme)) return Error{"--weights must be none, binary or distance"};
   // Checked before any registration: a bad layer name must not cost a solved map.

@@ -83,6 +83,8 @@ TEST(MapJob, SmallPresetMapsBetterThanOdometry) {
 
   const nlohmann::json report = MapReport(*scan, *r, Options());
   EXPECT_EQ(report["format"], kMapFormat);
+  // E at half resolution by default, odometry's from the same pass.
+  EXPECT_EQ(report["consistency"]["pyramid_level"].get<int>(), 1);
   EXPECT_EQ(report["edges"]["intra"]["success"].get<size_t>(), r->intra.success);
   EXPECT_EQ(report["edges"]["in_graph"].get<size_t>(), r->intra.success + r->inter.success);
 }
@@ -128,7 +130,7 @@ TEST(MapJob, MissingFrameIsAnIssueNotAFailure) {
   auto scan = LoadScan(dir);
   ASSERT_TRUE(scan.ok());
   MapJobOptions o = Options();
-  o.mapping.cache_frames = 2;  // smallest LRU: frames are prepared again, results unchanged
+  o.mapping.cache_frames = 2;  // smallest cache: frames are prepared again, results unchanged
   auto r = RunMapping(*scan, o);
   ASSERT_TRUE(r.ok()) << r.error().message;
   bool named = false;
@@ -136,7 +138,40 @@ TEST(MapJob, MissingFrameIsAnIssueNotAFailure) {
   EXPECT_TRUE(named);
   EXPECT_EQ(r->graph.node_frame.size(), 23u);  // LoadScan left the frame out
   for (const MapPair& p : r->graph.pairs) EXPECT_TRUE(p.i != 9 && p.j != 9);
-  EXPECT_GT(r->graph.frames_prepared, 23u);  // the small LRU prepared frames again
+  EXPECT_GT(r->graph.frames_prepared, 23u);  // the small cache prepared frames again
+}
+
+// Two long rows: row by row, a row's frames wait a whole row for their
+// inter-row pairs (20 frames); column by column only a few frames per row are
+// alive at once. With a cache of 8 the planned order prepares every frame
+// once, and the results do not depend on the cache.
+TEST(MapJob, EachFrameIsPreparedOnceWhenThePlanFits) {
+  const fs::path dir = testing::TempDir("map_long_rows") / "scan";
+  auto so = sim::SimOptions::Preset("small");
+  ASSERT_TRUE(so.ok());
+  so->gantry.rows = 2;
+  so->gantry.cols = 20;
+  ASSERT_TRUE(sim::WriteSimScan(*so, dir, 1).ok());
+  auto scan = LoadScan(dir);
+  ASSERT_TRUE(scan.ok()) << scan.error().message;
+  MapJobOptions o = Options();
+  o.mapping.cache_frames = 8;
+  auto small = RunMapping(*scan, o);
+  ASSERT_TRUE(small.ok()) << small.error().message;
+  EXPECT_EQ(small->graph.frames_prepared, 40u);
+  o.mapping.cache_frames = 64;
+  auto large = RunMapping(*scan, o);
+  ASSERT_TRUE(large.ok());
+  EXPECT_EQ(large->graph.frames_prepared, 40u);
+  ASSERT_EQ(small->graph.pairs.size(), large->graph.pairs.size());
+  for (size_t q = 0; q < small->graph.pairs.size(); ++q) {
+    EXPECT_EQ(small->graph.pairs[q].klt.success, large->graph.pairs[q].klt.success) << q;
+    EXPECT_EQ(small->graph.pairs[q].klt.T.ToArray(), large->graph.pairs[q].klt.T.ToArray()) << q;
+  }
+  o.mapping.cache_frames = 2;
+  auto tiny = RunMapping(*scan, o);
+  ASSERT_TRUE(tiny.ok());
+  EXPECT_GT(tiny->graph.frames_prepared, 40u);
 }
 
 TEST(MapJob, PosesCsvDefectsNameFileAndLineAndTheRestIsRead) {
