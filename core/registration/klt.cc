@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <optional>
 #include <vector>
 
@@ -114,24 +115,42 @@ Samples SelectSamples(const PyramidLevel& tj, const PyramidLevel& li, const Affi
     s.prior.push_back(prior);
     s.block.push_back((v / s.block_size) * s.blocks_x + u / s.block_size);
   };
+  // The strongest |gx| + |gy| of each g x g cell, the first one in row-major
+  // order on ties. A non-negative float orders like its bit pattern, so the
+  // key (bits << 32 | ~u) makes the maximum of a cell's row a branchless
+  // reduction; rows merge with a strict comparison (the earlier row wins).
+  const int cells = (w + g - 1) / g;
+  std::vector<uint64_t> row_key(static_cast<size_t>(cells)), band_key(static_cast<size_t>(cells));
+  std::vector<int> band_v(static_cast<size_t>(cells));
+  uint32_t min_bits;
+  std::memcpy(&min_bits, &min_grad, sizeof min_bits);
   for (int v0 = 0; v0 < h; v0 += g) {
-    for (int u0 = 0; u0 < w; u0 += g) {
-      int best_u = -1, best_v = -1;
-      float best = min_grad;
-      for (int v = v0; v < std::min(v0 + g, h); ++v) {
-        const float* gxr = tj.gx.ptr<float>(v);
-        const float* gyr = tj.gy.ptr<float>(v);
-        const int ub = std::max(u0, row_u0[v]), ue = std::min(u0 + g, row_u1[v] + 1);
-        for (int u = ub; u < ue; ++u) {
+    std::fill(band_key.begin(), band_key.end(), uint64_t(0));
+    for (int v = v0; v < std::min(v0 + g, h); ++v) {
+      const int ub = row_u0[v], ue = row_u1[v] + 1;
+      if (ue <= ub) continue;
+      const float* gxr = tj.gx.ptr<float>(v);
+      const float* gyr = tj.gy.ptr<float>(v);
+      for (int cell = ub / g; cell * g < ue; ++cell) {
+        const int begin = std::max(ub, cell * g), end = std::min(ue, (cell + 1) * g);
+        uint64_t best = 0;
+        for (int u = begin; u < end; ++u) {
           const float m = std::abs(gxr[u]) + std::abs(gyr[u]);
-          if (m > best) {
-            best = m;
-            best_u = u;
-            best_v = v;
-          }
+          uint32_t bits;
+          std::memcpy(&bits, &m, sizeof bits);
+          const uint64_t key = (uint64_t(bits) << 32) | uint32_t(~uint32_t(u));
+          best = std::max(best, key);
+        }
+        if (best > band_key[size_t(cell)]) {
+          band_key[size_t(cell)] = best;
+          band_v[size_t(cell)] = v;
         }
       }
-      if (best_u >= 0) add(best_u, best_v);
+    }
+    for (int cell = 0; cell < cells; ++cell) {
+      const uint64_t key = band_key[size_t(cell)];
+      if (uint32_t(key >> 32) <= min_bits) continue;  // no pixel above min_grad
+      add(int(~uint32_t(key)), band_v[size_t(cell)]);
     }
   }
   double sx = 0, sy = 0;
@@ -186,26 +205,58 @@ IterationStats ComputeResidualsAndWeights(Samples& s, const cv::Mat& input, cons
   const float a = float(t.a), b = float(t.b), tx = float(t.tx), c = float(t.c), d = float(t.d), ty = float(t.ty);
   const float inv_gain = float(1.0 / gain), fbias = float(bias);
   IterationStats st;
+  // Samples come in rows, so consecutive ones share a block: its sums are
+  // carried in registers over the run and written once (through memory every
+  // sample would wait for the previous one's store).
+  int32_t run_block = -1;
+  double run_e2 = 0, run_t = 0, run_t2 = 0;
+  int run_count = 0;
+  auto flush = [&]() {
+    if (run_block < 0) return;
+    sum_e2[run_block] += run_e2;
+    sum_t[run_block] += run_t;
+    sum_t2[run_block] += run_t2;
+    count[run_block] += run_count;
+    run_e2 = run_t = run_t2 = 0;
+    run_count = 0;
+  };
+  const float* x = s.x.data();
+  const float* y = s.y.data();
+  const float* tmpl = s.tmpl.data();
+  const size_t step = input.step1();
+  const float* pixels = input.ptr<float>();
+  const float max_x = float(input.cols - 1), max_y = float(input.rows - 1);
   for (size_t k = 0; k < n; ++k) {
-    const float xi = a * s.x[k] + b * s.y[k] + tx;
-    const float yi = c * s.x[k] + d * s.y[k] + ty;
-    float val;
-    if (!Bilinear(input, xi, yi, &val)) {
+    const float xi = a * x[k] + b * y[k] + tx;
+    const float yi = c * x[k] + d * y[k] + ty;
+    if (!(xi >= 0.f && yi >= 0.f && xi < max_x && yi < max_y)) {
       s.w[k] = 0.f;
       s.e[k] = 0.f;
       continue;
     }
-    const float e = (val - fbias) * inv_gain - s.tmpl[k];
+    const int x0 = int(xi), y0 = int(yi);
+    const float fx = xi - float(x0), fy = yi - float(y0);
+    const float* r0 = pixels + size_t(y0) * step + size_t(x0);
+    const float* r1 = r0 + step;
+    const float top = r0[0] + fx * (r0[1] - r0[0]);
+    const float bottom = r1[0] + fx * (r1[1] - r1[0]);
+    const float val = top + fy * (bottom - top);
+    const float e = (val - fbias) * inv_gain - tmpl[k];
     s.e[k] = e;
     s.w[k] = s.prior[k];
     ++st.valid;
     if (keep_weights) continue;
     const int32_t bk = s.block[k];
-    sum_e2[bk] += double(e) * e;
-    sum_t[bk] += s.tmpl[k];
-    sum_t2[bk] += double(s.tmpl[k]) * s.tmpl[k];
-    ++count[bk];
+    if (bk != run_block) {
+      flush();
+      run_block = bk;
+    }
+    run_e2 += double(e) * e;
+    run_t += tmpl[k];
+    run_t2 += double(tmpl[k]) * tmpl[k];
+    ++run_count;
   }
+  if (!keep_weights) flush();
   if (keep_weights) {
     for (size_t k = 0; k < n; ++k) s.w[k] *= s.robust[k];
     last.valid = st.valid;
@@ -351,8 +402,14 @@ struct GradErrorSums {
   double pixels = 0, weight = 0;
 };
 
-// E_grad sums over the overlap at level 0, on a stride-2 lattice (a quarter of
-// the pixels is plenty for a mean and keeps this cheap at 1920x1080).
+// E_grad sums over the overlap at level 0, on a lattice of stride
+// GradErrorStride: a mean needs no more than about 2^18 points (stride 2 up
+// to 1200x675, 3 at 1920x1080, where stride 2 read 518k points per pair).
+int GradErrorStride(int w, int h) {
+  constexpr double kPoints = 262144;
+  return std::max(2, int(std::ceil(std::sqrt(double(w) * double(h) / kPoints))));
+}
+
 GradErrorSums GradErrorOver(const PreparedFrame& fi, const PreparedFrame& fj, const Affine2& t,
                             const std::vector<float>* block_weight, int block_size, int blocks_x) {
   GradErrorSums s;
@@ -361,9 +418,10 @@ GradErrorSums GradErrorOver(const PreparedFrame& fi, const PreparedFrame& fj, co
   const bool has_w = fi.has_weight() && fj.has_weight();
   const cv::Mat& wi = fi.levels[0].weight;
   const cv::Mat& wj = fj.levels[0].weight;
-  for (int v = 0; v < gj.rows; v += 2) {
+  const int stride = GradErrorStride(gj.cols, gj.rows);
+  for (int v = 0; v < gj.rows; v += stride) {
     const float* gjr = gj.ptr<float>(v);
-    for (int u = 0; u < gj.cols; u += 2) {
+    for (int u = 0; u < gj.cols; u += stride) {
       const float xi = float(t.a * u + t.b * v + t.tx), yi = float(t.c * u + t.d * v + t.ty);
       float gval;
       if (!Bilinear(gi, xi, yi, &gval)) continue;
@@ -622,7 +680,9 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
   const GradErrorSums ge = GradErrorOver(fi, fj, t, options.robust ? &block_weight : nullptr, final_block_size,
                                          final_blocks_x);
   result.e_grad = ge.den > 0 ? ge.num / ge.den : 1.0;
-  result.overlap_share = ge.pixels / std::max(1.0, std::ceil(fj.width() / 2.0) * std::ceil(fj.height() / 2.0));
+  const int stride = GradErrorStride(fj.width(), fj.height());
+  result.overlap_share = ge.pixels / std::max(1.0, std::ceil(double(fj.width()) / stride) *
+                                                       std::ceil(double(fj.height()) / stride));
 
   result.failure = Verdict(result, options);
   result.success = result.failure.empty();
