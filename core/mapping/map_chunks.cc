@@ -273,6 +273,7 @@ Result<MapGraph> MergeChunkFiles(const Scan& scan, const MappingOptions& options
       }
     }
     if (!ended) return Error::At(name, number, "truncated: no end record");
+    g.planned_peak_frames = std::max(g.planned_peak_frames, PlannedPeakFrames(g, size_t(begin), size_t(end)));
   }
 
   std::string missing;

@@ -285,6 +285,7 @@ struct FrameCacheStats {
   std::vector<ScanIssue> issues;  // frames that did not load
   size_t prepared = 0;
   double prepare_seconds = 0;
+  size_t planned_peak = 0;        // PeakLiveFrames of the order
 };
 
 // Runs body(q, fi, fj) for the pairs `pairs` (indices into g.pairs) in the
@@ -309,7 +310,7 @@ FrameCacheStats ForEachScheduledPair(const Scan& scan, const MapGraph& g, const 
     cache.Release(steps[t][0]);
     cache.Release(steps[t][1]);
   });
-  return {cache.TakeIssues(), cache.prepared(), cache.prepare_seconds()};
+  return {cache.TakeIssues(), cache.prepared(), cache.prepare_seconds(), PeakLiveFrames(g, order)};
 }
 
 }  // namespace
@@ -482,8 +483,15 @@ Status RegisterCandidatePairs(const Scan& scan, const MappingOptions& options, M
   for (auto& issue : stats.issues) g.issues.push_back(std::move(issue));
   g.frames_prepared += stats.prepared;
   g.prepare_seconds += stats.prepare_seconds;
+  g.planned_peak_frames = std::max(g.planned_peak_frames, stats.planned_peak);
   g.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return Status::Ok();
+}
+
+size_t PlannedPeakFrames(const MapGraph& graph, size_t begin, size_t end) {
+  std::vector<size_t> range;
+  for (size_t q = begin; q < std::min(end, graph.pairs.size()); ++q) range.push_back(q);
+  return PeakLiveFrames(graph, SchedulePairs(graph, range));
 }
 
 ConsistencyResult MapConsistency(const Scan& scan, const MapGraph& graph, const std::vector<Affine2>& poses,

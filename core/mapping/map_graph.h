@@ -139,6 +139,7 @@ struct MapGraph {
   std::vector<MapPair> pairs;       // every candidate, in processing order
   std::vector<ScanIssue> issues;    // frames that did not load or have no position
   size_t frames_prepared = 0;       // preparations (a frame evicted and needed again counts twice)
+  size_t planned_peak_frames = 0;   // the most frames the registration's planned order kept alive at once
   double prepare_seconds = 0;       // summed over threads
   double seconds = 0;               // wall time
 };
@@ -176,6 +177,11 @@ Result<MapGraph> BuildCandidatePairs(const Scan& scan, const MappingOptions& opt
 // graph->issues; adds to frames_prepared, prepare_seconds and seconds.
 Status RegisterCandidatePairs(const Scan& scan, const MappingOptions& options, MapGraph* graph, size_t begin,
                               size_t end, const MappingProgress& progress = nullptr);
+
+// Frames the planned order of graph.pairs[begin, end) keeps alive at once
+// (first use to last): a cache_frames of at least this many prepares every
+// frame exactly once.
+size_t PlannedPeakFrames(const MapGraph& graph, size_t begin, size_t end);
 
 // The thesis's map consistency metric E: mean E_grad (GradientError, core
 // KLT) over the inter-row candidate pairs whose frames load, under the

@@ -181,6 +181,7 @@ nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptio
                          {"consistency", r.consistency_seconds},
                          {"total", r.total_seconds}};
   j["frames_prepared"] = r.graph.frames_prepared;
+  j["planned_peak_frames"] = r.graph.planned_peak_frames;
   j["options"] = {{"intra_neighbours", options.mapping.intra_neighbours},
                   {"inter_neighbours", options.mapping.inter_neighbours},
                   {"weights", WeightSchemeName(options.mapping.weights.scheme)},

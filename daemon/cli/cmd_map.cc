@@ -221,6 +221,11 @@ int WriteMap(const Scan& scan, const MapResult& r, const MapJobOptions& o, const
                 r.e_optimised ? std::to_string(*r.e_optimised).c_str() : "n/a");
     std::printf("solve %.3f s (%d rounds, %d iterations); register %.1f s; total %.1f s\n", r.solve_seconds,
                 r.solution.rounds, r.solution.iterations, r.register_seconds, r.total_seconds);
+    std::printf("frames prepared %zu for %zu nodes", r.graph.frames_prepared, r.graph.node_frame.size());
+    if (r.graph.planned_peak_frames > size_t(a.cache_frames))
+      std::printf(" (the planned order keeps %zu frames alive, --cache-frames is %d: a larger cache prepares each once)",
+                  r.graph.planned_peak_frames, a.cache_frames);
+    std::printf("\n");
   }
   return r.issues.empty() && (!mosaic || mosaic->issues.empty()) ? 0 : kExitInputDefects;
 }

@@ -159,6 +159,7 @@ TEST(MapJob, EachFrameIsPreparedOnceWhenThePlanFits) {
   auto small = RunMapping(*scan, o);
   ASSERT_TRUE(small.ok()) << small.error().message;
   EXPECT_EQ(small->graph.frames_prepared, 40u);
+  EXPECT_LE(small->graph.planned_peak_frames, 8u);
   o.mapping.cache_frames = 64;
   auto large = RunMapping(*scan, o);
   ASSERT_TRUE(large.ok());
@@ -172,6 +173,32 @@ TEST(MapJob, EachFrameIsPreparedOnceWhenThePlanFits) {
   auto tiny = RunMapping(*scan, o);
   ASSERT_TRUE(tiny.ok());
   EXPECT_GT(tiny->graph.frames_prepared, 40u);
+}
+
+// The plan on serpentine layouts with every row boundary overlapping (no
+// images needed): many long rows go column by column, about one frame per
+// row alive; many short rows go row by row, about a row alive.
+TEST(MapJob, PlannedOrderKeepsFewFramesAlive) {
+  auto layout = [](int rows, int cols) {
+    Scan scan;
+    scan.meta.width = 1920;
+    scan.meta.height = 1080;
+    scan.meta.mm_to_px = {1, 0, 0, 1};
+    int index = 0;
+    for (int r = 0; r < rows; ++r)
+      for (int c = 0; c < cols; ++c) {
+        const double x = 480.0 * (r % 2 == 0 ? c : cols - 1 - c);
+        scan.frames.push_back({index, int64_t(index) * 1000, "f.png"});
+        scan.frame_position_mm.push_back(std::array<double, 2>{x, 864.0 * r});
+        ++index;
+      }
+    auto g = BuildCandidatePairs(scan, MappingOptions{});
+    EXPECT_TRUE(g.ok());
+    return PlannedPeakFrames(*g, 0, g->pairs.size());
+  };
+  EXPECT_LE(layout(20, 450), 24u);   // the hive layout: 20 rows of 450
+  EXPECT_LE(layout(150, 60), 64u);   // 150 rows of 60
+  EXPECT_LE(layout(3, 8), 11u);      // the small preset
 }
 
 TEST(MapJob, PosesCsvDefectsNameFileAndLineAndTheRestIsRead) {
