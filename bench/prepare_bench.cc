@@ -8,7 +8,8 @@
 //   - the recorder's PNG compression level: encode time, size and decode time
 //     per level (OpenCV's encoder, the one the recorder uses);
 //   - PrepareFrame with the mapping job's options (3 levels) and with the
-//     diagnostics' (1 level), and its bytes per frame;
+//     diagnostics' (1 level), and its bytes per frame, against the same
+//     definitions as whole-image OpenCV calls (the implementation before);
 //   - the machine's streaming bandwidth (a large copy), the floor a pass over
 //     a 1920x1080 float image cannot beat.
 // Median over the frames, milliseconds.
@@ -22,6 +23,7 @@
 #include <vector>
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "core/image/preprocess.h"
 #include "core/scan/png_decode.h"
@@ -78,6 +80,44 @@ cv::Mat SpngDecode(const std::vector<uchar>& bytes) {
 }
 #endif
 
+// The preparation as it was before it was fused (issue 19): the same
+// definitions as whole-image OpenCV calls, each allocating its plane. The
+// before of the before/after, in the same binary.
+size_t ReferencePrepare(const cv::Mat& image, int levels) {
+  const double sigma = combwatch::PreprocessOptions{}.local_sigma_px;
+  auto local_mean = [&](const cv::Mat& in) {
+    cv::Mat small, blurred, out;
+    cv::resize(in, small, cv::Size((in.cols + 3) / 4, (in.rows + 3) / 4), 0, 0, cv::INTER_AREA);
+    cv::GaussianBlur(small, blurred, cv::Size(0, 0), sigma / 4, sigma / 4, cv::BORDER_REFLECT);
+    cv::resize(blurred, out, in.size(), 0, 0, cv::INTER_LINEAR);
+    return out;
+  };
+  cv::Mat f;
+  image.convertTo(f, CV_32F, image.depth() == CV_8U ? 1.0 / 255 : 1.0 / 65535);
+  const cv::Mat c = f - local_mean(f);
+  cv::Mat var = local_mean(c.mul(c)), denominator;
+  cv::sqrt(var + 1e-4, denominator);
+  cv::Mat raw = c / (6.0 * denominator) + 0.5;
+  size_t bytes = 0;
+  for (int l = 0; l < levels; ++l) {
+    if (l > 0) {
+      cv::Mat down;
+      cv::pyrDown(raw, down);
+      raw = down;
+    }
+    cv::Mat smooth, gx, gy, mag;
+    cv::GaussianBlur(raw, smooth, cv::Size(0, 0), 1.0, 1.0, cv::BORDER_REPLICATE);
+    cv::Sobel(smooth, gx, CV_32F, 1, 0, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+    cv::Sobel(smooth, gy, CV_32F, 0, 1, 3, 1.0 / 8, 0, cv::BORDER_REPLICATE);
+    bytes += 3 * smooth.total() * 4;
+    if (l == 0) {
+      cv::magnitude(gx, gy, mag);
+      bytes += mag.total() * 4;
+    }
+  }
+  return bytes;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -128,6 +168,10 @@ int main(int argc, char** argv) {
   });
   std::printf("| decode, libspng | %.2f |\n", spng_decode);
 #endif
+  for (int levels : {1, 3}) {
+    const double t = TimeMedian(n, [&](size_t k) { ReferencePrepare(images[k], levels); });
+    std::printf("| before: whole-image OpenCV calls, %d level%s | %.2f |\n", levels, levels > 1 ? "s" : "", t);
+  }
   for (int levels : {1, 3}) {
     combwatch::PreprocessOptions o;
     o.levels = levels;
