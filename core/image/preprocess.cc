@@ -25,15 +25,18 @@ size_t PreparedFrame::bytes() const {
 namespace {
 
 // The passes below are fused row by row: a 1920x1080 float plane is 8 MB, and
-// the machine streams about 15 GB/s each way, so every separate pass over a
-// frame costs about half a millisecond before any arithmetic. Working rows sit
+// this machine streams about 33 GB/s read + write (bench/prepare_bench), so
+// every separate pass over a frame costs about half a millisecond before any
+// arithmetic. Working rows sit
 // in small per-thread buffers (reused, so a new frame pays no page faults for
 // its scratch) and only the planes a PreparedFrame keeps are allocated.
 
 struct Scratch {
-  std::vector<float> a, b, c, d, e;  // row-sized work rows
-  std::vector<float> ring;           // (2r + 1) horizontally smoothed rows
-  cv::Mat plane, plane2;             // image-sized float scratch (contrast, pyramid)
+  std::vector<float> padded;            // a source row with its border replicated (smoothing)
+  std::vector<float> sobel_sum, sobel_diff;  // [1 2 1] and [-1 0 1] down the column (gradients)
+  std::vector<float> pixels, upsampled;      // a source row as float, a low-resolution plane's row (contrast)
+  std::vector<float> ring;              // (2r + 1) horizontally smoothed rows
+  cv::Mat plane, plane2;                // image-sized float scratch (contrast, pyramid)
 };
 
 Scratch& ThreadScratch() {
@@ -118,16 +121,16 @@ void SmoothAndGradients(const cv::Mat& raw, double sigma, cv::Mat* image, cv::Ma
   gy->create(h, w, CV_32F);
   if (mag) mag->create(h, w, CV_32F);
   Scratch& s = ThreadScratch();
-  s.a.resize(size_t(w + 2 * r));
-  s.b.resize(size_t(w + 2));
-  s.c.resize(size_t(w + 2));
+  s.padded.resize(size_t(w + 2 * r));
+  s.sobel_sum.resize(size_t(w + 2));
+  s.sobel_diff.resize(size_t(w + 2));
   s.ring.resize(size_t(taps) * size_t(w));
   // Horizontally smoothed source row y, kept in ring slot y % taps.
   int next_h = 0;
   std::vector<const float*> rows;
   auto horizontal = [&](int y) {
     const float* in = raw.ptr<float>(y);
-    float* pad = s.a.data();
+    float* pad = s.padded.data();
     for (int t = 0; t < r; ++t) {
       pad[t] = in[0];
       pad[r + w + t] = in[w - 1];
@@ -166,7 +169,7 @@ void SmoothAndGradients(const cv::Mat& raw, double sigma, cv::Mat* image, cv::Ma
   // Sobel of row v from smoothed rows v - 1, v, v + 1 (clamped).
   auto gradient_row = [&](int v) {
     GradientRow(image->ptr<float>(std::max(v - 1, 0)), image->ptr<float>(v), image->ptr<float>(std::min(v + 1, h - 1)),
-                w, s.b.data(), s.c.data(), gx->ptr<float>(v), gy->ptr<float>(v), mag ? mag->ptr<float>(v) : nullptr);
+                w, s.sobel_sum.data(), s.sobel_diff.data(), gx->ptr<float>(v), gy->ptr<float>(v), mag ? mag->ptr<float>(v) : nullptr);
   };
   for (int v = 0; v < h; ++v) {
     smooth_row(v);
@@ -283,17 +286,19 @@ cv::Mat BlurredSmall(const cv::Mat& means, double sigma) {
 // image into `raw` (CV_32F): c = f - G*f, out = c / (6 sqrt(G*c^2 + 1e-4)) +
 // 0.5, that is about +-3 local standard deviations onto [0, 1], like an
 // equalised image; the floor keeps the sensor noise of a flat region from
-// being stretched to full contrast. Three row passes: block sums of f, then
-// c (kept) and the block sums of c^2, then the normalisation in place.
+// being stretched to full contrast. For sigma >= 8 the Gaussians run on 4x4
+// block means and are upsampled bilinearly, and so is the scale
+// 1 / (6 sqrt(...)): three row passes, block sums of f, then c (kept) and the
+// block sums of c^2, then the normalisation in place.
 void LocalContrast(const cv::Mat& image, double to_unit, double sigma, cv::Mat* raw) {
   const int w = image.cols, h = image.rows;
   const int f = sigma >= 8 ? 4 : 1;
   raw->create(h, w, CV_32F);
   Scratch& s = ThreadScratch();
-  s.d.resize(size_t(w));
-  s.e.resize(size_t(w));
-  float* row = s.d.data();
-  float* mean = s.e.data();
+  s.pixels.resize(size_t(w));
+  s.upsampled.resize(size_t(w));
+  float* row = s.pixels.data();
+  float* upsampled = s.upsampled.data();  // also holds c^2 before its block sums
   const float unit = float(to_unit);
   auto load = [&](int v) {
     if (image.depth() == CV_8U) {
@@ -304,12 +309,11 @@ void LocalContrast(const cv::Mat& image, double to_unit, double sigma, cv::Mat* 
       for (int u = 0; u < w; ++u) row[u] = float(in[u]) * unit;
     }
   };
-  cv::Mat mean_small;
   if (f == 1) {
     // Narrow sigma: full-resolution filters.
     cv::Mat full;
     image.convertTo(full, CV_32F, to_unit);
-    cv::Mat m, c2, var;
+    cv::Mat m, var;
     cv::GaussianBlur(full, m, cv::Size(0, 0), sigma, sigma, cv::BORDER_REFLECT);
     cv::Mat c = full - m;
     cv::GaussianBlur(c.mul(c), var, cv::Size(0, 0), sigma, sigma, cv::BORDER_REFLECT);
@@ -331,13 +335,13 @@ void LocalContrast(const cv::Mat& image, double to_unit, double sigma, cv::Mat* 
   BlockMeans second(w, h, f);
   for (int v = 0; v < h; ++v) {
     load(v);
-    mean_up.Row(v, mean);
+    mean_up.Row(v, upsampled);
     float* c = raw->ptr<float>(v);
     for (int u = 0; u < w; ++u) {
-      c[u] = row[u] - mean[u];
-      mean[u] = c[u] * c[u];
+      c[u] = row[u] - upsampled[u];
+      upsampled[u] = c[u] * c[u];
     }
-    second.Add(v, mean);
+    second.Add(v, upsampled);
   }
   // The scale 1 / (6 sqrt(var + 1e-4)) is taken on the small plane and
   // interpolated: no square root or division per full-resolution pixel.
@@ -348,9 +352,9 @@ void LocalContrast(const cv::Mat& image, double to_unit, double sigma, cv::Mat* 
   }
   Upsampler scale_up(scale_small, w, h);
   for (int v = 0; v < h; ++v) {
-    scale_up.Row(v, mean);
+    scale_up.Row(v, upsampled);
     float* c = raw->ptr<float>(v);
-    for (int u = 0; u < w; ++u) c[u] = c[u] * mean[u] + 0.5f;
+    for (int u = 0; u < w; ++u) c[u] = c[u] * upsampled[u] + 0.5f;
   }
 }
 
