@@ -251,13 +251,15 @@ std::vector<size_t> SchedulePairs(const MapGraph& g, const std::vector<size_t>& 
   const auto row_of_node = [&](int node) { return g.rows.row_of[g.node_frame[size_t(node)]]; };
   std::vector<int> parent(g.rows.rows.size());
   for (size_t r = 0; r < parent.size(); ++r) parent[r] = int(r);
-  std::function<int(int)> find = [&](int r) { return parent[size_t(r)] == r ? r : parent[size_t(r)] = find(parent[size_t(r)]); };
+  std::function<int(int)> find = [&](int r) {
+    return parent[size_t(r)] == r ? r : parent[size_t(r)] = find(parent[size_t(r)]);
+  };
   for (size_t q : pairs) {
     const MapPair& p = g.pairs[q];
     const int a = find(row_of_node(p.node_i)), b = find(row_of_node(p.node_j));
     if (a != b) parent[size_t(std::max(a, b))] = std::min(a, b);
   }
-  std::vector<int> band_order;                   // bands in order of first appearance
+  std::vector<int> band_order;  // bands in order of first appearance
   std::unordered_map<int, std::vector<size_t>> bands;
   for (size_t q : pairs) {
     const int band = find(row_of_node(g.pairs[q].node_i));
