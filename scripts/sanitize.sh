@@ -17,9 +17,10 @@ case $KIND in
     SANITIZE=address,undefined
     BUILD_DIR=${BUILD_DIR:-build-asan}
     # What the suite runs: the test executables, the two binaries they
-    # start, the fuzz corpus replayers and the web libraries; not the
-    # benchmarks (register3d_bench alone compiles PCL for minutes).
-    TARGETS="ALL_TESTS combwatch combwatchd combwatch_web replay_candump replay_config replay_dbc replay_image_header replay_scan"
+    # start, the fuzz corpus replayers (ALL_REPLAYS, one per corpus) and the
+    # web libraries; not the benchmarks (register3d_bench alone compiles PCL
+    # for minutes).
+    TARGETS="ALL_TESTS ALL_REPLAYS combwatch combwatchd combwatch_web"
     # The whole suite but the tests whose cost is repetition or real-time
     # waiting: each repeats under ASan what a shorter test already runs
     # under it (the daemon's replay, fault and storage tests; the CLI's
@@ -51,12 +52,18 @@ esac
 sh scripts/setup.sh
 cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCOMBWATCH_SANITIZE=$SANITIZE >/dev/null
 if [ -n "$TARGETS" ]; then
-  # The named targets that exist in this checkout; ALL_TESTS: every *_tests executable.
+  # The named targets that exist in this checkout; ALL_TESTS: every *_tests
+  # executable; ALL_REPLAYS: the replayer of every fuzz corpus (tests/fuzz/corpus/NAME: replay_NAME).
   HELP=$(cmake --build "$BUILD_DIR" --target help)
   EXISTING=""
   for t in $TARGETS; do
     if [ "$t" = ALL_TESTS ]; then
       EXISTING="$EXISTING $(echo "$HELP" | sed -n 's/^\.\.\. \(combwatch_[a-z0-9_]*_tests\)$/\1/p' | tr '\n' ' ')"
+    elif [ "$t" = ALL_REPLAYS ]; then
+      for corpus in tests/fuzz/corpus/*/; do
+        r=replay_$(basename "$corpus")
+        if echo "$HELP" | grep -q "^\.\.\. $r\$"; then EXISTING="$EXISTING $r"; fi
+      done
     elif echo "$HELP" | grep -q "^\.\.\. $t\$"; then
       EXISTING="$EXISTING $t"
     fi
