@@ -518,17 +518,18 @@ ConsistencyResult MapConsistency(const Scan& scan, const MapGraph& graph, const 
     if (source->pairs[q].kind == PairKind::kInter && (!own || source->pairs[q].registered)) inter.push_back(q);
   if (inter.empty() || poses.size() != graph.node_frame.size()) return out;
   if (baseline && baseline->size() != poses.size()) baseline = nullptr;
-  // E needs level 0 only.
-  MappingOptions level0 = options;
-  level0.preprocess.levels = 1;
-  level0.intra_klt.levels = level0.inter_klt.levels = 1;
+  // E needs one pyramid level: the frames prepared at consistency_level's
+  // resolution (FrameCache halves them first).
+  MappingOptions one_level = options;
+  one_level.preprocess.levels = 1;
+  one_level.intra_klt.levels = one_level.inter_klt.levels = 1;
   std::vector<double> e(source->pairs.size(), -1), e_baseline(source->pairs.size(), -1);
   const int level = options.consistency_level;
   // Level-l pixels are level-0 pixels / 2^l about the pixel-centre origin
   // (preprocess.h), so the affine keeps its linear part.
   const double s = 1.0 / double(1 << level);
   ForEachScheduledPair(
-      scan, *source, level0, inter, progress,
+      scan, *source, one_level, inter, progress,
       [&](size_t q, const Prepared& fi, const Prepared& fj) {
         const MapPair& p = source->pairs[q];
         auto at_level = [&](const std::vector<Affine2>& set) {
