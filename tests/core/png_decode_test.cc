@@ -7,7 +7,6 @@
 #include <libdeflate.h>
 
 #include <fstream>
-#include <random>
 #include <string>
 #include <vector>
 
