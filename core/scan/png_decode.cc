@@ -116,6 +116,11 @@ PngDecode DecodeGrayPng(std::span<const uint8_t> file, cv::Mat* out) {
   const size_t row_bytes = size_t(width) * bpp;
   if (row_bytes + 1 > (size_t(1) << 40) / height) return PngDecode::kUnsupported;
   const size_t filtered_bytes = (row_bytes + 1) * height;
+  // Deflate inflates at most 1032:1 (a 258-byte match in two bits), so image
+  // data shorter than a 1032nd of what the header promises is truncated: say
+  // so before allocating what the header claims (a 170-byte file claiming 8 x
+  // 100663296 16-bit pixels asked for 1.6 GB).
+  if (filtered_bytes / 1032 > idat_bytes) return PngDecode::kCorrupt;
 
   const uint8_t* stream = nullptr;
   if (idat_ranges.size() == 1) {

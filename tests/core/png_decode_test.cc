@@ -168,5 +168,31 @@ TEST(PngDecode, WhatItDoesNotCheckCompletelyGoesBack) {
   EXPECT_EQ(DecodeGrayPng(std::vector<uint8_t>(100, 0), &out), PngDecode::kCorrupt);
 }
 
+// A header that claims more pixels than its image data can hold is corrupt,
+// and is refused before anything the size of the claim is allocated: deflate
+// inflates at most 1032:1. Without the check this test allocates the 562 GB
+// its header claims (std::bad_alloc).
+TEST(PngDecode, AHeaderBeyondItsDataIsCorrupt) {
+  const std::vector<uint8_t> small = Encode(Noise(16, 8, CV_8UC1, 5), {});
+  std::vector<uint8_t> huge(small.begin(), small.begin() + 8);
+  std::vector<uint8_t> ihdr;
+  PutBigEndian(1u << 19, &ihdr);  // 2^19 x 2^20 8-bit pixels: 562 GB filtered
+  PutBigEndian(1u << 20, &ihdr);
+  for (uint8_t b : {8, 0, 0, 0, 0}) ihdr.push_back(b);
+  const auto header = Chunk("IHDR", ihdr);
+  huge.insert(huge.end(), header.begin(), header.end());
+  for (const auto& c : Chunks(small))
+    if (c.type != "IHDR") huge.insert(huge.end(), small.begin() + long(c.at), small.begin() + long(c.at + c.length + 12));
+  cv::Mat out;
+  EXPECT_EQ(DecodeGrayPng(huge, &out), PngDecode::kCorrupt);
+  // The most compressible real image (all zeros, level 9: over 300:1) still decodes.
+  const cv::Mat zeros(2000, 3000, CV_8UC1, cv::Scalar(0));
+  const std::vector<uint8_t> packed = Encode(zeros, {cv::IMWRITE_PNG_COMPRESSION, 9});
+  EXPECT_GT(zeros.total() / packed.size(), 300u);
+  ASSERT_EQ(DecodeGrayPng(packed, &out), PngDecode::kDecoded);
+  EXPECT_EQ(cv::countNonZero(out), 0);
+  EXPECT_EQ(out.size(), zeros.size());
+}
+
 }  // namespace
 }  // namespace combwatch
