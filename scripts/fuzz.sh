@@ -70,6 +70,10 @@ wait
 
 status=0
 SUMMARY=""
+# libFuzzer's log lines can carry raw input bytes (a dictionary entry): read
+# them byte-wise, or sed stops matching at the first invalid character.
+LC_ALL=C
+export LC_ALL
 for t in $TARGETS; do
   log="$BUILD_DIR/logs/$t.log"
   artifacts="$BUILD_DIR/artifacts/$t"
