@@ -54,13 +54,38 @@ ModelIndex::~ModelIndex() = default;
 
 const std::vector<Eigen::Vector3f>& ModelIndex::points() const { return impl_->points; }
 
-bool ModelIndex::Nearest(const Eigen::Vector3f& p, size_t* index, float* distance_sq) const {
-  if (impl_->points.empty()) return false;
-  uint32_t idx = 0;
-  float d2 = 0;
-  if (impl_->tree.knnSearch(p.data(), 1, &idx, &d2) < 1) return false;
-  *index = idx;
-  *distance_sq = d2;
+namespace {
+// nanoflann's result set for the one nearest point within a bound: its worst
+// distance starts at the bound, so the search prunes every branch beyond it
+// instead of walking to the nearest point however far it is. Within the
+// bound it keeps what KNNResultSet(1) keeps: the first point found at the
+// least distance (a tie does not replace it).
+struct NearestWithinSet {
+  float worst;  // the bound, then the best distance found
+  uint32_t index = 0;
+  bool found = false;
+  bool full() const { return true; }
+  bool addPoint(float d2, uint32_t i) {
+    if (d2 < worst) {
+      worst = d2;
+      index = i;
+      found = true;
+    }
+    return true;
+  }
+  float worstDist() const { return worst; }
+};
+}  // namespace
+
+bool ModelIndex::Nearest(const Eigen::Vector3f& p, size_t* index, float* distance_sq, float max_distance_sq) const {
+  if (impl_->points.empty() || !(max_distance_sq >= 0)) return false;
+  // The leaves take a point only when strictly nearer than the worst
+  // distance: start just above the bound so that the bound is inclusive.
+  NearestWithinSet result{std::nextafter(max_distance_sq, std::numeric_limits<float>::infinity())};
+  impl_->tree.findNeighbors(result, p.data(), nanoflann::SearchParams());
+  if (!result.found) return false;
+  *index = result.index;
+  *distance_sq = result.worst;
   return true;
 }
 
@@ -105,7 +130,7 @@ void ClosestPointStats(const ModelIndex& model, const std::vector<Eigen::Vector3
   for (const auto& p : scene) {
     size_t idx;
     float d2;
-    if (model.Nearest(R * p + t, &idx, &d2) && d2 <= max_d2) { sum += d2; ++n; }
+    if (model.Nearest(R * p + t, &idx, &d2, max_d2)) { sum += d2; ++n; }
   }
   *pairs = n;
   *rms = n ? std::sqrt(sum / n) : 0;
@@ -203,7 +228,7 @@ double TrimmedObjective(const ModelIndex& model, const std::vector<Eigen::Vector
   for (const auto& p : scene) {
     size_t idx;
     float d2;
-    if (model.Nearest(R * p + t, &idx, &d2) && d2 <= max_distance * max_distance) d2s.push_back(d2);
+    if (model.Nearest(R * p + t, &idx, &d2, static_cast<float>(max_distance * max_distance))) d2s.push_back(d2);
   }
   std::sort(d2s.begin(), d2s.end());
   const size_t keep = TrimmedCount(d2s, scene.size(), min_overlap, lambda);
@@ -239,7 +264,7 @@ IcpResult Icp(const ModelIndex& model, const std::vector<Eigen::Vector3f>& scene
       const Eigen::Vector3d q = R * p.cast<double>() + t;
       size_t idx;
       float d2;
-      if (!model.Nearest(q.cast<float>(), &idx, &d2) || d2 > max_d2) continue;
+      if (!model.Nearest(q.cast<float>(), &idx, &d2, static_cast<float>(max_d2))) continue;
       found.push_back({d2, q, static_cast<uint32_t>(idx)});
     }
     size_t keep = found.size();
@@ -288,7 +313,7 @@ ConsensusCount FullConsensus(const ModelIndex& model, const std::vector<Eigen::V
     const Eigen::Vector3f q = R * p + t;
     size_t idx;
     float d2;
-    if (!model.Nearest(q, &idx, &d2) || !(d2 < reach2)) continue;
+    if (!model.Nearest(q, &idx, &d2, reach2) || !(d2 < reach2)) continue;
     const Eigen::Vector3f d = q - mp[idx];
     const Eigen::Vector3f& n = model_normals[idx];
     float along = std::sqrt(d2), tangential = 0;

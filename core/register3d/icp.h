@@ -11,6 +11,7 @@
 // the final distance, or after max_iterations.
 #pragma once
 
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -58,8 +59,12 @@ class ModelIndex {
   ~ModelIndex();
   ModelIndex(const ModelIndex&) = delete;
   ModelIndex& operator=(const ModelIndex&) = delete;
-  // Index and squared distance of the model point closest to p; false for an empty model.
-  bool Nearest(const Eigen::Vector3f& p, size_t* index, float* distance_sq) const;
+  // Index and squared distance of the model point closest to p, if it lies
+  // within max_distance_sq (inclusive); false otherwise and for an empty
+  // model. The bound prunes the search: a caller that drops pairs beyond a
+  // distance should pass it. Within it, the point is the unbounded query's.
+  bool Nearest(const Eigen::Vector3f& p, size_t* index, float* distance_sq,
+               float max_distance_sq = std::numeric_limits<float>::infinity()) const;
   // Indices of the (up to) k model points closest to p, nearest first.
   std::vector<uint32_t> Neighbours(const Eigen::Vector3f& p, size_t k) const;
   const std::vector<Eigen::Vector3f>& points() const;

@@ -94,7 +94,7 @@ PlanarInfo PlanarInformation(const ModelIndex& index, const std::vector<Eigen::V
     const Eigen::Vector3f q = R * p + t;
     size_t i;
     float d2;
-    if (index.Nearest(q, &i, &d2) && d2 <= reach2 && model_normals[i].allFinite()) {
+    if (index.Nearest(q, &i, &d2, static_cast<float>(reach2)) && d2 <= reach2 && model_normals[i].allFinite()) {
       paired.push_back(q.cast<double>());
       normals.push_back(model_normals[i].cast<double>());
       if (along && model_normals[i].squaredNorm() > 0) along->push_back(std::abs(model_normals[i].dot(q - index.points()[i])));

@@ -124,6 +124,48 @@ TEST(Register3d, GcpGridIsTheClosestPointWithinACell) {
   EXPECT_NE(why.find("max_cells"), std::string::npos);
 }
 
+// The bounded query prunes the k-d tree at the bound, and within the bound
+// finds what the unbounded query finds: the same point (ties included), the
+// bound inclusive.
+TEST(Register3d, BoundedNearestIsTheNearestWithinTheBound) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<float> u(0, 1);
+  std::vector<Eigen::Vector3f> model;
+  for (int i = 0; i < 3000; ++i) model.emplace_back(u(rng), u(rng), u(rng));
+  // Duplicates: ties the two queries must break alike.
+  for (int i = 0; i < 200; ++i) model.push_back(model[size_t(i)]);
+  const ModelIndex index(model);
+  std::uniform_real_distribution<float> q(-0.5f, 1.5f);
+  int within = 0, beyond = 0;
+  for (float bound : {0.01f, 0.05f, 0.3f}) {
+    const float bound2 = bound * bound;
+    for (int i = 0; i < 2000; ++i) {
+      const Eigen::Vector3f p(q(rng), q(rng), q(rng));
+      size_t all_idx, idx;
+      float all_d2, d2;
+      ASSERT_TRUE(index.Nearest(p, &all_idx, &all_d2));
+      const bool found = index.Nearest(p, &idx, &d2, bound2);
+      ASSERT_EQ(found, all_d2 <= bound2) << "bound " << bound << " query " << i;
+      if (found) {
+        ++within;
+        EXPECT_EQ(idx, all_idx);
+        EXPECT_EQ(d2, all_d2);
+      } else {
+        ++beyond;
+      }
+      // Exactly at the bound: inclusive.
+      ASSERT_TRUE(index.Nearest(p, &idx, &d2, all_d2));
+      EXPECT_EQ(idx, all_idx);
+    }
+  }
+  EXPECT_GT(within, 500);
+  EXPECT_GT(beyond, 500);
+  size_t idx;
+  float d2;
+  EXPECT_FALSE(index.Nearest(Eigen::Vector3f(5, 5, 5), &idx, &d2, 1.0f));
+  EXPECT_FALSE(ModelIndex({}).Nearest(Eigen::Vector3f::Zero(), &idx, &d2));
+}
+
 TEST(Register3d, LevellingRotationUndoesASensorTilt) {
   // A tall column: its longest principal axis is y.
   std::mt19937_64 rng(6);
