@@ -142,7 +142,7 @@ TEST(DaemonStorage, DiskFullStopsRecordingCleanlyAndRecordingResumesWhenSpaceRet
   const int port = testing::FreeLoopbackPort();
   std::vector<std::string> args = {Bin("combwatchd"), "--config", config.string(), "--state-dir", state.string(),
                                    "--metrics-bind", "127.0.0.1:" + std::to_string(port), "--no-mapping",
-                                   "--exit-after-replay", "--final-scrape-seconds", "2", "--replay-speed",
+                                   "--exit-after-replay", "--final-scrape-seconds", "4", "--replay-speed",
                                    std::to_string(speed), "--replay-gap-ms", "500", "--replay"};
   for (const auto& s : scans) args.push_back(s.string());
   testing::SpawnOptions so;
@@ -154,13 +154,21 @@ TEST(DaemonStorage, DiskFullStopsRecordingCleanlyAndRecordingResumesWhenSpaceRet
   const fs::path filler = state / "filler";
   const fs::path partial_b = state / "scans" / "full-b.partial";
   std::vector<std::string> a_rows, b_rows_at_fill;
-  std::string exposition_full, exposition_last;
+  std::string exposition_full, exposition_last, exposition_final;
   enum class Phase { kWaitForB, kWaitForError, kWaitForExit } phase = Phase::kWaitForB;
   std::optional<int> exit_code;
   const auto deadline = std::chrono::steady_clock::now() + 120s;
   while (!exit_code && std::chrono::steady_clock::now() < deadline) {
     exit_code = testing::WaitExit(daemon.pid, 10ms);
     if (exit_code) break;
+    if (phase == Phase::kWaitForExit && exposition_final.empty() &&
+        testing::ReadFile(work / "combwatchd.log").find("replay finished") != std::string::npos) {
+      // Health is published just before that line. On a loaded machine (under
+      // ASan, beside a CPU-heavy test) every 500 ms scrape can time out, so
+      // the final values get one scrape with 3 s to answer, inside the 4 s window.
+      if (auto m = testing::Scrape(port, 3000)) exposition_final = *m;
+      continue;
+    }
     if (auto m = testing::Scrape(port, 500)) exposition_last = *m;
     if (phase == Phase::kWaitForB && fs::is_directory(state / "scans" / "full-a") &&
         FrameRows(partial_b).size() >= 6) {
@@ -215,6 +223,8 @@ TEST(DaemonStorage, DiskFullStopsRecordingCleanlyAndRecordingResumesWhenSpaceRet
   EXPECT_TRUE(fs::exists(state / "diagnostics" / "full-c" / "diagnostics.json"));
 
   // Metrics: two complete scans, one interrupted; storage back to OK.
+  ASSERT_FALSE(exposition_final.empty()) << "no scrape answered in the final window\n" << log;
+  exposition_last = exposition_final;
   EXPECT_EQ(MetricSum(exposition_last, "combwatch_scans_total", "outcome=\"complete\""), 2.0) << exposition_last;
   EXPECT_EQ(MetricSum(exposition_last, "combwatch_scans_total", "outcome=\"interrupted\""), 1.0) << exposition_last;
   EXPECT_EQ(MetricSum(exposition_last, "combwatch_component_status", "component=\"storage\""), kStatusOk)
