@@ -174,6 +174,7 @@ RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector
 // What the verdict weighs a pose T with (rectified frames).
 struct VerdictInputs {
   const Scorer& scorer;  // the verification's: 1-sigma inlier distance, all sifted scene points
+  const Scorer& judge;   // the same at verdict_sigmas sigmas
   const std::vector<Eigen::Vector3f>& sub;  // the verification's subsample (distinctness)
   const std::vector<Eigen::Matrix4d>& alternatives;  // the verified candidates' fits and the restarts' ends
   const Eigen::Matrix4d& predicted;
@@ -183,13 +184,19 @@ struct VerdictInputs {
   const ReliabilityLimits& limits;
 };
 
+// What the verdict weighed its ambiguity with (the polish refits from it).
+struct VerdictDetail {
+  int strongest = -1;                      // the alternative with the most net support, -1: none distinct
+  bool weighed_at_verdict_sigmas = false;  // its net support was counted at verdict_sigmas, not 1 sigma
+};
+
 // The verdict on T (Reliability), or the no-overlap error.
-Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T) {
+Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T, VerdictDetail* detail) {
   const std::vector<Eigen::Vector3f>& scene = in.scorer.scene;
   const ReliabilityLimits& L = in.limits;
   Reliability v;
-  const Scorer judge{in.scorer.index, in.scorer.model_normals, scene, in.scorer.icp, L.verdict_sigmas * in.sigma,
-                     in.scorer.cell, in.scorer.reach};
+  const Scorer& judge = in.judge;
+  if (detail) *detail = VerdictDetail{};
   const ConsensusCount c = judge.Score(T);
   v.supported = c.supported;
   v.contradicted = c.contradicted;
@@ -215,6 +222,7 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T) {
   const double fine_net = -in.scorer.Score(T).score;
   const Scorer& weigher = fine_net > 0 ? in.scorer : judge;
   const double weigher_net = fine_net > 0 ? fine_net : net;
+  if (detail) detail->weighed_at_verdict_sigmas = !(fine_net > 0);
   if (pi.pairs >= 3 && pi.radius > 0) {
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(pi.info);
     const double hi = eig.eigenvalues()(2), lo = std::max(0.0, eig.eigenvalues()(0));
@@ -238,13 +246,19 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T) {
   // The best distinct alternative.
   const Eigen::Matrix3f Rf = T.topLeftCorner<3, 3>().cast<float>();
   const Eigen::Vector3f tf = T.topRightCorner<3, 1>().cast<float>();
-  for (const Eigen::Matrix4d& pose : in.alternatives) {
+  for (size_t k = 0; k < in.alternatives.size(); ++k) {
+    const Eigen::Matrix4d& pose = in.alternatives[k];
     const Eigen::Matrix3f Ra = pose.topLeftCorner<3, 3>().cast<float>();
     const Eigen::Vector3f ta = pose.topRightCorner<3, 1>().cast<float>();
     double moved2 = 0;
     for (const auto& p : in.sub) moved2 += ((Rf * p + tf) - (Ra * p + ta)).squaredNorm();
     if (std::sqrt(moved2 / std::max<size_t>(1, in.sub.size())) <= L.distinct_cells * in.scorer.cell) continue;
-    if (weigher_net > 0) v.ambiguity = std::max(v.ambiguity, -weigher.Score(pose).score / weigher_net);
+    if (!(weigher_net > 0)) continue;
+    const double share = -weigher.Score(pose).score / weigher_net;
+    if (share > v.ambiguity) {
+      v.ambiguity = share;
+      if (detail) detail->strongest = static_cast<int>(k);
+    }
   }
   char buf[160];
   std::string why;
@@ -312,6 +326,9 @@ bool Register3dOptions::IsValid(std::string* error) const {
   if (verify_candidates < 1) return fail("verify_candidates must be >= 1");
   if (verify_points < 10) return fail("verify_points must be >= 10");
   if (weak_axes < 1 || weak_axes > 3) return fail("weak_axes must be in [1, 3]");
+  if (search_rounds < 1 || min_search_rounds < 1 || min_search_rounds > search_rounds)
+    return fail("search_rounds must be >= 1 and min_search_rounds in [1, search_rounds]");
+  if (max_polish < 0) return fail("max_polish must be >= 0");
   if (restart_candidates < 1) return fail("restart_candidates must be >= 1");
   if (weak_restarts < 0 || weak_rounds < 0 || !(weak_step_cells >= 0)) return fail("weak_restarts, weak_rounds, weak_step_cells must be >= 0");
   if (!(verify_inlier_sigmas >= 0 && verify_floor_cells > 0)) return fail("verify_inlier_sigmas must be >= 0 and verify_floor_cells > 0");
@@ -500,23 +517,37 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   gcp.max_distance = o.truncation_cells * rep.cell_size;
   if (o.method != Method::kIcp && !grid.Build(quant_model, gcp, &why, &quant_normals)) return Error{"register3d: " + why};
   rep.seconds.quantise = Seconds(t0);
-
-  // 4. Global search.
   t0 = std::chrono::steady_clock::now();
-  std::vector<Eigen::Matrix4d> starts = {P};
-  std::vector<FoodSource> picked;  // the sources the starts came from (none for kIcp)
+
+  // 4-5. Search rounds. A round is the global search from its own seed, the
+  // fine ICP from its distinct candidates (the verification), the weak-axis
+  // restarts and the winner's ICP on all sifted scene points.
+  IcpOptions io = FineIcpOptions(o, rep.cell_size);
+  if (o.method == Method::kIcp) io.max_correspondence_distance = range_t;
+  Eigen::Matrix4d Rinv = Eigen::Matrix4d::Identity();
+  Rinv.topLeftCorner<3, 3>() = R.transpose();
+  // Normals serve the point-to-plane ICP, the verification and the verdict.
+  const std::vector<Eigen::Vector3f> model_normals = EstimateNormals(index, index.points(), o.normal_neighbours);
+  const double reach = o.truncation_cells * rep.cell_size;
+  const Scorer scorer{index, model_normals, sifted_scene, io, rep.verify_inlier_distance, rep.cell_size, reach};
+  const double sigma = std::max(std::sqrt(2.0) * rep.roughness, o.verify_floor_cells * rep.cell_size);
+  const Scorer judge{index, model_normals, sifted_scene, io, o.reliability.verdict_sigmas * sigma, rep.cell_size, reach};
+  std::vector<Eigen::Vector3f> sub;  // an even subsample of the sifted scene
+  const size_t stride = (sifted_scene.size() + o.verify_points - 1) / o.verify_points;
+  for (size_t i = 0; i < sifted_scene.size(); i += stride) sub.push_back(sifted_scene[i]);
+
+  // The search's cost options, bounds and seed do not change between rounds.
+  CostOptions co;
+  SearchBounds b;
+  SourceVector seed;
   if (o.method != Method::kIcp) {
-    CostOptions co;
     co.inlier_distance = rep.inlier_distance;
     co.consensus = true;
     co.contradiction_weight = o.contradiction_weight;
     co.min_overlap = std::max<size_t>(1, static_cast<size_t>(o.min_overlap_fraction * quant_scene.size()));
     co.sensor_range = o.sensor_range > 0 ? o.sensor_range : rep.extent;
-    const OverlapCost cost(grid, quant_scene, co);
     const double range_box = o.box_range_fraction * rep.extent;
     const double range_theta = o.theta_range_deg * kPi / 180;
-    SearchBounds b;
-    SourceVector seed;
     for (int k = 0; k < 3; ++k) {
       seed[k] = box_hi[k];
       seed[3 + k] = box_lo[k];
@@ -535,112 +566,172 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
       b.upper[k] = seed[k] + range_t;
     }
     if (!b.IsValid(&why)) return Error{"register3d: " + why};
-    SearchResult found = o.method == Method::kAbc ? AbcSearch(cost, b, seed, o.abc) : GaSearch(cost, b, seed, o.ga);
-    rep.global_cost = found.best.cost;
-    rep.global_overlap = found.best.overlap;
-    rep.global_iterations = found.iterations;
-    rep.evaluations = found.evaluations;
-    // The verify_candidates best distinct poses, best first (found.best is first).
-    const double radius = 0.5 * (box_hi - box_lo).cast<double>().norm();
-    picked = {found.best};
-    auto distinct = [&](const SourceVector& x) {
-      return std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
-        return std::abs(x[6] - g.x[6]) * radius > rep.cell_size || std::hypot(x[7] - g.x[7], x[8] - g.x[8]) > rep.cell_size;
-      });
-    };
-    for (const FoodSource& f : found.population) {
-      if (static_cast<int>(picked.size()) >= o.verify_candidates) break;
-      if (distinct(f.x)) picked.push_back(f);
-    }
-    // The prediction itself is a candidate too: the fine ICP from it (what
-    // --method icp does) can be right where the search's population is not,
-    // and the verification's score decides between them.
-    if (o.verify_prediction && o.verify_candidates > 1 && distinct(seed)) {
-      FoodSource predicted_source;
-      predicted_source.x = seed;
-      cost.Evaluate(&predicted_source);
-      picked.push_back(predicted_source);
-    }
-    starts.clear();
-    for (const FoodSource& f : picked) starts.push_back(PlanarPose(f.x[6], f.x[7], f.x[8]).matrix());
   }
-  rep.seconds.global = Seconds(t0);
+  rep.seconds.icp += Seconds(t0);
 
-  // 5. ICP on the sifted sets from each start; the best full-resolution consensus wins.
-  t0 = std::chrono::steady_clock::now();
-  IcpOptions io = FineIcpOptions(o, rep.cell_size);
-  if (o.method == Method::kIcp) io.max_correspondence_distance = range_t;
-  Eigen::Matrix4d Rinv = Eigen::Matrix4d::Identity();
-  Rinv.topLeftCorner<3, 3>() = R.transpose();
-  // Normals serve the point-to-plane ICP, the verification and the verdict.
-  const std::vector<Eigen::Vector3f> model_normals = EstimateNormals(index, index.points(), o.normal_neighbours);
-  const Scorer scorer{index, model_normals, sifted_scene, io, rep.verify_inlier_distance, rep.cell_size,
-                      o.truncation_cells * rep.cell_size};
-  std::vector<Eigen::Vector3f> sub;  // an even subsample of the sifted scene
-  const size_t stride = (sifted_scene.size() + o.verify_points - 1) / o.verify_points;
-  for (size_t i = 0; i < sifted_scene.size(); i += stride) sub.push_back(sifted_scene[i]);
-  std::vector<std::pair<double, Eigen::Matrix4d>> fits;  // every verified candidate's (score, pose), rectified frames
-  std::vector<Eigen::Matrix4d> restart_ends;              // where the weak-axis restarts ended (rectified frames)
-  IcpResult icp;
-  Eigen::Matrix4d start = starts.front();
-  if (starts.size() == 1) {
-    icp = Icp(index, sifted_scene, start, io, &model_normals);
-  } else {
-    // Each candidate's fine ICP on an even subsample of the sifted scene, its
-    // score on all of it; the winner's ICP then runs on all of it.
-    Eigen::Matrix4d best = start;
-    for (size_t k = 0; k < starts.size(); ++k) {
-      const auto [fitted, c] = scorer.Fit(sub, starts[k]);
-      rep.candidates.push_back({Rinv * starts[k] * Rh, Rinv * fitted * Rh, picked[k].cost, c.supported, c.contradicted, c.score});
-      // A fit that meets no model surface scores 0, better than a
-      // contradicted one; it ranks below every fit with support.
-      const double rank_score = c.supported >= o.reliability.min_supported ? c.score : 2;
-      fits.push_back({rank_score, fitted});
-      if (k == 0 || rank_score < fits[rep.verified_rank].first) {
-        rep.verified_score = c.score;
-        rep.verified_rank = static_cast<int>(k);
-        start = starts[k];
+  // The verdict weighs the result against every round's verified fits and
+  // restart ends (rectified frames): a wrong basin that one search settled
+  // in meets another round's better pose as its alternative.
+  std::vector<Eigen::Matrix4d> alternatives;
+  auto verdict_on = [&](const Eigen::Matrix4d& T, VerdictDetail* detail) {
+    const VerdictInputs in{scorer, judge, sub, alternatives, P, sigma, sp.scene_in_box, sp.scene_points,
+                           o.method == Method::kIcp, o.reliability};
+    return Verdict(in, T, detail);
+  };
+  IcpResult icp;                      // the best round's final fit
+  Eigen::Matrix4d start = P;          // the best round's search result (the verification's winner's start)
+  double best_fine = 0, best_judged = 0;  // its FullConsensus scores at 1 and at verdict_sigmas sigmas
+  Result<Reliability> verdict = Error{"register3d: no search round ran"};
+  VerdictDetail detail;  // of the last verdict
+  const int rounds = o.method == Method::kIcp ? 1 : o.search_rounds;
+  for (int round = 0; round < rounds; ++round) {
+    t0 = std::chrono::steady_clock::now();
+    std::vector<Eigen::Matrix4d> starts = {P};
+    std::vector<FoodSource> picked;  // the sources the starts came from (none for kIcp)
+    SearchResult found;
+    if (o.method != Method::kIcp) {
+      const OverlapCost cost(grid, quant_scene, co);
+      // Each round searches from its own seed, far from the next run's.
+      const uint64_t round_seed_step = 0x9E3779B97F4A7C15ull * static_cast<uint64_t>(round);
+      AbcOptions abc = o.abc;
+      GaOptions ga = o.ga;
+      abc.seed += round_seed_step;
+      ga.seed += round_seed_step;
+      found = o.method == Method::kAbc ? AbcSearch(cost, b, seed, abc) : GaSearch(cost, b, seed, ga);
+      rep.evaluations += found.evaluations;
+      // The verify_candidates best distinct poses, best first (found.best is first).
+      const double radius = 0.5 * (box_hi - box_lo).cast<double>().norm();
+      picked = {found.best};
+      auto distinct = [&](const SourceVector& x) {
+        return std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
+          return std::abs(x[6] - g.x[6]) * radius > rep.cell_size || std::hypot(x[7] - g.x[7], x[8] - g.x[8]) > rep.cell_size;
+        });
+      };
+      for (const FoodSource& f : found.population) {
+        if (static_cast<int>(picked.size()) >= o.verify_candidates) break;
+        if (distinct(f.x)) picked.push_back(f);
+      }
+      // The prediction itself is a candidate too: the fine ICP from it (what
+      // --method icp does) can be right where the search's population is not,
+      // and the verification's score decides between them.
+      if (o.verify_prediction && o.verify_candidates > 1 && distinct(seed)) {
+        FoodSource predicted_source;
+        predicted_source.x = seed;
+        cost.Evaluate(&predicted_source);
+        picked.push_back(predicted_source);
+      }
+      starts.clear();
+      for (const FoodSource& f : picked) starts.push_back(PlanarPose(f.x[6], f.x[7], f.x[8]).matrix());
+    }
+    rep.seconds.global += Seconds(t0);
+
+    // Verification: each candidate's fine ICP on the subsample, its score on
+    // all sifted scene points; the restarts; the winner's ICP on all points.
+    t0 = std::chrono::steady_clock::now();
+    const size_t first_candidate = rep.candidates.size();
+    std::vector<std::pair<double, Eigen::Matrix4d>> fits;  // this round's (score, pose), rectified frames
+    IcpResult round_icp;
+    Eigen::Matrix4d round_start = starts.front();
+    int round_rank = 0, round_won = 0;
+    double round_verified = 0, round_restart = 0;
+    if (starts.size() == 1) {
+      round_icp = Icp(index, sifted_scene, round_start, io, &model_normals);
+    } else {
+      Eigen::Matrix4d best = round_start;
+      for (size_t k = 0; k < starts.size(); ++k) {
+        const auto [fitted, c] = scorer.Fit(sub, starts[k]);
+        rep.candidates.push_back(
+            {Rinv * starts[k] * Rh, Rinv * fitted * Rh, picked[k].cost, c.supported, c.contradicted, c.score, round});
+        // A fit that meets no model surface scores 0, better than a
+        // contradicted one; it ranks below every fit with support.
+        const double rank_score = c.supported >= o.reliability.min_supported ? c.score : 2;
+        fits.push_back({rank_score, fitted});
+        if (k == 0 || rank_score < fits[round_rank].first) {
+          round_verified = c.score;
+          round_rank = static_cast<int>(k);
+          round_start = starts[k];
+        }
+      }
+      std::stable_sort(fits.begin(), fits.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+      for (size_t k = 0; k < fits.size() && static_cast<int>(k) < o.restart_candidates; ++k) {
+        const RestartResult r = WeakRestarts(scorer, sub, fits[k].second, fits[k].first, o);
+        rep.weak_tried += r.tried;
+        if (o.restart_alternatives) alternatives.insert(alternatives.end(), r.reached.begin(), r.reached.end());
+        if (k == 0 || r.score < round_restart) {
+          best = r.best;
+          round_won = r.won;
+          round_restart = r.score;
+        }
+      }
+      // The winner's ICP on all sifted scene points, kept only if it scores
+      // better than where it started (restart_score, on the same points): on
+      // all points it can slide along the weakly constrained direction the
+      // restarts just searched.
+      round_icp = Icp(index, sifted_scene, best, io, &model_normals);
+      if (round_restart < scorer.Score(round_icp.transform).score) {
+        round_icp.transform = best;
+        ClosestPointStats(index, sifted_scene, best, io.min_correspondence_distance, &round_icp.pairs, &round_icp.rms);
       }
     }
-    std::stable_sort(fits.begin(), fits.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-    for (size_t k = 0; k < fits.size() && static_cast<int>(k) < o.restart_candidates; ++k) {
-      const RestartResult r = WeakRestarts(scorer, sub, fits[k].second, fits[k].first, o);
-      rep.weak_tried += r.tried;
-      if (o.restart_alternatives) restart_ends.insert(restart_ends.end(), r.reached.begin(), r.reached.end());
-      if (k == 0 || r.score < rep.restart_score) {
-        best = r.best;
-        rep.weak_won = r.won;
-        rep.restart_score = r.score;
-      }
+    for (const auto& f : fits) alternatives.push_back(f.second);
+    // A later round's winner replaces the earlier one only when it scores
+    // better at the verification's 1 sigma and at the verdict's
+    // verdict_sigmas alike: at 1 sigma alone, a pose that barely meets the
+    // model (few pairs for noise to contradict) can beat a right one.
+    const double fine = scorer.Score(round_icp.transform).score, judged = judge.Score(round_icp.transform).score;
+    if (round == 0 || (fine < best_fine && judged < best_judged)) {
+      if (round > 0) alternatives.push_back(icp.transform);
+      icp = round_icp;
+      start = round_start;
+      best_fine = fine;
+      best_judged = judged;
+      rep.winning_round = round;
+      rep.verified_rank = static_cast<int>(first_candidate) + round_rank;
+      rep.verified_score = round_verified;
+      rep.restart_score = round_restart;
+      rep.weak_won = round_won;
+      rep.global_cost = found.best.cost;
+      rep.global_overlap = found.best.overlap;
+      rep.global_iterations = found.iterations;
+    } else {
+      alternatives.push_back(round_icp.transform);
     }
-    // The winner's ICP on all sifted scene points, kept only if it scores
-    // better than where it started (restart_score, on the same points): on
-    // all points it can slide along the weakly constrained direction the
-    // restarts just searched.
-    icp = Icp(index, sifted_scene, best, io, &model_normals);
-    if (rep.restart_score < scorer.Score(icp.transform).score) {
-      icp.transform = best;
-      ClosestPointStats(index, sifted_scene, best, io.min_correspondence_distance, &icp.pairs, &icp.rms);
+    rep.verified += static_cast<int>(starts.size());
+    rep.search_rounds = round + 1;
+    rep.seconds.icp += Seconds(t0);
+    // min_search_rounds always run; further ones while the best is not reliable.
+    if (round + 1 >= std::min(rounds, o.min_search_rounds) || round + 1 == rounds) {
+      t0 = std::chrono::steady_clock::now();
+      verdict = verdict_on(icp.transform, &detail);
+      rep.seconds.icp += Seconds(t0);
+      if (verdict.ok() && verdict->reliable) break;
     }
   }
-  // The verdict, in the rectified frames.
-  std::vector<Eigen::Matrix4d> alternatives;
-  for (const auto& f : fits) alternatives.push_back(f.second);
-  alternatives.insert(alternatives.end(), restart_ends.begin(), restart_ends.end());
-  const double sigma = std::max(std::sqrt(2.0) * rep.roughness, o.verify_floor_cells * rep.cell_size);
-  const VerdictInputs verdict_in{scorer, sub, alternatives, P, sigma, sp.scene_in_box, sp.scene_points,
-                                 o.method == Method::kIcp, o.reliability};
-  auto verdict = Verdict(verdict_in, icp.transform);
+
+  // Polish: where the verdict weighs an alternative above the result
+  // (ambiguity over 1: no pose has net support at 1 sigma and the verdict
+  // fell back to its own inlier distance), the fine ICP refits from that
+  // alternative on all points, and the refit replaces the result if it keeps
+  // the advantage.
+  t0 = std::chrono::steady_clock::now();
+  for (int k = 0; k < o.max_polish && verdict.ok() && verdict->ambiguity > 1 && detail.strongest >= 0; ++k) {
+    const Scorer& weigher = detail.weighed_at_verdict_sigmas ? judge : scorer;
+    IcpResult refit = Icp(index, sifted_scene, alternatives[static_cast<size_t>(detail.strongest)], io, &model_normals);
+    if (!(weigher.Score(refit.transform).score < weigher.Score(icp.transform).score)) break;
+    alternatives.push_back(icp.transform);
+    icp = refit;
+    ++rep.polished;
+    verdict = verdict_on(icp.transform, &detail);
+  }
   if (!verdict.ok()) return verdict.error();
   rep.reliability = std::move(*verdict);
+  rep.seconds.icp += Seconds(t0);
 
-  rep.verified = static_cast<int>(starts.size());
   rep.icp_iterations = icp.iterations;
   rep.icp_converged = icp.converged;
   rep.rms = icp.rms;
   rep.overlap = icp.pairs;
   rep.icp_overlap = icp.overlap;
-  rep.seconds.icp = Seconds(t0);
 
   // Back to the input frames: T = R^-1 T' R.
   rep.transform = Rinv * icp.transform * Rh;

@@ -188,6 +188,22 @@ struct Register3dOptions {
   // candidates (not the winner alone); the best-scoring end wins.
   int restart_candidates = 3;
   int weak_axes = 2;  // the weakest weak_axes eigenvectors: 1 = the weakest only, 3 = all
+  // Search rounds (abc, ga): a round is the global search from its own seed,
+  // the verification of its candidates and the restarts. min_search_rounds
+  // always run; more, up to search_rounds, while the verdict on the best
+  // result so far is not reliable. A later round's result replaces the
+  // earlier one only when it scores better (FullConsensus) at the
+  // verification's inlier distance and at the verdict's alike; the verdict
+  // weighs every round's candidates and restart ends as alternatives. One
+  // search can settle in a wrong basin that it then verifies as the best it
+  // saw; another search from another seed meets that pose as an alternative.
+  int search_rounds = 3;
+  int min_search_rounds = 2;
+  // Polish: while the verdict weighs an alternative above the result
+  // (ambiguity over 1), the fine ICP refits from it on all sifted scene
+  // points, and the refit replaces the result if it scores better; at most
+  // max_polish times. 0 = off.
+  int max_polish = 3;
   uint64_t seed = 1;  // subsampling; abc/ga keep their own seeds
   ReliabilityLimits reliability;
 
@@ -215,6 +231,7 @@ struct VerifiedCandidate {
   double search_cost = 0;  // the search's cost of the source it started from
   size_t supported = 0, contradicted = 0;
   double score = 0;  // FullConsensus score (all sifted scene points) after the fine ICP on verify_points of them
+  int round = 0;     // the search round that found it
 };
 
 struct Register3dReport {
@@ -235,12 +252,16 @@ struct Register3dReport {
   double roughness = 0, inlier_distance = 0;  // the cost's, in units
   double verify_inlier_distance = 0;          // the verification's, in units
   double icp_overlap = 1;                     // trimmed ICP's final overlap share
-  int verified = 0;            // candidates the fine ICP ran from
-  int verified_rank = 0;       // the winner's rank among them (0 = the search's best)
+  int verified = 0;            // candidates the fine ICP ran from, over every round
+  int verified_rank = 0;       // the winning round's winner's index in `candidates` (its round's first = its search's best)
+  int search_rounds = 0;       // rounds run (Register3dOptions::search_rounds)
+  int winning_round = 0;       // the round whose result was kept
+  int polished = 0;            // refits from a stronger alternative that replaced the result
   double verified_score = 0;   // its FullConsensus score ((contradicted - supported) / sifted scene)
-  std::vector<VerifiedCandidate> candidates;  // every verified candidate, in rank order
+  std::vector<VerifiedCandidate> candidates;  // every round's verified candidates, by round, each in rank order
   // Restarts along the information's eigenvectors (Register3dOptions::weak_restarts):
-  // ICPs run, rounds that replaced the winner, the final winner's score (<= verified_score).
+  // ICPs run (every round), restart rounds that replaced the winner and the
+  // final winner's score (<= verified_score), both of the winning round.
   int weak_tried = 0, weak_won = 0;
   double restart_score = 0;
   Eigen::Matrix3d rectification = Eigen::Matrix3d::Identity();

@@ -287,7 +287,7 @@ TEST(Register3d, VerificationReportsItsCandidates) {
   o.verify_candidates = 1;
   auto one = Register3d(pair->model, pair->scene, start, o);
   ASSERT_TRUE(one.ok());
-  EXPECT_EQ(one->verified, 1);
+  EXPECT_EQ(one->verified, one->search_rounds);  // one start per round
   EXPECT_TRUE(one->candidates.empty());
   o.verify_candidates = 0;
   EXPECT_FALSE(Register3d(pair->model, pair->scene, start, o).ok());

@@ -56,6 +56,21 @@ pointcloud::PointCloud Corridor() {
   return c;
 }
 
+// A colonnade along x: a floor and identical square pillars every metre.
+// Cut along the row, a slide by one pillar fits all but the end pillars.
+pointcloud::PointCloud Colonnade() {
+  std::mt19937_64 rng(13);
+  std::uniform_real_distribution<float> u(0, 1);
+  pointcloud::PointCloud c;
+  for (int i = 0; i < 12000; ++i) c.points.emplace_back(12 * u(rng), 0, 2 * u(rng));
+  for (int k = 0; k < 12; ++k) {
+    const float x0 = 0.35f + k, z0 = 0.85f;
+    const float pillar[6] = {x0, 0, z0, x0 + 0.3f, 2.0f, z0 + 0.3f};
+    AddBox(&c, rng, pillar, 1200);
+  }
+  return c;
+}
+
 Result<bench3d::ViewPair> Cut(const pointcloud::PointCloud& c, double overlap, double rotation_deg) {
   bench3d::ViewPairOptions vo;
   vo.overlap_fraction = overlap;
@@ -88,6 +103,8 @@ TEST(Register3dVerdict, AClearCaseIsReliableInMetresAndMillimetres) {
     EXPECT_LT(v.residual_ratio, 1.5);
     EXPECT_LT(v.slide_support, 0.8);
     EXPECT_LT(v.ambiguity, 0.9);
+    // A reliable result stops the search after the rounds that always run.
+    EXPECT_EQ(r->search_rounds, o.min_search_rounds);
   }
 }
 
@@ -123,16 +140,49 @@ TEST(Register3dVerdict, ACorridorIsFlaggedAsWeaklyConstrained) {
     Register3dOptions o;
     o.rectify = RectifyMode::kNone;
     o.method = m;
+    // One round always, a second because the first is not reliable: the
+    // rule under test, at two rounds' cost rather than three.
+    o.search_rounds = 2;
+    o.min_search_rounds = 1;
     auto r = Register3d(pair->model, pair->scene, Off(*pair, 5, 0.03), o);
     ASSERT_TRUE(r.ok()) << r.error().message;
     const Reliability& v = r->reliability;
     EXPECT_FALSE(v.reliable);
+    if (m == Method::kAbc) {
+      // An unreliable result spends every round it is allowed, and the
+      // report holds every round's candidates.
+      EXPECT_EQ(r->search_rounds, 2);
+      ASSERT_FALSE(r->candidates.empty());
+      EXPECT_EQ(r->candidates.front().round, 0);
+      EXPECT_EQ(r->candidates.back().round, 1);
+      EXPECT_EQ(r->verified, static_cast<int>(r->candidates.size()));
+      EXPECT_EQ(r->candidates[r->verified_rank].round, r->winning_round);
+    } else {
+      EXPECT_EQ(r->search_rounds, 1);  // nothing to search again
+    }
     EXPECT_GT(v.slide_support, Register3dOptions().reliability.max_slide_support);
     EXPECT_NE(v.reason.find("weakly constrained"), std::string::npos) << v.reason;
     // The free direction is the slide along x.
     EXPECT_GT(std::abs(v.weakest_direction[1]), 0.9) << v.weakest_direction[0] << " " << v.weakest_direction[1] << " "
                                                      << v.weakest_direction[2];
   }
+}
+
+TEST(Register3dVerdict, ASymmetricColonnadeIsFlaggedAsAmbiguous) {
+  // Whichever pillar the result lines up with, the pose one pillar along
+  // explains the data about as well: the verdict must flag the result and
+  // name the competing pose.
+  auto pair = Cut(Colonnade(), 0.35, 40);
+  ASSERT_TRUE(pair.ok()) << pair.error().message;
+  Register3dOptions o;
+  o.rectify = RectifyMode::kNone;
+  auto r = Register3d(pair->model, pair->scene, Off(*pair, 5, 0.02), o);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  const Reliability& v = r->reliability;
+  EXPECT_FALSE(v.reliable);
+  EXPECT_NE(v.reason.find("ambiguous"), std::string::npos) << v.reason;
+  EXPECT_GT(v.ambiguity, o.reliability.max_ambiguity);
+  EXPECT_EQ(r->search_rounds, o.search_rounds);  // an unreliable result spends every round
 }
 
 // The command line: 0 and reliable: true for the clear case, 3 and the
@@ -214,6 +264,20 @@ TEST(Register3dVerdict, LimitsAreChecked) {
   o = Register3dOptions();
   o.reliability.min_condition = 2;
   EXPECT_FALSE(o.IsValid(&why));
+  o = Register3dOptions();
+  o.search_rounds = 0;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("search_rounds"), std::string::npos) << why;
+  o = Register3dOptions();
+  o.min_search_rounds = o.search_rounds + 1;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("min_search_rounds"), std::string::npos) << why;
+  o = Register3dOptions();
+  o.max_polish = -1;
+  EXPECT_FALSE(o.IsValid(&why));
+  o = Register3dOptions();
+  o.search_rounds = o.min_search_rounds = 1;
+  EXPECT_TRUE(o.IsValid(&why)) << why;
 }
 
 }  // namespace
