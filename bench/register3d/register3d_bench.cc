@@ -114,6 +114,7 @@ struct Outcome {
   register3d::Reliability verdict;
   bool rectified = false;  // the levelling rotation was not the identity
   double cpu_ms = 0, ms = 0, search_ms = -1;
+  int rounds = 0;  // search rounds run (0: pcl-icp, or an error)
 };
 
 Outcome RunMethod(const std::string& m, const bench3d::ViewPair& pair, const register3d::PlanarMotion& start,
@@ -136,6 +137,7 @@ Outcome RunMethod(const std::string& m, const bench3d::ViewPair& pair, const reg
       out.verdict = r->reliability;
       out.rectified = !r->rectification.isIdentity();
       if (o.method != register3d::Method::kIcp) out.search_ms = 1e3 * r->seconds.global;
+      out.rounds = r->search_rounds;
     } else {
       out.error = r.error().message;
     }
@@ -222,7 +224,7 @@ int RunCorpus(const std::vector<std::string>& scans, const std::vector<std::stri
   if (!tsv_path.empty() && !tsv) { std::fprintf(stderr, "register3d_bench: cannot write %s\n", tsv_path.c_str()); return 1; }
   if (tsv)
     std::fprintf(tsv, "case\tsensor\toverlap\tcut\ttruth_deg\tpred_off_deg\tpred_off_pct\tmethod\trot_err_deg\ttrans_err_pct\tright\t"
-                      "reliable\toverlap_share\tresidual_ratio\tambiguity\tcondition\tslide_support\trectified\tcpu_ms\treason\n");
+                      "reliable\toverlap_share\tresidual_ratio\tambiguity\tcondition\tslide_support\trectified\tcpu_ms\trounds\treason\n");
   static const char* kVerdict[] = {"solved", "solved, flagged", "wrong, flagged", "WRONG, UNFLAGGED"};
   std::printf("| case | sensor | overlap | cut | pred. off (deg, %% ext.) | method | rot err (deg) | trans err (%% ext.) | "
               "outcome | overlap share | residual | ambiguity | condition | slide support | CPU ms |\n");
@@ -256,11 +258,11 @@ int RunCorpus(const std::vector<std::string>& scans, const std::vector<std::stri
                     row.sensor.c_str(), 100 * row.c.overlap, row.c.cut.c_str(), off_deg, off_pct, m.c_str(), rot,
                     trans < 0 ? -1 : 100 * trans / pair.extent, outcome.c_str(), r.cpu_ms);
       if (tsv)
-        std::fprintf(tsv, "%s\t%s\t%.3f\t%s\t%.2f\t%.2f\t%.2f\t%s\t%.3f\t%.3f\t%d\t%d\t%.4f\t%.3f\t%.3f\t%.4f\t%.3f\t%d\t%.1f\t%s\n", row.c.name.c_str(),
+        std::fprintf(tsv, "%s\t%s\t%.3f\t%s\t%.2f\t%.2f\t%.2f\t%s\t%.3f\t%.3f\t%d\t%d\t%.4f\t%.3f\t%.3f\t%.4f\t%.3f\t%d\t%.1f\t%d\t%s\n", row.c.name.c_str(),
                      row.sensor.c_str(), row.c.overlap, row.c.cut.c_str(), pair.truth_motion.theta_rad * kDegPerRad, off_deg, off_pct,
                      m.c_str(), rot, trans < 0 ? -1 : 100 * trans / pair.extent,
                      v == Verdict::kSolved || v == Verdict::kSolvedFlagged, r.ran && (!r.has_verdict || e.reliable), e.overlap_share,
-                     e.residual_ratio, e.ambiguity, e.condition, e.slide_support, r.rectified, r.cpu_ms,
+                     e.residual_ratio, e.ambiguity, e.condition, e.slide_support, r.rectified, r.cpu_ms, r.rounds,
                      r.ran ? e.reason.c_str() : r.error.c_str());
     }
   }
@@ -322,6 +324,9 @@ int main(int argc, char** argv) {
   app.add_option("--weak-step-cells", d.weak_step_cells, "Weak-direction restart step, cells (0 = truncation)")->capture_default_str();
   app.add_option("--verify-sigmas", d.verify_inlier_sigmas, "The verification's inlier distance in residual sigmas")->capture_default_str();
   app.add_option("--restart-candidates", d.restart_candidates, "Verified candidates the restarts run from")->capture_default_str();
+  app.add_option("--search-rounds", d.search_rounds, "Search rounds at most (abc, ga)")->capture_default_str();
+  app.add_option("--min-search-rounds", d.min_search_rounds, "Search rounds always run")->capture_default_str();
+  app.add_option("--max-polish", d.max_polish, "Refits from a stronger alternative (0 = off)")->capture_default_str();
   app.add_option("--ga-restart-candidates", st.ga_restart_candidates,
                  "The GA's own --restart-candidates (0 = the same), to compare the methods at equal success");
   app.add_option("--distinct-cells", d.reliability.distinct_cells, "Verdict: an alternative counts when it ends this many cells RMS away")

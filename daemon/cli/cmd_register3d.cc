@@ -1,4 +1,5 @@
 // combwatch register3d: scant-overlap registration of two point clouds.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -15,7 +16,7 @@ namespace {
 
 struct Register3dArgs {
   std::string model, scene, out, method = "abc", motion = "0,0,0", rectify = "none", up = "y";
-  int population = 50, cycles = 25, generations = 100, verify = 8;
+  int population = 50, cycles = 25, generations = 100, verify = 8, search_rounds = 3;
   double theta_range_deg = 25, translation_range = 0.15, cell_fraction = 1.0 / 64;
   uint64_t seed = 1;
   bool quiet = false;
@@ -37,6 +38,9 @@ void Bind(CLI::App& c, Register3dArgs& a) {
   c.add_option("--translation-range", a.translation_range, "Search range around the predicted translation, share of the model's extent")->capture_default_str();
   c.add_option("--cell", a.cell_fraction, "GCP cell size, share of the model's extent")->capture_default_str();
   c.add_option("--verify", a.verify, "Fine ICP from this many best distinct search results; the best full-resolution consensus wins")->capture_default_str();
+  c.add_option("--search-rounds", a.search_rounds,
+               "Search rounds (abc, ga), each from its own seed: two always run, more up to this while the result is not reliable")
+      ->capture_default_str();
   c.add_option("--seed", a.seed, "Random seed (same seed, same result)")->capture_default_str();
   c.add_flag("-q,--quiet", a.quiet, "No summary");
 }
@@ -75,6 +79,8 @@ int Run(const Register3dArgs& a) {
   o.translation_range_fraction = a.translation_range;
   o.cell_fraction = a.cell_fraction;
   o.verify_candidates = a.verify;
+  o.search_rounds = a.search_rounds;
+  o.min_search_rounds = std::min(o.min_search_rounds, a.search_rounds);
   std::string why;
   if (!o.IsValid(&why)) return Fail(why);
 
@@ -104,8 +110,22 @@ int Run(const Register3dArgs& a) {
   j["global"] = {{"cost", rep->global_cost}, {"overlap", rep->global_overlap}, {"iterations", rep->global_iterations},
                  {"evaluations", rep->evaluations}};
   j["icp"] = {{"iterations", rep->icp_iterations}, {"converged", rep->icp_converged}, {"overlap_share", rep->icp_overlap}};
-  j["verification"] = {{"candidates", rep->verified}, {"winner_rank", rep->verified_rank}, {"consensus", rep->verified_score},
-                       {"restarts", rep->weak_tried}, {"restart_rounds_won", rep->weak_won}, {"restart_consensus", rep->restart_score}};
+  j["verification"] = {{"candidates", rep->verified},         {"winner_rank", rep->verified_rank},
+                       {"consensus", rep->verified_score},      {"restarts", rep->weak_tried},
+                       {"restart_rounds_won", rep->weak_won},   {"restart_consensus", rep->restart_score},
+                       {"search_rounds", rep->search_rounds},   {"winning_round", rep->winning_round},
+                       {"polished", rep->polished}};
+  nlohmann::json candidates = nlohmann::json::array();
+  for (const auto& c : rep->candidates) {
+    const Eigen::Vector3d t = c.transform.topRightCorner<3, 1>();
+    candidates.push_back({{"round", c.round},
+                          {"search_cost", c.search_cost},
+                          {"supported", c.supported},
+                          {"contradicted", c.contradicted},
+                          {"consensus", c.score},
+                          {"translation", {t.x(), t.y(), t.z()}}});
+  }
+  j["verification"]["verified"] = std::move(candidates);
   j["points"] = {{"model", rep->model_points}, {"scene", rep->scene_points}, {"sifted_model", rep->sifted_model},
                  {"sifted_scene", rep->sifted_scene}, {"quantised_model", rep->quantised_model},
                  {"quantised_scene", rep->quantised_scene}};
