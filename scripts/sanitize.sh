@@ -29,8 +29,13 @@ case $KIND in
     # run. ASAN_EXCLUDE="" runs everything.
     #   DaemonSoak (50 scans), DaemonKill (20 power cuts), Alerts (a real
     #   Prometheus evaluating for minutes), slurm.* (a Slurm cluster per
-    #   test), regression.beesbook-* (135-frame scans diagnosed and mapped).
-    EXCLUDE=${ASAN_EXCLUDE-'DaemonSoak\.|DaemonKill\.|\.Alerts\.|^slurm\.|^regression\.beesbook'}
+    #   test), regression.beesbook-* (135-frame scans diagnosed and mapped),
+    #   four register3d scenes that each run the whole search pipeline,
+    #   every search round of it, several times over (the corridor, the
+    #   colonnade, the room at two scales, the bunny's 20 starts); the
+    #   pipeline stays under ASan in a real cut's rounds and restarts, the
+    #   z-up scan, the no-overlap error and the command with its files.
+    EXCLUDE=${ASAN_EXCLUDE-'DaemonSoak\.|DaemonKill\.|\.Alerts\.|^slurm\.|^regression\.beesbook|Register3dVerdict\.ACorridor|Register3dVerdict\.ASymmetricColonnade|Register3dVerdict\.AClearCase|Register3d\.ColonyRecoversTheBunnyCut'}
     SELECT=${EXCLUDE:+-E $EXCLUDE}
     ;;
   tsan)
