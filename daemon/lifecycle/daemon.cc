@@ -280,6 +280,7 @@ bool Daemon::ServeMetrics() {
                         std::lock_guard<std::mutex> lock(cache->mutex);
                         return cache->rows;
                       })});
+  mo.pages.push_back({kMapsPrefix, MapPages(maps_dir_)});
   mo.server_threads = 4;  // scrapes and report downloads side by side
   auto metrics = MetricsExporter::Create(mo);
   if (!metrics.ok()) {
@@ -288,7 +289,7 @@ bool Daemon::ServeMetrics() {
   }
   metrics_ = std::move(metrics).value();
   metrics_->PublishThresholds(thresholds_);
-  log_.Info("metrics", "serving /metrics on " + metrics_->address() + " (and the scan reports under /scans/)" +
+  log_.Info("metrics", "serving /metrics on " + metrics_->address() + " (the scan reports under /scans/, the maps under /maps/)" +
                            " as robot \"" + robot_ + "\" side \"" + side_ + "\"");
 
   return true;
@@ -338,6 +339,7 @@ void Daemon::StartMappingWorker() {
     wo.nice = config_.mapping.nice;
     wo.fuse_last = config_.mapping.fuse_last;
     wo.fused_root = maps_dir_.string();
+    wo.on_fused = [this](const MappingJob& job) { RedrawReportOnMap(job); };
     auto* hist = history_.get();
     auto* m = metrics_.get();
     mapping_ = std::make_unique<MappingWorker>(wo, *hist, history_mutex_, log_, [this, m](const MappingJob& job, bool ok) {

@@ -1,6 +1,7 @@
 // The finisher thread: a stopped scan's diagnosis, history row, mapping job;
 // retention and the recovery of partial scans.
 #include "daemon/lifecycle/daemon_impl.h"
+#include "daemon/lifecycle/report_pages.h"
 
 namespace combwatch::daemon::detail {
 
@@ -139,9 +140,11 @@ bool Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& recor
   ReportInputs in;
   in.scan = &*scan;
   in.diagnosis = &diagnosis;
+  std::error_code ec;
   if (!map_dir.empty()) {
-    // The map's folder is not served beside the reports: no link to its
-    // viewer, but its poses and its preview (copied into the report).
+    // The map's poses and its preview (copied into the report), and a link
+    // to its viewer, served under /maps/ beside the reports.
+    if (fs::is_regular_file(map_dir / "index.html", ec)) in.mosaic_href = MapLink(map_dir.filename().string());
     if (auto table = ReadPoseCsv(map_dir / "poses.csv"); table.ok()) {
       in.map_poses = table->poses;
       in.map_label = "the mapping job's poses.csv";
@@ -154,6 +157,10 @@ bool Daemon::WriteScanReport(const Diagnosis& diagnosis, const ScanRecord& recor
       log_.Warn("report", "the report has no mosaic: " + preview.error().message, record.scan_id);
     }
   }
+  // The rolling fused map of this robot and side (mapping.fuse_last), once one has been written.
+  if (const std::string fused = daemon::FusedFolderName(record.robot, record.side);
+      config_.mapping.fuse_last >= 2 && fs::is_regular_file(maps_dir_ / fused / "index.html", ec))
+    in.fused_href = MapLink(fused);
   in.recorded_health = record.health;
   in.row_change_fraction = config_.diagnostics.row_change_fraction;
   {

@@ -166,7 +166,6 @@ bool MappingWorker::RunIdleChild(const std::vector<std::string>& args, const std
   return false;
 }
 
-// A folder name from robot and side: letters, digits, '-' and '_' only.
 std::string FusedFolderName(const std::string& robot, const std::string& side) {
   std::string name = "fused-" + (robot.empty() ? std::string("robot") : robot) + "-" + (side.empty() ? std::string("side") : side);
   for (char& c : name)
@@ -174,21 +173,21 @@ std::string FusedFolderName(const std::string& robot, const std::string& side) {
   return name;
 }
 
-void MappingWorker::UpdateFusedMap(const MappingJob& job) {
-  if (options_.fuse_last < 2 || options_.fused_root.empty()) return;
+bool MappingWorker::UpdateFusedMap(const MappingJob& job) {
+  if (options_.fuse_last < 2 || options_.fused_root.empty()) return false;
   // The newest maps of this robot and side whose scans are still on disk, newest first.
   std::vector<std::pair<std::string, std::string>> maps;  // map folder, scan folder
   std::string robot, side;
   {
     std::lock_guard<std::mutex> lock(history_mutex_);
     auto rec = history_.FindScan(job.scan_id);
-    if (!rec.ok() || !*rec) return;
+    if (!rec.ok() || !*rec) return false;
     robot = (*rec)->robot;
     side = (*rec)->side;
     auto jobs = history_.Jobs();
     if (!jobs.ok()) {
       log_.Warn("mapping", "no fused map: the jobs are unreadable: " + jobs.error().message, job.scan_id);
-      return;
+      return false;
     }
     std::vector<MappingJob> done;
     for (const auto& j : *jobs)
@@ -206,7 +205,7 @@ void MappingWorker::UpdateFusedMap(const MappingJob& job) {
       maps.emplace_back(j.output_dir, (*r)->spool_dir);
     }
   }
-  if (maps.size() < 2) return;
+  if (maps.size() < 2) return false;
   const fs::path out = fs::path(options_.fused_root) / FusedFolderName(robot, side);
   const fs::path partial = out.string() + ".partial";
   std::error_code ec;
@@ -214,7 +213,7 @@ void MappingWorker::UpdateFusedMap(const MappingJob& job) {
   fs::create_directories(partial, ec);
   if (ec) {
     log_.Error("mapping", "no fused map: " + partial.string() + ": " + ec.message(), job.scan_id);
-    return;
+    return false;
   }
   std::vector<std::string> args = {options_.command, "fuse"};
   for (const auto& m : maps) args.push_back(m.first);
@@ -223,7 +222,7 @@ void MappingWorker::UpdateFusedMap(const MappingJob& job) {
   std::string error;
   if (!RunIdleChild(args, (partial / "fuse.log").string(), "combwatch fuse", &error)) {
     if (!Stopping()) log_.Error("mapping", "fused map not updated: " + error, job.scan_id);
-    return;
+    return false;
   }
   // The old fused map stays in place until the new one is: moved aside, and back if the new one cannot go in.
   const fs::path old = out.string() + ".old";
@@ -234,7 +233,7 @@ void MappingWorker::UpdateFusedMap(const MappingJob& job) {
     if (ec) {
       log_.Error("mapping", "fused map not updated: cannot move " + out.string() + " aside: " + ec.message(),
                  job.scan_id);
-      return;
+      return false;
     }
   }
   fs::rename(partial, out, ec);
@@ -242,11 +241,12 @@ void MappingWorker::UpdateFusedMap(const MappingJob& job) {
     const std::string why = ec.message();
     if (had_old) fs::rename(old, out, ec);
     log_.Error("mapping", "fused map not updated: cannot rename " + partial.string() + ": " + why, job.scan_id);
-    return;
+    return false;
   }
   fs::remove_all(old, ec);
   log_.Info("mapping", "fused map of the last " + std::to_string(maps.size()) + " scans written to " + out.string(),
             job.scan_id);
+  return true;
 }
 
 MappingWorker::MappingWorker(MappingWorkerOptions options, HistoryDb& history, std::mutex& history_mutex, Logger& log,
@@ -277,7 +277,7 @@ void MappingWorker::Loop() {
     const bool ok = RunJob(*job, &error);
     if (!ok && Stopping()) return;  // interrupted by Stop: left running, queued again at the next start
     RecordOutcome(*job, ok, error, /*log_success=*/!found_previous_);
-    if (ok && !Stopping()) UpdateFusedMap(*job);
+    if (ok && !Stopping() && UpdateFusedMap(*job) && options_.on_fused) options_.on_fused(*job);
   }
 }
 

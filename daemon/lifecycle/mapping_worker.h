@@ -79,6 +79,10 @@ class MappingQueueWorker {
 // The `combwatch` next to this executable, else "combwatch" (PATH).
 std::string DefaultMappingCommand();
 
+// The rolling fused map's folder for a robot and side ("fused-ROBOT-SIDE",
+// letters, digits, '-' and '_' only), under the maps folder.
+std::string FusedFolderName(const std::string& robot, const std::string& side);
+
 struct MappingWorkerOptions {
   std::string command;                  // the combwatch binary; empty = next to this executable
   std::vector<std::string> extra_args;  // appended after the defaults
@@ -89,6 +93,9 @@ struct MappingWorkerOptions {
   // fused_root/fused-ROBOT-SIDE (replaced when complete). 0 = off.
   int fuse_last = 0;
   std::string fused_root;
+  // Called on the worker's thread after the fused map was replaced (the
+  // daemon redraws the scan's report, which then links the fused map).
+  std::function<void(const MappingJob& job)> on_fused;
 };
 
 class MappingWorker : public MappingQueueWorker {
@@ -105,7 +112,7 @@ class MappingWorker : public MappingQueueWorker {
   bool RunJob(const MappingJob& job, std::string* error);
   bool RunIdleChild(const std::vector<std::string>& args, const std::string& log_path, const std::string& what,
                     std::string* error);
-  void UpdateFusedMap(const MappingJob& job);
+  bool UpdateFusedMap(const MappingJob& job);  // true when the fused map was replaced
 
   MappingWorkerOptions options_;
   bool found_previous_ = false;  // the job's map was committed by an earlier run

@@ -72,7 +72,42 @@ std::string Fixed(double v, int digits) {
   return buf;
 }
 
+// A 301 to `location` under `prefix`.
+HttpPage Redirect(const std::string& location) {
+  HttpPage page;
+  page.status = 301;
+  page.location = location;
+  page.body = "see " + page.location + "\n";
+  return page;
+}
+
+// A file of the folder `root` named by `rest` ("/ID/...", as sent, after the
+// prefix): ResolveTarget's rules, every refusal a bare 404.
+HttpPage FileUnder(const std::string& prefix, const fs::path& root_dir, const std::string& rest) {
+  std::error_code ec;
+  const fs::path root = fs::canonical(root_dir, ec);
+  if (ec) return NotFound();
+  const http::Route route = http::ResolveTarget(root, rest);
+  if (route.status == 301) return Redirect(prefix + route.location);
+  if (route.status != 200) return NotFound();  // 400, 403, 404 alike: nothing about the tree
+  HttpPage page;
+  page.file = route.file;
+  page.content_type = std::string(http::ContentType(route.file));
+  return page;
+}
+
+// A map folder that is being written: the worker's ID.partial, the fused
+// map's ID.old while it is replaced.
+bool InProgress(const std::string& folder) {
+  auto ends = [&](const std::string& suffix) {
+    return folder.size() > suffix.size() && folder.compare(folder.size() - suffix.size(), suffix.size(), suffix) == 0;
+  };
+  return ends(".partial") || ends(".old");
+}
+
 }  // namespace
+
+std::string MapLink(const std::string& folder) { return std::string(kMapsPrefix) + "/" + LinkSegment(folder) + "/"; }
 
 ReportPages::ReportPages(fs::path root, HistoryRows history) : root_(std::move(root)), history_(std::move(history)) {}
 
@@ -81,13 +116,7 @@ HttpPage ReportPages::operator()(const std::string& target) const {
   if (target.rfind(prefix, 0) != 0) return NotFound();
   const std::string rest = target.substr(prefix.size());  // "", "/", "/?q", "/ID/..."
   const std::string rest_path = rest.substr(0, rest.find_first_of("?#"));
-  if (rest_path.empty()) {
-    HttpPage page;
-    page.status = 301;
-    page.location = prefix + "/";
-    page.body = "see " + page.location + "\n";
-    return page;
-  }
+  if (rest_path.empty()) return Redirect(prefix + "/");
   if (rest_path == "/") {
     const size_t q = rest.find('?');
     if (q != std::string::npos) {
@@ -99,22 +128,7 @@ HttpPage ReportPages::operator()(const std::string& target) const {
     page.body = IndexHtml();
     return page;
   }
-  std::error_code ec;
-  const fs::path root = fs::canonical(root_, ec);
-  if (ec) return NotFound();
-  const http::Route route = http::ResolveTarget(root, rest);
-  if (route.status == 301) {
-    HttpPage page;
-    page.status = 301;
-    page.location = prefix + route.location;
-    page.body = "see " + page.location + "\n";
-    return page;
-  }
-  if (route.status != 200) return NotFound();  // 400, 403, 404 alike: nothing about the tree
-  HttpPage page;
-  page.file = route.file;
-  page.content_type = std::string(http::ContentType(route.file));
-  return page;
+  return FileUnder(prefix, root_, rest);
 }
 
 // /scans/?at=MS: the report of the scan whose figures the daemon exported at
@@ -198,7 +212,8 @@ std::string ReportPages::IndexHtml() const {
       ".STALE{color:#777}</style></head><body>\n<h1>Scan reports</h1>\n";
   html += "<p id=\"count\" data-total=\"" + std::to_string(total) + "\">" + std::to_string(total) +
           " report(s)" + (total > entries.size() ? ", the newest " + std::to_string(entries.size()) + " listed" : "") +
-          ", newest first. Metrics: <a href=\"/metrics\">/metrics</a>.</p>\n";
+          ", newest first. Maps: <a href=\"" + std::string(kMapsPrefix) + "/\">" + kMapsPrefix +
+          "/</a>. Metrics: <a href=\"/metrics\">/metrics</a>.</p>\n";
   html +=
       "<table id=\"scans\"><thead><tr><th>scan</th><th>robot</th><th>side</th><th>ended (UTC)</th>"
       "<th>frames</th><th>intra-row success</th><th>correction median (px)</th><th>health</th></tr></thead><tbody>\n";
@@ -217,6 +232,67 @@ std::string ReportPages::IndexHtml() const {
     const std::string health = r ? r->worst_health : "";
     html += "<td class=\"" + EscapeHtml(health) + "\" title=\"" + (r ? EscapeHtml(r->health) : std::string()) +
             "\">" + (health.empty() ? std::string("not recorded") : EscapeHtml(health)) + "</td></tr>\n";
+  }
+  html += "</tbody></table>\n</body></html>\n";
+  return html;
+}
+
+MapPages::MapPages(fs::path root) : root_(std::move(root)) {}
+
+HttpPage MapPages::operator()(const std::string& target) const {
+  const std::string prefix = kMapsPrefix;
+  if (target.rfind(prefix, 0) != 0) return NotFound();
+  const std::string rest = target.substr(prefix.size());
+  const std::string rest_path = rest.substr(0, rest.find_first_of("?#"));
+  if (rest_path.empty()) return Redirect(prefix + "/");
+  if (rest_path == "/") {
+    HttpPage page;
+    page.content_type = "text/html; charset=utf-8";
+    page.body = IndexHtml();
+    return page;
+  }
+  const size_t next = rest_path.find('/', 1);
+  const std::optional<std::string> folder =
+      http::PercentDecode(std::string_view(rest_path).substr(1, next == std::string::npos ? std::string::npos : next - 1));
+  if (!folder || InProgress(*folder)) return NotFound();
+  return FileUnder(prefix, root_, rest);
+}
+
+std::string MapPages::IndexHtml() const {
+  struct Entry {
+    std::string id;
+    int64_t time_ns = 0;
+    bool fused = false;
+  };
+  std::vector<Entry> entries;
+  std::error_code ec;
+  for (fs::directory_iterator it(root_, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string id = it->path().filename().string();
+    if (id.empty() || id.front() == '.' || InProgress(id)) continue;
+    std::error_code fe;
+    if (it->is_symlink(fe)) continue;  // the daemon makes none; one may lead out
+    if (!it->is_directory(fe) || !fs::is_regular_file(it->path() / "index.html", fe)) continue;
+    entries.push_back({id, FileTimeNs(it->path() / "index.html"), id.rfind("fused-", 0) == 0});
+  }
+  std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {
+    if (a.fused != b.fused) return a.fused;
+    return a.time_ns != b.time_ns ? a.time_ns > b.time_ns : a.id > b.id;
+  });
+  std::string html =
+      "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+      "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
+      "<title>combwatch maps</title><style>"
+      "body{font:14px system-ui,sans-serif;margin:1.5em;color:#222}"
+      "table{border-collapse:collapse}td,th{padding:.25em .7em;border-bottom:1px solid #ddd;text-align:left}"
+      "</style></head><body>\n<h1>Maps</h1>\n";
+  html += "<p id=\"count\" data-total=\"" + std::to_string(entries.size()) + "\">" + std::to_string(entries.size()) +
+          " map(s) with a viewer: the fused maps first, then newest first. Reports: <a href=\"" +
+          std::string(kReportsPrefix) + "/\">" + kReportsPrefix + "/</a>.</p>\n";
+  html += "<table id=\"maps\"><thead><tr><th>map</th><th>kind</th><th>written (UTC)</th></tr></thead><tbody>\n";
+  for (const Entry& e : entries) {
+    html += "<tr data-map=\"" + EscapeHtml(e.id) + "\"><td><a href=\"" + EscapeHtml(LinkSegment(e.id)) + "/\">" +
+            EscapeHtml(e.id) + "</a></td><td>" + (e.fused ? "fused (the last scans of a robot and side)" : "scan") +
+            "</td><td>" + (e.time_ns ? FormatUtc(e.time_ns, "%Y-%m-%d %H:%M:%S") : std::string("?")) + "</td></tr>\n";
   }
   html += "</tbody></table>\n</body></html>\n";
   return html;

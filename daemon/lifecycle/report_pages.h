@@ -32,7 +32,11 @@
 namespace combwatch {
 
 inline constexpr const char* kReportsPrefix = "/scans";
+inline constexpr const char* kMapsPrefix = "/maps";
 inline constexpr int kReportIndexLimit = 500;  // newest reports listed
+
+// The link to a map folder's viewer under kMapsPrefix ("/maps/ID/").
+std::string MapLink(const std::string& folder);
 
 class ReportPages {
  public:
@@ -60,6 +64,30 @@ class ReportPages {
 
   std::filesystem::path root_;
   HistoryRows history_;
+};
+
+// The daemon's /maps/ pages beside /scans/: the mapping jobs' folders and
+// the rolling fused map (mapping.fuse_last), read-only, as `combwatch
+// serve` shows one of them.
+//
+//   /maps           301 to /maps/
+//   /maps/          an index of the map folders that have a viewer
+//                   (index.html): the fused maps first, then newest first
+//   /maps/ID/...    the files of a map folder (the Deep Zoom viewer and
+//                   tiles, poses.csv, edges.csv, report.json); a folder
+//                   answers with its index.html
+//
+// A folder still being written (ID.partial, and ID.old while a fused map is
+// replaced) is neither listed nor served. Targets resolve as under /scans/:
+// nothing outside the maps folder, every refusal a bare 404.
+class MapPages {
+ public:
+  explicit MapPages(std::filesystem::path root);  // the state directory's maps/
+  HttpPage operator()(const std::string& target) const;
+  std::string IndexHtml() const;
+
+ private:
+  std::filesystem::path root_;
 };
 
 }  // namespace combwatch

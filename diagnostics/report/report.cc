@@ -288,7 +288,7 @@ nlohmann::json ReportData(const ReportInputs& in) {
   data["health"] = Health(in);
   data["max_e_grad"] = DiagnoseOptions{}.klt.max_e_grad;
   data["trend"] = Trend(in);
-  data["links"] = {{"diagnostics", in.diagnostics_href}, {"mosaic", in.mosaic_href}};
+  data["links"] = {{"diagnostics", in.diagnostics_href}, {"mosaic", in.mosaic_href}, {"fused", in.fused_href}};
   if (in.preview) {
     const MosaicPreview& p = *in.preview;
     data["preview"] = {{"href", kPreviewFile}, {"layer", p.layer}, {"width", p.width}, {"height", p.height},

@@ -88,6 +88,7 @@ struct ReportInputs {
   HealthThresholds thresholds;
   std::string diagnostics_href = "diagnostics.json";  // links on the page
   std::string mosaic_href;                // "" when there is no mosaic
+  std::string fused_href;                 // the fused map of the robot's side; "" when there is none
   // The map's mosaic preview, drawn under the footprints (beside the page as
   // mosaic-preview.jpg, at most 2200 px wide); nullopt: footprints on white.
   std::optional<MosaicPreview> preview;

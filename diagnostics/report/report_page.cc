@@ -130,6 +130,7 @@ document.getElementById("subtitle").textContent = "robot " + (sc.robot || "?") +
 var links = document.getElementById("links");
 links.appendChild(el("a", {href: D.links.diagnostics}, "diagnostics.json"));
 if (D.links.mosaic) { links.appendChild(document.createTextNode(" \u00b7 ")); links.appendChild(el("a", {href: D.links.mosaic}, "mosaic")); }
+if (D.links.fused) { links.appendChild(document.createTextNode(" \u00b7 ")); links.appendChild(el("a", {href: D.links.fused}, "fused map")); }
 
 // ---- verdict ----
 var MEANING = {

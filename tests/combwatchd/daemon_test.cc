@@ -366,6 +366,16 @@ TEST(Daemon, FusesTheLastMapsOfOneComb) {
   // The first scan's comb lies 1.2 mm (30 px) further left against the gantry: +30 px into the second's world.
   EXPECT_NEAR(j["maps"][1]["offset_px"][0].get<double>(), 30, 3) << j.dump();
   EXPECT_TRUE(fs::exists(*fused / "fused.dzi"));
+  // The second scan's report, redrawn once the fusion is in, links its
+  // map's viewer and the fused map under /maps/; the first scan's page was
+  // written before any fusion and links its own map only.
+  const std::string fused_link = "\"fused\":\"/maps/" + fused->filename().string() + "/\"";
+  const std::string second_page = testing::ReadFile(state / "diagnostics/fuse2/index.html");
+  EXPECT_NE(second_page.find("\"mosaic\":\"/maps/fuse2/\""), std::string::npos);
+  EXPECT_NE(second_page.find(fused_link), std::string::npos) << log;
+  const std::string first_page = testing::ReadFile(state / "diagnostics/fuse1/index.html");
+  EXPECT_NE(first_page.find("\"mosaic\":\"/maps/fuse1/\""), std::string::npos);
+  EXPECT_EQ(first_page.find(fused_link), std::string::npos);
 }
 
 TEST(Daemon, BadConfigurationExitsWithExConfigNamingTheKey) {

@@ -176,7 +176,8 @@ TEST(DaemonFaults, ReportsAreServedBesideMetricsAndNothingElseIs) {
       "/scans/leak.db",              "/scans/evil/",                     "/scans/evil/index.html",
       "/scans/evil",
       "/scans/nope/",                "/scans/reports/.hidden",
-      "/scans/%252e%252e/history.db"};
+      "/scans/%252e%252e/history.db", "/maps/../history.db", "/maps/%2e%2e/history.db",
+      "/maps/%2e%2e%2fhistory.db",   "/maps/nope/"};
   auto probe = [&](int port) {
     if (!got.empty()) return;
     auto index = testing::HttpRequest("127.0.0.1", port, "GET", "/scans/", "", 1000);
@@ -191,7 +192,7 @@ TEST(DaemonFaults, ReportsAreServedBesideMetricsAndNothingElseIs) {
     for (const std::string& t : refused)
       if (auto r = testing::HttpRequest("127.0.0.1", port, "GET", t, "", 1000); r.ok()) got[t] = *r;
     for (const char* t : {"/scans", "/scans/reports", "/scans/reports/", "/scans/reports/diagnostics.json",
-                          "/scans/reports/uplot/uPlot.iife.min.js"})
+                          "/scans/reports/uplot/uPlot.iife.min.js", "/maps", "/maps/"})
       if (auto r = testing::HttpRequest("127.0.0.1", port, "GET", t, "", 1000); r.ok()) got[t] = *r;
     if (auto r = testing::HttpRequest("127.0.0.1", port, "HEAD", "/scans/reports/", "", 1000); r.ok()) got["HEAD"] = *r;
     if (auto r = testing::HttpRequest("127.0.0.1", port, "POST", "/scans/reports/", "x=1", 1000); r.ok()) got["POST"] = *r;
@@ -231,6 +232,12 @@ TEST(DaemonFaults, ReportsAreServedBesideMetricsAndNothingElseIs) {
   EXPECT_EQ(got["HEAD"].headers["content-length"], std::to_string(page.body.size()));
   EXPECT_TRUE(got["HEAD"].body.empty());
   EXPECT_EQ(got["POST"].status, 405);
+  // The maps beside the reports (no mapping here: an empty index).
+  EXPECT_EQ(got["/maps"].status, 301);
+  EXPECT_EQ(got["/maps"].headers["location"], "/maps/");
+  EXPECT_EQ(got["/maps/"].status, 200);
+  EXPECT_NE(got["/maps/"].body.find("data-total=\"0\""), std::string::npos) << got["/maps/"].body;
+  EXPECT_NE(index.find("href=\"/maps/\""), std::string::npos) << "the reports' index links the maps";
   for (const std::string& t : refused) {
     ASSERT_TRUE(got.count(t)) << t;
     EXPECT_EQ(got[t].status, 404) << t << ": " << got[t].body.substr(0, 60);

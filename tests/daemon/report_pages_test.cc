@@ -133,5 +133,49 @@ TEST(ReportPages, FilesOfAReportAndNothingOutside) {
   }
 }
 
+// /maps/: the map folders with a viewer, the fused maps first; a folder
+// still being written is neither listed nor served; nothing outside.
+TEST(MapPages, IndexAndFilesOfTheMapsAndNothingInProgress) {
+  const fs::path root = testing::TempDir("map_pages");
+  auto add = [&](const std::string& id) {
+    fs::create_directories(root / id);
+    std::ofstream(root / id / "index.html") << "viewer " << id;
+    std::ofstream(root / id / "poses.csv") << "frame\n";
+  };
+  add("scan-1");
+  add("fused-r1-A");
+  add("scan-2");
+  add("scan-3.partial");
+  add("fused-r1-A.old");
+  fs::create_directories(root / "no-viewer");  // a map written with --no-mosaic
+  const MapPages pages(root);
+  const HttpPage index = pages("/maps/");
+  ASSERT_EQ(index.status, 200);
+  const std::string& html = index.body;
+  const size_t fused = html.find("data-map=\"fused-r1-A\""), s1 = html.find("data-map=\"scan-1\""),
+               s2 = html.find("data-map=\"scan-2\"");
+  ASSERT_NE(fused, std::string::npos) << html;
+  ASSERT_NE(s1, std::string::npos) << html;
+  ASSERT_NE(s2, std::string::npos) << html;
+  EXPECT_LT(fused, s1);
+  EXPECT_LT(fused, s2);
+  EXPECT_NE(html.find("data-total=\"3\""), std::string::npos) << html;
+  for (const char* hidden : {"scan-3.partial", "fused-r1-A.old", "no-viewer"}) EXPECT_EQ(html.find(hidden), std::string::npos) << hidden;
+  EXPECT_EQ(pages("/maps").location, "/maps/");
+  EXPECT_EQ(pages("/maps/scan-1").location, "/maps/scan-1/");
+  EXPECT_EQ(pages("/maps/fused-r1-A/").file, fs::canonical(root / "fused-r1-A/index.html"));
+  EXPECT_EQ(pages("/maps/scan-2/poses.csv").file, fs::canonical(root / "scan-2/poses.csv"));
+  std::ofstream(root / "../secret.txt") << "secret";
+  for (const char* t : {"/maps/scan-3.partial/", "/maps/scan-3.partial/index.html", "/maps/scan-3%2epartial/index.html",
+                        "/maps/fused-r1-A.old/index.html", "/maps/../secret.txt", "/maps/%2e%2e/secret.txt", "/mapsx",
+                        "/maps/none/"}) {
+    const HttpPage refused = pages(t);
+    EXPECT_EQ(refused.status, 404) << t;
+    EXPECT_TRUE(refused.file.empty()) << t;
+  }
+  EXPECT_EQ(MapLink("fused-r1-A"), "/maps/fused-r1-A/");
+  EXPECT_EQ(MapLink("a b"), "/maps/a%20b/");
+}
+
 }  // namespace
 }  // namespace combwatch
