@@ -172,9 +172,10 @@ struct MappingSection {
   std::string command;               // empty: the `combwatch` installed next to combwatchd
   std::vector<std::string> extra_args;  // appended to `combwatch map SCAN ...`
   int nice = 19;                     // 0..19: the mapping worker's nice level
-  // local backend: after each map, fuse the newest N maps of the robot and
-  // side into maps/fused-ROBOT-SIDE (`combwatch fuse`, the new map the
-  // reference); 0 = off, else 2..50.
+  // after each map (either backend; slurm: on this machine once the map is
+  // committed), fuse the newest N maps of the robot and side into
+  // maps/fused-ROBOT-SIDE (`combwatch fuse`, the new map the reference);
+  // 0 = off, else 2..50.
   int fuse_last = 0;
   // backend = "slurm" (docs/slurm.md): `combwatch map SCAN --out DIR --backend slurm ...`
   std::string partition;             // empty: the cluster's default partition

@@ -177,7 +177,17 @@ bool Daemon::ReplayDone() {
     if (!pending_records_.empty()) return false;
   }
   if (events_.size() != 0 || scan_in_progress_ || finishing_ != 0) return false;
-  if (options_.wait_for_mapping && mapping_ && mapping_->QueueDepth() != 0) return false;
+  if (options_.wait_for_mapping && mapping_) {
+    // The history itself, not the worker's last look: a job queued just now,
+    // or claimed and still being submitted, is not in that count yet (the
+    // Slurm worker refreshes it after its submissions and polls). And a job
+    // the history calls done may still be having its fused map made.
+    if (mapping_->Busy()) return false;
+    std::lock_guard<std::mutex> lock(history_mutex_);
+    if (!history_) return true;
+    const auto open_jobs = history_->PendingJobCount();
+    if (!open_jobs.ok() || *open_jobs != 0) return false;
+  }
   return true;
 }
 
@@ -331,15 +341,23 @@ bool Daemon::LoadBeeDetector() {
   return true;
 }
 
+// The rolling fused map as both backends keep it: into maps/, and the
+// scan's report redrawn after it is replaced (it then links the fused map).
+FusedMapOptions Daemon::FusedMapOptionsOf() {
+  FusedMapOptions f;
+  f.fuse_last = config_.mapping.fuse_last;
+  f.fused_root = maps_dir_.string();
+  f.on_fused = [this](const MappingJob& job) { RedrawReportOnMap(job); };
+  return f;
+}
+
 void Daemon::StartMappingWorker() {
   if (history_ && config_.mapping.backend == MappingBackend::kLocal) {
     MappingWorkerOptions wo;
     wo.command = config_.mapping.command;
     wo.extra_args = config_.mapping.extra_args;
-    wo.nice = config_.mapping.nice;
-    wo.fuse_last = config_.mapping.fuse_last;
-    wo.fused_root = maps_dir_.string();
-    wo.on_fused = [this](const MappingJob& job) { RedrawReportOnMap(job); };
+    wo.priority.nice = config_.mapping.nice;
+    wo.fused = FusedMapOptionsOf();
     auto* hist = history_.get();
     auto* m = metrics_.get();
     mapping_ = std::make_unique<MappingWorker>(wo, *hist, history_mutex_, log_, [this, m](const MappingJob& job, bool ok) {
@@ -356,6 +374,8 @@ void Daemon::StartMappingWorker() {
     so.sbatch_args = config_.mapping.sbatch_args;
     so.poll_seconds = config_.mapping.poll_seconds;
     so.submit_retry_seconds = config_.mapping.submit_retry_seconds;
+    so.priority.nice = config_.mapping.nice;
+    so.fused = FusedMapOptionsOf();
     auto* m = metrics_.get();
     mapping_ = std::make_unique<SlurmMappingWorker>(so, *history_, history_mutex_, log_,
                                                     [this, m](const MappingJob& job, bool ok) {

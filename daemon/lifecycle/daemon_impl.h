@@ -205,6 +205,7 @@ class Daemon {
   void OpenHistory();
   bool LoadBeeDetector();
   void StartMappingWorker();
+  FusedMapOptions FusedMapOptionsOf();
   void MainLoop(int sfd);
 
   // Main loop helpers.

@@ -108,8 +108,8 @@ void MappingQueueWorker::RecordOutcome(const MappingJob& job, bool ok, const std
 // Runs argv at idle priority (nice, SCHED_IDLE, idle I/O class) with its
 // output in log_path, until it exits or Stop() (SIGTERM, then SIGKILL after
 // the grace). True when it exited with 0 or 3 (done, with defects reported).
-bool MappingWorker::RunIdleChild(const std::vector<std::string>& args, const std::string& log_path,
-                                 const std::string& what, std::string* error) {
+bool MappingQueueWorker::RunIdleChild(const std::vector<std::string>& args, const std::string& log_path,
+                                      const std::string& what, const IdlePriority& priority, std::string* error) {
   std::vector<char*> argv;
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
@@ -123,7 +123,7 @@ bool MappingWorker::RunIdleChild(const std::vector<std::string>& args, const std
     sigset_t none;
     sigemptyset(&none);
     sigprocmask(SIG_SETMASK, &none, nullptr);
-    (void)setpriority(PRIO_PROCESS, 0, options_.nice);
+    (void)setpriority(PRIO_PROCESS, 0, priority.nice);
     sched_param sp{};
     (void)sched_setscheduler(0, SCHED_IDLE, &sp);
     constexpr int kIoprioClassIdle = 3, kIoprioClassShift = 13, kIoprioWhoProcess = 1;
@@ -153,7 +153,7 @@ bool MappingWorker::RunIdleChild(const std::vector<std::string>& args, const std
       if (!term_sent) {
         kill(pid, SIGTERM);
         term_sent = now;
-      } else if (now - *term_sent > std::chrono::duration<double>(options_.stop_grace_seconds)) {
+      } else if (now - *term_sent > std::chrono::duration<double>(priority.stop_grace_seconds)) {
         kill(pid, SIGKILL);
       }
     }
@@ -173,8 +173,9 @@ std::string FusedFolderName(const std::string& robot, const std::string& side) {
   return name;
 }
 
-bool MappingWorker::UpdateFusedMap(const MappingJob& job) {
-  if (options_.fuse_last < 2 || options_.fused_root.empty()) return false;
+bool MappingQueueWorker::UpdateFusedMap(const MappingJob& job, const std::string& command, const FusedMapOptions& fused,
+                                        const IdlePriority& priority) {
+  if (fused.fuse_last < 2 || fused.fused_root.empty()) return false;
   // The newest maps of this robot and side whose scans are still on disk, newest first.
   std::vector<std::pair<std::string, std::string>> maps;  // map folder, scan folder
   std::string robot, side;
@@ -198,7 +199,7 @@ bool MappingWorker::UpdateFusedMap(const MappingJob& job) {
     });
     std::error_code ec;
     for (const auto& j : done) {
-      if (int(maps.size()) >= options_.fuse_last) break;
+      if (int(maps.size()) >= fused.fuse_last) break;
       auto r = history_.FindScan(j.scan_id);
       if (!r.ok() || !*r || (*r)->robot != robot || (*r)->side != side || (*r)->spool_dir.empty()) continue;
       if (!fs::is_directory(j.output_dir, ec) || !fs::is_directory((*r)->spool_dir, ec)) continue;
@@ -206,7 +207,7 @@ bool MappingWorker::UpdateFusedMap(const MappingJob& job) {
     }
   }
   if (maps.size() < 2) return false;
-  const fs::path out = fs::path(options_.fused_root) / FusedFolderName(robot, side);
+  const fs::path out = fs::path(fused.fused_root) / FusedFolderName(robot, side);
   const fs::path partial = out.string() + ".partial";
   std::error_code ec;
   fs::remove_all(partial, ec);
@@ -215,12 +216,12 @@ bool MappingWorker::UpdateFusedMap(const MappingJob& job) {
     log_.Error("mapping", "no fused map: " + partial.string() + ": " + ec.message(), job.scan_id);
     return false;
   }
-  std::vector<std::string> args = {options_.command, "fuse"};
+  std::vector<std::string> args = {command, "fuse"};
   for (const auto& m : maps) args.push_back(m.first);
   for (const auto& m : maps) args.insert(args.end(), {"--scan", m.second});
   args.insert(args.end(), {"--out", partial.string(), "--threads", "1", "-q"});
   std::string error;
-  if (!RunIdleChild(args, (partial / "fuse.log").string(), "combwatch fuse", &error)) {
+  if (!RunIdleChild(args, (partial / "fuse.log").string(), "combwatch fuse", priority, &error)) {
     if (!Stopping()) log_.Error("mapping", "fused map not updated: " + error, job.scan_id);
     return false;
   }
@@ -246,6 +247,7 @@ bool MappingWorker::UpdateFusedMap(const MappingJob& job) {
   fs::remove_all(old, ec);
   log_.Info("mapping", "fused map of the last " + std::to_string(maps.size()) + " scans written to " + out.string(),
             job.scan_id);
+  if (fused.on_fused) fused.on_fused(job);
   return true;
 }
 
@@ -272,12 +274,15 @@ void MappingWorker::Loop() {
       WaitForWork(std::chrono::seconds(10));
       continue;
     }
+    // From the claim (the history holds the job as running until its
+    // outcome) to the fused map.
+    const BusyScope busy(*this);
     std::string error;
     found_previous_ = false;
     const bool ok = RunJob(*job, &error);
     if (!ok && Stopping()) return;  // interrupted by Stop: left running, queued again at the next start
     RecordOutcome(*job, ok, error, /*log_success=*/!found_previous_);
-    if (ok && !Stopping() && UpdateFusedMap(*job) && options_.on_fused) options_.on_fused(*job);
+    if (ok && !Stopping()) UpdateFusedMap(*job, options_.command, options_.fused, options_.priority);
   }
 }
 
@@ -315,7 +320,7 @@ bool MappingWorker::RunJob(const MappingJob& job, std::string* error) {
   const std::vector<std::string> args = CommandLine(scan_dir, partial.string());
   const std::string log_path = (partial / "map.log").string();
   log_.Info("mapping", "running " + args[0] + " map " + scan_dir, job.scan_id);
-  if (!RunIdleChild(args, log_path, "combwatch map", error)) return false;
+  if (!RunIdleChild(args, log_path, "combwatch map", options_.priority, error)) return false;
   // Exit 3: mapped, but the scan had defects (reported in map.log).
   fs::remove_all(out, ec);
   fs::rename(partial, out, ec);

@@ -27,6 +27,26 @@ namespace combwatch::daemon {
 // Called after each job, on the worker's thread, with the history unlocked.
 using MappingFinished = std::function<void(const MappingJob& job, bool ok)>;
 
+// How the workers run a child of their own (`combwatch map`, `combwatch
+// fuse`): at idle priority (nice, SCHED_IDLE, idle I/O class), terminated on
+// Stop() with SIGTERM, then SIGKILL after the grace.
+struct IdlePriority {
+  int nice = 19;
+  double stop_grace_seconds = 5;
+};
+
+// The rolling fused map (mapping.fuse_last), kept by both backends on the
+// daemon's machine: after each map, `combwatch fuse` of the newest fuse_last
+// maps of the scan's robot and side (scans still on disk), this one the
+// reference, into fused_root/fused-ROBOT-SIDE (replaced when complete).
+struct FusedMapOptions {
+  int fuse_last = 0;  // 0 = off, else at least 2
+  std::string fused_root;
+  // Called on the worker's thread after the fused map was replaced (the
+  // daemon redraws the scan's report, which then links the fused map).
+  std::function<void(const MappingJob& job)> on_fused;
+};
+
 // What the daemon needs of a mapping backend's worker, and the plumbing both
 // backends share: the worker thread, Stop/Wake, the queue depth and the last
 // outcome. A backend implements Loop(); its destructor must call Stop()
@@ -41,6 +61,9 @@ class MappingQueueWorker {
   void Stop();
   void Wake();                  // a job was queued
   size_t QueueDepth() const;    // pending + running, as of the last look
+  // A claimed job, its outcome or its fused map is being worked on now (the
+  // history may already call the job done while its fused map is made).
+  bool Busy() const { return busy_ > 0; }
   bool LastFailed(std::string* error) const;
 
  protected:
@@ -51,6 +74,18 @@ class MappingQueueWorker {
 
   virtual void Loop() = 0;
 
+  // Busy() for as long as it lives.
+  class BusyScope {
+   public:
+    explicit BusyScope(MappingQueueWorker& w) : w_(w) { ++w_.busy_; }
+    ~BusyScope() { --w_.busy_; }
+    BusyScope(const BusyScope&) = delete;
+    BusyScope& operator=(const BusyScope&) = delete;
+
+   private:
+    MappingQueueWorker& w_;
+  };
+
   bool Stopping() const;
   // Claims the next job that may run now; a database error is logged.
   std::optional<MappingJob> ClaimNext();
@@ -60,6 +95,15 @@ class MappingQueueWorker {
   // Records a finished job: last outcome, the history row, the log line
   // (success only when `log_success`), the metrics callback.
   void RecordOutcome(const MappingJob& job, bool ok, const std::string& error, bool log_success = true);
+  // Runs args with its output in log_path until it exits or Stop(). True
+  // when it exited with 0 or 3 (done, with defects reported).
+  bool RunIdleChild(const std::vector<std::string>& args, const std::string& log_path, const std::string& what,
+                    const IdlePriority& priority, std::string* error);
+  // The fused map after `job`'s map (FusedMapOptions), with `command` as the
+  // combwatch binary; on_fused is called when it was replaced. False when
+  // off, when fewer than two maps qualify, or on a failure (logged).
+  bool UpdateFusedMap(const MappingJob& job, const std::string& command, const FusedMapOptions& fused,
+                      const IdlePriority& priority);
 
   HistoryDb& history_;
   std::mutex& history_mutex_;
@@ -72,6 +116,7 @@ class MappingQueueWorker {
   std::condition_variable cv_;
   bool stop_ = false, woken_ = false;
   std::atomic<size_t> depth_{0};
+  std::atomic<int> busy_{0};
   bool last_failed_ = false;
   std::string last_error_;
 };
@@ -86,16 +131,8 @@ std::string FusedFolderName(const std::string& robot, const std::string& side);
 struct MappingWorkerOptions {
   std::string command;                  // the combwatch binary; empty = next to this executable
   std::vector<std::string> extra_args;  // appended after the defaults
-  int nice = 19;
-  double stop_grace_seconds = 5;
-  // After each map: `combwatch fuse` of the newest fuse_last maps of the
-  // scan's robot and side (scans still on disk), this one the reference, into
-  // fused_root/fused-ROBOT-SIDE (replaced when complete). 0 = off.
-  int fuse_last = 0;
-  std::string fused_root;
-  // Called on the worker's thread after the fused map was replaced (the
-  // daemon redraws the scan's report, which then links the fused map).
-  std::function<void(const MappingJob& job)> on_fused;
+  IdlePriority priority;
+  FusedMapOptions fused;
 };
 
 class MappingWorker : public MappingQueueWorker {
@@ -110,9 +147,6 @@ class MappingWorker : public MappingQueueWorker {
  private:
   void Loop() override;
   bool RunJob(const MappingJob& job, std::string* error);
-  bool RunIdleChild(const std::vector<std::string>& args, const std::string& log_path, const std::string& what,
-                    std::string* error);
-  bool UpdateFusedMap(const MappingJob& job);  // true when the fused map was replaced
 
   MappingWorkerOptions options_;
   bool found_previous_ = false;  // the job's map was committed by an earlier run

@@ -62,8 +62,10 @@ void SlurmMappingWorker::Loop() {
 }
 
 void SlurmMappingWorker::Finish(const MappingJob& job, bool ok, const std::string& error) {
+  const BusyScope busy(*this);  // the outcome, then the fused map
   last_state_.erase(job.id);
   RecordOutcome(job, ok, error);
+  if (ok && !Stopping()) UpdateFusedMap(job, options_.command, options_.fused, options_.priority);
 }
 
 void SlurmMappingWorker::SubmitClaimed(const MappingJob& job) {

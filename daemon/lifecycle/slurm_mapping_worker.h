@@ -40,6 +40,10 @@ struct SlurmMappingWorkerOptions {
   double poll_seconds = 10;
   double submit_retry_seconds = 30;
   slurm::SubmitOptions queries;          // the squeue/scontrol programs used for polling
+  // The rolling fused map, fused here (not on the cluster) at idle priority
+  // after a map is committed; the poll loop waits for it.
+  FusedMapOptions fused;
+  IdlePriority priority;
 };
 
 class SlurmMappingWorker : public MappingQueueWorker {

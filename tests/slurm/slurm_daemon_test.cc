@@ -10,6 +10,7 @@
 #include <fstream>
 #include <regex>
 #include <thread>
+#include <tuple>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -135,6 +136,54 @@ TEST(SlurmDaemon, RetriesWhileTheControllerIsAwayThenMapsAndRecordsTheJobIds) {
   EXPECT_EQ(rows[0]["mapping"], "done");
   EXPECT_EQ(rows[0]["mapping_job"]["external_id"], job->external_id);
   EXPECT_EQ(rows[0]["mapping_job"]["backend"], "slurm");
+}
+
+// mapping.fuse_last with the Slurm backend: the cluster maps both scans of
+// one comb (the comb 1.2 mm elsewhere the second time), and after the second
+// map is committed the daemon fuses the two maps here, at idle priority,
+// into maps/fused-ROBOT-SIDE, the newest map the reference; the second
+// scan's report then links the fused map.
+TEST(SlurmDaemon, FusesTheLastMapsOfOneCombOnceTheClusterHasMappedThem) {
+  if (auto missing = testing::LocalSlurm::Missing()) GTEST_SKIP() << *missing;
+  testing::LocalSlurm slurm;
+  ASSERT_EQ(slurm.Start(2), "");
+  const fs::path work = testing::TempDir("slurm_daemon_fuse");
+  std::vector<fs::path> scans;
+  for (const auto& [name, seed, offset] : {std::tuple<const char*, int, const char*>{"sfuse1", 61, "0"},
+                                          std::tuple<const char*, int, const char*>{"sfuse2", 62, "1.2"}}) {
+    scans.push_back(work / "scans" / name);
+    const pid_t pid = testing::Spawn({BinaryPath("combwatch").string(), "sim", "--preset", "small", "--seed",
+                                      std::to_string(seed), "--scan-id", name, "--comb-seed", "9", "--comb-offset-mm",
+                                      offset, "-0.4", "--out", scans.back().string(), "-q", "--threads", "2"});
+    ASSERT_EQ(testing::WaitExit(pid, 120s), std::optional<int>(0));
+  }
+  const fs::path config = work / "combwatchd.toml";
+  std::ofstream(config) << "[mapping]\nbackend = \"slurm\"\nchunk = 32\npoll_seconds = 0.3\nfuse_last = 2\n";
+  const fs::path state = work / "state";
+  std::vector<std::string> args = {BinaryPath("combwatchd").string(), "--config", config.string(), "--state-dir",
+                                   state.string(), "--metrics-bind", "127.0.0.1:" + std::to_string(testing::FreeLoopbackPort()),
+                                   "--exit-after-replay", "--wait-for-mapping", "--final-scrape-seconds", "0", "--replay"};
+  for (const auto& scan : scans) args.push_back(scan.string());
+  const pid_t daemon = testing::Spawn(args, {slurm.Env(), work / "combwatchd.log", false});
+  ASSERT_GT(daemon, 0);
+  const std::optional<int> exit = testing::WaitExit(daemon, 300s);
+  if (!exit) testing::KillGroup(daemon, SIGKILL);
+  const std::string log = ReadFile(work / "combwatchd.log");
+  ASSERT_EQ(exit, std::optional<int>(0)) << log;
+  EXPECT_NE(log.find("fused map of the last 2 scans"), std::string::npos) << log;
+  std::optional<fs::path> fused;
+  for (const auto& e : fs::directory_iterator(state / "maps"))
+    if (e.path().filename().string().rfind("fused-", 0) == 0) fused = e.path();
+  ASSERT_TRUE(fused) << log;
+  EXPECT_EQ(fused->filename().string().find(".partial"), std::string::npos);
+  const auto j = nlohmann::json::parse(ReadFile(*fused / "fuse.json"));
+  ASSERT_EQ(j["maps"].size(), 2u);
+  EXPECT_NE(j["maps"][0]["map"].get<std::string>().find("sfuse2"), std::string::npos) << "the newest map first";
+  EXPECT_TRUE(j["maps"][1]["registered"].get<bool>()) << j.dump();
+  EXPECT_NEAR(j["maps"][1]["offset_px"][0].get<double>(), 30, 3) << j.dump();
+  EXPECT_TRUE(fs::exists(*fused / "fused.dzi"));
+  const std::string page = ReadFile(state / "diagnostics/sfuse2/index.html");
+  EXPECT_NE(page.find("\"fused\":\"/maps/" + fused->filename().string() + "/\""), std::string::npos) << log;
 }
 
 }  // namespace
