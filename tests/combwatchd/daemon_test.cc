@@ -17,6 +17,7 @@
 #include "diagnostics/history/history.h"
 #include "tests/support/http_client.h"
 #include "tests/support/notify_listener.h"
+#include "tests/support/fused_map.h"
 #include "tests/support/process.h"
 #include "tests/support/prometheus_server.h"
 #include "tests/tests_common.h"
@@ -353,19 +354,9 @@ TEST(Daemon, FusesTheLastMapsOfOneComb) {
   ASSERT_EQ(run.exit, std::optional<int>(0)) << run.log;
   const fs::path& state = run.state;
   const std::string& log = run.log;
-  EXPECT_NE(log.find("fused map of the last 2 scans"), std::string::npos) << log;
-  std::optional<fs::path> fused;
-  for (const auto& e : fs::directory_iterator(state / "maps"))
-    if (e.path().filename().string().rfind("fused-", 0) == 0) fused = e.path();
-  ASSERT_TRUE(fused) << log;
-  EXPECT_EQ(fused->filename().string().find(".partial"), std::string::npos);
-  const auto j = nlohmann::json::parse(testing::ReadFile(*fused / "fuse.json"));
-  ASSERT_EQ(j["maps"].size(), 2u);
-  EXPECT_NE(j["maps"][0]["map"].get<std::string>().find("fuse2"), std::string::npos) << "the newest map first";
-  EXPECT_TRUE(j["maps"][1]["registered"].get<bool>()) << j.dump();
   // The first scan's comb lies 1.2 mm (30 px) further left against the gantry: +30 px into the second's world.
-  EXPECT_NEAR(j["maps"][1]["offset_px"][0].get<double>(), 30, 3) << j.dump();
-  EXPECT_TRUE(fs::exists(*fused / "fused.dzi"));
+  const std::optional<fs::path> fused = testing::ExpectFusedMapOfTwo(state, "fuse2", 30, log);
+  ASSERT_TRUE(fused);
   // The second scan's report, redrawn once the fusion is in, links its
   // map's viewer and the fused map under /maps/; the first scan's page was
   // written before any fusion and links its own map only.

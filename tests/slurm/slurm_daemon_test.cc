@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "diagnostics/history/history.h"
+#include "tests/support/fused_map.h"
 #include "tests/support/http_client.h"
 #include "tests/support/process.h"
 #include "tests/support/slurm_cluster.h"
@@ -170,18 +171,9 @@ TEST(SlurmDaemon, FusesTheLastMapsOfOneCombOnceTheClusterHasMappedThem) {
   if (!exit) testing::KillGroup(daemon, SIGKILL);
   const std::string log = ReadFile(work / "combwatchd.log");
   ASSERT_EQ(exit, std::optional<int>(0)) << log;
-  EXPECT_NE(log.find("fused map of the last 2 scans"), std::string::npos) << log;
-  std::optional<fs::path> fused;
-  for (const auto& e : fs::directory_iterator(state / "maps"))
-    if (e.path().filename().string().rfind("fused-", 0) == 0) fused = e.path();
-  ASSERT_TRUE(fused) << log;
-  EXPECT_EQ(fused->filename().string().find(".partial"), std::string::npos);
-  const auto j = nlohmann::json::parse(ReadFile(*fused / "fuse.json"));
-  ASSERT_EQ(j["maps"].size(), 2u);
-  EXPECT_NE(j["maps"][0]["map"].get<std::string>().find("sfuse2"), std::string::npos) << "the newest map first";
-  EXPECT_TRUE(j["maps"][1]["registered"].get<bool>()) << j.dump();
-  EXPECT_NEAR(j["maps"][1]["offset_px"][0].get<double>(), 30, 3) << j.dump();
-  EXPECT_TRUE(fs::exists(*fused / "fused.dzi"));
+  // The first scan's comb lies 1.2 mm (30 px) further left: +30 px into the second's world.
+  const std::optional<fs::path> fused = testing::ExpectFusedMapOfTwo(state, "sfuse2", 30, log);
+  ASSERT_TRUE(fused);
   const std::string page = ReadFile(state / "diagnostics/sfuse2/index.html");
   EXPECT_NE(page.find("\"fused\":\"/maps/" + fused->filename().string() + "/\""), std::string::npos) << log;
 }
