@@ -246,14 +246,13 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T, V
   // The best distinct alternative.
   const Eigen::Matrix3f Rf = T.topLeftCorner<3, 3>().cast<float>();
   const Eigen::Vector3f tf = T.topRightCorner<3, 1>().cast<float>();
-  for (size_t k = 0; k < in.alternatives.size(); ++k) {
+  for (size_t k = 0; weigher_net > 0 && k < in.alternatives.size(); ++k) {
     const Eigen::Matrix4d& pose = in.alternatives[k];
     const Eigen::Matrix3f Ra = pose.topLeftCorner<3, 3>().cast<float>();
     const Eigen::Vector3f ta = pose.topRightCorner<3, 1>().cast<float>();
     double moved2 = 0;
     for (const auto& p : in.sub) moved2 += ((Rf * p + tf) - (Ra * p + ta)).squaredNorm();
     if (std::sqrt(moved2 / std::max<size_t>(1, in.sub.size())) <= L.distinct_cells * in.scorer.cell) continue;
-    if (!(weigher_net > 0)) continue;
     const double share = -weigher.Score(pose).score / weigher_net;
     if (share > v.ambiguity) {
       v.ambiguity = share;
@@ -634,8 +633,10 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
     Eigen::Matrix4d round_start = starts.front();
     int round_rank = 0, round_won = 0;
     double round_verified = 0, round_restart = 0;
+    double fine = 0;  // round_icp's FullConsensus score at 1 sigma
     if (starts.size() == 1) {
       round_icp = Icp(index, sifted_scene, round_start, io, &model_normals);
+      fine = scorer.Score(round_icp.transform).score;
     } else {
       Eigen::Matrix4d best = round_start;
       for (size_t k = 0; k < starts.size(); ++k) {
@@ -668,9 +669,11 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
       // all points it can slide along the weakly constrained direction the
       // restarts just searched.
       round_icp = Icp(index, sifted_scene, best, io, &model_normals);
-      if (round_restart < scorer.Score(round_icp.transform).score) {
+      fine = scorer.Score(round_icp.transform).score;
+      if (round_restart < fine) {
         round_icp.transform = best;
         ClosestPointStats(index, sifted_scene, best, io.min_correspondence_distance, &round_icp.pairs, &round_icp.rms);
+        fine = round_restart;  // best's score on the same points
       }
     }
     for (const auto& f : fits) alternatives.push_back(f.second);
@@ -678,7 +681,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
     // better at the verification's 1 sigma and at the verdict's
     // verdict_sigmas alike: at 1 sigma alone, a pose that barely meets the
     // model (few pairs for noise to contradict) can beat a right one.
-    const double fine = scorer.Score(round_icp.transform).score, judged = judge.Score(round_icp.transform).score;
+    const double judged = judge.Score(round_icp.transform).score;
     if (round == 0 || (fine < best_fine && judged < best_judged)) {
       if (round > 0) alternatives.push_back(icp.transform);
       icp = round_icp;
