@@ -96,6 +96,16 @@ HttpPage FileUnder(const std::string& prefix, const fs::path& root_dir, const st
   return page;
 }
 
+// An index page up to its heading: title, the shared table style and `css`.
+std::string IndexHead(const std::string& title, const std::string& heading, const std::string& css) {
+  return "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
+         "<title>" + title + "</title><style>"
+         "body{font:14px system-ui,sans-serif;margin:1.5em;color:#222}"
+         "table{border-collapse:collapse}td,th{padding:.25em .7em;border-bottom:1px solid #ddd;text-align:left}" +
+         css + "</style></head><body>\n<h1>" + heading + "</h1>\n";
+}
+
 // A map folder that is being written: the worker's ID.partial, the fused
 // map's ID.old while it is replaced.
 bool InProgress(const std::string& folder) {
@@ -201,15 +211,10 @@ std::string ReportPages::IndexHtml() const {
   const size_t total = entries.size();
   if (entries.size() > size_t(kReportIndexLimit)) entries.resize(size_t(kReportIndexLimit));
 
-  std::string html =
-      "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-      "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
-      "<title>combwatch scan reports</title><style>"
-      "body{font:14px system-ui,sans-serif;margin:1.5em;color:#222}"
-      "table{border-collapse:collapse}td,th{padding:.25em .7em;border-bottom:1px solid #ddd;text-align:left}"
-      "td.n{text-align:right;font-variant-numeric:tabular-nums}"
-      ".OK{color:#1a7f37}.WARN{color:#9a6700;font-weight:600}.ERROR{color:#cf222e;font-weight:700}"
-      ".STALE{color:#777}</style></head><body>\n<h1>Scan reports</h1>\n";
+  std::string html = IndexHead("combwatch scan reports", "Scan reports",
+                                "td.n{text-align:right;font-variant-numeric:tabular-nums}"
+                                ".OK{color:#1a7f37}.WARN{color:#9a6700;font-weight:600}.ERROR{color:#cf222e;font-weight:700}"
+                                ".STALE{color:#777}");
   html += "<p id=\"count\" data-total=\"" + std::to_string(total) + "\">" + std::to_string(total) +
           " report(s)" + (total > entries.size() ? ", the newest " + std::to_string(entries.size()) + " listed" : "") +
           ", newest first. Maps: <a href=\"" + std::string(kMapsPrefix) + "/\">" + kMapsPrefix +
@@ -278,13 +283,7 @@ std::string MapPages::IndexHtml() const {
     if (a.fused != b.fused) return a.fused;
     return a.time_ns != b.time_ns ? a.time_ns > b.time_ns : a.id > b.id;
   });
-  std::string html =
-      "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-      "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
-      "<title>combwatch maps</title><style>"
-      "body{font:14px system-ui,sans-serif;margin:1.5em;color:#222}"
-      "table{border-collapse:collapse}td,th{padding:.25em .7em;border-bottom:1px solid #ddd;text-align:left}"
-      "</style></head><body>\n<h1>Maps</h1>\n";
+  std::string html = IndexHead("combwatch maps", "Maps", "");
   html += "<p id=\"count\" data-total=\"" + std::to_string(entries.size()) + "\">" + std::to_string(entries.size()) +
           " map(s) with a viewer: the fused maps first, then newest first. Reports: <a href=\"" +
           std::string(kReportsPrefix) + "/\">" + kReportsPrefix + "/</a>.</p>\n";
