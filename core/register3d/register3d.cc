@@ -171,6 +171,15 @@ RestartResult WeakRestarts(const Scorer& scorer, const std::vector<Eigen::Vector
   return out;
 }
 
+// The RMS distance between the points moved by A and by B.
+double RmsMoved(const std::vector<Eigen::Vector3f>& points, const Eigen::Matrix4d& A, const Eigen::Matrix4d& B) {
+  const Eigen::Matrix3f Ra = A.topLeftCorner<3, 3>().cast<float>(), Rb = B.topLeftCorner<3, 3>().cast<float>();
+  const Eigen::Vector3f ta = A.topRightCorner<3, 1>().cast<float>(), tb = B.topRightCorner<3, 1>().cast<float>();
+  double moved2 = 0;
+  for (const auto& p : points) moved2 += ((Ra * p + ta) - (Rb * p + tb)).squaredNorm();
+  return std::sqrt(moved2 / std::max<size_t>(1, points.size()));
+}
+
 // What the verdict weighs a pose T with (rectified frames).
 struct VerdictInputs {
   const Scorer& scorer;  // the verification's: 1-sigma inlier distance, all sifted scene points
@@ -244,15 +253,9 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T, V
     v.slide_support = 1;
   }
   // The best distinct alternative.
-  const Eigen::Matrix3f Rf = T.topLeftCorner<3, 3>().cast<float>();
-  const Eigen::Vector3f tf = T.topRightCorner<3, 1>().cast<float>();
   for (size_t k = 0; weigher_net > 0 && k < in.alternatives.size(); ++k) {
     const Eigen::Matrix4d& pose = in.alternatives[k];
-    const Eigen::Matrix3f Ra = pose.topLeftCorner<3, 3>().cast<float>();
-    const Eigen::Vector3f ta = pose.topRightCorner<3, 1>().cast<float>();
-    double moved2 = 0;
-    for (const auto& p : in.sub) moved2 += ((Rf * p + tf) - (Ra * p + ta)).squaredNorm();
-    if (std::sqrt(moved2 / std::max<size_t>(1, in.sub.size())) <= L.distinct_cells * in.scorer.cell) continue;
+    if (RmsMoved(in.sub, T, pose) <= L.distinct_cells * in.scorer.cell) continue;
     const double share = -weigher.Score(pose).score / weigher_net;
     if (share > v.ambiguity) {
       v.ambiguity = share;
@@ -288,6 +291,133 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T, V
   v.reliable = why.empty();
   v.reason = why;
   return v;
+}
+
+// What every search round works with (rectified frames); none of it
+// changes between rounds.
+struct RoundInputs {
+  const Register3dOptions& o;
+  const GcpGrid& grid;
+  const std::vector<Eigen::Vector3f>& quant_scene;
+  const CostOptions& cost;
+  const SearchBounds& bounds;
+  const SourceVector& seed;    // the prediction as a source
+  const Eigen::Matrix4d& predicted;
+  double radius;               // half the box's diagonal: rotation differences as displacements
+  const Scorer& scorer;        // the verification's (1 sigma, all sifted scene points)
+  const std::vector<Eigen::Vector3f>& sub;  // the verification's subsample
+  const Eigen::Matrix4d& to_input;     // R^-1: back to the input frames (the candidates' record)
+  const Eigen::Matrix4d& rectify;      // R
+};
+
+// A round's winner.
+struct RoundResult {
+  IcpResult icp;                // its fit on all sifted scene points
+  Eigen::Matrix4d start = Eigen::Matrix4d::Identity();  // the search pose it came from
+  double fine = 0;              // icp's FullConsensus score at 1 sigma
+  int rank = 0;                 // its index among the round's candidates
+  int restarts_won = 0;         // restart rounds that replaced it
+  double verified = 0, restart = 0;  // its verification and restart scores
+  SearchResult found;           // the round's search
+  int verified_count = 0;       // candidates the fine ICP ran from
+};
+
+// One search round (Register3dOptions::search_rounds): the global search
+// from the round's own seed, the fine ICP from its distinct candidates (the
+// verification), the weak-axis restarts and the winner's ICP on all sifted
+// scene points. The round's candidates join rep->candidates, its fits and
+// restart ends *alternatives (what the verdict weighs the result against).
+RoundResult SearchRound(const RoundInputs& in, int round, Register3dReport* rep, std::vector<Eigen::Matrix4d>* alternatives) {
+  const Register3dOptions& o = in.o;
+  const Scorer& scorer = in.scorer;
+  auto t0 = std::chrono::steady_clock::now();
+  RoundResult out;
+  std::vector<Eigen::Matrix4d> starts = {in.predicted};
+  std::vector<FoodSource> picked;  // the sources the starts came from (none for kIcp)
+  if (o.method != Method::kIcp) {
+    const OverlapCost cost(in.grid, in.quant_scene, in.cost);
+    // Each round searches from its own seed, far from the next run's.
+    const uint64_t round_seed_step = 0x9E3779B97F4A7C15ull * static_cast<uint64_t>(round);
+    AbcOptions abc = o.abc;
+    GaOptions ga = o.ga;
+    abc.seed += round_seed_step;
+    ga.seed += round_seed_step;
+    out.found = o.method == Method::kAbc ? AbcSearch(cost, in.bounds, in.seed, abc) : GaSearch(cost, in.bounds, in.seed, ga);
+    rep->evaluations += out.found.evaluations;
+    // The verify_candidates best distinct poses, best first (found.best is first).
+    picked = {out.found.best};
+    auto distinct = [&](const SourceVector& x) {
+      return std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
+        return std::abs(x[6] - g.x[6]) * in.radius > rep->cell_size || std::hypot(x[7] - g.x[7], x[8] - g.x[8]) > rep->cell_size;
+      });
+    };
+    for (const FoodSource& f : out.found.population) {
+      if (static_cast<int>(picked.size()) >= o.verify_candidates) break;
+      if (distinct(f.x)) picked.push_back(f);
+    }
+    // The prediction itself is a candidate too: the fine ICP from it (what
+    // --method icp does) can be right where the search's population is not,
+    // and the verification's score decides between them.
+    if (o.verify_prediction && o.verify_candidates > 1 && distinct(in.seed)) {
+      FoodSource predicted_source;
+      predicted_source.x = in.seed;
+      cost.Evaluate(&predicted_source);
+      picked.push_back(predicted_source);
+    }
+    starts.clear();
+    for (const FoodSource& f : picked) starts.push_back(PlanarPose(f.x[6], f.x[7], f.x[8]).matrix());
+  }
+  rep->seconds.global += Seconds(t0);
+
+  t0 = std::chrono::steady_clock::now();
+  std::vector<std::pair<double, Eigen::Matrix4d>> fits;  // (score, pose)
+  out.start = starts.front();
+  if (starts.size() == 1) {
+    out.icp = Icp(scorer.index, scorer.scene, out.start, scorer.icp, &scorer.model_normals);
+    out.fine = scorer.Score(out.icp.transform).score;
+  } else {
+    Eigen::Matrix4d best = out.start;
+    for (size_t k = 0; k < starts.size(); ++k) {
+      const auto [fitted, c] = scorer.Fit(in.sub, starts[k]);
+      rep->candidates.push_back({in.to_input * starts[k] * in.rectify, in.to_input * fitted * in.rectify, picked[k].cost,
+                                 c.supported, c.contradicted, c.score, round});
+      // A fit that meets no model surface scores 0, better than a
+      // contradicted one; it ranks below every fit with support.
+      const double rank_score = c.supported >= o.reliability.min_supported ? c.score : 2;
+      fits.push_back({rank_score, fitted});
+      if (k == 0 || rank_score < fits[out.rank].first) {
+        out.verified = c.score;
+        out.rank = static_cast<int>(k);
+        out.start = starts[k];
+      }
+    }
+    std::stable_sort(fits.begin(), fits.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+    for (size_t k = 0; k < fits.size() && static_cast<int>(k) < o.restart_candidates; ++k) {
+      const RestartResult r = WeakRestarts(scorer, in.sub, fits[k].second, fits[k].first, o);
+      rep->weak_tried += r.tried;
+      if (o.restart_alternatives) alternatives->insert(alternatives->end(), r.reached.begin(), r.reached.end());
+      if (k == 0 || r.score < out.restart) {
+        best = r.best;
+        out.restarts_won = r.won;
+        out.restart = r.score;
+      }
+    }
+    // The winner's ICP on all sifted scene points, kept only if it scores
+    // better than where it started (restart_score, on the same points): on
+    // all points it can slide along the weakly constrained direction the
+    // restarts just searched.
+    out.icp = Icp(scorer.index, scorer.scene, best, scorer.icp, &scorer.model_normals);
+    out.fine = scorer.Score(out.icp.transform).score;
+    if (out.restart < out.fine) {
+      out.icp.transform = best;
+      ClosestPointStats(scorer.index, scorer.scene, best, scorer.icp.min_correspondence_distance, &out.icp.pairs, &out.icp.rms);
+      out.fine = out.restart;  // best's score on the same points
+    }
+  }
+  for (const auto& f : fits) alternatives->push_back(f.second);
+  out.verified_count = static_cast<int>(starts.size());
+  rep->seconds.icp += Seconds(t0);
+  return out;
 }
 
 }  // namespace
@@ -583,123 +713,35 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   Result<Reliability> verdict = Error{"register3d: no search round ran"};
   VerdictDetail detail;  // of the last verdict
   const int rounds = o.method == Method::kIcp ? 1 : o.search_rounds;
+  const double radius = 0.5 * (box_hi - box_lo).cast<double>().norm();
+  const RoundInputs round_inputs{o, grid, quant_scene, co, b, seed, P, radius, scorer, sub, Rinv, Rh};
   for (int round = 0; round < rounds; ++round) {
-    t0 = std::chrono::steady_clock::now();
-    std::vector<Eigen::Matrix4d> starts = {P};
-    std::vector<FoodSource> picked;  // the sources the starts came from (none for kIcp)
-    SearchResult found;
-    if (o.method != Method::kIcp) {
-      const OverlapCost cost(grid, quant_scene, co);
-      // Each round searches from its own seed, far from the next run's.
-      const uint64_t round_seed_step = 0x9E3779B97F4A7C15ull * static_cast<uint64_t>(round);
-      AbcOptions abc = o.abc;
-      GaOptions ga = o.ga;
-      abc.seed += round_seed_step;
-      ga.seed += round_seed_step;
-      found = o.method == Method::kAbc ? AbcSearch(cost, b, seed, abc) : GaSearch(cost, b, seed, ga);
-      rep.evaluations += found.evaluations;
-      // The verify_candidates best distinct poses, best first (found.best is first).
-      const double radius = 0.5 * (box_hi - box_lo).cast<double>().norm();
-      picked = {found.best};
-      auto distinct = [&](const SourceVector& x) {
-        return std::all_of(picked.begin(), picked.end(), [&](const FoodSource& g) {
-          return std::abs(x[6] - g.x[6]) * radius > rep.cell_size || std::hypot(x[7] - g.x[7], x[8] - g.x[8]) > rep.cell_size;
-        });
-      };
-      for (const FoodSource& f : found.population) {
-        if (static_cast<int>(picked.size()) >= o.verify_candidates) break;
-        if (distinct(f.x)) picked.push_back(f);
-      }
-      // The prediction itself is a candidate too: the fine ICP from it (what
-      // --method icp does) can be right where the search's population is not,
-      // and the verification's score decides between them.
-      if (o.verify_prediction && o.verify_candidates > 1 && distinct(seed)) {
-        FoodSource predicted_source;
-        predicted_source.x = seed;
-        cost.Evaluate(&predicted_source);
-        picked.push_back(predicted_source);
-      }
-      starts.clear();
-      for (const FoodSource& f : picked) starts.push_back(PlanarPose(f.x[6], f.x[7], f.x[8]).matrix());
-    }
-    rep.seconds.global += Seconds(t0);
-
-    // Verification: each candidate's fine ICP on the subsample, its score on
-    // all sifted scene points; the restarts; the winner's ICP on all points.
-    t0 = std::chrono::steady_clock::now();
     const size_t first_candidate = rep.candidates.size();
-    std::vector<std::pair<double, Eigen::Matrix4d>> fits;  // this round's (score, pose), rectified frames
-    IcpResult round_icp;
-    Eigen::Matrix4d round_start = starts.front();
-    int round_rank = 0, round_won = 0;
-    double round_verified = 0, round_restart = 0;
-    double fine = 0;  // round_icp's FullConsensus score at 1 sigma
-    if (starts.size() == 1) {
-      round_icp = Icp(index, sifted_scene, round_start, io, &model_normals);
-      fine = scorer.Score(round_icp.transform).score;
-    } else {
-      Eigen::Matrix4d best = round_start;
-      for (size_t k = 0; k < starts.size(); ++k) {
-        const auto [fitted, c] = scorer.Fit(sub, starts[k]);
-        rep.candidates.push_back(
-            {Rinv * starts[k] * Rh, Rinv * fitted * Rh, picked[k].cost, c.supported, c.contradicted, c.score, round});
-        // A fit that meets no model surface scores 0, better than a
-        // contradicted one; it ranks below every fit with support.
-        const double rank_score = c.supported >= o.reliability.min_supported ? c.score : 2;
-        fits.push_back({rank_score, fitted});
-        if (k == 0 || rank_score < fits[round_rank].first) {
-          round_verified = c.score;
-          round_rank = static_cast<int>(k);
-          round_start = starts[k];
-        }
-      }
-      std::stable_sort(fits.begin(), fits.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
-      for (size_t k = 0; k < fits.size() && static_cast<int>(k) < o.restart_candidates; ++k) {
-        const RestartResult r = WeakRestarts(scorer, sub, fits[k].second, fits[k].first, o);
-        rep.weak_tried += r.tried;
-        if (o.restart_alternatives) alternatives.insert(alternatives.end(), r.reached.begin(), r.reached.end());
-        if (k == 0 || r.score < round_restart) {
-          best = r.best;
-          round_won = r.won;
-          round_restart = r.score;
-        }
-      }
-      // The winner's ICP on all sifted scene points, kept only if it scores
-      // better than where it started (restart_score, on the same points): on
-      // all points it can slide along the weakly constrained direction the
-      // restarts just searched.
-      round_icp = Icp(index, sifted_scene, best, io, &model_normals);
-      fine = scorer.Score(round_icp.transform).score;
-      if (round_restart < fine) {
-        round_icp.transform = best;
-        ClosestPointStats(index, sifted_scene, best, io.min_correspondence_distance, &round_icp.pairs, &round_icp.rms);
-        fine = round_restart;  // best's score on the same points
-      }
-    }
-    for (const auto& f : fits) alternatives.push_back(f.second);
+    RoundResult r = SearchRound(round_inputs, round, &rep, &alternatives);
+    t0 = std::chrono::steady_clock::now();
     // A later round's winner replaces the earlier one only when it scores
     // better at the verification's 1 sigma and at the verdict's
     // verdict_sigmas alike: at 1 sigma alone, a pose that barely meets the
     // model (few pairs for noise to contradict) can beat a right one.
-    const double judged = judge.Score(round_icp.transform).score;
-    if (round == 0 || (fine < best_fine && judged < best_judged)) {
+    const double judged = judge.Score(r.icp.transform).score;
+    if (round == 0 || (r.fine < best_fine && judged < best_judged)) {
       if (round > 0) alternatives.push_back(icp.transform);
-      icp = round_icp;
-      start = round_start;
-      best_fine = fine;
+      icp = r.icp;
+      start = r.start;
+      best_fine = r.fine;
       best_judged = judged;
       rep.winning_round = round;
-      rep.verified_rank = static_cast<int>(first_candidate) + round_rank;
-      rep.verified_score = round_verified;
-      rep.restart_score = round_restart;
-      rep.weak_won = round_won;
-      rep.global_cost = found.best.cost;
-      rep.global_overlap = found.best.overlap;
-      rep.global_iterations = found.iterations;
+      rep.verified_rank = static_cast<int>(first_candidate) + r.rank;
+      rep.verified_score = r.verified;
+      rep.restart_score = r.restart;
+      rep.weak_won = r.restarts_won;
+      rep.global_cost = r.found.best.cost;
+      rep.global_overlap = r.found.best.overlap;
+      rep.global_iterations = r.found.iterations;
     } else {
-      alternatives.push_back(round_icp.transform);
+      alternatives.push_back(r.icp.transform);
     }
-    rep.verified += static_cast<int>(starts.size());
+    rep.verified += r.verified_count;
     rep.search_rounds = round + 1;
     rep.seconds.icp += Seconds(t0);
     // min_search_rounds always run; further ones while the best is not reliable.
