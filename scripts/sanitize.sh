@@ -34,8 +34,12 @@ case $KIND in
     #   every search round of it, several times over (the corridor, the
     #   colonnade, the room at two scales, the bunny's 20 starts); the
     #   pipeline stays under ASan in a real cut's rounds and restarts, the
-    #   z-up scan, the no-overlap error and the command with its files.
-    EXCLUDE=${ASAN_EXCLUDE-'DaemonSoak\.|DaemonKill\.|\.Alerts\.|^slurm\.|^regression\.beesbook|Register3dVerdict\.ACorridor|Register3dVerdict\.ASymmetricColonnade|Register3dVerdict\.AClearCase|Register3d\.ColonyRecoversTheBunnyCut'}
+    #   z-up scan, the no-overlap error and the command with its files;
+    #   the BeesBook diagnoses of the carpet and of the sweep's affine-pull
+    #   cuts and the BeesBook report page (66 s and 27 s under ASan, each
+    #   the diagnose, map and report paths that the moderate BeesBook scan,
+    #   the sim scans and the other report pages run under it).
+    EXCLUDE=${ASAN_EXCLUDE-'DaemonSoak\.|DaemonKill\.|\.Alerts\.|^slurm\.|^regression\.beesbook|Register3dVerdict\.ACorridor|Register3dVerdict\.ASymmetricColonnade|Register3dVerdict\.AClearCase|Register3d\.ColonyRecoversTheBunnyCut|Beesbook\.BeeCarpetNeverReportsAWrongSuccess|Beesbook\.BeesThatPullTheAffinePartAreNotASuccess|ReportPage\.ABeesBookScansReportOpensCleanOverItsMosaic'}
     SELECT=${EXCLUDE:+-E $EXCLUDE}
     ;;
   tsan)

@@ -203,18 +203,21 @@ TEST(Register3dVerdict, TheCommandExitsThreeOnAnUnreliableResult) {
     std::ifstream in(dir / name / "report.json");
     return nlohmann::json::parse(in, nullptr, false);
   };
+  // The exit status and the files are the command's; what the verdict
+  // finds on searched scenes is AClearCaseIsReliableInMetresAndMillimetres's
+  // and ACorridorIsFlaggedAsWeaklyConstrained's. So one search round for
+  // the clear room, and the room again from the fine ICP alone, which the
+  // verdict always flags (no alternative was searched).
   auto room = Cut(Room(1), 0.3, 45);
   ASSERT_TRUE(room.ok());
-  EXPECT_EQ(run("room", room->model, room->scene, Off(*room, 6, 0.03), ""), 0);
+  EXPECT_EQ(run("room", room->model, room->scene, Off(*room, 6, 0.03), "--search-rounds 1"), 0);
   EXPECT_EQ(report("room").value("reliable", false), true);
-  auto corridor = Cut(Corridor(), 0.3, 40);
-  ASSERT_TRUE(corridor.ok());
-  EXPECT_EQ(run("corridor", corridor->model, corridor->scene, Off(*corridor, 5, 0.03), ""), 3);
-  const nlohmann::json j = report("corridor");
+  EXPECT_EQ(run("room-icp", room->model, room->scene, Off(*room, 6, 0.03), "--method icp"), 3);
+  const nlohmann::json j = report("room-icp");
   ASSERT_FALSE(j.is_discarded());
   EXPECT_EQ(j.value("reliable", true), false);
-  EXPECT_NE(j["reliability"].value("reason", "").find("weakly constrained"), std::string::npos) << j.dump(2);
-  EXPECT_TRUE(std::filesystem::exists(dir / "corridor" / "transform.txt"));
+  EXPECT_NE(j["reliability"].value("reason", "").find("not searched"), std::string::npos) << j.dump(2);
+  EXPECT_TRUE(std::filesystem::exists(dir / "room-icp" / "transform.txt"));
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<float> u(0, 1);
   pointcloud::PointCloud shelf;  // a box floating above every box of the room
