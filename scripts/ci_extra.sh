@@ -4,11 +4,22 @@
 #   2. the test suite under AddressSanitizer + UBSan but its longest repeats
 #      (scripts/sanitize.sh asan says which and why).
 # Each step prints its wall time; the run fails if either step fails.
+#
+#   sh scripts/ci_extra.sh          # build what is missing, then run both steps
+#   sh scripts/ci_extra.sh build    # only build both steps' targets (.ci/run does this
+#                                   # beside the README test command)
+#
 # Set CI_EXTRA_SKIP="fuzz" or "asan" to leave a step out.
 set -eu
 cd "$(dirname "$0")/.."
 FUZZ_SECONDS=${FUZZ_SECONDS:-30}
 SKIP=${CI_EXTRA_SKIP:-}
+MODE=${1:-run}
+case $MODE in
+  run) ;;
+  build) BUILD_ONLY=1; export BUILD_ONLY ;;
+  *) echo "usage: sh scripts/ci_extra.sh [build]" >&2; exit 2 ;;
+esac
 status=0
 
 step() {
@@ -18,7 +29,7 @@ step() {
   start=$(date +%s)
   rc=0
   "$@" || rc=$?
-  echo "== ci_extra: $name took $(($(date +%s) - start)) s, exit $rc"
+  echo "== ci_extra: $name${BUILD_ONLY:+ build} took $(($(date +%s) - start)) s, exit $rc"
   [ "$rc" -eq 0 ] || status=1
 }
 

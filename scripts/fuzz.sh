@@ -10,7 +10,8 @@
 # leak and timeout inputs go to $BUILD_DIR/artifacts/<target>/. Prints per
 # target: executions, coverage (cov: edges, ft: features) and crashes. Exits 1
 # if any target found a crash, leak or timeout (or failed to run).
-# Environment: BUILD_DIR (default build-fuzz), CXX (default clang++-14 or clang++).
+# Environment: BUILD_DIR (default build-fuzz), CXX (default clang++-14 or clang++),
+# BUILD_ONLY=1 (build the targets, run none: CI builds beside the test suite).
 set -eu
 cd "$(dirname "$0")/.."
 SECONDS_PER_TARGET=${1:-30}
@@ -33,6 +34,7 @@ BUILD_TARGETS=""
 for t in $TARGETS; do BUILD_TARGETS="$BUILD_TARGETS fuzz_$t"; done
 # shellcheck disable=SC2086 # one word per target
 cmake --build "$BUILD_DIR" -j "$(nproc)" --target $BUILD_TARGETS
+[ "${BUILD_ONLY:-0}" = 1 ] && exit 0
 
 # A report from any sanitizer is a finding: stop at the first one.
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:allocator_may_return_null=0}

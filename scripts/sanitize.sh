@@ -7,7 +7,7 @@
 # Suppressions live in scripts/sanitizers/ and are kept to what a library
 # outside this repository needs (each entry says why).
 # Environment: BUILD_DIR (default build-asan / build-tsan), CTEST_ARGS (extra ctest arguments),
-# ASAN_EXCLUDE (a ctest -E regex; "" for the whole suite).
+# ASAN_EXCLUDE (a ctest -E regex; "" for the whole suite), BUILD_ONLY=1 (build, run no test).
 set -eu
 cd "$(dirname "$0")/.."
 KIND=${1:-asan}
@@ -82,6 +82,8 @@ if [ -n "$TARGETS" ]; then
 else
   cmake --build "$BUILD_DIR" -j "$(nproc)"
 fi
+
+[ "${BUILD_ONLY:-0}" = 1 ] && exit 0
 
 # halt_on_error / abort_on_error: the first report ends the test process with
 # a failure, so ctest fails; nothing is merely printed.
