@@ -20,6 +20,24 @@ bool CostOptions::IsValid(std::string* error) const {
   return true;
 }
 
+namespace {
+
+// R p + t, written out. Under the sanitizers' instrumentation GCC does not
+// inline Eigen's fixed-size product, and a call per scene point was most of
+// the search's time under ASan; the sums are Eigen's, in its order.
+inline Eigen::Vector3f Moved(const Eigen::Matrix3f& R, const Eigen::Vector3f& t, const Eigen::Vector3f& p) {
+  Eigen::Vector3f q;
+  for (int i = 0; i < 3; ++i) q[i] = R(i, 0) * p[0] + R(i, 1) * p[1] + R(i, 2) * p[2] + t[i];
+  return q;
+}
+
+// Whether q lies outside the box [lower, upper], coordinate by coordinate.
+inline bool Outside(const Eigen::Vector3f& q, const Eigen::Vector3f& lower, const Eigen::Vector3f& upper) {
+  return (q[0] < lower[0]) | (q[1] < lower[1]) | (q[2] < lower[2]) | (q[0] > upper[0]) | (q[1] > upper[1]) | (q[2] > upper[2]);
+}
+
+}  // namespace
+
 void OverlapCost::Evaluate(FoodSource* s) const {
   ++evaluations_;
   const auto& x = s->x;
@@ -30,12 +48,12 @@ void OverlapCost::Evaluate(FoodSource* s) const {
     size_t supported = 0, contradicted = 0;
     const float inlier = static_cast<float>(std::min(options_.inlier_distance * inlier_scale_, grid_.max_distance())), cell = static_cast<float>(grid_.cell_size());
     for (const auto& p : scene_) {
-      const Eigen::Vector3f q = R * p + t;
+      const Eigen::Vector3f q = Moved(R, t, p);
       float along, tangential;
       if (!grid_.Residual(q, &along, &tangential)) continue;
       if (along >= inlier) { ++contradicted; continue; }
       if (tangential >= cell) continue;
-      if ((q.array() < lower.array()).any() || (q.array() > upper.array()).any()) continue;
+      if (Outside(q, lower, upper)) continue;
       ++supported;
     }
     s->overlap = supported;
@@ -49,8 +67,8 @@ void OverlapCost::Evaluate(FoodSource* s) const {
   double sum = 0;
   size_t inside = 0, overlap = 0;
   for (const auto& p : scene_) {
-    const Eigen::Vector3f q = R * p + t;
-    if ((q.array() < lower.array()).any() || (q.array() > upper.array()).any()) continue;
+    const Eigen::Vector3f q = Moved(R, t, p);
+    if (Outside(q, lower, upper)) continue;
     ++inside;
     const double d = grid_.PlaneDistance(q);
     sum += d;
