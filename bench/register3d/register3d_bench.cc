@@ -90,6 +90,7 @@ struct Settings {
   register3d::Register3dOptions defaults;
   int ga_restart_candidates = 0;
   double inlier_start = 1;
+  double prediction_error_fraction = 0;  // --prediction-error's translation, of each case's extent
 };
 
 register3d::Register3dOptions OptionsFor(const std::string& m, const Settings& st, uint64_t run_seed) {
@@ -211,7 +212,11 @@ int RunCorpus(const std::vector<std::string>& scans, const std::vector<std::stri
   auto work = [&] {
     for (size_t k; (k = next++) < rows.size();) {
       CaseRow& row = rows[k];
-      for (const auto& m : methods) row.runs[m] = RunMethod(m, row.c.pair, row.c.start, OptionsFor(m, st, co.seed + row.c.index));
+      for (const auto& m : methods) {
+        register3d::Register3dOptions o = OptionsFor(m, st, co.seed + row.c.index);
+        o.reliability.prediction_error_distance = st.prediction_error_fraction * row.c.pair.extent;
+        row.runs[m] = RunMethod(m, row.c.pair, row.c.start, o);
+      }
       std::fprintf(stderr, "\r%zu/%zu cases", ++done, rows.size());
     }
   };
@@ -224,7 +229,8 @@ int RunCorpus(const std::vector<std::string>& scans, const std::vector<std::stri
   if (!tsv_path.empty() && !tsv) { std::fprintf(stderr, "register3d_bench: cannot write %s\n", tsv_path.c_str()); return 1; }
   if (tsv)
     std::fprintf(tsv, "case\tsensor\toverlap\tcut\ttruth_deg\tpred_off_deg\tpred_off_pct\tmethod\trot_err_deg\ttrans_err_pct\tright\t"
-                      "reliable\toverlap_share\tresidual_ratio\tambiguity\tcondition\tslide_support\trectified\tcpu_ms\trounds\treason\n");
+                      "reliable\toverlap_share\tresidual_ratio\tambiguity\tcondition\tslide_support\trectified\tcpu_ms\trounds\treason\t"
+                      "from_prediction_deg\tfrom_prediction_pct\n");
   static const char* kVerdict[] = {"solved", "solved, flagged", "wrong, flagged", "WRONG, UNFLAGGED"};
   std::printf("| case | sensor | overlap | cut | pred. off (deg, %% ext.) | method | rot err (deg) | trans err (%% ext.) | "
               "outcome | overlap share | residual | ambiguity | condition | slide support | CPU ms |\n");
@@ -257,13 +263,21 @@ int RunCorpus(const std::vector<std::string>& scans, const std::vector<std::stri
         std::printf("| %s | %s | %.0f%% | %s | %.1f, %.1f | %s | %.2f | %.2f | %s | - | - | - | - | %.0f |\n", row.c.name.c_str(),
                     row.sensor.c_str(), 100 * row.c.overlap, row.c.cut.c_str(), off_deg, off_pct, m.c_str(), rot,
                     trans < 0 ? -1 : 100 * trans / pair.extent, outcome.c_str(), r.cpu_ms);
+      // How far the result lies from the prediction (what a prior on the
+      // prediction's error would weigh); -1 without a result.
+      double from_deg = -1, from_pct = -1;
+      if (r.ran) {
+        register3d::TransformError(r.estimate, register3d::PlanarPose(row.c.start.theta_rad, row.c.start.tx, row.c.start.tz).matrix(),
+                                   &from_deg, &from_pct);
+        from_pct *= 100 / pair.extent;
+      }
       if (tsv)
-        std::fprintf(tsv, "%s\t%s\t%.3f\t%s\t%.2f\t%.2f\t%.2f\t%s\t%.3f\t%.3f\t%d\t%d\t%.4f\t%.3f\t%.3f\t%.4f\t%.3f\t%d\t%.1f\t%d\t%s\n", row.c.name.c_str(),
+        std::fprintf(tsv, "%s\t%s\t%.3f\t%s\t%.2f\t%.2f\t%.2f\t%s\t%.3f\t%.3f\t%d\t%d\t%.4f\t%.3f\t%.3f\t%.4f\t%.3f\t%d\t%.1f\t%d\t%s\t%.3f\t%.3f\n", row.c.name.c_str(),
                      row.sensor.c_str(), row.c.overlap, row.c.cut.c_str(), pair.truth_motion.theta_rad * kDegPerRad, off_deg, off_pct,
                      m.c_str(), rot, trans < 0 ? -1 : 100 * trans / pair.extent,
                      v == Verdict::kSolved || v == Verdict::kSolvedFlagged, r.ran && (!r.has_verdict || e.reliable), e.overlap_share,
                      e.residual_ratio, e.ambiguity, e.condition, e.slide_support, r.rectified, r.cpu_ms, r.rounds,
-                     r.ran ? e.reason.c_str() : r.error.c_str());
+                     r.ran ? e.reason.c_str() : r.error.c_str(), from_deg, from_pct);
     }
   }
   if (tsv) std::fclose(tsv);
@@ -333,6 +347,14 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-ambiguity", d.reliability.max_ambiguity, "Verdict: the ambiguity limit")->capture_default_str();
   app.add_option("--max-slide-support", d.reliability.max_slide_support, "Verdict: the slide-support limit")->capture_default_str();
+  std::vector<double> prediction_error;
+  app.add_option("--prediction-error", prediction_error,
+                 "Verdict: DEG,FRACTION, the prediction's stated error bound, the translation as a share of each scan's "
+                 "extent (the corpus cuts predictions up to 12 deg and 0.05; combwatch register3d --prediction-error "
+                 "takes it in the clouds' units); default: not stated")
+      ->delimiter(',')
+      ->expected(2)
+      ->check(CLI::NonNegativeNumber);
   bool no_restart_alternatives = false;
   app.add_flag("--no-restart-alternatives", no_restart_alternatives, "Verdict: weigh the verified candidates only, not the restarts' ends");
   bool no_prediction_candidate = false;
@@ -343,6 +365,10 @@ int main(int argc, char** argv) {
   app.add_option("--methods", only, "Run only these (abc, ga, icp, icp-fine, pcl-icp)")->delimiter(',');
   CLI11_PARSE(app, argc, argv);
   d.verify_prediction = !no_prediction_candidate;
+  if (!prediction_error.empty()) {
+    d.reliability.prediction_error_deg = prediction_error[0];
+    st.prediction_error_fraction = prediction_error[1];
+  }
   d.restart_alternatives = !no_restart_alternatives;
   ParseEnum(rectify, &d.rectify);  // checked by IsMember above
   if (cases.empty() == scans.empty()) {

@@ -262,9 +262,19 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T, V
       if (detail) detail->strongest = static_cast<int>(k);
     }
   }
-  char buf[160];
+  // Rotation angle and translation distance are the same in the rectified
+  // frames as in the input ones (one rotation applied to both poses).
+  TransformError(T, in.predicted, &v.from_prediction_deg, &v.from_prediction_distance);
+  char buf[200];
   std::string why;
   auto add = [&](const std::string& m) { why += (why.empty() ? "" : "; ") + m; };
+  const bool beyond_deg = L.prediction_error_deg > 0 && v.from_prediction_deg > L.prediction_error_deg;
+  const bool beyond_t = L.prediction_error_distance > 0 && v.from_prediction_distance > L.prediction_error_distance;
+  if (beyond_deg || beyond_t) {
+    std::snprintf(buf, sizeof buf, "contradicts the prediction: %.3g deg and %.3g away from it (its stated error: %.3g deg, %.3g)",
+                  v.from_prediction_deg, v.from_prediction_distance, L.prediction_error_deg, L.prediction_error_distance);
+    add(buf);
+  }
   if (net <= 0) add("more of the overlap contradicts the result than supports it");
   // A local fit has no alternative to weigh: it cannot tell its basin from the right one.
   if (in.local_only) add("not searched: --method icp weighs no alternative pose");
@@ -477,6 +487,10 @@ bool ReliabilityLimits::IsValid(std::string* error) const {
   if (!(min_condition >= 0 && min_condition <= 1)) { *error = "reliability: min_condition must be in [0, 1]"; return false; }
   if (!(max_slide_support > 0 && slide_cells > 0)) { *error = "reliability: max_slide_support and slide_cells must be > 0"; return false; }
   if (!(verdict_sigmas > 0)) { *error = "reliability: verdict_sigmas must be > 0"; return false; }
+  if (!(prediction_error_deg >= 0 && prediction_error_distance >= 0)) {
+    *error = "reliability: the prediction's error bounds must be >= 0 (0: not stated)";
+    return false;
+  }
   return true;
 }
 

@@ -91,6 +91,15 @@ struct ReliabilityLimits {
   // Fewer supported scene points than this at the result: no overlap found,
   // an error rather than a transform.
   size_t min_supported = 10;
+  // The most the prediction (--motion) can be off, where its source states
+  // it (the gantry's or the odometry's error bound): a result farther than
+  // that from the prediction, in rotation (degrees) or in translation (the
+  // clouds' units, as --motion's), contradicts it and is flagged. 0: not
+  // stated, not weighed. The support a pose finds on the surfaces cannot
+  // tell every wrong pose from the truth (docs/register3d.md, "What the
+  // verdict cannot see"); a stated bound on the prediction can.
+  double prediction_error_deg = 0;
+  double prediction_error_distance = 0;
 
   bool IsValid(std::string* error) const;
 };
@@ -218,6 +227,9 @@ struct Reliability {
   size_t supported = 0, contradicted = 0;  // FullConsensus of the sifted scene at the result (verdict_sigmas)
   size_t pairs = 0;                        // pairs behind the residual and the condition
   double weakest_direction[3] = {0, 0, 0};  // the eigenvector slide_support was kept along: (rotation x radius, x, z)
+  // How far the result lies from the prediction: the rotation between them
+  // (degrees) and the distance between their translations (the clouds' units).
+  double from_prediction_deg = 0, from_prediction_distance = 0;
 };
 
 struct StageSeconds {

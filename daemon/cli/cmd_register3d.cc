@@ -18,6 +18,7 @@ struct Register3dArgs {
   std::string model, scene, out, method = "abc", motion = "0,0,0", rectify = "none", up = "y";
   int population = 50, cycles = 25, generations = 100, verify = 8, search_rounds = 3;
   double theta_range_deg = 25, translation_range = 0.15, cell_fraction = 1.0 / 64;
+  std::vector<double> prediction_error;  // DEG, DISTANCE; empty: not stated
   uint64_t seed = 1;
   bool quiet = false;
 };
@@ -36,6 +37,12 @@ void Bind(CLI::App& c, Register3dArgs& a) {
   c.add_option("--generations", a.generations, "GA generations")->capture_default_str();
   c.add_option("--theta-range-deg", a.theta_range_deg, "Search range around the predicted theta")->capture_default_str();
   c.add_option("--translation-range", a.translation_range, "Search range around the predicted translation, share of the model's extent")->capture_default_str();
+  c.add_option("--prediction-error", a.prediction_error,
+               "DEG,DISTANCE: the most --motion can be off (rotation in degrees, translation in the clouds' units); "
+               "a result farther from it is not reliable. Default: not stated, not weighed")
+      ->delimiter(',')
+      ->expected(2)
+      ->check(CLI::NonNegativeNumber);
   c.add_option("--cell", a.cell_fraction, "GCP cell size, share of the model's extent")->capture_default_str();
   c.add_option("--verify", a.verify, "Fine ICP from this many best distinct search results; the best full-resolution consensus wins")->capture_default_str();
   c.add_option("--search-rounds", a.search_rounds,
@@ -78,6 +85,10 @@ int Run(const Register3dArgs& a) {
   o.theta_range_deg = a.theta_range_deg;
   o.translation_range_fraction = a.translation_range;
   o.cell_fraction = a.cell_fraction;
+  if (!a.prediction_error.empty()) {
+    o.reliability.prediction_error_deg = a.prediction_error[0];
+    o.reliability.prediction_error_distance = a.prediction_error[1];
+  }
   o.verify_candidates = a.verify;
   o.search_rounds = a.search_rounds;
   o.min_search_rounds = std::min(o.min_search_rounds, a.search_rounds);
@@ -141,13 +152,17 @@ int Run(const Register3dArgs& a) {
                       {"supported", v.supported},
                       {"contradicted", v.contradicted},
                       {"pairs", v.pairs},
+                      {"from_prediction_deg", v.from_prediction_deg},
+                      {"from_prediction_distance", v.from_prediction_distance},
                       {"limits",
                        {{"min_overlap_share", o.reliability.min_overlap_share},
                         {"max_residual_ratio", o.reliability.max_residual_ratio},
                         {"max_ambiguity", o.reliability.max_ambiguity},
                         {"max_slide_support", o.reliability.max_slide_support},
                         {"slide_cells", o.reliability.slide_cells},
-                        {"min_condition", o.reliability.min_condition}}}};
+                        {"min_condition", o.reliability.min_condition},
+                        {"prediction_error_deg", o.reliability.prediction_error_deg},
+                        {"prediction_error_distance", o.reliability.prediction_error_distance}}}};
   j["extent"] = rep->extent;
   j["cell_size"] = rep->cell_size;
   j["roughness"] = rep->roughness;

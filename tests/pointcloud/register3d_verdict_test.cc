@@ -210,8 +210,19 @@ TEST(Register3dVerdict, TheCommandExitsThreeOnAnUnreliableResult) {
   // verdict always flags (no alternative was searched).
   auto room = Cut(Room(1), 0.3, 45);
   ASSERT_TRUE(room.ok());
-  EXPECT_EQ(run("room", room->model, room->scene, Off(*room, 6, 0.03), "--search-rounds 1"), 0);
-  EXPECT_EQ(report("room").value("reliable", false), true);
+  // The prediction is 6 deg and 3% + 3% of the extent (4.2%) off: within a
+  // stated error of 12 deg and 8%, and beyond one of 2 deg.
+  const std::string within = "12," + std::to_string(0.08 * room->extent), beyond = "2," + std::to_string(0.08 * room->extent);
+  EXPECT_EQ(run("room", room->model, room->scene, Off(*room, 6, 0.03), "--search-rounds 1 --prediction-error " + within), 0);
+  const nlohmann::json clear = report("room");
+  EXPECT_EQ(clear.value("reliable", false), true);
+  EXPECT_NEAR(clear["reliability"].value("from_prediction_deg", 0.0), 6, 1) << clear.dump(2);
+  EXPECT_NEAR(clear["reliability"].value("from_prediction_distance", 0.0), 0.03 * std::sqrt(2.0) * room->extent, 0.01 * room->extent);
+  EXPECT_EQ(clear["reliability"]["limits"].value("prediction_error_deg", 0.0), 12);
+  EXPECT_EQ(run("room-prior", room->model, room->scene, Off(*room, 6, 0.03), "--search-rounds 1 --prediction-error " + beyond), 3);
+  EXPECT_NE(report("room-prior")["reliability"].value("reason", "").find("contradicts the prediction"), std::string::npos)
+      << report("room-prior").dump(2);
+  EXPECT_NE(run("room-bad", room->model, room->scene, Off(*room, 6, 0.03), "--prediction-error 2"), 0);  // two numbers
   EXPECT_EQ(run("room-icp", room->model, room->scene, Off(*room, 6, 0.03), "--method icp"), 3);
   const nlohmann::json j = report("room-icp");
   ASSERT_FALSE(j.is_discarded());
@@ -256,6 +267,10 @@ TEST(Register3dVerdict, AZUpScanRegistersAboutZ) {
   EXPECT_LT(rot, 2) << trans;
   EXPECT_LT(trans, 0.02 * pair->extent);
   EXPECT_TRUE(r->reliability.reliable) << r->reliability.reason;
+  // The distance from the prediction, measured in the rectified frames, is
+  // the input frames' (the prediction is 6 deg and 3% + 3% of the extent off).
+  EXPECT_NEAR(r->reliability.from_prediction_deg, 6, 1);
+  EXPECT_NEAR(r->reliability.from_prediction_distance, 0.03 * std::sqrt(2.0) * pair->extent, 0.01 * pair->extent);
 }
 
 TEST(Register3dVerdict, LimitsAreChecked) {
@@ -278,6 +293,10 @@ TEST(Register3dVerdict, LimitsAreChecked) {
   o = Register3dOptions();
   o.max_polish = -1;
   EXPECT_FALSE(o.IsValid(&why));
+  o = Register3dOptions();
+  o.reliability.prediction_error_distance = -0.05;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("prediction"), std::string::npos) << why;
   o = Register3dOptions();
   o.search_rounds = o.min_search_rounds = 1;
   EXPECT_TRUE(o.IsValid(&why)) << why;
