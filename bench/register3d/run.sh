@@ -25,7 +25,11 @@ for f in table_scene_lms400.pcd milk_cartoon_all_small_clorox.pcd; do
   [ -f "$data/$f" ] || { echo "run.sh: $data/$f missing (reconfigure with network: rm $data/*.pcd; cmake $build)" >&2; exit 1; }
 done
 shift 2  # BUILD_DIR corpus
-exec "$bench" --cases "${CASES:-6}" --threads "$(nproc)" --tsv "$build/register3d-corpus.tsv" "$@" \
+# The verdict is told the corpus's prediction error (its cuts' predictions
+# are up to 12 degrees and 5% of the scan's extent off), as a robot states
+# its odometry's; PREDICTION_ERROR="" leaves it unstated.
+pe=${PREDICTION_ERROR-12,0.05}
+exec "$bench" --cases "${CASES:-6}" --threads "$(nproc)" --tsv "$build/register3d-corpus.tsv" ${pe:+--prediction-error "$pe"} "$@" \
   --scan "kinect-room-3:kinect=$shared/capture0003.pcd" \
   --scan "kinect-room-5:kinect=$shared/capture0005.pcd" \
   --scan "kinect-tabletop:kinect=$data/milk_cartoon_all_small_clorox.pcd" \

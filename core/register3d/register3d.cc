@@ -188,6 +188,7 @@ struct VerdictInputs {
   const std::vector<Eigen::Matrix4d>& alternatives;  // the verified candidates' fits and the restarts' ends
   const Eigen::Matrix4d& predicted;
   double sigma;  // a true pair's along-normal residual sigma
+  double extent;  // the model's
   size_t scene_in_box, scene_points;
   bool local_only;  // --method icp: no alternative was searched
   const ReliabilityLimits& limits;
@@ -268,11 +269,15 @@ Result<Reliability> Verdict(const VerdictInputs& in, const Eigen::Matrix4d& T, V
   char buf[200];
   std::string why;
   auto add = [&](const std::string& m) { why += (why.empty() ? "" : "; ") + m; };
-  const bool beyond_deg = L.prediction_error_deg > 0 && v.from_prediction_deg > L.prediction_error_deg;
-  const bool beyond_t = L.prediction_error_distance > 0 && v.from_prediction_distance > L.prediction_error_distance;
+  const double reach_deg = L.prediction_error_deg + L.prediction_slack_deg,
+               reach_t = L.prediction_error_distance + L.prediction_slack_fraction * in.extent;
+  const bool beyond_deg = L.prediction_error_deg > 0 && v.from_prediction_deg > reach_deg;
+  const bool beyond_t = L.prediction_error_distance > 0 && v.from_prediction_distance > reach_t;
   if (beyond_deg || beyond_t) {
-    std::snprintf(buf, sizeof buf, "contradicts the prediction: %.3g deg and %.3g away from it (its stated error: %.3g deg, %.3g)",
-                  v.from_prediction_deg, v.from_prediction_distance, L.prediction_error_deg, L.prediction_error_distance);
+    std::snprintf(buf, sizeof buf,
+                  "contradicts the prediction: %.3g deg and %.3g away from it (its stated error with a right result's own: "
+                  "%.3g deg, %.3g)",
+                  v.from_prediction_deg, v.from_prediction_distance, reach_deg, reach_t);
     add(buf);
   }
   if (net <= 0) add("more of the overlap contradicts the result than supports it");
@@ -487,7 +492,8 @@ bool ReliabilityLimits::IsValid(std::string* error) const {
   if (!(min_condition >= 0 && min_condition <= 1)) { *error = "reliability: min_condition must be in [0, 1]"; return false; }
   if (!(max_slide_support > 0 && slide_cells > 0)) { *error = "reliability: max_slide_support and slide_cells must be > 0"; return false; }
   if (!(verdict_sigmas > 0)) { *error = "reliability: verdict_sigmas must be > 0"; return false; }
-  if (!(prediction_error_deg >= 0 && prediction_error_distance >= 0)) {
+  if (!(prediction_error_deg >= 0 && prediction_error_distance >= 0 && prediction_slack_deg >= 0 &&
+        prediction_slack_fraction >= 0)) {
     *error = "reliability: the prediction's error bounds must be >= 0 (0: not stated)";
     return false;
   }
@@ -717,7 +723,7 @@ Result<Register3dReport> Register3d(const pointcloud::PointCloud& model_cloud, c
   // in meets another round's better pose as its alternative.
   std::vector<Eigen::Matrix4d> alternatives;
   auto verdict_on = [&](const Eigen::Matrix4d& T, VerdictDetail* detail) {
-    const VerdictInputs in{scorer, judge, sub, alternatives, P, sigma, sp.scene_in_box, sp.scene_points,
+    const VerdictInputs in{scorer, judge, sub, alternatives, P, sigma, rep.extent, sp.scene_in_box, sp.scene_points,
                            o.method == Method::kIcp, o.reliability};
     return Verdict(in, T, detail);
   };

@@ -100,6 +100,14 @@ struct ReliabilityLimits {
   // verdict cannot see"); a stated bound on the prediction can.
   double prediction_error_deg = 0;
   double prediction_error_distance = 0;
+  // A right result lies as far from the prediction as the truth does, plus
+  // its own error: the bound is widened by the accuracy a right result is
+  // held to (2 degrees, 2% of the model's extent), so that no result that
+  // may be right is flagged by it. Without this, right results on corpus
+  // cases whose prediction lay at the edge of the bound (4.97% off) ended
+  // 5.0-5.3% from it and were flagged (seed 8, docs/register3d.md).
+  double prediction_slack_deg = 2;
+  double prediction_slack_fraction = 0.02;
 
   bool IsValid(std::string* error) const;
 };

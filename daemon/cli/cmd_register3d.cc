@@ -39,7 +39,8 @@ void Bind(CLI::App& c, Register3dArgs& a) {
   c.add_option("--translation-range", a.translation_range, "Search range around the predicted translation, share of the model's extent")->capture_default_str();
   c.add_option("--prediction-error", a.prediction_error,
                "DEG,DISTANCE: the most --motion can be off (rotation in degrees, translation in the clouds' units); "
-               "a result farther from it is not reliable. Default: not stated, not weighed")
+               "a result farther from it than that and a right result's own error (2 deg, 2% of the extent) is not reliable. "
+               "Default: not stated, not weighed")
       ->delimiter(',')
       ->expected(2)
       ->check(CLI::NonNegativeNumber);
@@ -162,7 +163,9 @@ int Run(const Register3dArgs& a) {
                         {"slide_cells", o.reliability.slide_cells},
                         {"min_condition", o.reliability.min_condition},
                         {"prediction_error_deg", o.reliability.prediction_error_deg},
-                        {"prediction_error_distance", o.reliability.prediction_error_distance}}}};
+                        {"prediction_error_distance", o.reliability.prediction_error_distance},
+                        {"prediction_slack_deg", o.reliability.prediction_slack_deg},
+                        {"prediction_slack_fraction", o.reliability.prediction_slack_fraction}}}};
   j["extent"] = rep->extent;
   j["cell_size"] = rep->cell_size;
   j["roughness"] = rep->roughness;
