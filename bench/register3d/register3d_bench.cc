@@ -263,14 +263,11 @@ int RunCorpus(const std::vector<std::string>& scans, const std::vector<std::stri
         std::printf("| %s | %s | %.0f%% | %s | %.1f, %.1f | %s | %.2f | %.2f | %s | - | - | - | - | %.0f |\n", row.c.name.c_str(),
                     row.sensor.c_str(), 100 * row.c.overlap, row.c.cut.c_str(), off_deg, off_pct, m.c_str(), rot,
                     trans < 0 ? -1 : 100 * trans / pair.extent, outcome.c_str(), r.cpu_ms);
-      // How far the result lies from the prediction (what a prior on the
-      // prediction's error would weigh); -1 without a result.
-      double from_deg = -1, from_pct = -1;
-      if (r.ran) {
-        register3d::TransformError(r.estimate, register3d::PlanarPose(row.c.start.theta_rad, row.c.start.tx, row.c.start.tz).matrix(),
-                                   &from_deg, &from_pct);
-        from_pct *= 100 / pair.extent;
-      }
+      // How far the result lies from the prediction, as the verdict measured
+      // it (-1 without a verdict: an error, pcl-icp).
+      const bool judged = r.ran && r.has_verdict;
+      const double from_deg = judged ? e.from_prediction_deg : -1,
+                   from_pct = judged ? 100 * e.from_prediction_distance / pair.extent : -1;
       if (tsv)
         std::fprintf(tsv, "%s\t%s\t%.3f\t%s\t%.2f\t%.2f\t%.2f\t%s\t%.3f\t%.3f\t%d\t%d\t%.4f\t%.3f\t%.3f\t%.4f\t%.3f\t%d\t%.1f\t%d\t%s\t%.3f\t%.3f\n", row.c.name.c_str(),
                      row.sensor.c_str(), row.c.overlap, row.c.cut.c_str(), pair.truth_motion.theta_rad * kDegPerRad, off_deg, off_pct,
