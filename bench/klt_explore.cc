@@ -1,7 +1,7 @@
 // Developer tool: the KLT alone (no row check) and the ECC baseline on random
 // tile pairs cut from the static-camera BeesBook frames, one line per pair,
 // to study the acceptance statistics on real bees.
-//   klt_explore DIR PREFIX [count] [init_error_px] [robust 0/1] [ecc 0/1] [levels]
+//   klt_explore DIR PREFIX [count] [init_error_px] [robust 0/1] [ecc 0/1] [levels] [translation_first 0/1]
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -15,7 +15,7 @@ using namespace combwatch;
 
 int main(int argc, char** argv) {
   if (argc < 3) {
-    std::fprintf(stderr, "usage: klt_explore DIR PREFIX [count] [init_error_px] [robust 0/1] [ecc 0/1] [levels]\n");
+    std::fprintf(stderr, "usage: klt_explore DIR PREFIX [count] [init_error_px] [robust 0/1] [ecc 0/1] [levels] [translation_first 0/1]\n");
     return 2;
   }
   auto frames = bench::LoadBeesbookFrames(argv[1], argv[2]);
@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
   if (argc > 5) ko.robust = std::atoi(argv[5]) != 0;
   const bool ecc = argc > 6 && std::atoi(argv[6]) != 0;
   if (argc > 7) ko.levels = std::atoi(argv[7]);
+  if (argc > 8) ko.translation_first = std::atoi(argv[8]) != 0;
   PreprocessOptions pp;
   pp.levels = ko.levels;
   const auto pairs = bench::MakeTilePairs(*frames, count, po);

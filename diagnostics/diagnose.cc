@@ -215,6 +215,9 @@ ScanSummary Summarise(const Scan& scan, const RowAssignment& rows, const std::ve
     cx.push_back(std::abs(p.correction_px[0]));
     cy.push_back(std::abs(p.correction_px[1]));
     cn.push_back(std::hypot(p.correction_px[0], p.correction_px[1]));
+    // The affine figures from pairs that measured the affine part: a
+    // translation-only pair's identity would read as a perfect mount.
+    if (p.klt.model == KltModel::kTranslation) continue;
     aff.push_back(p.affine_deviation);
     rot.push_back(p.parts.rotation_rad);
     scl.push_back(p.parts.ScaleDeviation());
@@ -332,6 +335,7 @@ nlohmann::json ToJson(const Diagnosis& d) {
                      {"inlier_share", p.klt.inlier_share},
                      {"changed_share", p.klt.changed_share},
                      {"predicted_error_px", p.klt.predicted_error_px},
+                     {"model", p.klt.model == KltModel::kTranslation ? "translation" : "affine"},
                      {"occlusion_source", p.occlusion_from_heatmap ? "heatmap" : "model-free"},
                      {"rotation_rad", p.parts.rotation_rad},
                      {"scale_deviation", p.parts.ScaleDeviation()},
@@ -415,6 +419,7 @@ Result<Diagnosis> DiagnosisFromJson(const nlohmann::json& j) {
       q.klt.failure = p.value("failure", "");
       q.klt.changed_share = p.value("changed_share", q.klt.changed_share);
       q.klt.predicted_error_px = p.value("predicted_error_px", q.klt.predicted_error_px);
+      q.klt.model = p.value("model", "affine") == "translation" ? KltModel::kTranslation : KltModel::kAffine;
       if (p.contains("consistency") && !ParseConsistency(p["consistency"].get<std::string>(), &q.consistency)) {
         return Error{"diagnostics.json: pair " + std::to_string(q.i) + "-" + std::to_string(q.j) +
                      ": unknown consistency \"" + p["consistency"].get<std::string>() + "\""};

@@ -460,7 +460,16 @@ double PredictedErrorOf(const Eigen::Matrix<double, 6, 6>& cov, double cx, doubl
 }
 
 // H^-1 of the final normal equations; nullopt when they are degenerate.
-std::optional<Eigen::Matrix<double, 6, 6>> InverseNormal(const Eigen::Matrix<double, 6, 6>& H) {
+// With dof 2 only the translation is free: the inverse of its 2x2 block,
+// zero elsewhere, so every figure derived from it is the translation model's.
+std::optional<Eigen::Matrix<double, 6, 6>> InverseNormal(const Eigen::Matrix<double, 6, 6>& H, int dof = 6) {
+  if (dof == 2) {
+    const Eigen::Matrix2d h = H.bottomRightCorner<2, 2>();
+    if (!(h.diagonal().minCoeff() > 0) || !(h.determinant() > 0)) return std::nullopt;
+    Eigen::Matrix<double, 6, 6> inv = Eigen::Matrix<double, 6, 6>::Zero();
+    inv.bottomRightCorner<2, 2>() = h.inverse();
+    return inv;
+  }
   Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
   if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) return std::nullopt;
   return ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
@@ -468,8 +477,8 @@ std::optional<Eigen::Matrix<double, 6, 6>> InverseNormal(const Eigen::Matrix<dou
 
 // The textbook figure: sigma^2 H^-1 with the weighted residual variance.
 double TextbookPredictedError(const Eigen::Matrix<double, 6, 6>& H, double sigma2, double cx, double cy, int w,
-                              int h) {
-  const auto hinv = InverseNormal(H);
+                              int h, int dof) {
+  const auto hinv = InverseNormal(H, dof);
   return hinv ? PredictedErrorOf(sigma2 * *hinv, cx, cy, w, h) : 1e9;
 }
 
@@ -482,8 +491,9 @@ double TextbookPredictedError(const Eigen::Matrix<double, 6, 6>& H, double sigma
 // latter and was 1.8x smaller at the median, 2.6x at the 90th percentile on
 // right BeesBook pairs, and blind to the pairs the bees pulled (see
 // max_predicted_error_px). Clusters are `cluster_px` squares of the template.
-double SandwichPredictedError(const Samples& s, const Eigen::Matrix<double, 6, 6>& H, int cluster_px, int w, int h) {
-  const auto hinv = InverseNormal(H);
+double SandwichPredictedError(const Samples& s, const Eigen::Matrix<double, 6, 6>& H, int cluster_px, int w, int h,
+                              int dof) {
+  const auto hinv = InverseNormal(H, dof);
   if (!hinv) return 1e9;
   const int per = std::max(1, cluster_px / std::max(1, s.block_size));
   const int cx_n = (s.blocks_x + per - 1) / per;
@@ -535,11 +545,12 @@ void UpdatePhotometric(const WeightedSums& sums, double* gain, double* bias) {
 
 // The warp increment of one Gauss-Newton step on H dp = g; nullopt when the
 // normal equations are degenerate or the step is not a usable warp.
+// With dof 2 the step moves the translation alone.
 std::optional<Affine2> GaussNewtonStep(const Eigen::Matrix<double, 6, 6>& H, const Eigen::Matrix<double, 6, 1>& g,
-                                       double cx, double cy) {
-  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
-  if (ldlt.info() != Eigen::Success || !(H.diagonal().minCoeff() > 0)) return std::nullopt;
-  const Eigen::Matrix<double, 6, 1> dp = ldlt.solve(g);
+                                       double cx, double cy, int dof) {
+  const auto hinv = InverseNormal(H, dof);
+  if (!hinv) return std::nullopt;
+  const Eigen::Matrix<double, 6, 1> dp = *hinv * g;
   if (!dp.allFinite()) return std::nullopt;
   const Affine2 dw = UpdateWarp(dp, cx, cy);
   if (std::abs(dw.Determinant()) < 1e-6) return std::nullopt;
@@ -593,6 +604,11 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
   double inlier_share = 1.0, changed_share = 0.0;
   Eigen::Matrix<double, 6, 6> final_H = Eigen::Matrix<double, 6, 6>::Zero();
   double final_sigma2 = 0;
+  auto PredictedError = [&](const Samples& s, const Eigen::Matrix<double, 6, 6>& H, double sigma2, int dof) {
+    return options.robust_covariance
+               ? SandwichPredictedError(s, H, options.cluster_px, fj.width(), fj.height(), dof)
+               : TextbookPredictedError(H, sigma2, s.cx, s.cy, fj.width(), fj.height(), dof);
+  };
 
   for (int level = options.levels - 1; level >= 0; --level) {
     const PyramidLevel& lj = fj.levels[level];
@@ -612,17 +628,17 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
       final_block_size = s.block_size;
       final_blocks_x = s.blocks_x;
     }
-    // Stages: robust runs Huber to convergence, then Tukey on the finest level.
-    std::vector<Stage> stages;
-    if (!options.robust) stages = {Stage::kLeastSquares};
-    else if (level == 0) stages = {Stage::kHuber, Stage::kTukey};
-    else stages = {Stage::kHuber};
     const double tolerance = options.convergence_px;
-    bool level_converged = false;
-    for (Stage stage : stages) {
-      level_converged = false;
+    // One stage of IRLS at this level, to convergence (true) or until the
+    // budget ends or the step fails (false). dof 2 moves the translation only.
+    // handover: a Huber stage that only has to bring the estimate into
+    // Tukey's basin: with bee residuals down-weighted but not zero it is a
+    // large-residual problem where Gauss-Newton converges linearly, so it
+    // hands over at a half pixel; Tukey (bees at weight 0) converges fast.
+    auto run_stage = [&](Stage stage, int dof, bool handover) {
       int stage_iteration = 0;
       IterationStats st;
+      const double stage_tolerance = handover ? std::max(tolerance, 0.5) : tolerance;
       while (iterations < options.max_iterations) {
         ++iterations;
         // Weights are refreshed on the first two iterations of a stage and then
@@ -633,7 +649,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
         st = ComputeResidualsAndWeights(s, li.image, tl, gain, bias, stage, refresh, block_weight, st);
         if (stage == Stage::kTukey || !options.robust) inlier_share = st.inlier_share;
         if (level == 0) changed_share = st.changed_share;
-        if (st.valid < 16) break;
+        if (st.valid < 16) return false;
         Eigen::Matrix<double, 6, 6> H;
         Eigen::Matrix<double, 6, 1> g;
         WeightedSums sums;
@@ -643,32 +659,55 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
           final_H = H;
           final_sigma2 = sums.w > 0 ? sums.ee / sums.w : 0;
         }
-        const std::optional<Affine2> dw = GaussNewtonStep(H, g, s.cx, s.cy);
-        if (!dw) break;
+        const std::optional<Affine2> dw = GaussNewtonStep(H, g, s.cx, s.cy, dof);
+        if (!dw) return false;
         tl = tl * dw->Inverse();
-        // The Huber stage only has to bring the estimate into Tukey's basin:
-        // with bee residuals down-weighted but not zero it is a large-residual
-        // problem where Gauss-Newton converges linearly, so it hands over at a
-        // half pixel; Tukey (bees at weight 0) then converges fast.
-        const bool handover = stage == Stage::kHuber && stages.back() == Stage::kTukey;
-        const double stage_tolerance = handover ? std::max(tolerance, 0.5) : tolerance;
         if (CornerMotion(*dw, lj.image.cols, lj.image.rows) < stage_tolerance) {
-          if (refresh || stage == Stage::kLeastSquares) {
-            level_converged = true;
-            break;
-          }
+          if (refresh || stage == Stage::kLeastSquares) return true;
           stage_iteration = 0;  // converged under stale weights: refresh and confirm
         }
       }
-      if (!level_converged) break;
+      return false;
+    };
+    // Stages: robust runs Huber to convergence, then Tukey on the finest
+    // level. Translation first (KltOptions::translation_first): Huber moves
+    // the translation alone at every level, Tukey frees the affine part on
+    // the finest; when that fit is not determined, Tukey runs again from the
+    // Huber estimate with the translation alone, and that is the measurement.
+    const bool translation_first = options.translation_first && options.robust;
+    const int huber_dof = translation_first ? 2 : 6;
+    bool level_converged = false;
+    int final_dof = 6;
+    if (!options.robust) {
+      level_converged = run_stage(Stage::kLeastSquares, 6, false);
+    } else if (level > 0) {
+      level_converged = run_stage(Stage::kHuber, huber_dof, false);
+    } else {
+      level_converged = run_stage(Stage::kHuber, huber_dof, true);
+      if (level_converged) {
+        const Affine2 huber_tl = tl;
+        const double huber_gain = gain, huber_bias = bias;
+        const std::vector<float> huber_weights = block_weight;
+        const int huber_iterations = iterations;
+        level_converged = run_stage(Stage::kTukey, 6, false);
+        if (translation_first &&
+            (!level_converged || iterations >= options.max_iterations ||
+             !(PredictedError(s, final_H, final_sigma2, 6) <= options.max_predicted_error_px))) {
+          tl = huber_tl;
+          gain = huber_gain;
+          bias = huber_bias;
+          block_weight = huber_weights;
+          iterations = huber_iterations;  // the budget counts the measurement's own iterations
+          level_converged = run_stage(Stage::kTukey, 2, false);
+          final_dof = 2;
+          result.model = KltModel::kTranslation;
+        }
+      }
     }
     t = FromLevel(tl, scale);
     if (level == 0) {
       converged_final = level_converged;
-      result.predicted_error_px =
-          options.robust_covariance
-              ? SandwichPredictedError(s, final_H, options.cluster_px, fj.width(), fj.height())
-              : TextbookPredictedError(final_H, final_sigma2, s.cx, s.cy, fj.width(), fj.height());
+      result.predicted_error_px = PredictedError(s, final_H, final_sigma2, final_dof);
     }
   }
 

@@ -71,6 +71,13 @@ struct KltOptions {
   // false: the textbook sigma^2 H^-1 instead (the mapping job's edges, whose
   // limits were measured with it and whose pose graph weighs them robustly).
   bool robust_covariance = true;
+  // Fit the translation alone first at every level, then free the affine
+  // part on the finest level; when the affine fit is not determined (see
+  // max_predicted_error_px) the translation fit is the measurement
+  // (KltResult::model). Under a bee carpet the bees pull the affine part
+  // while the translation holds: 2015 BeesBook 960x540 pairs from 5 px off,
+  // 200 pairs, 65 % within 1 px translation-only against 8 % affine.
+  bool translation_first = true;
   int block_px = 16;          // robust-weight block size at full resolution
   // Pixel selection budget (best gradient per grid cell) at full resolution;
   // coarse levels use a quarter. 60 000 against 150 000: 960x540 sim pairs
@@ -82,6 +89,10 @@ struct KltOptions {
 
   bool IsValid(std::string* error) const;
 };
+
+// What a pair's T measures: the full affine, or the translation alone (its
+// linear part is the identity) when the affine fit was not determined.
+enum class KltModel { kAffine, kTranslation };
 
 struct KltResult {
   bool success = false;
@@ -102,6 +113,7 @@ struct KltResult {
   // the cluster-robust covariance; large when the usable pixels cluster in
   // one place or when whole regions of residuals pull one way (moving bees).
   double predicted_error_px = 0.0;
+  KltModel model = KltModel::kAffine;
   Affine2 T;                   // T_ij; the last iterate when not successful
   std::string failure;         // why not, empty on success
   int pixels = 0;              // template pixels used at full resolution

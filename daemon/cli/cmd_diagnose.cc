@@ -14,7 +14,7 @@ struct DiagnoseArgs {
   std::string scan, out;
   int threads = 0, neighbours = 2, levels = 1;
   double consistency_px = DiagnoseOptions{}.consistency_px;
-  std::string heatmaps = "auto", weights = "none", onnx_model, contrast = "local";
+  std::string heatmaps = "auto", weights = "none", onnx_model, contrast = "local", fit = "translation-first";
   bool no_robust = false, no_consistency = false, quiet = false;
 };
 
@@ -34,6 +34,9 @@ void Bind(CLI::App& c, DiagnoseArgs& a) {
   c.add_option("--onnx-model", a.onnx_model, "Bee segmentation model (.onnx) for --heatmaps onnx");
   c.add_option("--contrast", a.contrast,
                "Contrast equalisation: local (shift-covariant, default) | clahe (the reference) | none")
+      ->capture_default_str();
+  c.add_option("--fit", a.fit,
+               "translation-first (the translation alone, then the affine part where it is determined) | affine")
       ->capture_default_str();
   c.add_flag("--no-robust", a.no_robust, "Disable the model-free robust re-weighting");
   c.add_option("--consistency-px", a.consistency_px,
@@ -55,6 +58,8 @@ int Run(const DiagnoseArgs& a) {
   if (!ParseHeatmapSource(a.heatmaps, &o.heatmaps)) return Fail("--heatmaps must be auto, scan, onnx or none");
   if (!ParseWeightScheme(a.weights, &o.weights.scheme)) return Fail("--weights must be none, binary or distance");
   if (!ParseContrastMethod(a.contrast, &o.preprocess.contrast)) return Fail("--contrast must be local, clahe or none");
+  if (a.fit != "translation-first" && a.fit != "affine") return Fail("--fit must be translation-first or affine");
+  o.klt.translation_first = a.fit == "translation-first";
   o.onnx.model_path = a.onnx_model;
   if (!a.onnx_model.empty() && o.heatmaps == HeatmapSource::kAuto) o.heatmaps = HeatmapSource::kOnnx;
   std::string why;

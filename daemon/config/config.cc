@@ -321,6 +321,7 @@ const std::vector<Field>& Fields() {
         CW_FIELD(diagnostics, onnx_model),
         CW_FIELD(diagnostics, weights),
         CW_FIELD(diagnostics, robust),
+        CW_FIELD(diagnostics, translation_first),
         CW_FIELD(diagnostics, klt_levels),
         CW_FIELD(diagnostics, max_iterations),
         CW_FIELD(diagnostics, min_unchanged_share),
@@ -462,6 +463,7 @@ DiagnoseOptions DiagnosticsSection::ToDiagnoseOptions() const {
   o.onnx.model_path = onnx_model;
   o.weights.scheme = weights;
   o.klt.robust = robust;
+  o.klt.translation_first = translation_first;
   o.klt.levels = klt_levels;
   o.klt.max_iterations = max_iterations;
   o.klt.min_unchanged_share = min_unchanged_share;

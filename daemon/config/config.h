@@ -146,6 +146,7 @@ struct DiagnosticsSection {
   std::string onnx_model;        // needed when heatmaps = "onnx"
   WeightScheme weights = WeightScheme::kNone;
   bool robust = true;            // the KLT's model-free bee rejection
+  bool translation_first = true; // KltOptions::translation_first (false: the reference's affine fit)
   int klt_levels = 1;
   int max_iterations = 50;
   double min_unchanged_share = 0.15;

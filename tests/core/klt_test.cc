@@ -92,6 +92,7 @@ TEST(Klt, RecoversKnownAffineFromOffsetStart) {
     const Affine2 start = Affine2::Translation(truth.tx + 3.0, truth.ty - 2.0);
     const KltResult r = RegisterPair(fi, fj, start, o);
     EXPECT_TRUE(r.success) << "levels " << levels << ": " << r.failure;
+    EXPECT_EQ(r.model, KltModel::kAffine) << "a determined affine fit is the measurement";
     EXPECT_LT(MaxGridDisplacement(r.T, truth, w, h), 0.05) << "levels " << levels;
     EXPECT_LT(r.e_grad, 0.1);
     EXPECT_LT(r.iterations, o.max_iterations);
@@ -183,6 +184,37 @@ TEST(Preprocess, RejectsBadInput) {
   EXPECT_EQ(ok->levels.size(), 3u);
   EXPECT_EQ(ok->levels[2].image.cols, 30);
 }
+// An overlap strip 50 px wide, and noise: the translation is determined
+// there, the affine part is not (at the far side of the frame it swings
+// freely). Translation first measures the translation and says so; the
+// affine-only fit is declined as poorly determined.
+TEST(Klt, TranslationStandsWhereTheAffineIsNotDetermined) {
+  const int w = 480, h = 270;
+  const Affine2 pose_i = Affine2::Translation(0, 0), pose_j = Affine2::Translation(430, 3);
+  const Affine2 truth = pose_i.Inverse() * pose_j;
+  cv::Mat ii = Render(pose_i, w, h, 6), ij = Render(pose_j, w, h, 6);
+  cv::RNG rng(5);
+  for (cv::Mat* m : {&ii, &ij}) {
+    cv::Mat noise(m->size(), CV_16S), sum;
+    rng.fill(noise, cv::RNG::NORMAL, 0, 6);
+    cv::add(*m, noise, sum, cv::noArray(), CV_16S);
+    sum.convertTo(*m, CV_8U);
+  }
+  const PreparedFrame fi = Prepare(ii, 1), fj = Prepare(ij, 1);
+  const Affine2 start = Affine2::Translation(truth.tx + 2, truth.ty - 1.5);
+  KltOptions o;
+  o.levels = 1;
+  const KltResult r = RegisterPair(fi, fj, start, o);
+  EXPECT_EQ(r.model, KltModel::kTranslation);
+  EXPECT_DOUBLE_EQ(r.T.a, 1.0);
+  EXPECT_DOUBLE_EQ(r.T.b, 0.0);
+  EXPECT_LT(MaxGridDisplacement(r.T, truth, w, h), 0.2);
+  EXPECT_TRUE(r.success) << r.failure;
+  o.translation_first = false;
+  const KltResult a = RegisterPair(fi, fj, start, o);
+  EXPECT_FALSE(a.success);
+  EXPECT_GT(a.predicted_error_px, o.max_predicted_error_px);
+}
 
 // Real comb, real bees: windows of the static BeesBook frames, each window of a
 // pair from a different moment. Per pair (no row consistency), from an
@@ -204,6 +236,32 @@ TEST(KltBeesbook, ModerateHivePairsAreRight) {
   // The KLT alone; the row's triangle check (diagnostics) removes the rest.
   EXPECT_GE(right, 28) << "of " << pairs.size();
   EXPECT_LE(wrong_success, 2);
+}
+
+// The 2015 bee carpet: the bees pull a free affine fit off while the
+// translation holds (200 pairs from 5 px off: 126 right against 27).
+TEST(KltBeesbook, CarpetTranslationHolds) {
+  const auto dir = testing::BeesbookDir();
+  if (!dir) GTEST_SKIP() << "../shared/data/beesbook absent";
+  auto frames = bench::LoadBeesbookFrames(*dir, "c0_2015_");
+  ASSERT_TRUE(frames.ok()) << frames.error().message;
+  bench::TilePairOptions po;
+  po.init_error_px = 5;
+  const auto pairs = bench::MakeTilePairs(*frames, 40, po);
+  int right_first = 0, right_affine = 0, translation = 0;
+  for (const auto& p : pairs) {
+    const PreparedFrame fi = Prepare(p.tile_i, 1), fj = Prepare(p.tile_j, 1);
+    KltOptions o;
+    const KltResult r = RegisterPair(fi, fj, p.init, o);
+    right_first += MaxGridDisplacement(r.T, p.truth, po.width, po.height) < 1.0;
+    translation += r.model == KltModel::kTranslation;
+    o.translation_first = false;
+    const KltResult a = RegisterPair(fi, fj, p.init, o);
+    right_affine += MaxGridDisplacement(a.T, p.truth, po.width, po.height) < 1.0;
+  }
+  EXPECT_GE(right_first, 20) << "of " << pairs.size();
+  EXPECT_GE(right_first, 2 * right_affine + 8);
+  EXPECT_GE(translation, 30) << "under a carpet the affine part is rarely determined";
 }
 
 }  // namespace

@@ -117,6 +117,7 @@ TEST(DaemonConfig, EveryFieldReadsBackWhatItPrints) {
   c.diagnostics.onnx_model = "/models/bees.onnx";
   c.diagnostics.weights = WeightScheme::kDistance;
   c.diagnostics.robust = false;
+  c.diagnostics.translation_first = false;
   c.diagnostics.klt_levels = 2;
   c.diagnostics.max_iterations = 80;
   c.diagnostics.min_unchanged_share = 0.2;
@@ -236,12 +237,14 @@ TEST(DaemonConfig, RegistrationRangesComeFromDiagnoseOptions) {
   d.neighbours = 3;
   d.klt_levels = 4;
   d.robust = false;
+  d.translation_first = false;
   d.weights = WeightScheme::kBinary;
   const DiagnoseOptions o = d.ToDiagnoseOptions();
   EXPECT_EQ(o.neighbours, 3);
   EXPECT_EQ(o.klt.levels, 4);
   EXPECT_GE(o.preprocess.levels, 4);
   EXPECT_FALSE(o.klt.robust);
+  EXPECT_FALSE(o.klt.translation_first);
   EXPECT_EQ(o.weights.scheme, WeightScheme::kBinary);
   std::string why;
   EXPECT_TRUE(o.IsValid(&why)) << why;
@@ -261,6 +264,7 @@ TEST(DaemonConfig, DiagnosticsDefaultsAreThoseOfCombwatchDiagnose) {
   EXPECT_EQ(daemon.heatmaps, cli.heatmaps);
   EXPECT_EQ(daemon.weights.scheme, cli.weights.scheme);
   EXPECT_EQ(daemon.klt.robust, cli.klt.robust);
+  EXPECT_EQ(daemon.klt.translation_first, cli.klt.translation_first);
   EXPECT_EQ(daemon.klt.levels, cli.klt.levels);
   EXPECT_EQ(daemon.klt.max_iterations, cli.klt.max_iterations);
   EXPECT_EQ(daemon.klt.min_unchanged_share, cli.klt.min_unchanged_share);

@@ -21,6 +21,10 @@ using testing::RunCombwatch;
 TEST(Cli, SimDiagnoseEvaluate) {
   const auto dir = testing::TempDir("cli");
   ASSERT_EQ(RunCombwatch("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  // An unknown fit is refused before any work, on a scan that is fine.
+  EXPECT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --fit similarity --out " + (dir / "o").string()),
+            1);
+  EXPECT_FALSE(std::filesystem::exists(dir / "o" / "diagnostics.json"));
   ASSERT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "out").string()), 0);
   std::ifstream in(dir / "out" / "diagnostics.json");
   nlohmann::json j;
@@ -40,6 +44,10 @@ TEST(Cli, BadInputGivesOneLineErrorsAndExitCodes) {
             1);
   // A scan with a damaged frame is still diagnosed, and the status says so.
   ASSERT_EQ(RunCombwatch("sim --preset small --quiet --out " + (dir / "scan").string()), 0);
+  // An unknown fit is refused before any work, on a scan that is fine.
+  EXPECT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --fit similarity --out " + (dir / "o").string()),
+            1);
+  EXPECT_FALSE(std::filesystem::exists(dir / "o" / "diagnostics.json"));
   std::ofstream(dir / "scan" / "frames" / "frame_000004.png", std::ios::trunc) << "not a png";
   EXPECT_EQ(RunCombwatch("diagnose " + (dir / "scan").string() + " --quiet --out " + (dir / "out").string()), 3);
   EXPECT_TRUE(std::filesystem::exists(dir / "out" / "diagnostics.json"));
@@ -82,6 +90,9 @@ TEST(Beesbook, BeeCarpetNeverReportsAWrongSuccess) {
   if (!testing::BeesbookDir()) GTEST_SKIP() << "../shared/data/beesbook absent";
   const Evaluation ev = DiagnoseBeesbook("2015");
   EXPECT_EQ(ev.accepted_wrong, 0u);
+  // Translation first: 30 of the 48 adjacent pairs are measured right (the
+  // affine fit: 9), though the row still accepts few of them.
+  EXPECT_GE(double(ev.right), 0.5 * double(ev.adjacent));
 }
 
 // The scans of bench/carpet_sweep.sh where the bees pulled accepted pairs'
