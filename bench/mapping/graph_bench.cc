@@ -5,7 +5,7 @@
 // pose error against truth before and after.
 //
 //   graph_bench [--rows R] [--cols C] [--edges E] [--threads N] [--outliers S] [--noise PX]
-//               [--odometry-sigma PX] [--lambda-aff L]
+//               [--odometry-sigma PX] [--lambda-aff L] [--lambda-rot L]
 #include <algorithm>
 #include <cstdio>
 #include <vector>
@@ -33,6 +33,7 @@ int main(int argc, char** argv) {
     else if (k == "--noise") o.noise_px = std::atof(v);
     else if (k == "--odometry-sigma") g.odometry_sigma_px = std::atof(v);
     else if (k == "--lambda-aff") g.lambda_aff = std::atof(v);
+    else if (k == "--lambda-rot") g.lambda_rot = std::atof(v);
     else {
       std::fprintf(stderr, "graph_bench: unknown option %s\n", k.c_str());
       return 2;

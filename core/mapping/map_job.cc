@@ -187,6 +187,7 @@ nlohmann::json MapReport(const Scan& scan, const MapResult& r, const MapJobOptio
                   {"weights", WeightSchemeName(options.mapping.weights.scheme)},
                   {"recovery", options.mapping.recover ? options.mapping.recover_name : std::string()},
                   {"lambda_aff", options.graph.lambda_aff},
+                  {"lambda_rot", options.graph.lambda_rot},
                   {"odometry_sigma_px", options.graph.odometry_sigma_px},
                   {"odometry_step_sigma_px", options.graph.odometry_step_sigma_px},
                   {"consistency_neighbours", options.mapping.consistency_neighbours},

@@ -112,6 +112,20 @@ struct AffineRegulariser {
   }
 };
 
+// The change of rotation between consecutive frames, lambda_rot *
+// half-diagonal * (angle_k - angle_{k-1}): the camera turns with the gantry,
+// which hardly yaws from one frame to the next, so a turn between two frames
+// must be paid for by the edges (see GraphOptions::lambda_rot).
+struct RotationStep {
+  double w;
+  template <typename T>
+  bool operator()(const T* p, const T* q, T* r) const {
+    using std::atan2;
+    r[0] = T(w) * (atan2(q[3] - q[1], q[0] + q[4]) - atan2(p[3] - p[1], p[0] + p[4]));
+    return true;
+  }
+};
+
 // Frame 0's pose with its translation and rotation held: of [a, b, tx, c,
 // d, ty] it moves a, d and the symmetric part of b and c (b and c by the same
 // amount), so tx, ty and c - b, the rotation's angle to first order, stay
@@ -187,6 +201,7 @@ bool GraphOptions::IsValid(std::string* error) const {
   if (!(huber_mad_factor > 0) || !std::isfinite(huber_mad_factor)) { *error = "huber_mad_factor must be > 0"; return false; }
   if (!(min_huber_px > 0) || !std::isfinite(min_huber_px)) { *error = "min_huber_px must be > 0"; return false; }
   if (!(lambda_aff >= 0) || !std::isfinite(lambda_aff)) { *error = "lambda_aff must be >= 0"; return false; }
+  if (!(lambda_rot >= 0) || !std::isfinite(lambda_rot)) { *error = "lambda_rot must be >= 0"; return false; }
   if (!(odometry_sigma_px > 0) || !std::isfinite(odometry_sigma_px)) { *error = "odometry_sigma_px must be > 0"; return false; }
   if (!(odometry_step_sigma_px >= 0) || !std::isfinite(odometry_step_sigma_px)) {
     *error = "odometry_step_sigma_px must be >= 0";
@@ -286,6 +301,13 @@ Result<GraphSolution> SolvePoseGraph(const std::vector<Affine2>& odometry, const
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AffineRegulariser, 3, 6>(
                                    new AffineRegulariser{options.lambda_aff * half_diagonal}),
                                nullptr, params[size_t(k)].data());
+    }
+  }
+  if (options.lambda_rot > 0) {
+    for (int k = 1; k < n; ++k) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<RotationStep, 1, 6, 6>(
+                                   new RotationStep{options.lambda_rot * half_diagonal}),
+                               nullptr, params[size_t(k - 1)].data(), params[size_t(k)].data());
     }
   }
   const double step_sqrt_weight = options.odometry_step_sigma_px > 0 ? 1.0 / options.odometry_step_sigma_px : 0;

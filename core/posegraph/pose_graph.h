@@ -23,7 +23,9 @@
 // thresholds are rejected and the IRLS runs again without them. Affine
 // regularisation: per node, lambda_aff * half-diagonal *
 // (A^T A - I) (3 residuals), zero for any rotation, so it penalises scale and
-// shear only, never rotation or translation. Odometry prior: per node,
+// shear only, never rotation or translation. Rotation step prior: per
+// consecutive pair of nodes (k-1, k), lambda_rot * half-diagonal * the
+// difference of their rotation angles (1 residual). Odometry prior: per node,
 // (T_i c - O_i c) / odometry_sigma_px at the image centre c, weak next to
 // the edges' 1 px, so a node that lost all visual edges stays where odometry
 // puts it and the problem is never singular. Odometry step prior: per
@@ -58,6 +60,12 @@ struct GraphOptions {
   // threshold are rejected and the IRLS runs again without them; 0 = never.
   double reject_factor = 10;
   double lambda_aff = 1.0;           // scale/shear regularisation weight (1: a corner px costs like an edge px)
+  // Rotation step regularisation between consecutive frames (1: a turn that
+  // moves the frame's corner by 1 px costs like an edge px; 0: none). Under
+  // the BeesBook 2015 carpet, inter-row edges the bees pulled 5-20 px off were
+  // met by turning frames 0.01-0.035 rad about their strips, away from the
+  // frame centre: map RMS 34.1 px, 12.5 with this prior (docs/mapping.md).
+  double lambda_rot = 1.0;
   // The odometry prior's standard deviation against the edges' 1 px. It must
   // be far above the drift the edges correct: the map departs from odometry
   // by tens of px over a row, and a prior of 200 px pulled a 10 x 200-frame

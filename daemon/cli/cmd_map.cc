@@ -33,7 +33,7 @@ struct MapArgs {
       consistency_neighbours = MappingOptions{}.consistency_neighbours,
       consistency_level = MappingOptions{}.consistency_level;
   int solver_threads = GraphOptions{}.threads;
-  double lambda_aff = GraphOptions{}.lambda_aff, odometry_sigma_px = GraphOptions{}.odometry_sigma_px,
+  double lambda_aff = GraphOptions{}.lambda_aff, lambda_rot = GraphOptions{}.lambda_rot, odometry_sigma_px = GraphOptions{}.odometry_sigma_px,
          odometry_step_sigma_px = GraphOptions{}.odometry_step_sigma_px;
   std::string weights = "none";
   std::string mosaic_layers = "plain,seamless,beefree,views";
@@ -63,6 +63,9 @@ void BindMapOptions(CLI::App& c, MapArgs& a) {
   c.add_option("--weights", a.weights, "Bee weighting from the scan's heatmaps: none | binary | distance")
       ->capture_default_str();
   c.add_option("--lambda-aff", a.lambda_aff, "Pose graph: scale/shear regularisation weight")->capture_default_str();
+  c.add_option("--lambda-rot", a.lambda_rot,
+               "Pose graph: weight on the change of rotation between consecutive frames (0: none)")
+      ->capture_default_str();
   c.add_option("--odometry-sigma", a.odometry_sigma_px, "Pose graph: odometry prior standard deviation (px)")
       ->capture_default_str();
   c.add_option("--odometry-step-sigma", a.odometry_step_sigma_px,
@@ -103,6 +106,7 @@ void Bind(CLI::App& c, MapArgs& a) {
 nlohmann::json MapOptionsJson(const MapArgs& a) {
   return {{"intra_neighbours", a.intra_neighbours}, {"inter_neighbours", a.inter_neighbours},
           {"weights", a.weights},                   {"lambda_aff", a.lambda_aff},
+          {"lambda_rot", a.lambda_rot},
           {"odometry_sigma_px", a.odometry_sigma_px}, {"odometry_step_sigma_px", a.odometry_step_sigma_px},
           {"consistency_neighbours", a.consistency_neighbours}, {"consistency_level", a.consistency_level},
           {"solver_threads", a.solver_threads},
@@ -116,6 +120,8 @@ Status MapOptionsFromJson(const nlohmann::json& j, MapArgs* a) {
     a->inter_neighbours = j.at("inter_neighbours").get<int>();
     a->weights = j.at("weights").get<std::string>();
     a->lambda_aff = j.at("lambda_aff").get<double>();
+    // Job folders from before the rotation step prior solved without it.
+    a->lambda_rot = j.value("lambda_rot", 0.0);
     a->odometry_sigma_px = j.at("odometry_sigma_px").get<double>();
     a->odometry_step_sigma_px = j.at("odometry_step_sigma_px").get<double>();
     a->consistency_neighbours = j.at("consistency_neighbours").get<int>();
@@ -142,6 +148,7 @@ Result<MapJobOptions> MapOptionsFrom(const MapArgs& a, const Scan& scan) {
   o.mapping.inter_neighbours = a.inter_neighbours;
   o.mapping.cache_frames = a.cache_frames;
   o.graph.lambda_aff = a.lambda_aff;
+  o.graph.lambda_rot = a.lambda_rot;
   o.graph.odometry_sigma_px = a.odometry_sigma_px;
   o.graph.odometry_step_sigma_px = a.odometry_step_sigma_px;
   o.mapping.consistency_neighbours = a.consistency_neighbours;

@@ -152,12 +152,43 @@ TEST(PoseGraph, RegularisationPenalisesScaleNotRotation) {
   Affine2 scaled{1.01, 0, 50, 0, 1.01, 0};
   GraphOptions o;
   o.lambda_aff = 10;
+  o.lambda_rot = 0;  // the rotation step prior is tested below
   auto r = SolvePoseGraph({Affine2::Identity(), Affine2::Translation(50, 0)}, {{0, 1, rot}}, 640, 360, o);
   auto s = SolvePoseGraph({Affine2::Identity(), Affine2::Translation(50, 0)}, {{0, 1, scaled}}, 640, 360, o);
   ASSERT_TRUE(r.ok() && s.ok());
   EXPECT_NEAR(Decompose(r->poses[1]).rotation_rad, th, 1e-4);
   EXPECT_LT(std::abs(Decompose(s->poses[0]).ScaleDeviation()), 0.005);
   EXPECT_LT(std::abs(Decompose(s->poses[1]).ScaleDeviation()), 0.005);
+}
+
+// A row of four frames whose edges are exact but for one that says frame 2
+// turned 0.01 rad against frame 1, as a bee-pulled edge can. Without the
+// rotation step prior nothing disputes it: frames 2 and 3 turn by all of
+// it. With the prior the turn costs like the edge's residual for it
+// (lambda_rot 1: a px at the corner like a px of an edge); the lone edge
+// then stands out as the one residual and its Huber weight drops, so the
+// frames hardly turn.
+TEST(PoseGraph, RotationStepPriorMakesATurnBetweenFramesPay) {
+  const double th = 0.01;
+  const std::vector<Affine2> odometry = {Affine2::Identity(), Affine2::Translation(200, 0),
+                                         Affine2::Translation(400, 0), Affine2::Translation(600, 0)};
+  const Affine2 turned{std::cos(th), -std::sin(th), 200, std::sin(th), std::cos(th), 0};
+  const std::vector<GraphEdge> edges = {{0, 1, Affine2::Translation(200, 0)}, {1, 2, turned},
+                                        {2, 3, Affine2::Translation(200, 0)}};
+  auto turn = [&](double lambda_rot) {
+    GraphOptions o;
+    o.lambda_rot = lambda_rot;
+    auto r = SolvePoseGraph(odometry, edges, 640, 360, o);
+    EXPECT_TRUE(r.ok());
+    return r.ok() ? Decompose(r->poses[3]).rotation_rad : 1.0;
+  };
+  EXPECT_NEAR(turn(0), th, 5e-4);
+  EXPECT_LT(std::abs(turn(1)), 0.5 * th);
+  GraphOptions bad;
+  bad.lambda_rot = -1;
+  std::string why;
+  EXPECT_FALSE(bad.IsValid(&why));
+  EXPECT_NE(why.find("lambda_rot"), std::string::npos);
 }
 
 TEST(PoseGraph, BadInputIsAnError) {
