@@ -287,7 +287,7 @@ HealthReport EvaluateHealth(const HealthInputs& in, const HealthThresholds& t) {
       set(Above(HealthRule::kMountAffine, s.affine_deviation.median, t.affine_deviation_warn,
                 t.affine_deviation_error, "median affine deviation %.4f > %.4f"));
     } else {
-      set({HealthRule::kMountAffine, ComponentStatus::kOk, NAN, "no successful pair: no affine figure"});
+      set({HealthRule::kMountAffine, ComponentStatus::kOk, NAN, "no successful pair measured the affine part: no affine figure"});
     }
   }
 

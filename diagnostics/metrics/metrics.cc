@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <exception>
 #include <map>
@@ -391,10 +392,14 @@ void MetricsExporter::Impl::SetScanGauges(const ScanSummary& s, double scan_dura
     drift->Add(L({{"axis", "x"}, {"direction", dir.name}})).Set(dir.d->drift_px_per_step[0]);
     drift->Add(L({{"axis", "y"}, {"direction", dir.name}})).Set(dir.d->drift_px_per_step[1]);
   }
-  affine->Add(L({{"stat", "median"}})).Set(s.affine_deviation.median);
-  rotation->Add(L()).Set(s.rotation_rad.median);
-  scale->Add(L()).Set(s.scale_deviation.median);
-  shear->Add(L()).Set(s.shear.median);
+  // No pair measured the affine part (none succeeded, or a bee carpet left
+  // only translation pairs): NaN, a gap on the dashboard, not a perfect mount.
+  const bool measured = s.affine_deviation.count > 0;
+  auto affine_figure = [&](double v) { return measured ? v : std::numeric_limits<double>::quiet_NaN(); };
+  affine->Add(L({{"stat", "median"}})).Set(affine_figure(s.affine_deviation.median));
+  rotation->Add(L()).Set(affine_figure(s.rotation_rad.median));
+  scale->Add(L()).Set(affine_figure(s.scale_deviation.median));
+  shear->Add(L()).Set(affine_figure(s.shear.median));
   pairs->Add(L({{"kind", "intra"}})).Set(double(s.pairs));
   pairs->Add(L({{"kind", "intra_visible"}})).Set(double(s.visible_pairs));
   frames->Add(L()).Set(double(s.frames));

@@ -3,6 +3,7 @@
 // metrics`, and that nothing but GET /metrics answers or changes state.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iterator>
@@ -132,6 +133,35 @@ TEST(MetricsExporter, PerScanGaugesEqualTheDiagnosis) {
   EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_duration_seconds", scan), 612.5);
   EXPECT_NEAR(x.Value("combwatch_scan_completed_timestamp_seconds", scan), 1765000000.123, 1e-3);
   EXPECT_EQ(x.Value("combwatch_scans_total", with({{"outcome", "complete"}})), 1);
+}
+
+// A scan whose successful pairs all measured the translation alone (a bee
+// carpet): the affine gauges are NaN, not the 0 of a perfect mount; the
+// correction is still there.
+TEST(MetricsExporter, NoAffinePairLeavesTheAffineGaugesEmpty) {
+  auto e = Exporter();
+  ASSERT_TRUE(e);
+  Diagnosis d = Distinct();
+  d.summary.affine_deviation = {};
+  d.summary.rotation_rad = {};
+  d.summary.scale_deviation = {};
+  d.summary.shear = {};
+  e->PublishScan(d, 612.5, 1'765'000'000'123'000'000, ScanOutcome::kComplete);
+  const Exposition x = Exposition::Parse(Scrape(*e));
+  const Labels scan = {{"robot", "r1"}, {"side", "config_side"}};
+  Labels median = scan;
+  median["stat"] = "median";
+  for (const char* name : {"combwatch_scan_affine_deviation", "combwatch_scan_rotation_radians",
+                           "combwatch_scan_scale_deviation", "combwatch_scan_shear"})
+    EXPECT_EQ(x.Count(name), 1u) << name << ": the series is there, its value NaN";
+  EXPECT_TRUE(std::isnan(x.Value("combwatch_scan_affine_deviation", median)));
+  EXPECT_TRUE(std::isnan(x.Value("combwatch_scan_rotation_radians", scan)));
+  EXPECT_TRUE(std::isnan(x.Value("combwatch_scan_scale_deviation", scan)));
+  EXPECT_TRUE(std::isnan(x.Value("combwatch_scan_shear", scan)));
+  Labels norm = scan;
+  norm["axis"] = "norm";
+  norm["stat"] = "median";
+  EXPECT_DOUBLE_EQ(x.Value("combwatch_scan_odometry_correction_pixels", norm), 0.31);
 }
 
 TEST(MetricsExporter, EverySeriesCarriesTheDaemonsLabelsWhateverTheScanSays) {
