@@ -43,7 +43,9 @@ nlohmann::json RowJson(const ScanRecord& r, const std::string& mapping) {
     j["correction_median_px"] = {s.correction_x.median, s.correction_y.median};
     j["drift_px_per_step"] = {{"forward", {s.forward.drift_px_per_step[0], s.forward.drift_px_per_step[1]}},
                               {"reverse", {s.reverse.drift_px_per_step[0], s.reverse.drift_px_per_step[1]}}};
-    j["affine_deviation_median"] = s.affine_deviation.median;
+    // null where no pair measured the figure (no affine pair: a bee carpet)
+    j["affine_deviation_median"] =
+        s.affine_deviation.count > 0 ? nlohmann::json(s.affine_deviation.median) : nlohmann::json(nullptr);
   }
   return j;
 }
@@ -101,13 +103,14 @@ int Run(const HistoryArgs& a) {
       continue;
     }
     const ScanSummary& s = r.summary;
-    char corr[32], fwd[32], rev[32];
+    char corr[32], fwd[32], rev[32], aff[32] = "-";
     std::snprintf(corr, sizeof corr, "%.2f/%.2f", s.correction_x.median, s.correction_y.median);
     std::snprintf(fwd, sizeof fwd, "%+.2f/%+.2f", s.forward.drift_px_per_step[0], s.forward.drift_px_per_step[1]);
     std::snprintf(rev, sizeof rev, "%+.2f/%+.2f", s.reverse.drift_px_per_step[0], s.reverse.drift_px_per_step[1]);
-    std::printf("%-16s  %-24s %6lld %6.1f%% %6.1f%% %13s %15s %15s %8.4f %-7s %-8s\n", Date(r.end_ns).c_str(),
+    if (s.affine_deviation.count > 0) std::snprintf(aff, sizeof aff, "%.4f", s.affine_deviation.median);
+    std::printf("%-16s  %-24s %6lld %6.1f%% %6.1f%% %13s %15s %15s %8s %-7s %-8s\n", Date(r.end_ns).c_str(),
                 id.c_str(), (long long)r.frames, 100 * s.success_ratio, 100 * s.success_ratio_visible, corr, fwd, rev,
-                s.affine_deviation.median, r.worst_health.empty() ? "-" : r.worst_health.c_str(),
+                aff, r.worst_health.empty() ? "-" : r.worst_health.c_str(),
                 mapping_of(r.scan_id).c_str());
   }
   return 0;

@@ -1,6 +1,7 @@
 #include "diagnostics/report/report.h"
 
 #include <cmath>
+#include <limits>
 
 #include <Eigen/Dense>
 #include <opencv2/imgcodecs.hpp>
@@ -144,10 +145,12 @@ TrendPoint TrendPointOf(const std::string& scan_id, int64_t end_ns, const ScanSu
   p.scan_id = scan_id;
   p.end_ns = end_ns;
   p.success_ratio = s.visible_pairs > 0 ? s.success_ratio_visible : s.success_ratio;
-  p.correction_median_px = s.correction_norm.median;
+  // A figure no pair measured is a gap in the trend (null), not a 0.
+  constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
+  p.correction_median_px = s.correction_norm.count > 0 ? s.correction_norm.median : kNone;
   p.drift_forward_px = s.forward.drift_px_per_step;
   p.drift_reverse_px = s.reverse.drift_px_per_step;
-  p.affine_deviation_median = s.affine_deviation.median;
+  p.affine_deviation_median = s.affine_deviation.count > 0 ? s.affine_deviation.median : kNone;
   p.worst_health = worst_health;
   return p;
 }

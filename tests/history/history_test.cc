@@ -120,6 +120,38 @@ TEST(History, ScanRoundTripsWithFiguresRowsAndSummaryJson) {
   EXPECT_FALSE(db->FindScan("nope")->has_value());
 }
 
+// Under a bee carpet every successful pair may have measured the translation
+// alone: no affine figure. Its columns are NULL for SQL readers, not 0 (a
+// perfect mount); the correction, which those pairs did measure, is there.
+TEST(History, AFigureNoPairMeasuredIsNull) {
+  const fs::path path = testing::TempDir("history-null") / "history.sqlite";
+  {
+    auto db = OpenDb(path);
+    ASSERT_TRUE(db);
+    Diagnosis d = SampleDiagnosis("carpet", 0.5);
+    d.summary.affine_deviation = {};
+    d.summary.rotation_rad = {};
+    d.summary.scale_deviation = {};
+    d.summary.shear = {};
+    ASSERT_TRUE(db->RecordScan(Record("carpet", 1000), &d).ok());
+  }
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(raw,
+                               "SELECT affine_deviation_median IS NULL, rotation_median_rad IS NULL, "
+                               "shear_median IS NULL, correction_norm_median_px FROM scans WHERE scan_id = 'carpet'",
+                               -1, &st, nullptr),
+            SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int(st, 0), 1);
+  EXPECT_EQ(sqlite3_column_int(st, 1), 1);
+  EXPECT_EQ(sqlite3_column_int(st, 2), 1);
+  EXPECT_DOUBLE_EQ(sqlite3_column_double(st, 3), 0.31);
+  sqlite3_finalize(st);
+  sqlite3_close(raw);
+}
+
 TEST(History, RecordingAgainReplacesTheScanAndKeepsItsJob) {
   const fs::path path = testing::TempDir("history-replace") / "history.sqlite";
   auto db = OpenDb(path);

@@ -17,7 +17,7 @@ cell of poses.csv and edges.csv.
     accepted, why the others are not, every count.
   - Real numbers within 5e-3 absolute plus 1e-4 relative (a pose translation
     of 160 px within 0.021 px), iteration counts
-    within 2. The same sources built at -O1 (the sanitizer build) and -O3
+    within 2 or 15 %, whichever is more. The same sources built at -O1 (the sanitizer build) and -O3
     round differently: a KLT then stops one iteration earlier or later, within
     its convergence tolerance (measured: 1.6e-4 on an affine element, 1e-3 px
     on a residual, 1.1e-3 um on a two-pair spread).
@@ -40,6 +40,11 @@ ROOT = os.path.normpath(os.path.join(HERE, "../.."))
 ABS_TOL = 5e-3
 REL_TOL = 1e-4
 ITERATION_TOL = 2
+# ... or this share of the expected count, whichever is more: translation
+# first (a translation stage, then the affine one) puts more refresh points
+# on the way, and an inter-row edge with a 200-iteration budget took 23
+# iterations at -O1 against 26 at -O3.
+ITERATION_REL = 0.15
 SKIP = 77
 
 
@@ -94,7 +99,7 @@ def compare(got, want, where, diffs):
             if skip_numbers and k not in ("i", "j", "kind", "success", "failure", "row", "step", "direction"):
                 continue
             if k == "iterations" and isinstance(got.get(k), int) and isinstance(want.get(k), int):
-                if abs(got[k] - want[k]) > ITERATION_TOL:
+                if abs(got[k] - want[k]) > max(ITERATION_TOL, ITERATION_REL * want[k]):
                     diffs.append("%s.%s: got %d, expected %d" % (where, k, got[k], want[k]))
                 continue
             if k not in got:

@@ -411,6 +411,21 @@ TEST(ReportPage, ABeesBookScansReportOpensCleanOverItsMosaic) {
   EXPECT_TRUE(console.empty()) << console.size() << " console lines, first: " << console.front();
 }
 
+// A scan whose successful pairs all measured the translation alone has no
+// affine figure, and one without a successful pair no correction: each is
+// a gap in the trend (NaN, null in the page's data), never a 0.
+TEST(ReportData, AFigureNoPairMeasuredIsAGapInTheTrend) {
+  ScanSummary s;
+  s.correction_norm = {0.5, 0.6, 0.1, 0.9, 3};
+  const TrendPoint carpet = TrendPointOf("carpet", 1, s, "OK");
+  EXPECT_TRUE(std::isnan(carpet.affine_deviation_median));
+  EXPECT_DOUBLE_EQ(carpet.correction_median_px, 0.5);
+  s.affine_deviation = {0.004, 0.004, 0.0, 0.005, 3};
+  EXPECT_DOUBLE_EQ(TrendPointOf("clear", 1, s, "OK").affine_deviation_median, 0.004);
+  const TrendPoint none = TrendPointOf("dark", 1, ScanSummary{}, "OK");
+  EXPECT_TRUE(std::isnan(none.correction_median_px));
+}
+
 // The page's copy of a preview wider than 2200 px is shrunk by an exact
 // factor (4 here) and placed so that it covers the same world extent; a
 // preview that cannot be read leaves the page without it, with a warning.
