@@ -45,6 +45,7 @@ fs::path MakeDb(const fs::path& dir) {
     s.forward.drift_px_per_step = {1.5, -0.25};
     s.reverse.drift_px_per_step = {-0.75, 0.125};
     s.affine_deviation.median = 0.0123;
+    s.affine_deviation.count = 10;  // pairs that measured it (none: "-")
     ScanRecord r;
     r.scan_id = "scan-" + std::to_string(i);
     r.robot = i == 2 ? "r2" : "r1";
