@@ -678,6 +678,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
     const int huber_dof = translation_first ? 2 : 6;
     bool level_converged = false;
     int final_dof = 6;
+    std::optional<double> predicted;  // the finest level's, once computed
     if (!options.robust) {
       level_converged = run_stage(Stage::kLeastSquares, 6, false);
     } else if (level > 0) {
@@ -690,9 +691,9 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
         const std::vector<float> huber_weights = block_weight;
         const int huber_iterations = iterations;
         level_converged = run_stage(Stage::kTukey, 6, false);
-        if (translation_first &&
-            (!level_converged || iterations >= options.max_iterations ||
-             !(PredictedError(s, final_H, final_sigma2, 6) <= options.max_predicted_error_px))) {
+        if (translation_first) predicted = PredictedError(s, final_H, final_sigma2, 6);
+        if (translation_first && (!level_converged || iterations >= options.max_iterations ||
+                                  !(*predicted <= options.max_predicted_error_px))) {
           tl = huber_tl;
           gain = huber_gain;
           bias = huber_bias;
@@ -700,6 +701,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
           iterations = huber_iterations;  // the budget counts the measurement's own iterations
           level_converged = run_stage(Stage::kTukey, 2, false);
           final_dof = 2;
+          predicted.reset();
           result.model = KltModel::kTranslation;
         }
       }
@@ -707,7 +709,7 @@ KltResult RegisterPair(const PreparedFrame& fi, const PreparedFrame& fj, const A
     t = FromLevel(tl, scale);
     if (level == 0) {
       converged_final = level_converged;
-      result.predicted_error_px = PredictedError(s, final_H, final_sigma2, final_dof);
+      result.predicted_error_px = predicted ? *predicted : PredictedError(s, final_H, final_sigma2, final_dof);
     }
   }
 
