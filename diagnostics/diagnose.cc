@@ -335,7 +335,7 @@ nlohmann::json ToJson(const Diagnosis& d) {
                      {"inlier_share", p.klt.inlier_share},
                      {"changed_share", p.klt.changed_share},
                      {"predicted_error_px", p.klt.predicted_error_px},
-                     {"model", p.klt.model == KltModel::kTranslation ? "translation" : "affine"},
+                     {"model", NameOf(p.klt.model)},
                      {"occlusion_source", p.occlusion_from_heatmap ? "heatmap" : "model-free"},
                      {"rotation_rad", p.parts.rotation_rad},
                      {"scale_deviation", p.parts.ScaleDeviation()},
@@ -419,7 +419,7 @@ Result<Diagnosis> DiagnosisFromJson(const nlohmann::json& j) {
       q.klt.failure = p.value("failure", "");
       q.klt.changed_share = p.value("changed_share", q.klt.changed_share);
       q.klt.predicted_error_px = p.value("predicted_error_px", q.klt.predicted_error_px);
-      q.klt.model = p.value("model", "affine") == "translation" ? KltModel::kTranslation : KltModel::kAffine;
+      q.klt.model = EnumFromName<KltModel>(p.value("model", "affine")).value_or(KltModel::kAffine);
       if (p.contains("consistency") && !ParseConsistency(p["consistency"].get<std::string>(), &q.consistency)) {
         return Error{"diagnostics.json: pair " + std::to_string(q.i) + "-" + std::to_string(q.j) +
                      ": unknown consistency \"" + p["consistency"].get<std::string>() + "\""};

@@ -37,6 +37,7 @@
 #include <string>
 
 #include "core/affine.h"
+#include "core/enum_names.h"
 #include "core/image/preprocess.h"
 
 namespace combwatch {
@@ -93,6 +94,9 @@ struct KltOptions {
 // What a pair's T measures: the full affine, or the translation alone (its
 // linear part is the identity) when the affine fit was not determined.
 enum class KltModel { kAffine, kTranslation };
+inline constexpr EnumName<KltModel> kKltModelNames[] = {{KltModel::kAffine, "affine"},
+                                                        {KltModel::kTranslation, "translation"}};
+constexpr std::span<const EnumName<KltModel>> EnumNames(KltModel) { return kKltModelNames; }
 
 struct KltResult {
   bool success = false;
