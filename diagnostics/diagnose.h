@@ -24,6 +24,7 @@
 #include <array>
 #include <atomic>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -105,6 +106,10 @@ struct Stats {
   double median = 0, mean = 0, std = 0, p95 = 0;
   size_t count = 0;
   static Stats Of(std::vector<double> values);
+  // The figure, or NaN when no pair measured it (count 0): for the exporter,
+  // the history and the report a gap, never the 0 of a perfect mount.
+  double MedianOrNaN() const { return count > 0 ? median : std::numeric_limits<double>::quiet_NaN(); }
+  double P95OrNaN() const { return count > 0 ? p95 : std::numeric_limits<double>::quiet_NaN(); }
 };
 
 struct DirectionSummary {

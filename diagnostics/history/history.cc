@@ -2,6 +2,7 @@
 
 #include <sqlite3.h>
 
+#include <cmath>
 #include <system_error>
 #include <utility>
 
@@ -345,21 +346,21 @@ ON CONFLICT (scan_id) DO UPDATE SET robot = excluded.robot, side = excluded.side
       up.Bind(11, s.pairs).Bind(12, s.successes).Bind(13, s.success_ratio).Bind(14, s.visible_pairs);
       // A figure that no pair measured is NULL, not 0: no successful pair
       // gives no correction, no affine pair no affine figure.
-      auto figure = [&up](int i, const Stats& st, double v) {
-        if (st.count > 0) up.Bind(i, v);
-        else up.BindNull(i);
+      auto figure = [&up](int i, double v) {
+        if (std::isnan(v)) up.BindNull(i);
+        else up.Bind(i, v);
       };
       up.Bind(15, s.success_ratio_visible).Bind(16, s.criterion_ratio);
-      figure(17, s.correction_x, s.correction_x.median);
-      figure(18, s.correction_y, s.correction_y.median);
-      figure(19, s.correction_norm, s.correction_norm.median);
-      figure(20, s.correction_norm, s.correction_norm.p95);
+      figure(17, s.correction_x.MedianOrNaN());
+      figure(18, s.correction_y.MedianOrNaN());
+      figure(19, s.correction_norm.MedianOrNaN());
+      figure(20, s.correction_norm.P95OrNaN());
       up.Bind(21, s.forward.drift_px_per_step[0]).Bind(22, s.forward.drift_px_per_step[1]);
       up.Bind(23, s.reverse.drift_px_per_step[0]).Bind(24, s.reverse.drift_px_per_step[1]);
-      figure(25, s.affine_deviation, s.affine_deviation.median);
-      figure(26, s.rotation_rad, s.rotation_rad.median);
-      figure(27, s.scale_deviation, s.scale_deviation.median);
-      figure(28, s.shear, s.shear.median);
+      figure(25, s.affine_deviation.MedianOrNaN());
+      figure(26, s.rotation_rad.MedianOrNaN());
+      figure(27, s.scale_deviation.MedianOrNaN());
+      figure(28, s.shear.MedianOrNaN());
       up.Bind(29, s.mean_occlusion).Bind(30, s.pixel_size_um).Bind(31, summary_json);
     } else {
       for (int i = 11; i <= 31; ++i) up.BindNull(i);

@@ -13,7 +13,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <cstdio>
 #include <exception>
 #include <map>
@@ -394,12 +393,10 @@ void MetricsExporter::Impl::SetScanGauges(const ScanSummary& s, double scan_dura
   }
   // No pair measured the affine part (none succeeded, or a bee carpet left
   // only translation pairs): NaN, a gap on the dashboard, not a perfect mount.
-  const bool measured = s.affine_deviation.count > 0;
-  auto affine_figure = [&](double v) { return measured ? v : std::numeric_limits<double>::quiet_NaN(); };
-  affine->Add(L({{"stat", "median"}})).Set(affine_figure(s.affine_deviation.median));
-  rotation->Add(L()).Set(affine_figure(s.rotation_rad.median));
-  scale->Add(L()).Set(affine_figure(s.scale_deviation.median));
-  shear->Add(L()).Set(affine_figure(s.shear.median));
+  affine->Add(L({{"stat", "median"}})).Set(s.affine_deviation.MedianOrNaN());
+  rotation->Add(L()).Set(s.rotation_rad.MedianOrNaN());
+  scale->Add(L()).Set(s.scale_deviation.MedianOrNaN());
+  shear->Add(L()).Set(s.shear.MedianOrNaN());
   pairs->Add(L({{"kind", "intra"}})).Set(double(s.pairs));
   pairs->Add(L({{"kind", "intra_visible"}})).Set(double(s.visible_pairs));
   frames->Add(L()).Set(double(s.frames));

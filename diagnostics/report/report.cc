@@ -1,7 +1,6 @@
 #include "diagnostics/report/report.h"
 
 #include <cmath>
-#include <limits>
 
 #include <Eigen/Dense>
 #include <opencv2/imgcodecs.hpp>
@@ -146,11 +145,10 @@ TrendPoint TrendPointOf(const std::string& scan_id, int64_t end_ns, const ScanSu
   p.end_ns = end_ns;
   p.success_ratio = s.visible_pairs > 0 ? s.success_ratio_visible : s.success_ratio;
   // A figure no pair measured is a gap in the trend (null), not a 0.
-  constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
-  p.correction_median_px = s.correction_norm.count > 0 ? s.correction_norm.median : kNone;
+  p.correction_median_px = s.correction_norm.MedianOrNaN();
   p.drift_forward_px = s.forward.drift_px_per_step;
   p.drift_reverse_px = s.reverse.drift_px_per_step;
-  p.affine_deviation_median = s.affine_deviation.count > 0 ? s.affine_deviation.median : kNone;
+  p.affine_deviation_median = s.affine_deviation.MedianOrNaN();
   p.worst_health = worst_health;
   return p;
 }
